@@ -1,3 +1,15 @@
-"""metricwrap: train RL agents from a declared global performance metric (LR4GPM)."""
+"""metricwrap: train RL agents from a declared global performance metric (LR4GPM).
+
+The public API; everything else is an implementation detail.
+"""
+
+from . import envs as _envs  # noqa: F401  (registers metricwrap/Iroko-v0, metricwrap/DrivingLoop-v0)
+from .errors import ExprError, RunError, SpecError, UserError
+from .loader import load_spec
+from .metrics import Metric, certify
+from .spec import Spec
 
 __version__ = "0.1.0"
+
+__all__ = ["ExprError", "Metric", "RunError", "Spec", "SpecError", "UserError", "certify",
+           "load_spec"]

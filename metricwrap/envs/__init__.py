@@ -1,0 +1,17 @@
+"""Environments metricwrap provides, registered with Gymnasium on ``import metricwrap``.
+
+- ``metricwrap/Iroko-v0``: a fluid-level simulation of Iroko's data-centre scenarios.
+- ``metricwrap/DrivingLoop-v0``: a closed driving loop over highway-env's racetrack
+  (needs the optional extra ``metricwrap[driving]``).
+"""
+
+import gymnasium as gym
+
+from .make import make_vector_env
+
+for _id, _entry in [("metricwrap/Iroko-v0", "metricwrap.envs.iroko:IrokoEnv"),
+                    ("metricwrap/DrivingLoop-v0", "metricwrap.envs.driving:DrivingLoopEnv")]:
+    if _id not in gym.registry:
+        gym.register(_id, entry_point=_entry)
+
+__all__ = ["make_vector_env"]

@@ -1,0 +1,32 @@
+# Two commands do all the set-up on a fresh clone with only Python ≥ 3.10 and pip:
+#   make run    — the main job (creates .venv, installs, trains on the Iroko spec)
+#   make test   — the test suite (creates .venv, installs, runs pytest)
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+SPEC   ?= specs/iroko.yaml
+EXTRAS ?= test,driving
+
+.PHONY: setup run test check clean
+
+setup: $(VENV)/.installed
+
+# torch first and pinned: an unpinned torch on a fresh venv pulls a multi-GB CUDA build.
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip setuptools wheel
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e ".[$(EXTRAS)]"
+	touch $@
+
+run: setup
+	$(BIN)/metricwrap train $(SPEC)
+
+check: setup
+	$(BIN)/metricwrap check specs/hopper.yaml
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info

@@ -1,0 +1,114 @@
+"""The ``metricwrap`` command: check | train | eval | plot | schema.
+
+A user's mistake (a :class:`~metricwrap.errors.UserError`) prints one line and exits with
+status 2, without a traceback; a bug of ours keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .errors import UserError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Train RL agents from a declared global performance metric (LR4GPM).")
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _overrides(sets: list[str] | None) -> dict:
+    from .loader import parse_override
+
+    return dict(parse_override(s) for s in sets or [])
+
+
+def _load(path: Path, sets: list[str] | None = None, extra: dict | None = None):
+    from .loader import load_spec
+
+    return load_spec(path, {**_overrides(sets), **(extra or {})})
+
+
+@app.command()
+def check(spec: Path = typer.Argument(..., help="the YAML spec"),
+          episodes: int = typer.Option(3, help="random-policy episodes to evaluate"),
+          seed: Optional[int] = typer.Option(None, help="seed (default: train.seed)"),
+          set: Optional[List[str]] = typer.Option(None, "--set", help="override key.path=value")):
+    """Validate SPEC, print its curvature certificate and ν, ρ on random-policy episodes."""
+    from .check import run_check
+
+    loaded = _load(spec, set)
+    _print_resolved(loaded)
+    report = run_check(loaded, episodes=episodes, seed=seed)
+    m = report.metric
+    console.rule("[bold]metric")
+    console.print(f"ν components (D = {m.dim}):", highlight=False)
+    for name, comp in m.components.items():
+        console.print(f"  {name} = {comp.source}", highlight=False)
+    console.print(f"ρ = {m.aggregator.source}", highlight=False)
+    console.print(f"curvature of ρ: {report.certificate.describe()}", highlight=False)
+    table = Table(title=f"uniformly random policy, {len(report.trajectories)} episodes "
+                        f"({report.env_steps} env steps)")
+    table.add_column("episode")
+    table.add_column("steps", justify="right")
+    for name in m.names:
+        table.add_column(name, justify="right")
+    for i, (t, nu) in enumerate(zip(report.trajectories, report.nus)):
+        table.add_row(str(i), str(t.length), *[f"{v:.6g}" for v in nu])
+    table.add_row("mean", "", *[f"{v:.6g}" for v in report.nus.mean(0)], end_section=True)
+    console.print(table)
+    console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
+
+
+def _print_resolved(spec) -> None:
+    from ruamel.yaml import YAML
+
+    y = YAML()
+    y.default_flow_style = None
+    console.rule(f"[bold]{spec.source.file if spec.source else 'spec'}[/] (resolved)")
+    y.dump(json.loads(spec.model_dump_json()), sys.stdout)
+
+
+@app.command()
+def schema(out: Optional[Path] = typer.Option(None, help="write to a file instead of stdout")):
+    """Print the JSON Schema of a spec (for editor completion and validation)."""
+    from .spec import Spec
+
+    text = json.dumps(Spec.model_json_schema(), indent=2, ensure_ascii=False)
+    if out:
+        out.write_text(text + "\n")
+    else:
+        print(text)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: runs the app, turning user errors into one line and exit status 2."""
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
+    try:
+        app(args=argv, standalone_mode=False)
+    except UserError as err:
+        err_console.print(f"[red]error:[/] {err}", highlight=False, soft_wrap=True)
+        sys.exit(err.exit_code)
+    except typer.Exit as ex:
+        sys.exit(ex.exit_code)
+    except typer.Abort:
+        err_console.print("aborted")
+        sys.exit(130)
+    except Exception as ex:  # click usage errors are user errors too
+        import click
+
+        if isinstance(ex, click.ClickException):
+            ex.show()
+            sys.exit(2)
+        raise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Build the vector env a spec describes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from gymnasium.vector import AutoresetMode
+
+from ..errors import UserError
+from ..spec import EnvSpec
+
+
+def make_vector_env(spec: EnvSpec, autoreset: AutoresetMode = AutoresetMode.SAME_STEP,
+                    num_envs: int | None = None) -> gym.vector.VectorEnv:
+    """A Sync/AsyncVectorEnv of ``spec.num_envs`` copies of ``spec.id``.
+
+    Example:
+        >>> from metricwrap.spec import EnvSpec
+        >>> envs = make_vector_env(EnvSpec(id="CartPole-v1", num_envs=2))
+        >>> envs.num_envs, envs.metadata["autoreset_mode"].name
+        (2, 'SAME_STEP')
+    """
+    kwargs = dict(spec.kwargs)
+    if spec.max_episode_steps is not None:
+        kwargs["max_episode_steps"] = spec.max_episode_steps
+
+    def thunk() -> gym.Env:
+        return gym.make(spec.id, **kwargs)
+
+    if ":" not in spec.id:  # "package.module:Env-v0" ids are imported by gym.make itself
+        try:
+            gym.spec(spec.id)
+        except gym.error.Error as err:
+            raise UserError(f"env.id: {err}") from None
+    n = num_envs or spec.num_envs
+    cls = gym.vector.SyncVectorEnv if spec.vectorization == "sync" else gym.vector.AsyncVectorEnv
+    try:
+        return cls([thunk] * n, autoreset_mode=autoreset)
+    except TypeError as err:
+        raise UserError(f"env.kwargs: {spec.id} rejected its kwargs: {err}") from None

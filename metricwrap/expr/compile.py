@@ -1,0 +1,374 @@
+"""Compile a checked expression to numpy, torch or cvxpy.
+
+Three compiled forms share one walker over the checked tree:
+
+- :class:`RhoExpr` — the aggregator ρ over the ν component names: numpy and torch batched
+  over leading dims ``(..., D) → (...)`` (torch differentiable), cvxpy over a ``(D,)`` variable.
+- :class:`NuExpr` — one ν component: reducers over a recorded trajectory's per-step fields.
+- :class:`StepExpr` — a per-step expression over fields (an engineered reward), elementwise
+  over any shape.
+"""
+
+from __future__ import annotations
+
+import ast
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from ..errors import ExprError
+from .functions import FUNCTIONS, REDUCERS
+from .parser import CONST, STEP, Kind, Scope, parse
+
+
+class MissingFieldError(KeyError):
+    """A ν component reads a field (``info.<key>``) that the recorded trajectory lacks."""
+
+    def __init__(self, field: str, available: list[str]):
+        self.field = field
+        self.available = available
+        super().__init__(f"field '{field}' is not recorded (available: {', '.join(available)})")
+
+
+class _Numpy:
+    name = "numpy"
+
+    @staticmethod
+    def const(v: Any, like: Any) -> Any:
+        return np.asarray(v, dtype=np.float64) if isinstance(v, list) else float(v)
+
+    @staticmethod
+    def expand(v: Any) -> Any:
+        return np.asarray(v)[..., None]
+
+    @staticmethod
+    def index(v: Any, i: int) -> Any:
+        return v[..., i]
+
+    @staticmethod
+    def stack(vals: list[Any]) -> Any:
+        return np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=np.float64) for v in vals]), -1)
+
+    @staticmethod
+    def mul(a: Any, b: Any) -> Any:
+        return a * b
+
+    @staticmethod
+    def compare(a: Any, b: Any, op: ast.cmpop) -> Any:
+        return np.asarray(_CMP[type(op)](a, b), dtype=np.float64)
+
+
+class _Torch:
+    name = "torch"
+
+    @staticmethod
+    def const(v: Any, like: Any) -> Any:
+        dtype = like.dtype if isinstance(like, torch.Tensor) else torch.float64
+        return torch.tensor(v, dtype=dtype) if isinstance(v, list) else float(v)
+
+    @staticmethod
+    def expand(v: Any) -> Any:
+        return torch.as_tensor(v).unsqueeze(-1)
+
+    @staticmethod
+    def index(v: Any, i: int) -> Any:
+        return v[..., i]
+
+    @staticmethod
+    def stack(vals: list[Any]) -> Any:
+        ref = next((v for v in vals if isinstance(v, torch.Tensor)), None)
+        dtype = ref.dtype if ref is not None else torch.float64
+        ts = [v if isinstance(v, torch.Tensor) else torch.tensor(float(v), dtype=dtype) for v in vals]
+        return torch.stack(torch.broadcast_tensors(*ts), -1)
+
+    @staticmethod
+    def mul(a: Any, b: Any) -> Any:
+        return a * b
+
+    @staticmethod
+    def compare(a: Any, b: Any, op: ast.cmpop) -> Any:
+        out = _CMP[type(op)](torch.as_tensor(a), torch.as_tensor(b))
+        ref = a if isinstance(a, torch.Tensor) else b
+        return out.to(ref.dtype if isinstance(ref, torch.Tensor) else torch.float64)
+
+
+class _Cvxpy:
+    name = "cvxpy"
+
+    @staticmethod
+    def const(v: Any, like: Any) -> Any:
+        return np.asarray(v, dtype=np.float64) if isinstance(v, list) else float(v)
+
+    @staticmethod
+    def expand(v: Any) -> Any:
+        return v  # cvxpy broadcasts a scalar expression against a vector itself
+
+    @staticmethod
+    def index(v: Any, i: int) -> Any:
+        return v[i]
+
+    @staticmethod
+    def stack(vals: list[Any]) -> Any:
+        import cvxpy as cp
+
+        return cp.hstack(vals)
+
+    @staticmethod
+    def mul(a: Any, b: Any) -> Any:
+        import cvxpy as cp
+
+        return cp.multiply(a, b)
+
+    @staticmethod
+    def compare(a: Any, b: Any, op: ast.cmpop) -> Any:
+        raise ExprError("comparisons have no convex form")
+
+
+_CMP = {
+    ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b,
+    ast.Gt: lambda a, b: a > b, ast.GtE: lambda a, b: a >= b,
+    ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b,
+}
+BACKENDS = {"numpy": _Numpy, "torch": _Torch, "cvxpy": _Cvxpy}
+
+
+class _Walker:
+    """Evaluates a checked tree with one backend.
+
+    ``lookup(name)`` gives a variable's value; ``field(name)`` a per-step field; ``length`` the
+    trajectory length (ν level only).
+    """
+
+    def __init__(self, kinds: dict[int, Kind], scope: Scope, backend: Any, lookup: Any,
+                 field: Any = None, length: int | None = None, like: Any = None):
+        self.kinds, self.scope, self.b = kinds, scope, backend
+        self.lookup, self.field, self.length, self.like = lookup, field, length, like
+
+    def kind(self, node: ast.AST) -> Kind:
+        return self.kinds[id(node)]
+
+    def ev(self, node: ast.AST) -> Any:  # noqa: C901 - one branch per node type
+        b = self.b
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            if node.id in self.scope.params:
+                return b.const(self.scope.params[node.id], self.like)
+            if node.id in ("reward", "obs", "action", "terminated", "truncated") and self.field:
+                return self.field(node.id)
+            return self.lookup(node.id)
+        if isinstance(node, ast.Attribute):
+            return self.field(f"info.{node.attr}")
+        if isinstance(node, ast.Subscript):
+            return b.index(self.ev(node.value), node.slice.value)
+        if isinstance(node, ast.List):
+            return b.const([float(self.ev(e)) for e in node.elts], self.like)
+        if isinstance(node, ast.UnaryOp):
+            v = self.ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp):
+            left, right = self._broadcast(node, [node.left, node.right])
+            op = node.op
+            if isinstance(op, ast.Add):
+                return left + right
+            if isinstance(op, ast.Sub):
+                return left - right
+            if isinstance(op, ast.Mult):
+                return b.mul(left, right)
+            if isinstance(op, ast.Div):
+                return left / right
+            if b.name == "cvxpy":
+                import cvxpy as cp
+
+                return cp.power(left, right)
+            return left**right
+        if isinstance(node, ast.Compare):
+            vals = self._broadcast(node, [node.left, *node.comparators])
+            out = None
+            for op, a, c in zip(node.ops, vals[:-1], vals[1:]):
+                r = b.compare(a, c, op)
+                out = r if out is None else out * r
+            return out
+        if isinstance(node, ast.Call):
+            return self._call(node)
+        raise AssertionError(f"unchecked node {type(node).__name__}")
+
+    def _broadcast(self, node: ast.AST, operands: list[ast.AST]) -> list[Any]:
+        # A scalar of level ≥ value combined with a vector gets a trailing axis: (..., ) → (..., 1).
+        vals = [self.ev(o) for o in operands]
+        if self.kind(node).vector:
+            vals = [self.b.expand(v) if not self.kind(o).vector and self.kind(o).level != CONST
+                    else v for v, o in zip(vals, operands)]
+        return vals
+
+    def _call(self, node: ast.Call) -> Any:
+        name = node.func.id
+        if name == "length":
+            return REDUCERS["length"].numpy(self.length) if self.b.name == "numpy" else \
+                REDUCERS["length"].torch(self.length)
+        kinds = [self.kind(a) for a in node.args]
+        if self.scope.trajectory and name in REDUCERS and kinds and kinds[0].level == STEP:
+            red = REDUCERS[name]
+            x = self.ev(node.args[0])
+            consts = [float(self.ev(a)) for a in node.args[1:]]
+            if not hasattr(x, "shape") or x.shape == () or x.shape[0] != self.length:
+                x = self._per_step(x)
+            impl = red.numpy if self.b.name == "numpy" else red.torch
+            return impl(x, *consts)
+        fn = FUNCTIONS[name]
+        impl = getattr(fn, self.b.name)
+        if fn.kind == "elementwise":
+            return impl(self._as_array(self.ev(node.args[0])))
+        if name == "power":
+            return impl(self._as_array(self.ev(node.args[0])), float(self.ev(node.args[1])))
+        if name == "ggf":
+            w = np.asarray(self.ev(node.args[1]), dtype=np.float64)
+            if isinstance(w, torch.Tensor):
+                w = w.numpy()
+            return impl(self.ev(node.args[0]), np.asarray(w, dtype=np.float64))
+        vals = [self.ev(a) for a in node.args]
+        vec = vals[0] if len(vals) == 1 else self.b.stack(vals)
+        return impl(vec)
+
+    def _per_step(self, x: Any) -> Any:
+        # a per-step expression that folded to a constant, e.g. sum(1): repeat it T times
+        if self.b.name == "numpy":
+            return np.full(self.length, float(x))
+        return torch.full((self.length,), float(x), dtype=torch.float64)
+
+    def _as_array(self, v: Any) -> Any:
+        if isinstance(v, float):
+            return np.float64(v) if self.b.name != "torch" else torch.tensor(v, dtype=torch.float64)
+        return v
+
+
+def _fields_used(tree: ast.Expression) -> set[str]:
+    used = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute):
+            used.add(f"info.{node.attr}")
+        elif isinstance(node, ast.Name) and node.id in ("reward", "obs", "action",
+                                                          "terminated", "truncated"):
+            used.add(node.id)
+    return used
+
+
+class RhoExpr:
+    """The aggregator ρ: an expression over named components and params.
+
+    Example:
+        >>> import numpy as np, torch
+        >>> rho = RhoExpr("log(tput) - delta * log(delay)", ["tput", "delay"], {"delta": 1.0})
+        >>> float(rho.numpy(np.array([np.e ** 2, np.e])))
+        1.0
+        >>> x = torch.tensor([[np.e ** 2, np.e]], dtype=torch.float64, requires_grad=True)
+        >>> rho.torch(x).sum().backward(); x.grad.shape
+        torch.Size([1, 2])
+    """
+
+    def __init__(self, source: str, names: list[str], params: Mapping[str, Any] | None = None,
+                 vector_name: str = "x"):
+        self.source, self.names = source, list(names)
+        self.scope = Scope(variables={n: i for i, n in enumerate(names)}, vector_name=vector_name,
+                           size=len(names), params=dict(params or {}))
+        self.tree, self.kinds = parse(source, self.scope)
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def _run(self, backend: str, x: Any) -> Any:
+        b = BACKENDS[backend]
+
+        def lookup(name: str) -> Any:
+            return x if name == self.scope.vector_name else b.index(x, self.scope.variables[name])
+
+        out = _Walker(self.kinds, self.scope, b, lookup, like=x).ev(self.tree.body)
+        return out
+
+    def numpy(self, x: np.ndarray) -> np.ndarray:
+        """ρ over ``(..., D)`` → ``(...)``, float64."""
+        x = np.asarray(x, dtype=np.float64)
+        with np.errstate(all="ignore"):
+            out = self._run("numpy", x)
+        return np.broadcast_to(np.asarray(out, dtype=np.float64), x.shape[:-1])
+
+    def torch(self, x: torch.Tensor) -> torch.Tensor:
+        """ρ over ``(..., D)`` → ``(...)``, differentiable."""
+        out = self._run("torch", x)
+        if not isinstance(out, torch.Tensor):
+            out = torch.tensor(out, dtype=x.dtype)
+        return out.expand(x.shape[:-1]) if out.dim() == 0 else out
+
+    def cvxpy(self, x: Any) -> Any:
+        """ρ as a cvxpy expression of a ``(D,)`` variable (raises ExprError if not representable)."""
+        return self._run("cvxpy", x)
+
+
+class NuExpr:
+    """One ν component: an expression of reducers over a trajectory's per-step fields.
+
+    Example:
+        >>> import numpy as np
+        >>> nu = NuExpr("discounted_sum(reward, 0.5) + last(info.done_ok)")
+        >>> nu.evaluate({"reward": np.array([1.0, 2.0, 4.0]), "info.done_ok": np.array([0, 0, 1])})
+        4.0
+    """
+
+    def __init__(self, source: str, params: Mapping[str, Any] | None = None):
+        self.source = source
+        self.scope = Scope(params=dict(params or {}), trajectory=True)
+        self.tree, self.kinds = parse(source, self.scope)
+        self.fields = _fields_used(self.tree)
+
+    def evaluate(self, trajectory: Mapping[str, np.ndarray], backend: str = "numpy") -> float:
+        """ν of one recorded trajectory; ``trajectory`` maps field names to ``(T, ...)`` arrays."""
+        b = BACKENDS[backend]
+        length = len(next(iter(trajectory.values()))) if trajectory else 0
+
+        def field(name: str) -> Any:
+            if name not in trajectory:
+                raise MissingFieldError(name, sorted(trajectory))
+            v = trajectory[name]
+            if backend == "torch":
+                return torch.as_tensor(np.asarray(v, dtype=np.float64))
+            return np.asarray(v, dtype=np.float64)
+
+        def lookup(name: str) -> Any:
+            raise AssertionError(name)
+
+        with np.errstate(all="ignore"):
+            out = _Walker(self.kinds, self.scope, b, lookup, field=field, length=length).ev(
+                self.tree.body)
+        return float(out)
+
+
+class StepExpr:
+    """A per-step expression over fields (an engineered reward), elementwise over any shape.
+
+    Example:
+        >>> import numpy as np
+        >>> r = StepExpr("info.progress_delta - 5 * info.crashed")
+        >>> r.evaluate({"info.progress_delta": np.array([1.0, 2.0]), "info.crashed": np.array([0, 1])})
+        array([ 1., -3.])
+    """
+
+    def __init__(self, source: str, params: Mapping[str, Any] | None = None):
+        self.source = source
+        self.scope = Scope(params=dict(params or {}), step_only=True)
+        self.tree, self.kinds = parse(source, self.scope)
+        self.fields = _fields_used(self.tree)
+
+    def evaluate(self, fields: Mapping[str, np.ndarray]) -> np.ndarray:
+        def field(name: str) -> Any:
+            if name not in fields:
+                raise MissingFieldError(name, sorted(fields))
+            return np.asarray(fields[name], dtype=np.float64)
+
+        def lookup(name: str) -> Any:
+            raise AssertionError(name)
+
+        shape = np.shape(next(iter(fields.values()))) if fields else ()
+        out = _Walker(self.kinds, self.scope, _Numpy, lookup, field=field).ev(self.tree.body)
+        return np.broadcast_to(np.asarray(out, dtype=np.float64), shape[:1] or ()).copy()

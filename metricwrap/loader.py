@@ -1,0 +1,252 @@
+"""Load a YAML spec, validate it, and locate every error as ``file:line:col: field: message``.
+
+ruamel.yaml's round-trip loader keeps the position of every key and value; a Pydantic
+``ValidationError``'s ``loc`` (or a semantic error's field path) is walked through the loaded
+document to find them. Semantic checks after the models validate: the metric's expressions
+compile, the declared dimensions agree, a required concavity is certified, the agent
+backend's own model accepts ``agent.params``, the learning rates are ordered.
+"""
+
+from __future__ import annotations
+
+import io
+import keyword
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from pydantic import BaseModel, ValidationError
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
+from ruamel.yaml.error import MarkedYAMLError
+from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
+
+from .errors import ExprError, SpecError
+from .spec import Spec
+
+
+@dataclass
+class SpecSource:
+    """The loaded YAML document with positions, for locating errors by field path."""
+
+    file: str
+    doc: Any
+
+    def locate(self, path: Sequence[str | int],
+               col_in_value: int | None = None) -> tuple[int | None, int | None]:
+        """1-based (line, col) of the value at ``path``, or of its nearest present parent.
+
+        ``col_in_value`` (1-based, within a string value) points inside an expression.
+        """
+        node, pos = self.doc, None
+        for i, part in enumerate(path):
+            last = i == len(path) - 1
+            if isinstance(node, CommentedMap) and part in node:
+                value = node[part]
+                scalar = not isinstance(value, (CommentedMap, CommentedSeq))
+                pos = node.lc.value(part) if (last and scalar) else node.lc.key(part)
+                if last and scalar and col_in_value is not None and isinstance(value, str):
+                    quoted = isinstance(value, (DoubleQuotedScalarString, SingleQuotedScalarString))
+                    pos = (pos[0], pos[1] + col_in_value - 1 + int(quoted))
+                node = value
+            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
+                pos, node = node.lc.item(part), node[part]
+            # otherwise a union tag or a missing key: keep the parent's position
+        return (None, None) if pos is None else (pos[0] + 1, pos[1] + 1)
+
+    def key_position(self, path: Sequence[str | int]) -> tuple[int | None, int | None]:
+        """1-based position of the *key* at the end of ``path`` (for unknown fields)."""
+        node = self.doc
+        for part in path[:-1]:
+            if isinstance(node, CommentedMap) and part in node:
+                node = node[part]
+            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
+                node = node[part]
+        last = path[-1] if path else None
+        if isinstance(node, CommentedMap) and last in node:
+            line, col = node.lc.key(last)
+            return line + 1, col + 1
+        return self.locate(path[:-1])
+
+    def error(self, path: Sequence[str | int], message: str, col_in_value: int | None = None) -> SpecError:
+        line, col = self.locate(path, col_in_value)
+        return SpecError(message, file=self.file, line=line, col=col,
+                         path=".".join(str(p) for p in path) or None)
+
+
+def _plain(node: Any) -> Any:
+    if isinstance(node, dict):
+        return {str(k): _plain(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_plain(v) for v in node]
+    if isinstance(node, str):
+        return str(node)
+    return node
+
+
+def _model_at(model: type[BaseModel], path: Sequence[str | int]) -> type[BaseModel] | None:
+    for part in path:
+        field = model.model_fields.get(str(part))
+        if field is None:
+            return None
+        ann = field.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+        else:
+            return None
+    return model
+
+
+def _format_validation(err: dict[str, Any]) -> str:
+    kind, msg = err["type"], err["msg"]
+    if kind == "missing":
+        return f"required field '{err['loc'][-1]}' is missing"
+    received = err.get("input")
+    shown = repr(received) if not isinstance(received, dict) else "a mapping"
+    return f"{msg[0].lower() + msg[1:]}; got {shown}"
+
+
+def _yaml() -> YAML:
+    y = YAML(typ="rt")
+    y.preserve_quotes = True
+    return y
+
+
+def apply_overrides(doc: Any, overrides: dict[str, Any]) -> None:
+    """Set dotted paths (``train.seed``) in the loaded document before validation."""
+    for dotted, value in overrides.items():
+        node = doc
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            if part not in node or not isinstance(node[part], dict):
+                node[part] = CommentedMap()
+            node = node[part]
+        node[parts[-1]] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key.path=value`` → (path, value parsed as a YAML scalar)."""
+    if "=" not in text:
+        raise SpecError(f"override '{text}' must look like key.path=value")
+    key, _, raw = text.partition("=")
+    return key.strip(), _plain(YAML(typ="safe").load(io.StringIO(raw)))
+
+
+def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
+    """Load, validate and resolve a spec file.
+
+    Example:
+        >>> spec = load_spec("specs/hopper.yaml", {"train.seed": 3})
+        >>> spec.env.id, spec.train.seed
+        ('Hopper-v5', 3)
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise SpecError(f"cannot read spec: {err.strerror}", file=str(path)) from None
+    return load_spec_text(text, str(path), overrides)
+
+
+def load_spec_text(text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None) -> Spec:
+    try:
+        doc = _yaml().load(text)
+    except MarkedYAMLError as err:
+        mark = err.problem_mark
+        raise SpecError(f"invalid YAML: {err.problem}", file=file,
+                        line=mark.line + 1 if mark else None,
+                        col=mark.column + 1 if mark else None) from None
+    if not isinstance(doc, CommentedMap):
+        raise SpecError("a spec must be a YAML mapping with env, metric, ...", file=file, line=1, col=1)
+    if overrides:
+        apply_overrides(doc, overrides)
+    source = SpecSource(file, doc)
+    try:
+        spec = Spec.model_validate(_plain(doc))
+    except ValidationError as exc:
+        errors = exc.errors()
+        first = errors[0]
+        loc = list(first["loc"])
+        if first["type"] == "extra_forbidden":
+            model = _model_at(Spec, loc[:-1])
+            allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
+            line, col = source.key_position(loc)
+            raise SpecError(f"unknown field '{loc[-1]}'{allowed}", file=file, line=line, col=col,
+                            path=".".join(map(str, loc))) from None
+        raise source.error(loc, _format_validation(first)) from None
+    spec._source = source
+    resolve(spec)
+    return spec
+
+
+def resolve(spec: Spec) -> None:
+    """Semantic checks beyond the models; raises a located SpecError."""
+    from .metrics import Metric, certify
+
+    src: SpecSource = spec.source or SpecSource("<spec>", CommentedMap())
+    m = spec.metric
+    for name in m.components:
+        if not name.isidentifier() or keyword.iskeyword(name) or name.startswith("__"):
+            raise src.error(["metric", "components", name],
+                            f"component name '{name}' must be an identifier and not a keyword")
+    try:
+        metric = Metric(m)
+    except ExprError as err:
+        where = err.source or "aggregator"
+        if where == "aggregator" and m.aggregator is None:
+            raise src.error(["metric", "catalog"], err.message) from None
+        parts = ["metric", *where.split(".")]
+        if where.startswith("components.") and where.split(".")[1] not in m.components:
+            parts = ["metric", "catalog"]
+            raise src.error(parts, err.message) from None
+        raise src.error(parts, err.message, err.col) from None
+    if m.dim is not None and m.dim != metric.dim:
+        raise src.error(["metric", "dim"], f"dim is {m.dim} but the metric has {metric.dim} "
+                                           f"components ({', '.join(metric.names)})")
+    if m.concave == "required":
+        cert = certify(metric.aggregator)
+        if not cert.concave:
+            raise src.error(["metric", "aggregator"],
+                            f"concavity is required but cvxpy certifies ρ as {cert.describe()}")
+    r = spec.reward
+    if r.aggregator.family == "known_form" and r.dim not in (None, metric.dim):
+        raise src.error(["reward", "dim"], f"the known_form aggregator needs reward.dim == "
+                                           f"{metric.dim} (the metric's D), got {r.dim}")
+    if spec.train.engineered_reward is not None:
+        from .expr import StepExpr
+
+        try:
+            StepExpr(spec.train.engineered_reward, metric.params)
+        except ExprError as err:
+            raise src.error(["train", "engineered_reward"], err.message, err.col) from None
+    _resolve_agent(spec, src)
+
+
+def _resolve_agent(spec: Spec, src: SpecSource) -> None:
+    from .agents import registry
+
+    try:
+        backend = registry.get(spec.agent.backend)
+    except KeyError as err:
+        raise src.error(["agent", "backend"], str(err.args[0])) from None
+    try:
+        config = backend.config_model.model_validate(spec.agent.params)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ["agent", "params", *first["loc"]]
+        if first["type"] == "extra_forbidden":
+            line, col = src.key_position(loc)
+            allowed = ", ".join(backend.config_model.model_fields)
+            raise SpecError(f"unknown parameter '{loc[-1]}' of backend '{backend.name}' "
+                            f"(expected one of: {allowed})", file=src.file, line=line, col=col,
+                            path=".".join(map(str, loc))) from None
+        raise src.error(loc, _format_validation(first)) from None
+    lr_r = spec.reward.learning_rate
+    lr_c = getattr(config, "critic_learning_rate", None)
+    lr_a = getattr(config, "learning_rate", None)
+    if spec.train.method == "lr4gpm" and lr_c is not None and lr_a is not None \
+            and not lr_r >= lr_c >= lr_a:
+        warnings.warn(f"{src.file}: learning rates should satisfy reward ({lr_r}) ≥ critic "
+                      f"({lr_c}) ≥ actor ({lr_a}) (the paper's two-timescale condition)",
+                      stacklevel=3)

@@ -1,0 +1,37 @@
+# Hopper-v5, standard RL as a metric: ν = discounted return, ρ = identity.
+# Hyperparameters: the paper's LR4GPM table (Hopper column).
+name: hopper
+env:
+  id: Hopper-v5
+  num_envs: 1
+metric:
+  catalog: standard_rl
+  params: {gamma: 0.99}
+  set_size: 5              # n_η
+  concave: required        # ρ = identity is affine
+reward:
+  hidden_sizes: [64, 64]   # NET_r
+  learning_rate: 0.008     # l_r
+  updates: 32              # H
+outer:
+  batch_sets: 32           # n_B
+  extra_sets: 10           # K
+  candidates: 8            # m
+  new_trajectories: 10     # n_E
+  replay_capacity: 64      # n_𝔅
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.0008        # l_a
+    critic_learning_rate: 0.001  # l_c
+    hidden_sizes: [64, 64]
+    num_steps: 2048              # n_H
+    update_epochs: 10
+    minibatch_size: 128
+    gamma: 0.99
+    gae_lambda: 0.95
+    clip_coef: 0.2
+    ent_coef: 0.001
+train:
+  total_steps: 1000000
+  eval_every: 20000

@@ -1,0 +1,37 @@
+# Walker2d-v5, standard RL as a metric: ν = discounted return, ρ = identity.
+# Hyperparameters: the paper's LR4GPM table (Walker2D column).
+name: walker2d
+env:
+  id: Walker2d-v5
+  num_envs: 1
+metric:
+  catalog: standard_rl
+  params: {gamma: 0.98}
+  set_size: 5              # n_η
+  concave: required        # ρ = identity is affine
+reward:
+  hidden_sizes: [32, 32]   # NET_r
+  learning_rate: 0.004     # l_r
+  updates: 64              # H
+outer:
+  batch_sets: 64           # n_B
+  extra_sets: 10           # K
+  candidates: 8            # m
+  new_trajectories: 10     # n_E
+  replay_capacity: 64      # n_𝔅
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.0005        # l_a
+    critic_learning_rate: 0.0008 # l_c
+    hidden_sizes: [64, 64]
+    num_steps: 2048              # n_H
+    update_epochs: 10
+    minibatch_size: 64
+    gamma: 0.98
+    gae_lambda: 0.8
+    clip_coef: 0.2
+    ent_coef: 0.001
+train:
+  total_steps: 1000000
+  eval_every: 20000
