@@ -1,0 +1,27 @@
+"""Agent backends: the protocol, the registry, and the built-in PPO.
+
+Example:
+    >>> from metricwrap.agents import registry
+    >>> "ppo" in registry.names()
+    True
+    >>> registry.get("ppo").config_model().num_steps
+    2048
+"""
+
+from . import registry
+from .ppo import BACKEND as _PPO_BACKEND
+from .ppo import PPOAgent, PPOConfig, Rollout
+from .protocol import AgentBackend, Backend
+from .registry import UnknownBackendError
+
+registry.register(_PPO_BACKEND, replace=True)
+
+__all__ = [
+    "AgentBackend",
+    "Backend",
+    "PPOAgent",
+    "PPOConfig",
+    "Rollout",
+    "UnknownBackendError",
+    "registry",
+]

@@ -1,0 +1,473 @@
+"""PPO with a vector critic and a metric-aware advantage (the inner loop of LR4GPM).
+
+Read top to bottom: configuration, the rollout record, then the agent's four steps — `act`
+(one batch of env-ready actions), `collect` (a rollout from an env runner), advantages and
+returns (`.advantage`), `update` (clipped surrogate on the actor, per-component L2 on the critic).
+
+The objective is ρ̂(J(π)) with J the D-vector of expected learned returns, so the critic has D
+outputs and the scalar advantage comes from ρ̂ (``advantage: paper`` or ``chain_rule``).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import pydantic
+import torch
+from torch import nn
+
+from .advantage import chain_rule_advantage, estimate_j_hat, gae, paper_advantage
+from .networks import MLP, Actor, NumpyActor
+from .normalizer import RunningNormalizer
+from .protocol import Backend
+
+
+class PPOConfig(pydantic.BaseModel, extra="forbid"):
+    """PPO hyperparameters. Defaults are the paper's Hopper column (LR4GPM's PPO table)."""
+
+    num_steps: int = pydantic.Field(
+        2048, gt=0, description="rollout steps per env per update (n_H)"
+    )
+    learning_rate: float = pydantic.Field(8e-4, gt=0, description="actor learning rate (l_a)")
+    critic_learning_rate: float = pydantic.Field(
+        1e-3, gt=0, description="critic learning rate (l_c)"
+    )
+    hidden_sizes: list[int] = pydantic.Field([64, 64], min_length=1)
+    activation: Literal["tanh", "relu"] = "tanh"
+    update_epochs: int = pydantic.Field(10, gt=0)
+    minibatch_size: int = pydantic.Field(128, gt=0)
+    gamma: float = pydantic.Field(0.99, gt=0, le=1)
+    gae_lambda: float = pydantic.Field(0.95, ge=0, le=1)
+    clip_coef: float = pydantic.Field(0.2, gt=0)
+    ent_coef: float = pydantic.Field(0.001, ge=0)
+    vf_coef: float = pydantic.Field(
+        0.5,
+        gt=0,
+        description="scales the critic loss; with separate Adam optimisers it only "
+        "matters through gradient clipping",
+    )
+    max_grad_norm: float = pydantic.Field(0.5, gt=0)
+    norm_obs: bool = True
+    norm_adv: bool = True
+    advantage: Literal["paper", "chain_rule"] = "chain_rule"
+    init_log_std: float = 0.0
+
+
+@dataclass
+class Rollout:
+    """One rollout, time-major: T steps of N envs. Observations are raw (un-normalised).
+
+    Attributes:
+        obs: ``(T, N, obs_dim)`` float32, s_t.
+        actions: ``(T, N, act_dim)`` float32 unclipped samples (Discrete: ``(T, N)`` int64).
+        env_actions: ``(T, N, act_dim)`` float32 actions the env received, clipped to the bounds
+            (Discrete: one-hot ``(T, N, n)``) — the reward network's input.
+        logprobs: ``(T, N)`` log π(a_t | s_t) of the behaviour policy.
+        values: ``(T, N, D)`` critic outputs V(s_t).
+        terminated: ``(T, N)`` bool.
+        truncated: ``(T, N)`` bool.
+        bootstrap_values: ``(T, N, D)`` V(final_obs_t) where truncated, else 0.
+        next_value: ``(N, D)`` V of the observation after the last step.
+        env_reward: ``(T, N)`` float32, the env's own reward.
+        episode_start: ``(T, N)`` bool, obs_t is the first observation of an episode.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    env_actions: torch.Tensor
+    logprobs: torch.Tensor
+    values: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    bootstrap_values: torch.Tensor
+    next_value: torch.Tensor
+    env_reward: torch.Tensor
+    episode_start: torch.Tensor
+
+    @property
+    def num_steps(self) -> int:
+        return self.logprobs.shape[0]
+
+    @property
+    def num_envs(self) -> int:
+        return self.logprobs.shape[1]
+
+
+class PPOAgent:
+    """PPO agent: Gaussian (state-independent log-std) or categorical actor, D-output critic.
+
+    Args:
+        observation_space: a 1-D `gymnasium.spaces.Box`.
+        action_space: a 1-D `Box` or a `Discrete`.
+        reward_dim: D, the number of reward components the critic predicts.
+        config: the hyperparameters.
+        seed: seeds every random draw (initial weights, action noise, minibatch order).
+
+    Example:
+        >>> import numpy as np
+        >>> from gymnasium.spaces import Box
+        >>> agent = PPOAgent(Box(-1, 1, (3,)), Box(-1, 1, (2,)), reward_dim=2,
+        ...                  config=PPOConfig(hidden_sizes=[16]), seed=0)
+        >>> obs = np.zeros((4, 3), dtype=np.float32)
+        >>> agent.act(obs).shape
+        (4, 2)
+        >>> agent.act(obs, deterministic=True)[0].tolist()
+        [0.0, 0.0]
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        reward_dim: int,
+        config: PPOConfig,
+        seed: int,
+    ) -> None:
+        if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
+            raise ValueError(f"PPOAgent needs a 1-D Box observation space; got {observation_space}")
+        if isinstance(action_space, gym.spaces.Discrete):
+            self.discrete, self.act_dim = True, int(action_space.n)
+        elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
+            self.discrete, self.act_dim = False, action_space.shape[0]
+            self._low = action_space.low.astype(np.float32)
+            self._high = action_space.high.astype(np.float32)
+        else:
+            raise ValueError(
+                f"PPOAgent needs a 1-D Box or a Discrete action space; got {action_space}"
+            )
+        if reward_dim < 1:
+            raise ValueError(f"reward_dim must be at least 1; got {reward_dim}")
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.obs_dim = observation_space.shape[0]
+        self.reward_dim = reward_dim
+        self.config = config
+        self.generator = torch.Generator().manual_seed(seed)
+
+        hidden, activation = list(config.hidden_sizes), config.activation
+        self.actor = Actor(
+            self.obs_dim, self.act_dim, self.discrete, hidden, activation,
+            float(config.init_log_std), self.generator,
+        )  # fmt: skip
+        self.critic = MLP(self.obs_dim, hidden, reward_dim, activation, 1.0, self.generator)
+        # Two optimisers for the paper's two learning rates (l_a, l_c); fused Adam takes about
+        # an eighth off an update of small MLPs on CPU.
+        self.actor_optimizer = torch.optim.Adam(
+            self.actor.parameters(), lr=config.learning_rate, eps=1e-5, fused=True
+        )
+        self.critic_optimizer = torch.optim.Adam(
+            self.critic.parameters(), lr=config.critic_learning_rate, eps=1e-5, fused=True
+        )
+        self.obs_normalizer = RunningNormalizer((self.obs_dim,))
+        self._snapshot: NumpyActor | None = None
+        # The runner the last rollout came from, and which of its envs start an episode next.
+        self._runner_id: int | None = None
+        self._episode_start = np.ones(0, dtype=bool)
+
+    # ---- acting ---------------------------------------------------------------------------
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Env-ready actions for observations ``(N, obs_dim)`` (or one ``(obs_dim,)``).
+
+        Box actions are clipped to the bounds (float32 ``(N, act_dim)``); Discrete actions are
+        int64 ``(N,)``. Sampling draws from the agent's generator.
+        """
+        obs = np.asarray(obs, dtype=np.float32)
+        batch = obs[None] if obs.ndim == 1 else obs
+        if batch.ndim != 2 or batch.shape[1] != self.obs_dim:
+            raise ValueError(f"obs must have shape (N, {self.obs_dim}); got {obs.shape}")
+        policy, x = self._numpy_actor(), self._normalize_numpy(batch)
+        if deterministic:
+            actions = policy.mode(x)
+        else:
+            actions = policy.sample(x, self._draws((batch.shape[0],)).numpy())
+        if not self.discrete:
+            actions = np.clip(actions, self._low, self._high)
+        return actions[0] if obs.ndim == 1 else actions
+
+    def _numpy_actor(self) -> NumpyActor:
+        # Copied once per parameter change, not once per step.
+        if self._snapshot is None:
+            self._snapshot = self.actor.snapshot()
+        return self._snapshot
+
+    def _draws(self, shape: tuple[int, ...]) -> torch.Tensor:
+        """Random draws for `NumpyActor.sample`: uniforms (categorical) or normals (Gaussian)."""
+        if self.discrete:
+            return torch.rand(shape, generator=self.generator)
+        return torch.randn((*shape, self.act_dim), generator=self.generator)
+
+    def _normalize_numpy(self, obs: np.ndarray) -> np.ndarray:
+        return self.obs_normalizer.normalize_numpy(obs) if self.config.norm_obs else obs
+
+    def _normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.obs_normalizer.normalize(obs) if self.config.norm_obs else obs
+
+    # ---- collecting -----------------------------------------------------------------------
+
+    def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Rollout:
+        """Step `runner` (same-step autoreset) `num_steps` times with the current policy.
+
+        Per step only the actor runs, in numpy on weights copied once; the random draws for the
+        whole rollout come from one call. Critic values, bootstrap values and log-probabilities
+        are computed after the rollout in batched torch passes.
+        """
+        T = self.config.num_steps if num_steps is None else int(num_steps)
+        N = int(runner.num_envs)
+        if T < 1:
+            raise ValueError(f"num_steps must be positive; got {T}")
+        obs = np.asarray(runner.obs, dtype=np.float32)
+        if obs.shape != (N, self.obs_dim):
+            raise ValueError(
+                f"runner.obs has shape {obs.shape}; the agent expects ({N}, {self.obs_dim})"
+            )
+        policy = self._numpy_actor()
+        draws = self._draws((T, N)).numpy()
+        obs_buf = np.empty((T, N, self.obs_dim), np.float32)
+        final_buf = np.zeros((T, N, self.obs_dim), np.float32)
+        action_buf = np.empty(draws.shape, np.int64 if self.discrete else np.float32)
+        env_action_buf = action_buf if self.discrete else np.empty_like(action_buf)
+        reward_buf = np.empty((T, N), np.float32)
+        term_buf, trunc_buf, start_buf = (np.empty((T, N), bool) for _ in range(3))
+
+        if self._runner_id != id(runner) or self._episode_start.shape != (N,):
+            self._episode_start = np.ones(N, dtype=bool)
+        start = self._episode_start
+        for t in range(T):
+            obs_buf[t] = obs
+            start_buf[t] = start
+            action_buf[t] = policy.sample(self._normalize_numpy(obs), draws[t])
+            if not self.discrete:
+                np.clip(action_buf[t], self._low, self._high, out=env_action_buf[t])
+            step = runner.step(env_action_buf[t], phase)
+            reward_buf[t] = step.reward
+            term_buf[t] = step.terminated
+            trunc_buf[t] = step.truncated
+            if trunc_buf[t].any():
+                final_buf[t][trunc_buf[t]] = step.final_obs[trunc_buf[t]]
+            start = term_buf[t] | trunc_buf[t]
+            obs = np.asarray(step.next_obs, dtype=np.float32)
+        self._runner_id, self._episode_start = id(runner), start.copy()
+
+        obs_t, actions, truncated = map(torch.from_numpy, (obs_buf, action_buf, trunc_buf))
+        if self.discrete:
+            env_actions = nn.functional.one_hot(actions, self.act_dim).float()
+        else:
+            env_actions = torch.from_numpy(env_action_buf)
+        # no_grad, not inference_mode: these tensors feed the update's autograd graph, which
+        # inference tensors cannot.
+        with torch.no_grad():
+            flat_obs = self._normalize(obs_t.reshape(T * N, self.obs_dim))
+            last_obs = self._normalize(torch.from_numpy(obs))
+            values = self.critic(torch.cat([flat_obs, last_obs])).reshape(T + 1, N, -1)
+            flat_actions = actions.reshape(T * N, *actions.shape[2:])
+            logprobs = self.actor.log_prob_entropy(flat_obs, flat_actions)[0].reshape(T, N)
+            bootstrap = torch.zeros(T, N, self.reward_dim)
+            if trunc_buf.any():
+                final_obs = self._normalize(torch.from_numpy(final_buf[trunc_buf]))
+                bootstrap[truncated] = self.critic(final_obs)
+        return Rollout(
+            obs=obs_t,
+            actions=actions,
+            env_actions=env_actions,
+            logprobs=logprobs,
+            values=values[:T],
+            terminated=torch.from_numpy(term_buf),
+            truncated=truncated,
+            bootstrap_values=bootstrap,
+            next_value=values[T],
+            env_reward=torch.from_numpy(reward_buf),
+            episode_start=torch.from_numpy(start_buf),
+        )
+
+    # ---- updating -------------------------------------------------------------------------
+
+    def update(
+        self,
+        rollout: Rollout,
+        rewards: torch.Tensor,
+        rho_hat: Callable[[torch.Tensor], torch.Tensor],
+    ) -> dict[str, float]:
+        """`update_epochs` passes of minibatch PPO on `rollout` with learned `rewards`.
+
+        Args:
+            rollout: from `collect` with the current parameters.
+            rewards: ``(T, N, D)`` learned vector rewards (``env_reward.unsqueeze(-1)`` for plain
+                PPO).
+            rho_hat: ``(..., D) -> (...)``, differentiable (the chain-rule estimator needs ∇ρ̂).
+
+        The observation normaliser stays frozen during the update — the networks see exactly the
+        inputs the behaviour policy saw, so the ratios start at 1 — and merges the rollout's
+        observations afterwards.
+        """
+        cfg = self.config
+        T, N = rollout.num_steps, rollout.num_envs
+        if tuple(rewards.shape) != (T, N, self.reward_dim):
+            raise ValueError(
+                f"rewards must have shape {(T, N, self.reward_dim)}; got {tuple(rewards.shape)}"
+            )
+        with torch.no_grad():
+            vector_adv, returns = gae(
+                rewards.detach().float(),
+                rollout.values,
+                rollout.bootstrap_values,
+                rollout.next_value,
+                rollout.terminated,
+                rollout.truncated,
+                cfg.gamma,
+                cfg.gae_lambda,
+            )
+            j_hat = estimate_j_hat(rollout.values, rollout.episode_start)
+            if cfg.advantage == "paper":
+                advantages = paper_advantage(returns, rollout.values, rho_hat)
+            else:
+                advantages = chain_rule_advantage(vector_adv, j_hat, rho_hat)
+            rho_of_j = float(rho_hat(j_hat))
+
+        B = T * N
+        obs = self._normalize(rollout.obs.reshape(B, self.obs_dim))
+        actions = rollout.actions.reshape(B, *rollout.actions.shape[2:])
+        old_logprobs = rollout.logprobs.reshape(B)
+        advantages = advantages.reshape(B)
+        returns = returns.reshape(B, self.reward_dim)
+        stats: list[torch.Tensor] = []
+        for _ in range(cfg.update_epochs):
+            order = torch.randperm(B, generator=self.generator)
+            for start in range(0, B, cfg.minibatch_size):
+                idx = order[start : start + cfg.minibatch_size]
+                logprob, entropy = self.actor.log_prob_entropy(obs[idx], actions[idx])
+                log_ratio = logprob - old_logprobs[idx]
+                ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s)
+                adv = advantages[idx]
+                if cfg.norm_adv and adv.numel() > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                # eq. ePPO: maximise mean_t min(ω_t Â_t, clip_ε(ω_t) Â_t)
+                policy_loss = torch.max(
+                    -adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)
+                ).mean()
+                entropy = entropy.mean()
+                # eq. l2critic, componentwise and summed: Σ_d mean_t (V_φ,d(s_t) − G_t,d)²
+                value_loss = (self.critic(obs[idx]) - returns[idx]).square().mean(0).sum()
+                loss = policy_loss - cfg.ent_coef * entropy + cfg.vf_coef * value_loss
+                self.actor_optimizer.zero_grad(set_to_none=True)
+                self.critic_optimizer.zero_grad(set_to_none=True)
+                loss.backward()  # actor and critic share no parameters: one backward serves both
+                nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm, foreach=True)
+                nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm, foreach=True)
+                self.actor_optimizer.step()
+                self.critic_optimizer.step()
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean()  # k3 estimator of KL(old || new)
+                    clipped = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
+                    stats.append(
+                        torch.stack([policy_loss, value_loss, entropy, approx_kl, clipped])
+                    )
+        self._after_parameter_change(rollout.obs.reshape(B, self.obs_dim))
+
+        mean_stats = torch.stack(stats).mean(0).tolist()
+        flat_values = rollout.values.reshape(B, self.reward_dim)
+        explained = 1 - (returns - flat_values).var(0) / returns.var(0).clamp_min(1e-8)
+        result = dict(
+            zip(["policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"], mean_stats)
+        )
+        result["explained_variance"] = float(explained.mean())
+        result["rho_hat_of_j_hat"] = rho_of_j
+        if self.actor.log_std is not None:
+            result["action_std"] = self.actor.log_std.detach().exp().mean().item()
+        return result
+
+    def policy_gradient_update(
+        self, obs: torch.Tensor, actions: torch.Tensor, weights: torch.Tensor
+    ) -> dict[str, float]:
+        """One REINFORCE step on the actor: loss = −mean(w · log π(a | s)).
+
+        Args:
+            obs: ``(B, obs_dim)`` raw observations (normalised here, then merged into the
+                normaliser, as `update` does).
+            actions: ``(B, act_dim)`` unclipped samples (Discrete: ``(B,)`` int64).
+            weights: ``(B,)`` per-sample weights (e.g. the metric of the sample's batch, minus a
+                baseline).
+        """
+        obs = obs.reshape(-1, self.obs_dim).float()
+        if weights.shape != obs.shape[:1]:
+            raise ValueError(
+                f"weights must have shape ({obs.shape[0]},); got {tuple(weights.shape)}"
+            )
+        logprob, entropy = self.actor.log_prob_entropy(self._normalize(obs), actions)
+        loss = -(weights.detach() * logprob).mean()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.config.max_grad_norm, foreach=True)
+        self.actor_optimizer.step()
+        self._after_parameter_change(obs)
+        return {"policy_loss": loss.item(), "entropy": entropy.mean().item()}
+
+    def _after_parameter_change(self, trained_obs: torch.Tensor) -> None:
+        self._snapshot = None
+        if self.config.norm_obs:
+            self.obs_normalizer.update(trained_obs.detach().numpy())
+
+    # ---- copying and checkpoints ----------------------------------------------------------
+
+    def clone(self, seed: int | None = None) -> PPOAgent:
+        """An independent deep copy: networks, optimiser moments, normaliser, RNG.
+
+        With `seed`, the copy's generator is reseeded (so that candidates cloned from one agent
+        draw different noise); without, it continues the original's stream exactly.
+        """
+        other = PPOAgent(
+            self.observation_space,
+            self.action_space,
+            self.reward_dim,
+            self.config.model_copy(deep=True),
+            seed=0,
+        )
+        # deepcopy: Optimizer.load_state_dict keeps same-device tensors as they are, which would
+        # share Adam's moments between the copies.
+        other.load_state_dict(copy.deepcopy(self.state_dict()))
+        if seed is not None:
+            other.generator.manual_seed(seed)
+        other._runner_id, other._episode_start = self._runner_id, self._episode_start.copy()
+        return other
+
+    def state_dict(self) -> dict:
+        """Tensors, numbers, strings, lists and dicts only (``torch.load(weights_only=True)``)."""
+        return {
+            "config": self.config.model_dump(),
+            "reward_dim": self.reward_dim,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "obs_normalizer": self.obs_normalizer.state_dict(),
+            "rng": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s output; the episode bookkeeping restarts (fresh runner)."""
+        if state["reward_dim"] != self.reward_dim:
+            raise ValueError(
+                f"checkpoint has reward_dim={state['reward_dim']}; this agent {self.reward_dim}"
+            )
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.obs_normalizer.load_state_dict(state["obs_normalizer"])
+        self.generator.set_state(state["rng"])
+        self._snapshot = None
+        self._runner_id, self._episode_start = None, np.ones(0, dtype=bool)
+
+
+BACKEND = Backend(
+    name="ppo",
+    config_model=PPOConfig,
+    factory=PPOAgent,
+    supports_vector_critic=True,
+    description="PPO with a D-output critic and a metric-aware advantage (built in)",
+)

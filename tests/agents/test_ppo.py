@@ -1,0 +1,390 @@
+"""PPOAgent: learning on toy envs, rollout bookkeeping, copies, checkpoints, determinism."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.spaces import Box, Discrete
+from metricwrap.agents import PPOAgent, PPOConfig, Rollout
+
+
+@dataclass
+class StepResult:
+    next_obs: np.ndarray
+    final_obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+
+
+class TargetRunner:
+    """N envs; obs = a target in [-1, 1]; reward = −|a − target|; episodes truncated at `horizon`.
+
+    Same-step autoreset like metricwrap's EnvRunner: a finished env's next_obs is already the
+    new episode's first observation, and final_obs holds the true last one.
+    """
+
+    def __init__(
+        self, num_envs: int = 4, horizon: int = 5, seed: int = 0, mark_resets: bool = False
+    ) -> None:
+        self.num_envs = num_envs
+        self.mark_resets = mark_resets
+        self.horizon = horizon
+        self.single_observation_space = Box(-1.0, 1.0, (1,), np.float32)
+        self.single_action_space = Box(-2.0, 2.0, (1,), np.float32)
+        self.rng = np.random.default_rng(seed)
+        self.t = np.zeros(num_envs, dtype=int)
+        self.obs = self._draw(num_envs)
+        self.received: list[np.ndarray] = []
+
+    def _draw(self, n: int) -> np.ndarray:
+        return self.rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+
+    def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
+        self.received.append(actions.copy())
+        reward = -np.abs(actions[:, 0] - self.obs[:, 0]).astype(np.float32)
+        self.t += 1
+        final_obs = self._draw(self.num_envs)  # each step draws a fresh target
+        truncated = self.t >= self.horizon
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        next_obs = final_obs.copy()
+        if self.mark_resets:  # a reset observation ≥ 10 makes it recognisable
+            next_obs[truncated] = 10.0 + self.t[truncated, None]
+        self.t[truncated] = 0
+        self.obs = next_obs
+        return StepResult(next_obs, final_obs, reward, terminated, truncated)
+
+
+class BanditRunner:
+    """A 3-armed bandit with one constant observation; arm 2 pays 1, the others 0."""
+
+    def __init__(self, num_envs: int = 8) -> None:
+        self.num_envs = num_envs
+        self.single_observation_space = Box(-1.0, 1.0, (2,), np.float32)
+        self.single_action_space = Discrete(3)
+        self.obs = np.ones((num_envs, 2), dtype=np.float32)
+
+    def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
+        reward = (actions == 2).astype(np.float32)
+        done = np.ones(self.num_envs, dtype=bool)
+        return StepResult(self.obs.copy(), self.obs.copy(), reward, done, ~done)
+
+
+def identity(x: torch.Tensor) -> torch.Tensor:
+    return x[..., 0]
+
+
+def small_config(**overrides) -> PPOConfig:
+    base = {
+        "num_steps": 32,
+        "hidden_sizes": [16],
+        "update_epochs": 4,
+        "minibatch_size": 32,
+        "learning_rate": 3e-3,
+        "critic_learning_rate": 3e-3,
+    }
+    return PPOConfig(**{**base, **overrides})
+
+
+def make_agent(runner, reward_dim: int = 1, seed: int = 0, **overrides) -> PPOAgent:
+    return PPOAgent(
+        runner.single_observation_space,
+        runner.single_action_space,
+        reward_dim,
+        small_config(**overrides),
+        seed,
+    )
+
+
+def train(agent: PPOAgent, runner, iterations: int) -> list[float]:
+    means = []
+    for _ in range(iterations):
+        rollout = agent.collect(runner)
+        means.append(float(rollout.env_reward.mean()))
+        agent.update(rollout, rollout.env_reward.unsqueeze(-1), identity)
+    return means
+
+
+def params(agent: PPOAgent) -> list[torch.Tensor]:
+    tensors = [p.detach().clone() for p in agent.actor.parameters()]
+    tensors += [p.detach().clone() for p in agent.critic.parameters()]
+    return tensors
+
+
+@pytest.mark.parametrize("advantage", ["chain_rule", "paper"])
+def test_learns_continuous_target(advantage):
+    runner = TargetRunner(num_envs=8, horizon=16)
+    agent = make_agent(runner, advantage=advantage, num_steps=64, minibatch_size=64)
+    means = train(agent, runner, 40)
+    # A random Gaussian policy (σ = 1) scores about −0.9; tracking the target scores near 0.
+    assert np.mean(means[:2]) < -0.7
+    assert np.mean(means[-3:]) > -0.35
+
+
+def test_learns_discrete_bandit():
+    runner = BanditRunner()
+    agent = make_agent(runner, num_steps=16, minibatch_size=32, ent_coef=0.0)
+    means = train(agent, runner, 15)
+    assert np.mean(means[:1]) < 0.5
+    assert np.mean(means[-2:]) > 0.9
+    assert agent.act(runner.obs, deterministic=True).tolist() == [2] * runner.num_envs
+
+
+class ConstantRunner:
+    """One-step episodes from a constant observation; the reward is computed by the test."""
+
+    num_envs = 16
+    single_observation_space = Box(-1.0, 1.0, (1,), np.float32)
+    single_action_space = Box(-2.0, 2.0, (1,), np.float32)
+    obs = np.zeros((16, 1), dtype=np.float32)
+
+    def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
+        done = np.ones(self.num_envs, dtype=bool)
+        zeros = np.zeros(self.num_envs, dtype=np.float32)
+        return StepResult(self.obs.copy(), self.obs.copy(), zeros, done, ~done)
+
+
+def soft_min(x: torch.Tensor) -> torch.Tensor:
+    return -0.2 * torch.logsumexp(-x / 0.2, dim=-1)
+
+
+@pytest.mark.parametrize(
+    ("advantage", "rho_hat", "optimum"),
+    [
+        ("chain_rule", soft_min, 0.6),
+        ("paper", soft_min, 0.6),
+        ("chain_rule", lambda x: x[..., 1], 0.2),
+    ],
+)
+def test_nonlinear_metric_sets_the_optimum(advantage, rho_hat, optimum):
+    # r = (−|a − 1|, −|a − 0.2|): the (soft) minimum of the two is best at a = 0.6, where they
+    # are equal; either component alone is best at its own target.
+    runner = ConstantRunner()
+    agent = make_agent(runner, reward_dim=2, advantage=advantage, num_steps=16, minibatch_size=64)
+    for _ in range(40):
+        rollout = agent.collect(runner)
+        a = rollout.env_actions[..., 0]
+        agent.update(rollout, torch.stack([-(a - 1).abs(), -(a - 0.2).abs()], dim=-1), rho_hat)
+    assert abs(agent.act(runner.obs[:1], deterministic=True)[0, 0] - optimum) < 0.15
+
+
+def test_rollout_shapes_and_clipping():
+    runner = TargetRunner(num_envs=3, horizon=4)
+    agent = make_agent(runner, reward_dim=2, num_steps=6, init_log_std=1.0)
+    rollout = agent.collect(runner)
+    assert isinstance(rollout, Rollout)
+    T, N = 6, 3
+    assert rollout.obs.shape == (T, N, 1) and rollout.obs.dtype == torch.float32
+    assert rollout.actions.shape == rollout.env_actions.shape == (T, N, 1)
+    assert rollout.logprobs.shape == rollout.env_reward.shape == (T, N)
+    assert rollout.values.shape == rollout.bootstrap_values.shape == (T, N, 2)
+    assert rollout.next_value.shape == (N, 2)
+    # The env received the clipped action; the rollout keeps the unclipped sample.
+    sent = torch.from_numpy(np.stack(runner.received))
+    assert torch.equal(sent, rollout.env_actions)
+    assert torch.equal(rollout.env_actions, rollout.actions.clamp(-2, 2))
+    assert (rollout.actions.abs() > 2).any()  # σ = e makes clipping certain at this size
+
+
+def test_discrete_env_actions_are_one_hot():
+    runner = BanditRunner(num_envs=2)
+    rollout = make_agent(runner, num_steps=5).collect(runner)
+    assert rollout.actions.shape == (5, 2) and rollout.actions.dtype == torch.int64
+    assert torch.equal(rollout.env_actions.argmax(-1), rollout.actions)
+    assert torch.equal(rollout.env_actions.sum(-1), torch.ones(5, 2))
+
+
+def test_episode_start_and_bootstrap_bookkeeping():
+    runner = TargetRunner(num_envs=2, horizon=3, mark_resets=True)
+    runner.t[1] = 1  # env 1 is one step into its episode: truncates at steps 1, 4
+    agent = make_agent(runner, reward_dim=2, num_steps=5)
+    rollout = agent.collect(runner)
+    expected_trunc = torch.tensor([[0, 0], [0, 1], [1, 0], [0, 0], [0, 1]], dtype=torch.bool)
+    assert torch.equal(rollout.truncated, expected_trunc)
+    assert not rollout.terminated.any()
+    # The first row is an episode start (fresh runner for this agent), then after every done.
+    expected_start = torch.tensor([[1, 1], [0, 0], [0, 1], [1, 0], [0, 0]], dtype=torch.bool)
+    assert torch.equal(rollout.episode_start, expected_start)
+    # Reset observations (marked ≥ 10) appear exactly at episode starts after the first row.
+    assert torch.equal(rollout.obs[1:, :, 0] >= 10, expected_start[1:])
+    # Bootstrap values: V(final_obs) on truncated steps, 0 elsewhere.
+    assert torch.equal(rollout.bootstrap_values[~expected_trunc], torch.zeros(7, 2))
+    finals = torch.from_numpy(np.stack([rollout.obs[2, 1].numpy(), rollout.obs[3, 0].numpy()]))
+    assert (rollout.bootstrap_values[expected_trunc] != 0).all()
+    # next_value is V(obs after the last step); the critic at those obs reproduces it.
+    with torch.no_grad():
+        v_last = agent.critic(agent._normalize(torch.from_numpy(runner.obs)))
+    assert torch.allclose(rollout.next_value, v_last)
+    assert finals.shape == (2, 1)
+    # The next rollout continues the bookkeeping: env 1 truncated on the last step.
+    assert rollout.episode_start.shape == (5, 2)
+    again = agent.collect(runner, num_steps=1)
+    assert again.episode_start.tolist() == [[False, True]]
+
+
+def test_bootstrap_values_are_critic_of_final_obs():
+    class Recorder(TargetRunner):
+        def step(self, actions, phase="train"):
+            result = super().step(actions, phase)
+            self.finals.append(result.final_obs.copy())
+            return result
+
+    runner = Recorder(num_envs=2, horizon=2)
+    runner.finals = []
+    agent = make_agent(runner, num_steps=4)
+    rollout = agent.collect(runner)
+    finals = torch.from_numpy(np.stack(runner.finals))
+    with torch.no_grad():
+        expected = agent.critic(agent._normalize(finals[rollout.truncated]))
+    assert torch.allclose(rollout.bootstrap_values[rollout.truncated], expected)
+
+
+def test_logprobs_match_update_inputs():
+    runner = TargetRunner(num_envs=2)
+    agent = make_agent(runner, num_steps=8)
+    rollout = agent.collect(runner)
+    with torch.no_grad():
+        obs = agent._normalize(rollout.obs.reshape(-1, 1))
+        logprob, _ = agent.actor.log_prob_entropy(obs, rollout.actions.reshape(-1, 1))
+    assert torch.allclose(logprob.reshape(8, 2), rollout.logprobs, atol=1e-5)
+
+
+def test_clone_is_independent():
+    runner = TargetRunner()
+    agent = make_agent(runner)
+    train(agent, runner, 1)
+    before = params(agent)
+    moments = [s["exp_avg"].clone() for s in agent.actor_optimizer.state.values()]
+    twin = agent.clone()
+    assert all(torch.equal(a, b) for a, b in zip(before, params(twin)))
+    train(twin, runner, 2)
+    assert all(torch.equal(a, b) for a, b in zip(before, params(agent)))
+    assert all(
+        torch.equal(a, s["exp_avg"]) for a, s in zip(moments, agent.actor_optimizer.state.values())
+    )
+    assert not all(torch.equal(a, b) for a, b in zip(before, params(twin)))
+
+
+def test_clone_continues_rng_unless_reseeded():
+    runner = TargetRunner()
+    agent = make_agent(runner)
+    same, other = agent.clone(), agent.clone(seed=123)
+    obs = runner.obs
+    a = agent.act(obs)
+    assert np.array_equal(a, same.act(obs))
+    assert not np.array_equal(a, other.act(obs))
+
+
+def test_state_dict_round_trip_through_weights_only_load():
+    runner = TargetRunner()
+    agent = make_agent(runner)
+    train(agent, runner, 2)
+    buffer = io.BytesIO()
+    torch.save(agent.state_dict(), buffer)
+    buffer.seek(0)
+    state = torch.load(buffer, weights_only=True)
+    restored = make_agent(runner, seed=99)
+    restored.load_state_dict(state)
+    obs = runner.obs
+    assert np.array_equal(agent.act(obs), restored.act(obs))
+    assert np.array_equal(agent.act(obs, deterministic=True), restored.act(obs, deterministic=True))
+    # Both continue identically: same rollout on identical runners, same update.
+    r1, r2 = TargetRunner(seed=5), TargetRunner(seed=5)
+    ro1, ro2 = agent.collect(r1), restored.collect(r2)
+    assert torch.equal(ro1.actions, ro2.actions)
+    s1 = agent.update(ro1, ro1.env_reward.unsqueeze(-1), identity)
+    s2 = restored.update(ro2, ro2.env_reward.unsqueeze(-1), identity)
+    assert s1 == s2
+    assert all(torch.equal(a, b) for a, b in zip(params(agent), params(restored)))
+
+
+def test_same_seed_is_bit_identical_and_other_seed_differs():
+    def run(seed: int):
+        runner = TargetRunner(seed=1)
+        agent = make_agent(runner, reward_dim=2, seed=seed)
+        rewards = []
+        for _ in range(2):
+            rollout = agent.collect(runner)
+            r = torch.stack([rollout.env_reward, rollout.env_reward.square()], dim=-1)
+            agent.update(rollout, r, lambda x: x[..., 0] - 0.5 * x[..., 1])
+            rewards.append(rollout.actions)
+        return torch.cat(rewards), params(agent)
+
+    actions_a, params_a = run(3)
+    actions_b, params_b = run(3)
+    actions_c, _ = run(4)
+    assert torch.equal(actions_a, actions_b)
+    assert all(torch.equal(a, b) for a, b in zip(params_a, params_b))
+    assert not torch.equal(actions_a, actions_c)
+
+
+def test_construction_leaves_global_rng_alone():
+    torch.manual_seed(0)
+    expected = torch.rand(3)
+    torch.manual_seed(0)
+    make_agent(TargetRunner())
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_observation_normaliser_frozen_in_update_then_merged():
+    runner = TargetRunner()
+    # One epoch of one minibatch: the statistics are those of the unchanged policy.
+    agent = make_agent(runner, update_epochs=1, minibatch_size=32 * 4)
+    rollout = agent.collect(runner)
+    assert agent.obs_normalizer.count == 0
+    stats = agent.update(rollout, rollout.env_reward.unsqueeze(-1), identity)
+    # The update normalises as collect did, so every ratio starts at 1.
+    assert stats["approx_kl"] < 1e-10 and stats["clip_fraction"] == 0.0
+    assert agent.obs_normalizer.count == 32 * 4
+    flat = rollout.obs.reshape(-1, 1).double()
+    assert np.allclose(agent.obs_normalizer.mean, flat.mean(0).numpy())
+    assert np.allclose(agent.obs_normalizer.var, flat.var(0, unbiased=False).numpy())
+    # The next rollout is collected, and its values computed, with the merged statistics.
+    second = agent.collect(runner)
+    with torch.no_grad():
+        expected = agent.critic(agent._normalize(second.obs.reshape(-1, 1)))
+    assert torch.allclose(second.values.reshape(-1, 1), expected)
+
+
+def test_policy_gradient_update_moves_towards_weighted_actions():
+    runner = BanditRunner(num_envs=4)
+    agent = make_agent(runner)
+    obs = torch.ones(64, 2)
+    actions = torch.full((64,), 1, dtype=torch.int64)
+    for _ in range(30):
+        out = agent.policy_gradient_update(obs, actions, torch.ones(64))
+    assert set(out) == {"policy_loss", "entropy"}
+    assert agent.act(runner.obs, deterministic=True).tolist() == [1] * 4
+
+
+def test_update_rejects_wrong_reward_shape():
+    runner = TargetRunner()
+    agent = make_agent(runner, reward_dim=2)
+    rollout = agent.collect(runner, num_steps=3)
+    with pytest.raises(ValueError, match=r"rewards must have shape \(3, 4, 2\)"):
+        agent.update(rollout, torch.zeros(3, 4, 1), identity)
+
+
+def test_rejects_unsupported_spaces():
+    with pytest.raises(ValueError, match="1-D Box observation space"):
+        PPOAgent(Discrete(3), Discrete(2), 1, PPOConfig(), 0)
+    with pytest.raises(ValueError, match="Box or a Discrete action space"):
+        PPOAgent(Box(-1, 1, (2,)), Box(-1, 1, (2, 2)), 1, PPOConfig(), 0)
+
+
+def test_config_forbids_unknown_fields():
+    with pytest.raises(Exception, match="extra"):
+        PPOConfig(learning_rte=1e-3)
+
+
+def test_docstring_example():
+    import doctest
+
+    import metricwrap.agents.ppo
+
+    result = doctest.testmod(metricwrap.agents.ppo)
+    assert result.attempted > 0 and result.failed == 0
