@@ -151,6 +151,30 @@ def test_env_passes_gymnasium_env_checker(driving):
     assert driving.DrivingLoopEnv(longitudinal=False).action_space.shape == (1,)
 
 
+def test_closest_lane_lookup_matches_highway_env_exactly(driving):
+    from highway_env.road.road import RoadNetwork
+
+    from metricwrap.envs.driving.lane_index import ClosestLane
+
+    env = driving.DrivingLoopEnv()
+    network = env._sim.road.network
+    fast = network.get_closest_lane_index
+    assert isinstance(fast, ClosestLane)
+    rng = np.random.default_rng(0)
+    queries = []
+    # On and near the road: lane points with lateral noise beyond the road's edges, headings
+    # near the lane's (and sometimes reversed), then anywhere around the track.
+    for lane in fast.lanes:
+        for s in rng.uniform(-3.0, lane.length + 3.0, size=40):
+            p = lane.position(s, rng.uniform(-7.0, 7.0))
+            h = lane.heading_at(s) + rng.choice([0.0, math.pi]) + rng.normal(0.0, 0.3)
+            queries.append((p, h))
+    queries += [(rng.uniform([-20, -80], [150, 50]), rng.uniform(-4, 4)) for _ in range(300)]
+    queries += [(p, None) for p, _ in queries[::10]]
+    for p, h in queries:
+        assert fast(p, h) == RoadNetwork.get_closest_lane_index(network, p, h)
+
+
 def test_reset_starts_on_the_lane_centre_with_typed_info(driving):
     env = driving.DrivingLoopEnv()
     obs, info = env.reset(seed=3)

@@ -7,7 +7,8 @@ highway-env's ``RacetrackEnv`` places one vehicle ahead of the ego plus a random
 ``integers(other_vehicles)`` of others, silently dropping any within 20 m of a placed one, so
 the count varies between episodes. Here the road, the vehicle models (the ego's kinematic
 bicycle, ``IDMVehicle`` traffic), the reward and the ego's start are highway-env's own; only the
-placement is redone so that exactly ``vehicles_count`` others are on the loop.
+placement is redone so that exactly ``vehicles_count`` others are on the loop, and the road
+network's closest-lane lookup is replaced by an exact faster one (:mod:`.lane_index`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from highway_env.envs.racetrack_env import RacetrackEnv
 from highway_env.vehicle.behavior import IDMVehicle
+
+from metricwrap.envs.driving.lane_index import ClosestLane
 
 MIN_SPAWN_GAP = 20.0  # [m] as highway-env: no vehicle spawns within this of another
 SPAWN_TRIES = 200  # per vehicle; the loop holds far more than MAX_VEHICLES at this spacing
@@ -32,6 +35,13 @@ class Racetrack(RacetrackEnv):
         # Set before the base constructor, which resets the scene.
         self.vehicles_count = vehicles_count
         super().__init__(config=config, render_mode=render_mode)
+
+    def _make_road(self) -> None:
+        super()._make_road()
+        # Vehicles call network.get_closest_lane_index(position, heading) on every state
+        # update; the instance attribute shadows the method with the same answer, faster.
+        network = self.road.network
+        network.get_closest_lane_index = ClosestLane(network)
 
     def _make_vehicles(self) -> None:
         rng = self.np_random
