@@ -87,7 +87,7 @@ def git_commit() -> str:
         cwd=root,
     ).stdout.strip()
     dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--", "metricwrap/envs/driving", "bench"],
+        ["git", "status", "--porcelain", "--", "metricwrap/envs/driving", "bench/driving_speed.py"],
         check=False,
         capture_output=True,
         text=True,
