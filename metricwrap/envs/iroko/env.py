@@ -1,0 +1,254 @@
+"""``IrokoEnv``: per-host rate control of a data-centre network (Iroko's scenarios, simulated).
+
+Iroko (github dcgym/iroko) runs its scenarios on Mininet and the Linux kernel. This is a
+*fluid-level simulation* of the same scenarios (``sim.FluidNetwork``), not Mininet: traffic is
+a fluid of greedy UDP-like flows, queues are byte-limited FIFOs at switch egress ports, no
+TCP, no packets, no kernel timing noise.
+
+Timing (as in Iroko, whose rate limiter applies an action asynchronously): ``step(a_t)``
+simulates one interval of ``interval_s`` seconds with the rates already in force, ``r_t``,
+then puts ``a_t`` in force for the next interval (``r_{t+1} = a_t``). Hosts start at the
+lowest rate. The observation after a step shows the ports over that interval and ``r_t``.
+
+Observation (float32), port-major, ``P`` switch ports (see ``topology``) in port order:
+for each port its ``state_features`` in the order given —
+
+* ``backlog``: queue at the end of the interval ÷ queue size,
+* ``olimit``: fraction of the interval the port's queue was non-empty (over its limit),
+* ``drops``: bytes dropped in the interval ÷ (capacity · interval),
+* ``bw_rx``, ``bw_tx``: bytes received / transmitted by the switch interface in the interval
+  ÷ (capacity · interval); an interface receives what the opposite link carries —
+
+then, with ``flow_matrix``, ``2H`` zeros and ones: host ``h`` is the source (first ``H``) or
+destination (next ``H``) of a flow crossing the port (Iroko's flow collector); last the ``H``
+rates in force ``r_t``.
+
+Native reward (Iroko's at the time of the paper; the paper writes it
+Σ_i bw_i/bw_max − ω·(q_i/q_max)² − std):
+
+    r = Σ_{h} rx_h / C  −  ω · (P / H) · Σ_{p} (q_p / q_max)²  −  std_h(a_t)
+
+``rx_h``: bytes/s the switch port facing host ``h`` receives from it (with greedy senders,
+``r_t[h]`` for a host with flows, 0 otherwise); ``q_p``: backlog at the end of the interval;
+``P/H`` is Iroko's port weight; ``std`` over all hosts of the (clipped) action just received,
+as Iroko computes it, in fractions of capacity.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from metricwrap.envs.iroko.sim import FluidNetwork, StepResult
+from metricwrap.envs.iroko.topology import choose_paths, make_topology, routing_matrix
+from metricwrap.envs.iroko.traffic import check_pattern, make_flows
+
+MTU_BYTES = 1500
+MIN_RATE_BPS = 10_000.0  # Iroko's lowest host rate, 10 kbit/s
+FEATURES = ("backlog", "olimit", "drops", "bw_rx", "bw_tx")
+DEFAULT_TRAFFIC = {"fat_tree": "stag_prob_0_2_3", "dumbbell": "incast"}
+INFO_KEYS = ("bytes_sent", "bytes_delivered", "bytes_dropped", "backlog_bytes", "delay_bytes",
+             "interval_s", "sim_time_s", "env_reward")
+
+
+def iroko_queue_bytes(link_bw_mbps: float) -> float:
+    """Iroko's queue size: 4 MB at ≥ 1 Gbit/s, scaled linearly below, never under 400 KB."""
+    return max(4e5, 4e6 * min(1.0, link_bw_mbps / 1000.0))
+
+
+class IrokoConfig(BaseModel):
+    """Configuration of ``IrokoEnv``; every field is a plain scalar, string or list."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    topology: Literal["fat_tree", "dumbbell"] = "fat_tree"
+    traffic: str | None = Field(None, description="pattern; None: Iroko's first for topology")
+    link_bw_mbps: float = Field(10.0, gt=0)
+    queue_bytes: float | None = Field(None, gt=0, description="None: iroko_queue_bytes rule")
+    interval_s: float = Field(0.1, ge=0.05, le=0.5)
+    substeps: int = Field(2, ge=1, le=1000)
+    episode_s: float = Field(60.0, gt=0)
+    state_features: list[Literal["backlog", "olimit", "drops", "bw_rx", "bw_tx"]] = Field(
+        default_factory=lambda: ["backlog", "bw_rx", "bw_tx"]
+    )
+    flow_matrix: bool = False
+    omega: float = Field(1.0, ge=0)
+    prop_delay_ms: float = Field(0.05, ge=0)
+    render_mode: None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> IrokoConfig:
+        if len(set(self.state_features)) != len(self.state_features):
+            raise ValueError(
+                f"state_features={self.state_features!r} repeats a feature; list each once"
+            )
+        if self.episode_s < self.interval_s:
+            raise ValueError(
+                f"episode_s={self.episode_s!r} is shorter than interval_s={self.interval_s!r}"
+            )
+        return self
+
+    @classmethod
+    def build(cls, **kwargs: Any) -> IrokoConfig:
+        """Validate, turning pydantic's errors into one ``ValueError`` naming the argument."""
+        try:
+            config = cls(**kwargs)
+        except ValidationError as error:
+            first = error.errors()[0]
+            where = ".".join(str(part) for part in first["loc"]) or "config"
+            raise ValueError(
+                f"IrokoEnv: {where}={first.get('input')!r} is invalid: {first['msg']}"
+            ) from None
+        num_hosts = 16 if config.topology == "fat_tree" else 4
+        check_pattern(config.pattern, num_hosts)
+        return config
+
+    @property
+    def pattern(self) -> str:
+        return self.traffic or DEFAULT_TRAFFIC[self.topology]
+
+    @property
+    def num_steps(self) -> int:
+        return max(1, round(self.episode_s / self.interval_s))
+
+
+class IrokoEnv(gym.Env):
+    """Per-host rate control of a simulated Iroko network (see the module docstring).
+
+    Args:
+        **kwargs: the fields of ``IrokoConfig``.
+
+    Example:
+        >>> env = IrokoEnv(topology="dumbbell", traffic="incast", episode_s=1.0)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape  # 6 ports x 3 features + 4 rates
+        (22,)
+        >>> obs, reward, terminated, truncated, info = env.step(env.action_space.high)
+        >>> obs, reward, terminated, truncated, info = env.step(env.action_space.high)
+        >>> info["bytes_delivered"]  # two hosts at full rate share a 10 Mbit/s bottleneck
+        125000.0
+        >>> info["backlog_bytes"]  # (2 - 1) * 1.25e6 B/s * 0.1 s queued at s1->s2
+        125000.0
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, **kwargs: Any):
+        self.config = config = IrokoConfig.build(**kwargs)
+        self.render_mode = None
+        self.topology = topo = make_topology(config.topology)
+        self.capacity_Bps = config.link_bw_mbps * 1e6 / 8.0
+        self.queue_bytes = (
+            iroko_queue_bytes(config.link_bw_mbps) if config.queue_bytes is None
+            else float(config.queue_bytes)
+        )
+        self.num_hosts, self.num_ports = topo.num_hosts, topo.num_ports
+        low = MIN_RATE_BPS / (self.capacity_Bps * 8.0)
+        self.action_space = gym.spaces.Box(low, 1.0, (self.num_hosts,), np.float32)
+        self._low = float(self.action_space.low[0])
+
+        width = len(config.state_features) + (2 * self.num_hosts if config.flow_matrix else 0)
+        self._width = width
+        high = np.ones((self.num_ports, width), dtype=np.float32)
+        if "drops" in config.state_features:
+            high[:, config.state_features.index("drops")] = np.inf
+        high = np.concatenate([high.ravel(), np.ones(self.num_hosts, np.float32)])
+        self.observation_space = gym.spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+        self._obs_high = high
+        self._obs = np.zeros(high.shape, dtype=np.float32)
+        self._port_obs = self._obs[: self.num_ports * width].reshape(self.num_ports, width)
+        self.sim: FluidNetwork | None = None
+        self.last_result: StepResult | None = None
+
+    # Episode set-up --------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        config, topo = self.config, self.topology
+        traffic_seed, ecmp_salt = (int(v) for v in self.np_random.integers(2**31, size=2))
+        self.flows = flows = make_flows(config.pattern, topo, traffic_seed)  # (F, 2)
+        self.flow_paths = choose_paths(topo, flows, ecmp_salt)
+        self.routing = routing_matrix(self.flow_paths, topo.num_links)  # (F, L)
+        per_link_delay = config.prop_delay_ms * 1e-3 + MTU_BYTES / self.capacity_Bps
+        self.sim = FluidNetwork(
+            [[link for link in path if link < topo.num_ports] for path in self.flow_paths],
+            topo.port_level,
+            np.full(topo.num_ports, self.capacity_Bps),
+            np.full(topo.num_ports, self.queue_bytes),
+            base_delay=np.array([len(path) for path in self.flow_paths]) * per_link_delay,
+            track_busy="olimit" in config.state_features,
+        )
+        src = flows[:, 0]
+        self.host_num_flows = np.bincount(src, minlength=self.num_hosts)  # (H,)
+        self._flow_gain = self.capacity_Bps / self.host_num_flows[src]  # (F,) B/s per unit
+        self.rates_in_force = np.full(self.num_hosts, self._low)
+        self.last_result = None
+        self.steps = 0
+        self._port_obs[:] = 0.0
+        if config.flow_matrix:
+            nf, h = len(config.state_features), self.num_hosts
+            ports_of_flow = self.routing[:, : topo.num_ports].T  # (P, F)
+            self._port_obs[:, nf : nf + h] = ports_of_flow @ np.eye(h)[flows[:, 0]] > 0
+            self._port_obs[:, nf + h :] = ports_of_flow @ np.eye(h)[flows[:, 1]] > 0
+        self._obs[-self.num_hosts :] = self.rates_in_force
+        info = dict.fromkeys(INFO_KEYS, 0.0)
+        info["interval_s"] = config.interval_s
+        return self._obs.copy(), info
+
+    # Dynamics --------------------------------------------------------------------------
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("IrokoEnv.step called before reset(); call env.reset() first")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (self.num_hosts,):
+            raise ValueError(
+                f"action has shape {a.shape}; expected ({self.num_hosts},), one rate per host"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(f"action={a!r} has a NaN or infinite entry; rates must be finite")
+        a = np.minimum(np.maximum(a, self._low), 1.0)
+        config, topo = self.config, self.topology
+        interval, rates = config.interval_s, self.rates_in_force
+        res = self.sim.step(rates[self.flows[:, 0]] * self._flow_gain, interval, config.substeps)
+        self.last_result = res
+        self.steps += 1
+
+        per_interval = 1.0 / (self.capacity_Bps * interval)  # bytes -> fraction of capacity
+        host_sent = np.bincount(self.flows[:, 0], res.flow_sent, self.num_hosts)
+        backlog = res.backlog / self.queue_bytes
+        for j, name in enumerate(config.state_features):
+            if name == "backlog":
+                self._port_obs[:, j] = backlog
+            elif name == "olimit":
+                self._port_obs[:, j] = res.port_busy_s / interval
+            elif name == "drops":
+                self._port_obs[:, j] = res.port_dropped * per_interval
+            elif name == "bw_tx":
+                self._port_obs[:, j] = res.port_sent * per_interval
+            else:  # bw_rx: what the opposite link carried into this interface
+                link_tx = np.concatenate([res.port_sent, host_sent])
+                self._port_obs[:, j] = link_tx[topo.reverse[: self.num_ports]] * per_interval
+        self._obs[-self.num_hosts :] = rates
+        np.minimum(self._obs, self._obs_high, out=self._obs)
+
+        # r = Σ_h rx_h/C − ω·(P/H)·Σ_p (q_p/q_max)² − std(a)
+        bandwidth = host_sent.sum() * per_interval
+        queue = config.omega * (self.num_ports / self.num_hosts) * np.dot(backlog, backlog)
+        centred = a - a.mean()
+        reward = float(bandwidth - queue - np.sqrt(np.dot(centred, centred) / a.size))
+
+        self.rates_in_force = a
+        info = {
+            "bytes_sent": float(host_sent.sum()),
+            "bytes_delivered": float(res.flow_delivered.sum()),
+            "bytes_dropped": float(res.port_dropped.sum()),
+            "backlog_bytes": float(res.backlog.sum()),
+            "delay_bytes": float(res.flow_delay.sum()),
+            "interval_s": interval,
+            "sim_time_s": self.steps * interval,
+            "env_reward": reward,
+        }
+        truncated = self.steps >= config.num_steps
+        return self._obs.copy(), reward, False, truncated, info
