@@ -165,9 +165,9 @@ class PPOAgent:
         )
         self.obs_normalizer = RunningNormalizer((self.obs_dim,))
         self._snapshot: NumpyActor | None = None
-        # The runner the last rollout came from, and which of its envs start an episode next.
-        self._runner_id: int | None = None
-        self._episode_start = np.ones(0, dtype=bool)
+        # Per runner (by id; a train and an eval runner may alternate): which of its envs start
+        # an episode at their next observation.
+        self._episode_starts: dict[int, np.ndarray] = {}
 
     # ---- acting ---------------------------------------------------------------------------
 
@@ -235,9 +235,9 @@ class PPOAgent:
         reward_buf = np.empty((T, N), np.float32)
         term_buf, trunc_buf, start_buf = (np.empty((T, N), bool) for _ in range(3))
 
-        if self._runner_id != id(runner) or self._episode_start.shape != (N,):
-            self._episode_start = np.ones(N, dtype=bool)
-        start = self._episode_start
+        start = self._episode_starts.get(id(runner))
+        if start is None or start.shape != (N,):
+            start = np.ones(N, dtype=bool)  # a runner not seen before has just reset
         for t in range(T):
             obs_buf[t] = obs
             start_buf[t] = start
@@ -252,7 +252,7 @@ class PPOAgent:
                 final_buf[t][trunc_buf[t]] = step.final_obs[trunc_buf[t]]
             start = term_buf[t] | trunc_buf[t]
             obs = np.asarray(step.next_obs, dtype=np.float32)
-        self._runner_id, self._episode_start = id(runner), start.copy()
+        self._episode_starts[id(runner)] = start.copy()
 
         obs_t, actions, truncated = map(torch.from_numpy, (obs_buf, action_buf, trunc_buf))
         if self.discrete:
@@ -432,7 +432,7 @@ class PPOAgent:
         other.load_state_dict(copy.deepcopy(self.state_dict()))
         if seed is not None:
             other.generator.manual_seed(seed)
-        other._runner_id, other._episode_start = self._runner_id, self._episode_start.copy()
+        other._episode_starts = {key: start.copy() for key, start in self._episode_starts.items()}
         return other
 
     def state_dict(self) -> dict:
@@ -461,7 +461,7 @@ class PPOAgent:
         self.obs_normalizer.load_state_dict(state["obs_normalizer"])
         self.generator.set_state(state["rng"])
         self._snapshot = None
-        self._runner_id, self._episode_start = None, np.ones(0, dtype=bool)
+        self._episode_starts = {}
 
 
 BACKEND = Backend(

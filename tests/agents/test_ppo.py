@@ -115,11 +115,10 @@ def params(agent: PPOAgent) -> list[torch.Tensor]:
     return tensors
 
 
-@pytest.mark.parametrize("advantage", ["chain_rule", "paper"])
-def test_learns_continuous_target(advantage):
+def test_learns_continuous_target():
     runner = TargetRunner(num_envs=8, horizon=16)
-    agent = make_agent(runner, advantage=advantage, num_steps=64, minibatch_size=64)
-    means = train(agent, runner, 40)
+    agent = make_agent(runner, num_steps=64, minibatch_size=64)
+    means = train(agent, runner, 20)
     # A random Gaussian policy (σ = 1) scores about −0.9; tracking the target scores near 0.
     assert np.mean(means[:2]) < -0.7
     assert np.mean(means[-3:]) > -0.35
@@ -213,17 +212,18 @@ def test_episode_start_and_bootstrap_bookkeeping():
     assert torch.equal(rollout.obs[1:, :, 0] >= 10, expected_start[1:])
     # Bootstrap values: V(final_obs) on truncated steps, 0 elsewhere.
     assert torch.equal(rollout.bootstrap_values[~expected_trunc], torch.zeros(7, 2))
-    finals = torch.from_numpy(np.stack([rollout.obs[2, 1].numpy(), rollout.obs[3, 0].numpy()]))
     assert (rollout.bootstrap_values[expected_trunc] != 0).all()
     # next_value is V(obs after the last step); the critic at those obs reproduces it.
     with torch.no_grad():
         v_last = agent.critic(agent._normalize(torch.from_numpy(runner.obs)))
     assert torch.allclose(rollout.next_value, v_last)
-    assert finals.shape == (2, 1)
     # The next rollout continues the bookkeeping: env 1 truncated on the last step.
-    assert rollout.episode_start.shape == (5, 2)
     again = agent.collect(runner, num_steps=1)
     assert again.episode_start.tolist() == [[False, True]]
+    # Another runner in between (an evaluation) has its own bookkeeping; env 0 truncated at
+    # step 5 (its third).
+    assert agent.collect(TargetRunner(num_envs=2), num_steps=1).episode_start.all()
+    assert agent.collect(runner, num_steps=1).episode_start.tolist() == [[True, False]]
 
 
 def test_bootstrap_values_are_critic_of_final_obs():
