@@ -235,8 +235,12 @@ class PPOAgent:
         reward_buf = np.empty((T, N), np.float32)
         term_buf, trunc_buf, start_buf = (np.empty((T, N), bool) for _ in range(3))
 
-        start = self._episode_starts.get(id(runner))
-        if start is None or start.shape != (N,):
+        # A runner may say itself which envs begin an episode (it just reset them); otherwise
+        # the agent tracks it from the done flags it saw last time on this runner.
+        start = getattr(runner, "episode_start", None)
+        if start is None:
+            start = self._episode_starts.get(id(runner))
+        if start is None or np.shape(start) != (N,):
             start = np.ones(N, dtype=bool)  # a runner not seen before has just reset
         for t in range(T):
             obs_buf[t] = obs
@@ -252,7 +256,7 @@ class PPOAgent:
                 final_buf[t][trunc_buf[t]] = step.final_obs[trunc_buf[t]]
             start = term_buf[t] | trunc_buf[t]
             obs = np.asarray(step.next_obs, dtype=np.float32)
-        self._episode_starts[id(runner)] = start.copy()
+        self._episode_starts[id(runner)] = np.array(start, copy=True)
 
         obs_t, actions, truncated = map(torch.from_numpy, (obs_buf, action_buf, trunc_buf))
         if self.discrete:

@@ -77,6 +77,58 @@ def _print_resolved(spec) -> None:
 
 
 @app.command()
+def train(spec: Path = typer.Argument(..., help="the YAML spec"),
+          seed: Optional[int] = typer.Option(None, help="seed (default: train.seed)"),
+          steps: Optional[int] = typer.Option(None, help="total env steps (train.total_steps)"),
+          out: Optional[Path] = typer.Option(None, help="the run directory"),
+          resume: Optional[Path] = typer.Option(None, help="continue this run directory"),
+          set: Optional[List[str]] = typer.Option(None, "--set", help="override key.path=value"),
+          progress: bool = typer.Option(True, help="live progress display")):
+    """Train per SPEC; writes a run directory (metrics.csv, TensorBoard, checkpoints, policy)."""
+    from .train import train as run_training
+
+    extra = {"train.total_steps": steps} if steps else {}
+    if resume is not None:
+        loaded = _load(resume / "spec.yaml", set, extra)
+        run_dir = resume
+    else:
+        loaded = _load(spec, set, extra)
+        run_dir = out
+    result = run_training(loaded, seed=seed if resume is None else loaded.train.seed,
+                          run_dir=run_dir, resume=resume is not None, progress=progress)
+    console.print(f"run directory: {result.run_dir}", highlight=False)
+    console.print(f"final metric: {result.final_metric}   env steps: {result.env_steps} "
+                  f"(+ {result.eval_steps} evaluation steps)", highlight=False)
+
+
+@app.command("eval")
+def eval_(run: Path = typer.Argument(..., help="a run directory"),
+          sets: int = typer.Option(5, help="sets of n_η fresh trajectories"),
+          seed: int = typer.Option(12345, help="evaluation seed")):
+    """Evaluate RUN's saved policy on the true metric."""
+    from .evaluation import evaluate_run
+
+    trainer, ev = evaluate_run(run, sets, seed)
+    console.print(f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
+                  f"{trainer.metric.set_size} trajectories)", highlight=False)
+    for name, value in zip(trainer.metric.names, ev.nu_mean):
+        console.print(f"  mean {name} = {value:.6g}", highlight=False)
+
+
+@app.command()
+def plot(runs: List[Path] = typer.Argument(..., help="run directories (seeds are grouped)"),
+         out: Path = typer.Option(Path("curves.png"), help="the PNG to write"),
+         title: Optional[str] = typer.Option(None)):
+    """Draw learning curves (mean, standard-error and standard-deviation bands) to a PNG."""
+    from .plot import plot_runs
+
+    summary = plot_runs(list(runs), out, title)
+    for label, s in summary.items():
+        console.print(f"{label}: final {s['mean']:.4g} ± {s['se']:.3g} (n={s['n']})", highlight=False)
+    console.print(f"wrote {out}", highlight=False)
+
+
+@app.command()
 def schema(out: Optional[Path] = typer.Option(None, help="write to a file instead of stdout")):
     """Print the JSON Schema of a spec (for editor completion and validation)."""
     from .spec import Spec
@@ -98,7 +150,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(err.exit_code)
     except typer.Exit as ex:
         sys.exit(ex.exit_code)
-    except typer.Abort:
+    except (typer.Abort, KeyboardInterrupt):
         err_console.print("aborted")
         sys.exit(130)
     except Exception as ex:  # click usage errors are user errors too

@@ -28,6 +28,8 @@ class Trajectory:
     fields: dict[str, np.ndarray]
     final_obs: np.ndarray
     nu: np.ndarray | None = None  # ν(η), shape (D,), set once the metric evaluated it
+    env: int = -1                 # the sub-env that played it
+    end_step: int = -1            # the recorder's step count at its last step
 
     @property
     def length(self) -> int:
@@ -90,12 +92,14 @@ class EpisodeRecorder:
         self._open = [_Open() for _ in range(num_envs)]
         self._obs: np.ndarray | None = None
         self._was_done = np.zeros(num_envs, dtype=bool)
+        self.steps = 0  # vector steps recorded since start()
 
     def start(self, obs: np.ndarray) -> None:
         """Begin recording after ``envs.reset()``; partial episodes are discarded."""
         self._obs = np.array(obs, copy=True)
         self._open = [_Open() for _ in range(self.num_envs)]
         self._was_done[:] = False
+        self.steps = 0
 
     def add(self, actions: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray,
             terminated: np.ndarray, truncated: np.ndarray,
@@ -119,8 +123,11 @@ class EpisodeRecorder:
             self._record_info(ep, step_info, i)
             if done:
                 last = final_obs[i] if final_obs is not None else next_obs[i]
-                finished.append(self._close(ep, np.asarray(last)))
+                traj = self._close(ep, np.asarray(last))
+                traj.env, traj.end_step = i, self.steps
+                finished.append(traj)
                 self._open[i] = _Open()
+        self.steps += 1
         self._was_done = np.logical_or(terminated, truncated)
         self._obs = np.array(next_obs, copy=True)
         return finished

@@ -1,0 +1,121 @@
+"""The replay buffer 𝔅 of whole trajectories, each stored with its true ν(η).
+
+Trajectories are kept as per-trajectory tensors in a ring of capacity n_𝔅; a batch of sets is
+gathered into one flat ``(Σ T, obs_dim + act_dim)`` tensor plus a trajectory index per row, so
+that the learned returns R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t) of every sampled trajectory come from
+one batched forward pass and one ``index_add_``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .trajectory import Trajectory
+
+
+@dataclass
+class FlatBatch:
+    """The union of the trajectories of sampled sets, flattened.
+
+    ``obs (R, obs_dim)``, ``action (R, act_dim)``, ``discount (R,)`` = γ^t,
+    ``row_traj (R,)`` the position (in ``unique``) of each row's trajectory,
+    ``sets (S, n_η)`` positions in ``unique`` of each set's trajectories, ``nu (S, n_η, D)``.
+    """
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    discount: torch.Tensor
+    row_traj: torch.Tensor
+    sets: torch.Tensor
+    nu: np.ndarray
+
+
+class TrajectoryBuffer:
+    """A ring of at most ``capacity`` whole trajectories with their ν values.
+
+    Example:
+        >>> import numpy as np
+        >>> from metricwrap.trajectory import Trajectory
+        >>> buf = TrajectoryBuffer(capacity=2)
+        >>> for k in range(3):
+        ...     f = {"obs": np.zeros((k + 1, 3), np.float32), "action": np.zeros((k + 1, 1), np.float32),
+        ...          "reward": np.zeros(k + 1)}
+        ...     buf.add(Trajectory(f, np.zeros(3, np.float32), nu=np.array([float(k)])))
+        >>> len(buf), sorted(buf.nus[:, 0].tolist())   # the oldest was evicted
+        (2, [1.0, 2.0])
+    """
+
+    def __init__(self, capacity: int):
+        self.capacity = capacity
+        self.obs: list[torch.Tensor] = []
+        self.action: list[torch.Tensor] = []
+        self._nus: list[np.ndarray] = []
+        self._next = 0  # ring position of the next write once full
+        self.added = 0
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    @property
+    def nus(self) -> np.ndarray:
+        """ν of every stored trajectory, ``(n, D)``."""
+        return np.stack(self._nus)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.array([len(o) for o in self.obs])
+
+    def add(self, traj: Trajectory) -> None:
+        assert traj.nu is not None, "evaluate ν before storing a trajectory"
+        obs = torch.as_tensor(traj.obs, dtype=torch.float32)
+        act = torch.as_tensor(traj.action, dtype=torch.float32).reshape(len(obs), -1)
+        if len(self.obs) < self.capacity:
+            self.obs.append(obs)
+            self.action.append(act)
+            self._nus.append(np.asarray(traj.nu, dtype=np.float64))
+        else:
+            self.obs[self._next], self.action[self._next] = obs, act
+            self._nus[self._next] = np.asarray(traj.nu, dtype=np.float64)
+            self._next = (self._next + 1) % self.capacity
+        self.added += 1
+
+    def sample_sets(self, rng: np.random.Generator, num_sets: int, set_size: int) -> np.ndarray:
+        """``(num_sets, set_size)`` indices; within a set without replacement (when possible)."""
+        n = len(self)
+        if n >= set_size:
+            return np.stack([rng.choice(n, set_size, replace=False) for _ in range(num_sets)])
+        return rng.integers(0, n, size=(num_sets, set_size))
+
+    def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:
+        """Flatten the union of the trajectories in ``sets`` for one batched reward pass."""
+        unique, inverse = np.unique(sets, return_inverse=True)
+        obs = [self.obs[i] for i in unique]
+        lengths = torch.tensor([len(o) for o in obs])
+        row_traj = torch.repeat_interleave(torch.arange(len(unique)), lengths)
+        starts = torch.cumsum(lengths, 0) - lengths
+        t = torch.arange(int(lengths.sum())) - torch.repeat_interleave(starts, lengths)
+        return FlatBatch(
+            obs=torch.cat(obs), action=torch.cat([self.action[i] for i in unique]),
+            discount=torch.pow(torch.tensor(gamma, dtype=torch.float32), t.float()),
+            row_traj=row_traj, sets=torch.as_tensor(inverse.reshape(sets.shape)),
+            nu=self.nus[sets])
+
+    def state_dict(self) -> dict:
+        lengths = [len(o) for o in self.obs]
+        return {
+            "capacity": self.capacity, "next": self._next, "added": self.added,
+            "lengths": torch.tensor(lengths, dtype=torch.long),
+            "obs": torch.cat(self.obs) if self.obs else torch.zeros(0),
+            "action": torch.cat(self.action) if self.action else torch.zeros(0),
+            "nus": torch.as_tensor(self.nus) if self._nus else torch.zeros(0),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.capacity, self._next, self.added = state["capacity"], state["next"], state["added"]
+        lengths = state["lengths"].tolist()
+        self.obs = list(torch.split(state["obs"], lengths)) if lengths else []
+        self.action = list(torch.split(state["action"], lengths)) if lengths else []
+        self._nus = [row.numpy().copy() for row in state["nus"]] if lengths else []

@@ -1,0 +1,154 @@
+"""Reward learning: fit r_ψ and ρ̂_ξ to the true metric on sets of replayed trajectories.
+
+Per gradient step (``reward.updates`` = H of them per outer iteration):
+
+1. **Optimistic sampling**: draw n_B + K sets of n_η trajectories from 𝔅, score each by the
+   true metric ρ(mean_{η∈B} ν(η)), keep the best n_B.
+2. **Loss** over the kept sets 𝔹:
+
+       L(ψ, ξ) = 1/n_B Σ_{B∈𝔹} ( ρ(mean_B ν(η)) − ρ̂_ξ(mean_B R_ψ(η)) )² / σ²  −  λ_RD · div(R_ψ)
+
+   with R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t), σ the spread of the true set scores (a constant that
+   makes the loss scale-free), and div the diversity of the D' components (maximised, hence
+   the minus sign).
+
+Then the target network is soft-updated, ψ⁻ ← τ·ψ + (1 − τ)·ψ⁻, and the agent is trained on
+r = mix·r_ψ + (1 − mix)·r_ψ⁻.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..errors import RunError
+from ..metrics import Metric
+from ..replay import TrajectoryBuffer
+from ..spec import RewardSpec
+from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
+from .diversity import diversity
+from .network import RewardNet, soft_update
+
+
+@dataclass
+class FitStats:
+    loss: float
+    fit: float
+    diversity: float
+    kept_score: float   # mean true score of the kept sets
+    all_score: float    # mean true score of all drawn sets (kept ≥ all: optimism)
+
+    def as_dict(self) -> dict[str, float]:
+        return {f"reward/{k}": v for k, v in self.__dict__.items()}
+
+
+def optimistic_sets(buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator,
+                    keep: int, extra: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Draw ``keep + extra`` sets, keep the ``keep`` best by the true metric.
+
+    Returns the kept sets ``(keep, n_η)``, their true scores ``(keep,)`` and the scores of all
+    drawn sets ``(keep + extra,)``.
+    """
+    sets = buffer.sample_sets(rng, keep + extra, metric.set_size)
+    scores = metric.rho(buffer.nus[sets].mean(axis=1))
+    order = np.argsort(-scores, kind="stable")[:keep]
+    return sets[order], scores[order], scores
+
+
+class RewardLearner:
+    """r_ψ, its target ψ⁻, ρ̂_ξ and their optimiser."""
+
+    def __init__(self, obs_dim: int, act_dim: int, metric: Metric, spec: RewardSpec,
+                 gamma: float, dim: int | None = None, seed: int = 0):
+        self.metric, self.spec, self.gamma = metric, spec, gamma
+        self.dim = dim or spec.dim or metric.dim
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.net = RewardNet(obs_dim, act_dim, self.dim, spec.hidden_sizes, spec.activation)
+        self.target = self.net.copy()
+        if spec.aggregator.family == "polynomial":
+            self.rho_hat: torch.nn.Module = PolynomialRhoHat(self.dim, spec.aggregator.degree)
+        else:
+            self.rho_hat = KnownFormRhoHat(metric.rho_torch, self.dim)
+        params = list(self.net.parameters()) + list(self.rho_hat.parameters())
+        self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
+
+    def observe(self, obs: torch.Tensor, action: torch.Tensor) -> None:
+        self.net.observe(obs, action)
+
+    def learned_returns(self, batch, net: RewardNet | None = None) -> torch.Tensor:
+        """R_ψ(η) of every trajectory in a flat batch: ``(U, D')``."""
+        rows = (net or self.net)(batch.obs, batch.action) * batch.discount[:, None]
+        out = rows.new_zeros(int(batch.row_traj.max()) + 1, self.dim)
+        return out.index_add_(0, batch.row_traj, rows)
+
+    def fit(self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int,
+            extra_sets: int) -> FitStats:
+        """H gradient steps on the reward loss; then soft-update the target."""
+        spread = metric_spread(buffer, self.metric, rng)
+        set_scale(self.rho_hat, *spread)
+        sigma = spread[1]
+        stats = []
+        for _ in range(self.spec.updates):
+            sets, scores, all_scores = optimistic_sets(buffer, self.metric, rng, batch_sets,
+                                                       extra_sets)
+            batch = buffer.gather(sets, self.gamma)
+            returns = self.learned_returns(batch)
+            pred = self.rho_hat(returns[batch.sets].mean(dim=1))
+            target = torch.as_tensor(scores, dtype=pred.dtype)
+            fit = (((target - pred) / sigma) ** 2).mean()
+            div = diversity(returns, self.spec.diversity.distance)
+            loss = fit - self.spec.diversity.weight * div
+            if not torch.isfinite(loss):
+                raise RunError(f"the reward network diverged (reward loss {loss.item()}); "
+                               "lower reward.learning_rate or reward.diversity.weight")
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+            stats.append((loss.item(), fit.item(), div.item(), scores.mean(), all_scores.mean()))
+        if self.spec.use_target:
+            soft_update(self.target, self.net, self.spec.target_rate)
+        else:
+            self.target.load_state_dict(self.net.state_dict())
+        return FitStats(*np.mean(np.array(stats), axis=0).tolist())
+
+    @torch.no_grad()
+    def rewards(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The agent's rewards for a whole rollout in one pass: ``(T, N, D')``."""
+        r = self.net(obs, action)
+        if self.spec.use_target:
+            mix = self.spec.target_mix
+            r = mix * r + (1.0 - mix) * self.target(obs, action)
+        if not torch.isfinite(r).all():
+            raise RunError("the reward network produced non-finite rewards")
+        return r
+
+    def rho_hat_fn(self):
+        """ρ̂ as a frozen differentiable function of ``(..., D')`` for the agent's advantages."""
+        module = self.rho_hat
+
+        def rho_hat(y: torch.Tensor) -> torch.Tensor:
+            return module(y)
+
+        return rho_hat
+
+    def state_dict(self) -> dict:
+        return {"net": self.net.state_dict(), "target": self.target.state_dict(),
+                "rho_hat": self.rho_hat.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.target.load_state_dict(state["target"])
+        self.rho_hat.load_state_dict(state["rho_hat"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
+
+def metric_spread(buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator,
+                  num_sets: int = 256) -> tuple[float, float]:
+    """(μ, σ) of the true score over random sets of the buffer (σ floored for constant data)."""
+    sets = buffer.sample_sets(rng, num_sets, metric.set_size)
+    scores = metric.rho(buffer.nus[sets].mean(axis=1))
+    mu, sigma = float(scores.mean()), float(scores.std())
+    return mu, max(sigma, 1e-3 * max(1.0, abs(mu)))

@@ -1,0 +1,272 @@
+"""The trainer: LR4GPM's outer loop (Algorithm 1) and the baselines, through one function.
+
+``train(spec, seed, run_dir)`` is a plain function of (spec, seed, run directory) so that a sweep
+engine can call it. One outer iteration of ``lr4gpm`` (and ``single_reward``, D' = 1):
+
+1. reward learning on 𝔅 (optimistic sampling, diversity, target soft update);
+2. ``outer.inner_iterations`` PPO iterations on rewards from the target-smoothed reward net,
+   computed for a whole rollout in one batched pass;
+3. the optimistic policy update: m candidates from the current policy, each updated on its own
+   data and evaluated on the **true** metric with n_η fresh trajectories; the best is kept;
+4. n_E trajectories of the kept policy go to 𝔅 (the winner's evaluation episodes count
+   towards them, so no step is spent twice).
+
+``ppo`` trains on the env's own (or an engineered) reward; ``reinforce`` follows the exact
+gradient of ρ(E[ν]) with whole-episode weights ∇ρ(ν̄)·(ν(η) − ν̄).
+
+Every sub-env is reset with a seed derived from (seed, iteration) at each checkpoint boundary,
+so a run resumed from a checkpoint continues exactly as the uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from ..agents import registry
+from ..errors import RunError
+from ..expr import StepExpr
+from ..metrics import Metric
+from ..replay import TrajectoryBuffer
+from ..reward import RewardLearner
+from ..runner import EnvRunner, StepCounter
+from ..spec import Spec
+from ..check import info_keys
+from ..envs import make_vector_env
+from .evaluate import RandomPolicy, attach_nu, collect_episodes, evaluate
+
+
+def derive_seed(seed: int, *keys: int) -> int:
+    """A 31-bit seed derived from ``seed`` and integer keys (iteration, purpose, ...)."""
+    return int(np.random.SeedSequence([seed, *keys]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+_RESET, _EVAL, _SELECT, _RANDOM = 1, 2, 3, 4
+
+
+def window(rollout: Any, start: int, length: int) -> Any:
+    """Rows ``[start, start + length)`` of a rollout, bootstrapped at the window's end."""
+    end = start + length
+    fields = {k: v[start:end] for k, v in vars(rollout).items() if k != "next_value"}
+    next_value = rollout.values[end] if end < rollout.num_steps else rollout.next_value
+    return type(rollout)(**fields, next_value=next_value)
+
+
+class Trainer:
+    """Holds every piece of training state; :meth:`state_dict` is the whole checkpoint."""
+
+    def __init__(self, spec: Spec, seed: int):
+        self.spec, self.seed = spec, seed
+        self.method = spec.train.method
+        self.metric = Metric(spec.metric)
+        self.counter = StepCounter()
+        keys = info_keys(self.metric)
+        engineered = None
+        if self.method == "ppo" and spec.train.engineered_reward:
+            engineered = StepExpr(spec.train.engineered_reward, self.metric.params)
+        self.runner = EnvRunner(make_vector_env(spec.env), self.counter, keys, engineered)
+        self.eval_runner = EnvRunner(make_vector_env(spec.env), self.counter, keys)
+        obs_space, act_space = self.runner.single_observation_space, self.runner.single_action_space
+        if len(obs_space.shape) != 1:
+            raise RunError(f"env.id: observations of shape {obs_space.shape} are not supported "
+                           "(flatten them with gymnasium.wrappers.FlattenObservation)")
+        self.obs_dim = obs_space.shape[0]
+        self.act_dim = act_space.shape[0] if act_space.shape else int(act_space.n)
+        backend = registry.get(spec.agent.backend)
+        self.reward_dim = self._reward_dim()
+        self.agent = backend.create(obs_space, act_space, self.reward_dim, spec.agent.params,
+                                    derive_seed(seed, 0))
+        self.gamma = float(getattr(self.agent.config, "gamma", 0.99))
+        self.reward: RewardLearner | None = None
+        if self.method in ("lr4gpm", "single_reward"):
+            self.reward = RewardLearner(self.obs_dim, self.act_dim, self.metric, spec.reward,
+                                        self.gamma, dim=self.reward_dim, seed=derive_seed(seed, 5))
+        self.buffer = TrajectoryBuffer(spec.outer.replay_capacity)
+        self.rng = np.random.default_rng(derive_seed(seed, 6))
+        self.iteration = 0
+        self.next_eval = 0
+        self.wall = 0.0
+        self.last_eval: dict[str, float] = {}
+
+    def _reward_dim(self) -> int:
+        if self.method in ("ppo", "reinforce"):
+            return 1
+        if self.method == "single_reward":
+            return 1
+        return self.spec.reward.dim or self.metric.dim
+
+    # ---- one outer iteration -----------------------------------------------------------
+
+    def iterate(self) -> dict[str, float]:
+        """One outer iteration; returns the row for metrics.csv (without the evaluation)."""
+        self.iteration += 1
+        self.runner.reset(derive_seed(self.seed, self.iteration, _RESET))
+        if self.method == "ppo":
+            return self._ppo_iteration()
+        if self.method == "reinforce":
+            return self._reinforce_iteration()
+        return self._lr4gpm_iteration()
+
+    def _ppo_iteration(self) -> dict[str, float]:
+        rollout = self.agent.collect(self.runner, phase="train")
+        self.runner.pop_finished()
+        stats = self.agent.update(rollout, rollout.env_reward.unsqueeze(-1), _identity)
+        return _checked(stats, "PPO update")
+
+    def _reinforce_iteration(self) -> dict[str, float]:
+        start = self.runner.recorder.steps
+        rollout = self.agent.collect(self.runner, phase="train")
+        trajs = attach_nu(self.metric, self.runner.pop_finished())
+        if len(trajs) < 2:
+            return {"reinforce/episodes": float(len(trajs))}
+        nus = np.stack([t.nu for t in trajs])
+        nu_bar = torch.tensor(nus.mean(0), requires_grad=True)
+        self.metric.rho_torch(nu_bar).backward()
+        # ∇_θ ρ(E[ν]) = ∇ρ(J) · E[ν(η) ∇_θ log π(η)];  baseline ν̄ lowers the variance
+        w_episode = (torch.as_tensor(nus) - nu_bar.detach()) @ nu_bar.grad
+        w_episode = w_episode / (w_episode.std() + 1e-8)
+        weights = torch.zeros(rollout.num_steps, rollout.num_envs)
+        for t, w in zip(trajs, w_episode.tolist()):
+            end = t.end_step - start
+            weights[end - t.length + 1:end + 1, t.env] = w
+        flat = rollout.num_steps * rollout.num_envs
+        stats = self.agent.policy_gradient_update(
+            rollout.obs.reshape(flat, -1), rollout.actions.reshape(flat, *rollout.actions.shape[2:]),
+            weights.reshape(flat))
+        stats["reinforce/episodes"] = float(len(trajs))
+        return _checked(stats, "REINFORCE update")
+
+    def _lr4gpm_iteration(self) -> dict[str, float]:
+        assert self.reward is not None
+        o = self.spec.outer
+        t0 = time.perf_counter()
+        fit = self.reward.fit(self.buffer, self.rng, o.batch_sets, o.extra_sets)
+        timing = {"time/reward_fit": time.perf_counter() - t0}
+        rho_hat = self.reward.rho_hat_fn()
+        stats: dict[str, float] = {}
+        rollout = None
+        for _ in range(o.inner_iterations):
+            rollout, s = self._learned_update(self.agent, rho_hat, "train", timing)
+            stats.update(s)
+        self.runner.pop_finished()
+        t0 = time.perf_counter()
+        new, cand_stats = self._optimistic_update(rho_hat, rollout)
+        timing["time/candidates"] = time.perf_counter() - t0
+        for traj in new:
+            self.buffer.add(traj)
+        self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in new]),
+                            torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in new]))
+        return {**fit.as_dict(), **stats, **cand_stats, **timing}
+
+    def _learned_update(self, agent: Any, rho_hat: Callable, phase: str,
+                        timing: dict[str, float], rollout: Any = None) -> tuple[Any, dict]:
+        t0 = time.perf_counter()
+        if rollout is None:
+            rollout = agent.collect(self.runner, phase=phase)
+        t1 = time.perf_counter()
+        rewards = self.reward.rewards(rollout.obs, rollout.env_actions)
+        t2 = time.perf_counter()
+        stats = _checked(agent.update(rollout, rewards, rho_hat), "PPO update")
+        t3 = time.perf_counter()
+        for key, dt in (("time/rollout", t1 - t0), ("time/reward_inference", t2 - t1),
+                        ("time/ppo_update", t3 - t2)):
+            timing[key] = timing.get(key, 0.0) + dt
+        stats["reward/learned_mean"] = float(rewards.mean())
+        return rollout, stats
+
+    def _optimistic_update(self, rho_hat: Callable, last_rollout: Any) -> tuple[list, dict]:
+        o, n_eta = self.spec.outer, self.metric.set_size
+        if o.candidates == 0:
+            seed = derive_seed(self.seed, self.iteration, _SELECT)
+            return attach_nu(self.metric, collect_episodes(
+                self.agent, self.eval_runner, o.new_trajectories, "select", seed)), {}
+        best, best_eval, scores = None, None, []
+        timing: dict[str, float] = {}
+        for k in range(o.candidates):
+            cand = self.agent.clone(seed=derive_seed(self.seed, self.iteration, _SELECT, 100 + k))
+            if o.candidate_data == "fresh":
+                self._learned_update(cand, rho_hat, "candidate", timing)
+            else:
+                half = max(1, last_rollout.num_steps // 2)
+                start = int(self.rng.integers(0, last_rollout.num_steps - half + 1))
+                self._learned_update(cand, rho_hat, "candidate", timing,
+                                     window(last_rollout, start, half))
+            ev = evaluate(cand, self.eval_runner, self.metric, 1, "select",
+                          derive_seed(self.seed, self.iteration, _SELECT, k))
+            scores.append(ev.score)
+            if best_eval is None or ev.score > best_eval.score:
+                best, best_eval = cand, ev
+        self.agent = best
+        new = list(best_eval.trajectories)
+        more = o.new_trajectories - len(new)
+        if more > 0:
+            new += attach_nu(self.metric, collect_episodes(
+                self.agent, self.eval_runner, more, "select",
+                derive_seed(self.seed, self.iteration, _SELECT, 10_000)))
+        return new[:max(o.new_trajectories, 1)], {"candidates/best": max(scores),
+                                                  "candidates/mean": float(np.mean(scores))}
+
+    # ---- the start, evaluation, state ----------------------------------------------------
+
+    def fill_buffer(self) -> None:
+        """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
+        if self.reward is None:
+            return
+        count = self.spec.outer.initial_trajectories or self.spec.outer.replay_capacity
+        trajs = attach_nu(self.metric, collect_episodes(
+            RandomPolicy(self.eval_runner), self.eval_runner, count, "random",
+            derive_seed(self.seed, 0, _RANDOM)))
+        for t in trajs:
+            self.buffer.add(t)
+        self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in trajs]),
+                            torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in trajs]))
+
+    def evaluate(self) -> dict[str, float]:
+        ev = evaluate(self.agent, self.eval_runner, self.metric, self.spec.train.eval_sets, "eval",
+                      derive_seed(self.seed, self.iteration, _EVAL))
+        row = {"metric": ev.score, "metric_se": ev.stderr}
+        row.update({f"nu/{n}": float(v) for n, v in zip(self.metric.names, ev.nu_mean)})
+        self.last_eval = row
+        return row
+
+    def state_dict(self) -> dict:
+        state = {
+            "iteration": self.iteration, "next_eval": self.next_eval, "wall": self.wall,
+            "counter": dict(self.counter), "rng": self.rng.bit_generator.state,
+            "agent": self.agent.state_dict(), "buffer": self.buffer.state_dict(),
+            "last_eval": self.last_eval, "method": self.method, "seed": self.seed,
+        }
+        if self.reward is not None:
+            state["reward"] = self.reward.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.iteration, self.next_eval = state["iteration"], state["next_eval"]
+        self.wall = state["wall"]
+        self.counter.clear()
+        self.counter.update(state["counter"])
+        self.rng.bit_generator.state = state["rng"]
+        self.agent.load_state_dict(state["agent"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.last_eval = dict(state["last_eval"])
+        if self.reward is not None:
+            self.reward.load_state_dict(state["reward"])
+
+    def close(self) -> None:
+        self.runner.envs.close()
+        self.eval_runner.envs.close()
+
+
+def _identity(v: torch.Tensor) -> torch.Tensor:
+    return v[..., 0]
+
+
+def _checked(stats: dict[str, float], what: str) -> dict[str, float]:
+    bad = {k: v for k, v in stats.items() if isinstance(v, float) and not math.isfinite(v)}
+    if bad:
+        raise RunError(f"the {what} diverged ({', '.join(f'{k}={v}' for k, v in bad.items())})")
+    return stats

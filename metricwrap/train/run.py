@@ -1,0 +1,174 @@
+"""``train(spec, seed, run_dir)``: one training run with its run directory, checkpoints,
+progress display and resume.
+
+A run stopped by an error of the user's data (a :class:`RunError`), Ctrl-C or ``kill -9``
+leaves its last good checkpoint and a readable log; ``resume=True`` continues it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..errors import RunError, UserError
+from ..runner import METHOD_PHASES
+from ..spec import Spec
+from . import checkpoint
+from .loop import Trainer
+from .rundir import MetricsLog, RunDir
+
+BASE_COLUMNS = ["iteration", "env_steps", "eval_steps", "total_steps", "wall_time", "fps",
+                "metric", "metric_se"] + [f"steps/{p}" for p in METHOD_PHASES]
+STAT_COLUMNS = [
+    "reward/loss", "reward/fit", "reward/diversity", "reward/kept_score", "reward/all_score",
+    "reward/learned_mean", "policy_loss", "value_loss", "entropy", "approx_kl",
+    "clip_fraction", "explained_variance", "rho_hat_of_j_hat", "action_std",
+    "candidates/best", "candidates/mean", "reinforce/episodes",
+    "time/reward_fit", "time/rollout", "time/reward_inference", "time/ppo_update",
+    "time/candidates", "time/eval",
+]
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    final_metric: float | None
+    env_steps: int
+    eval_steps: int
+
+
+def columns(trainer: Trainer) -> list[str]:
+    return BASE_COLUMNS + [f"nu/{n}" for n in trainer.metric.names] + STAT_COLUMNS
+
+
+def train(spec: Spec, seed: int | None = None, run_dir: str | Path | None = None,
+          resume: bool = False, progress: bool = True) -> RunResult:
+    """Train per ``spec``; a plain function of (spec, seed, run directory) for sweep engines.
+
+    Example (a tiny run):
+        >>> from metricwrap.loader import load_spec
+        >>> spec = load_spec("specs/reacher.yaml", {"train.total_steps": 3000, "train.method": "ppo",
+        ...     "agent.params.num_steps": 500, "train.eval_every": 3000, "train.eval_sets": 1})
+        >>> import tempfile; out = tempfile.mkdtemp()
+        >>> result = train(spec, seed=1, run_dir=out, progress=False)
+        >>> result.env_steps >= 3000
+        True
+    """
+    seed = spec.train.seed if seed is None else seed
+    torch.set_num_threads(spec.train.torch_threads)
+    rd = RunDir(run_dir or RunDir.default_path(spec, seed))
+    trainer = Trainer(spec, seed)
+    log = MetricsLog(rd.metrics_file, columns(trainer))
+    if resume and rd.checkpoint_file.exists():
+        trainer.load_state_dict(checkpoint.load(rd.checkpoint_file))
+        log.truncate_after(trainer.iteration)
+        rd.log(f"resumed at iteration {trainer.iteration}, {trainer.counter.method} env steps")
+        tb = rd.tensorboard(purge_step=trainer.counter.method)
+    else:
+        if resume:
+            rd.log("no checkpoint found: starting from scratch")
+        rd.write_spec(spec)
+        rd.log(f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}")
+        tb = rd.tensorboard()
+    try:
+        _loop(trainer, spec, rd, log, tb, progress)
+    except RunError as err:
+        rd.log(f"stopped: {err} (last good checkpoint: {rd.checkpoint_file}, iteration "
+               f"{_checkpoint_iteration(rd)})")
+        raise RunError(f"{err} — the run stopped; its last good checkpoint is "
+                       f"{rd.checkpoint_file} (resume with --resume {rd.path})") from None
+    except KeyboardInterrupt:
+        rd.log("interrupted; resume with --resume")
+        raise
+    finally:
+        rd.close()
+        trainer.close()
+    torch.save({"agent": trainer.agent.state_dict(), "spec": spec.model_dump_json(),
+                **({"reward": trainer.reward.state_dict()} if trainer.reward else {})},
+               rd.policy_file)
+    final = trainer.last_eval.get("metric")
+    rd.log(f"done: metric={final} env_steps={trainer.counter.method} "
+           f"eval_steps={trainer.counter['eval']}")
+    return RunResult(rd.path, final, trainer.counter.method, trainer.counter["eval"])
+
+
+def _checkpoint_iteration(rd: RunDir) -> Any:
+    try:
+        return checkpoint.load(rd.checkpoint_file)["iteration"]
+    except (OSError, RuntimeError, KeyError):
+        return "none"
+
+
+def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, show: bool) -> None:
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    total = spec.train.total_steps
+    columns_ = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                TextColumn("steps  metric {task.fields[metric]}  {task.fields[fps]} steps/s"),
+                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    with Progress(*columns_, disable=not show, transient=False) as bar:
+        task = bar.add_task(f"{spec.name or 'run'} {spec.train.method}", total=total,
+                            completed=min(trainer.counter.method, total),
+                            metric=_fmt(trainer.last_eval.get("metric")), fps="-")
+        if trainer.iteration == 0:
+            trainer.fill_buffer()
+            _evaluate_and_log(trainer, log, tb, {}, 0.0)
+            trainer.next_eval = spec.train.eval_every
+            _save(trainer, rd)
+        while trainer.counter.method < total:
+            t0, steps0 = time.perf_counter(), trainer.counter.total
+            stats = trainer.iterate()
+            dt = time.perf_counter() - t0
+            fps = (trainer.counter.total - steps0) / max(dt, 1e-9)
+            trainer.wall += dt
+            done = trainer.counter.method >= total
+            if trainer.counter.method >= trainer.next_eval or done:
+                _evaluate_and_log(trainer, log, tb, stats, fps)
+                while trainer.next_eval <= trainer.counter.method:
+                    trainer.next_eval += spec.train.eval_every
+            else:
+                _log_row(trainer, log, tb, stats, fps, evaluated=False)
+            if trainer.iteration % spec.train.checkpoint_every == 0 or done:
+                _save(trainer, rd)
+            bar.update(task, completed=min(trainer.counter.method, total),
+                       metric=_fmt(trainer.last_eval.get("metric")), fps=f"{fps:,.0f}")
+
+
+def _evaluate_and_log(trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float) -> None:
+    t0 = time.perf_counter()
+    trainer.evaluate()
+    trainer.wall += time.perf_counter() - t0
+    _log_row(trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True)
+
+
+def _log_row(trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float,
+             evaluated: bool) -> None:
+    c = trainer.counter
+    row: dict[str, Any] = {"iteration": trainer.iteration, "env_steps": c.method,
+                           "eval_steps": c["eval"], "total_steps": c.total,
+                           "wall_time": round(trainer.wall, 3), "fps": round(fps, 1)}
+    row.update({f"steps/{p}": c[p] for p in METHOD_PHASES})
+    if evaluated:
+        row.update(trainer.last_eval)
+    row.update(stats)
+    log.append(row)
+    for key, value in row.items():
+        if key not in ("iteration",) and isinstance(value, (int, float)):
+            tb.add_scalar(key, value, c.method)
+    tb.flush()
+
+
+def _save(trainer: Trainer, rd: RunDir) -> None:
+    checkpoint.save_atomic(trainer.state_dict(), rd.checkpoint_file)
+
+
+def _fmt(v: Any) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+__all__ = ["RunResult", "UserError", "train"]
