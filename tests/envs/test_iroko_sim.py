@@ -58,7 +58,7 @@ def test_ecmp_hash_is_deterministic_and_salted():
 
 def test_ecmp_spreads_stride_traffic_over_the_core():
     topo = fat_tree(4)
-    net, flows, paths = network(topo, "stride8")
+    net, flows, _ = network(topo, "stride8")
     res = net.step(np.full(len(flows), 0.1 * C), 0.1, 2)
     core_ports = [p for p in range(topo.num_ports)
                   if topo.node_names[topo.link_src[p]].startswith("c")]
@@ -109,7 +109,7 @@ def test_bad_patterns_name_the_argument(bad):
 @pytest.mark.parametrize("substeps", [1, 4, 7])
 def test_bottleneck_fills_at_rate_minus_capacity_then_drops_excess(substeps):
     """Two hosts at C into one port of capacity C: queue += C*T per 0.1 s until 400 KB."""
-    net, flows, _ = network(dumbbell(), "incast")
+    net, _, _ = network(dumbbell(), "incast")
     expected_q = [125_000, 250_000, 375_000, 400_000, 400_000, 400_000]
     expected_drop = [0, 0, 0, 100_000, 125_000, 125_000]
     for q, drop in zip(expected_q, expected_drop):

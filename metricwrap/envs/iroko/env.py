@@ -36,7 +36,7 @@ as Iroko computes it, in fractions of capacity.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -60,7 +60,13 @@ def iroko_queue_bytes(link_bw_mbps: float) -> float:
 
 
 class IrokoConfig(BaseModel):
-    """Configuration of ``IrokoEnv``; every field is a plain scalar, string or list."""
+    """Configuration of ``IrokoEnv``; every field is a plain scalar, string or list.
+
+    ``substeps`` = 2 by default: against 64 sub-steps, an episode's metric is off by under
+    0.001 and the worst single step's delay by about 5 % (1 sub-step: 0.002 and 10 %), while
+    the fat-tree all-to-all case keeps above 5,000 steps/s (``bench/results/iroko_speed.md``).
+    Backlog and throughput are exact at any ``substeps`` at a single bottleneck.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -98,12 +104,20 @@ class IrokoConfig(BaseModel):
             config = cls(**kwargs)
         except ValidationError as error:
             first = error.errors()[0]
-            where = ".".join(str(part) for part in first["loc"]) or "config"
-            raise ValueError(
-                f"IrokoEnv: {where}={first.get('input')!r} is invalid: {first['msg']}"
-            ) from None
+            where = ".".join(str(part) for part in first["loc"])
+            if first["type"] == "extra_forbidden":
+                message = f"unknown argument {where}={first['input']!r}; expected one of " + (
+                    ", ".join(cls.model_fields))
+            elif where:
+                message = f"{where}={first['input']!r} is invalid: {first['msg']}"
+            else:
+                message = first["msg"].removeprefix("Value error, ")
+            raise ValueError(f"IrokoEnv: {message}") from None
         num_hosts = 16 if config.topology == "fat_tree" else 4
-        check_pattern(config.pattern, num_hosts)
+        try:
+            check_pattern(config.pattern, num_hosts)
+        except ValueError as error:
+            raise ValueError(f"IrokoEnv: {error} (topology={config.topology!r})") from None
         return config
 
     @property
@@ -134,7 +148,7 @@ class IrokoEnv(gym.Env):
         125000.0
     """
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, **kwargs: Any):
         self.config = config = IrokoConfig.build(**kwargs)

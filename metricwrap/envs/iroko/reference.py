@@ -33,6 +33,10 @@ import numpy as np
 
 from metricwrap.envs.iroko.env import IrokoEnv
 
+# Interior-point defaults (1e-8 on the objective) leave about 1e-5 in the rates; 1e-11 is
+# past what Clarabel reaches reliably.
+SOLVER = {"solver": cp.CLARABEL, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
 
 def host_link_matrix(env) -> np.ndarray:
     """``(L, H)`` share of each host's rate crossing each link: ``A = Rᵀ · S / n``."""
@@ -83,11 +87,15 @@ class ProportionalFairController(StaticController):
     """max Σ_h log x_h  s.t.  A x ≤ 1,  low ≤ x ≤ 1 (cvxpy)."""
 
     def solve(self, env, a, active):
-        x = cp.Variable(a.shape[1])
-        low = env.action_space.low[0]
-        problem = cp.Problem(cp.Maximize(cp.sum(cp.log(x))), [a @ x <= 1, x >= low, x <= 1])
-        problem.solve(solver=cp.CLARABEL)
-        return _feasible(x.value, a, low)
+        return proportional_fair(a, float(env.action_space.low[0]))
+
+
+def proportional_fair(a: np.ndarray, low: float = 0.0) -> np.ndarray:
+    """``(H,)`` maximiser of Σ_h log x_h subject to ``a @ x ≤ 1``, ``low ≤ x ≤ 1``."""
+    x = cp.Variable(a.shape[1])
+    problem = cp.Problem(cp.Maximize(cp.sum(cp.log(x))), [_rows(a) @ x <= 1, x >= low, x <= 1])
+    problem.solve(**SOLVER)
+    return _feasible(x.value, a, low)
 
 
 class MaxMinFairController(StaticController):
@@ -118,43 +126,47 @@ def max_min_fair(a: np.ndarray, tol: float = 1e-12) -> np.ndarray:
 
 
 class OracleController(StaticController):
-    """The zero-queue allocation that maximises log(throughput) − δ·log(delay).
+    """The zero-queue allocation that maximises log(throughput) − δ·log(delay)."""
 
-    f(x) = (1 + δ)·log(Σ x) − δ·log(Σ x_h·d_h). The first term is concave, the second convex;
-    the concave–convex procedure replaces log(D) by its tangent at the current ``D_k``
-    (log D ≤ log D_k + D/D_k − 1), so each convex step cannot decrease ``f``. It starts from
-    the max-throughput LP solution.
-    """
-
-    def __init__(self, delta: float = 1.0, iterations: int = 50):
-        self.delta, self.iterations = delta, iterations
+    def __init__(self, delta: float = 1.0):
+        self.delta = delta
 
     def solve(self, env, a, active):
-        low = env.action_space.low[0]
-        src = env.flows[:, 0]
-        num = env.host_num_flows
+        src, num = env.flows[:, 0], env.host_num_flows
         d = np.bincount(src, env.sim.base_delay, env.num_hosts)[active] / num[active]
-        x = cp.Variable(a.shape[1])
-        limits = [a @ x <= 1, x >= low, x <= 1]
-        cp.Problem(cp.Maximize(cp.sum(x)), limits).solve(solver=cp.CLARABEL)
-        best = _feasible(x.value, a, low)
-        inv_d = cp.Parameter(nonneg=True)
-        step = cp.Problem(
-            cp.Maximize((1 + self.delta) * cp.log(cp.sum(x)) - self.delta * inv_d * (d @ x)),
-            limits,
-        )
+        return oracle_rates(a, d, float(env.action_space.low[0]), self.delta)
 
-        def objective(v):
-            return (1 + self.delta) * math.log(v.sum()) - self.delta * math.log(d @ v)
 
-        for _ in range(self.iterations):
-            inv_d.value = 1.0 / float(d @ best)
-            step.solve(solver=cp.CLARABEL)
-            candidate = _feasible(x.value, a, low)
-            if objective(candidate) <= objective(best) + 1e-12:
-                break
-            best = candidate
-        return best
+def oracle_rates(
+    a: np.ndarray, d: np.ndarray, low: float = 0.0, delta: float = 1.0, iterations: int = 50
+) -> np.ndarray:
+    """``(H,)`` maximiser of f(x) = (1 + δ)·log(Σ x) − δ·log(d·x) over ``a @ x ≤ 1``, bounds.
+
+    ``d``: ``(H,)`` mean fixed delay of each host's paths. The first term of f is concave, the
+    second convex; the concave–convex procedure replaces log(d·x) by its tangent at the current
+    ``D_k`` (log D ≤ log D_k + D/D_k − 1), so no step decreases f. It starts from the
+    max-throughput LP solution.
+    """
+    x = cp.Variable(a.shape[1])
+    limits = [_rows(a) @ x <= 1, x >= low, x <= 1]
+    cp.Problem(cp.Maximize(cp.sum(x)), limits).solve(**SOLVER)
+    best = _feasible(x.value, a, low)
+    inv_d = cp.Parameter(nonneg=True)
+    step = cp.Problem(
+        cp.Maximize((1 + delta) * cp.log(cp.sum(x)) - delta * inv_d * (d @ x)), limits
+    )
+
+    def objective(v):
+        return (1 + delta) * math.log(v.sum()) - delta * math.log(d @ v)
+
+    for _ in range(iterations):
+        inv_d.value = 1.0 / float(d @ best)
+        step.solve(**SOLVER)
+        candidate = _feasible(x.value, a, low)
+        if objective(candidate) <= objective(best) + 1e-12:
+            break
+        best = candidate
+    return best
 
 
 class AIMDController(Controller):
@@ -230,6 +242,11 @@ def _metric(delivered: float, duration: float, delay_bytes: float, delta: float)
     delay = delay_bytes / delivered
     return {"throughput": throughput, "delay": delay,
             "metric": math.log(throughput) - delta * math.log(delay)}
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    """The distinct non-empty rows of ``a``: repeated constraints upset interior-point solvers."""
+    return np.unique(a[a.any(axis=1)], axis=0)
 
 
 def _feasible(x: np.ndarray, a: np.ndarray, low: float) -> np.ndarray:

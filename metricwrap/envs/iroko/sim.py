@@ -27,6 +27,9 @@ trapezoid ``(q + q')/(2C)`` (exact while the queue moves linearly in the sub-ste
 carries the delay mass (byte·seconds) of its content alongside its bytes, split and served in
 the same proportions; a path's fixed delay (propagation + one-MTU serialisation per link) is
 added when bytes are delivered. Sum of delay mass ÷ bytes delivered = mean per-byte delay.
+Each byte's queueing delay is the FIFO wait it found on admission; only *when* it leaves is
+approximate (the content mix, not strict first-in-first-out), so per-interval delay lags a
+true FIFO's by up to a queue's turnover time, while an episode's total is right.
 
 Accuracy: a sub-step sees each port's arrivals as uniform. Where an upstream queue fills or
 empties mid-sub-step the downstream port sees the sub-step's average rate, and the trapezoid

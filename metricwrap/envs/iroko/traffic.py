@@ -46,8 +46,6 @@ _STAG = re.compile(r"stag_prob_(\d+)_(\d)_(\d)")
 
 def check_pattern(pattern: str, num_hosts: int) -> None:
     """Raise ``ValueError`` naming ``traffic`` when ``pattern`` is unknown or does not fit."""
-    if not isinstance(pattern, str):
-        raise ValueError(f"traffic={pattern!r} must be a string; expected one of {PATTERN_HELP}")
     if pattern in ("incast", "hotspot", "all_to_all", "all-to-all"):
         return
     if m := _STRIDE.fullmatch(pattern):
