@@ -11,11 +11,13 @@ outputs and the scalar advantage comes from ρ̂ (``advantage: paper`` or ``chai
 from __future__ import annotations
 
 import copy
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import gymnasium as gym
+
 import numpy as np
 import pydantic
 import torch
@@ -168,6 +170,7 @@ class PPOAgent:
         # Per runner (by id; a train and an eval runner may alternate): which of its envs start
         # an episode at their next observation.
         self._episode_starts: dict[int, np.ndarray] = {}
+        self.last_rollout: Rollout | None = None  # the rollout of the last learn() call
 
     # ---- acting ---------------------------------------------------------------------------
 
@@ -288,6 +291,29 @@ class PPOAgent:
             env_reward=torch.from_numpy(reward_buf),
             episode_start=torch.from_numpy(start_buf),
         )
+
+    def learn(
+        self,
+        runner: Any,
+        reward_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None,
+        rho_hat: Callable[[torch.Tensor], torch.Tensor],
+        phase: str = "train",
+    ) -> dict[str, float]:
+        """collect → rewards for the whole rollout in one batched pass → update."""
+        t0 = time.perf_counter()
+        rollout = self.collect(runner, phase=phase)
+        t1 = time.perf_counter()
+        if reward_fn is None:
+            rewards = rollout.env_reward.unsqueeze(-1)
+        else:
+            rewards = reward_fn(rollout.obs, rollout.env_actions)
+        t2 = time.perf_counter()
+        stats = self.update(rollout, rewards, rho_hat)
+        t3 = time.perf_counter()
+        stats.update({"time/rollout": t1 - t0, "time/reward_inference": t2 - t1,
+                      "time/ppo_update": t3 - t2, "reward/learned_mean": float(rewards.mean())})
+        self.last_rollout = rollout
+        return stats
 
     # ---- updating -------------------------------------------------------------------------
 

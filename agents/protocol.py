@@ -27,6 +27,21 @@ class AgentBackend(Protocol):
         """Env-ready actions ``(N, ...)`` for observations ``(N, obs_dim)``."""
         ...
 
+    def learn(
+        self,
+        runner: Any,
+        reward_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None,
+        rho_hat: Callable[[torch.Tensor], torch.Tensor],
+        phase: str = "train",
+    ) -> dict[str, float]:
+        """One policy iteration on fresh data from `runner`: the inner loop's unit of work.
+
+        `reward_fn(obs (T, N, obs_dim), env_actions (T, N, act_dim)) -> (T, N, D)` gives the
+        learned rewards of a whole rollout in one batched pass; ``None`` means the env's own
+        (or engineered) reward, D = 1. Returns scalar diagnostics (``time/...`` keys for where
+        the time went)."""
+        ...
+
     def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Any:
         """Step `runner` for `num_steps` steps and return the rollout (time-major tensors)."""
         ...
@@ -41,8 +56,9 @@ class AgentBackend(Protocol):
         `rho_hat` ``(..., D) -> (...)``; return scalar diagnostics."""
         ...
 
-    def clone(self) -> AgentBackend:
-        """An independent deep copy (for optimistic candidate updates)."""
+    def clone(self, seed: int | None = None) -> AgentBackend:
+        """An independent deep copy (for optimistic candidate updates); with `seed`, the copy
+        draws its own noise."""
         ...
 
     def state_dict(self) -> dict:

@@ -140,6 +140,10 @@ def schema(out: Optional[Path] = typer.Option(None, help="write to a file instea
         print(text)
 
 
+# ---- commands contributed by optional parts (each imports its extra only when run) ----------
+# metricwrap sweep / tune: registered here by metricwrap.sweep (optional extra metricwrap[sweep])
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app, turning user errors into one line and exit status 2."""
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"

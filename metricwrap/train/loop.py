@@ -112,9 +112,8 @@ class Trainer:
         return self._lr4gpm_iteration()
 
     def _ppo_iteration(self) -> dict[str, float]:
-        rollout = self.agent.collect(self.runner, phase="train")
+        stats = self.agent.learn(self.runner, None, _identity)
         self.runner.pop_finished()
-        stats = self.agent.update(rollout, rollout.env_reward.unsqueeze(-1), _identity)
         return _checked(stats, "PPO update")
 
     def _reinforce_iteration(self) -> dict[str, float]:
@@ -148,13 +147,12 @@ class Trainer:
         timing = {"time/reward_fit": time.perf_counter() - t0}
         rho_hat = self.reward.rho_hat_fn()
         stats: dict[str, float] = {}
-        rollout = None
         for _ in range(o.inner_iterations):
-            rollout, s = self._learned_update(self.agent, rho_hat, "train", timing)
-            stats.update(s)
+            stats.update(_checked(self.agent.learn(self.runner, self.reward.rewards, rho_hat),
+                                  "policy update"))
         self.runner.pop_finished()
         t0 = time.perf_counter()
-        new, cand_stats = self._optimistic_update(rho_hat, rollout)
+        new, cand_stats = self._optimistic_update(rho_hat)
         timing["time/candidates"] = time.perf_counter() - t0
         for traj in new:
             self.buffer.add(traj)
@@ -162,39 +160,33 @@ class Trainer:
                             torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in new]))
         return {**fit.as_dict(), **stats, **cand_stats, **timing}
 
-    def _learned_update(self, agent: Any, rho_hat: Callable, phase: str,
-                        timing: dict[str, float], rollout: Any = None) -> tuple[Any, dict]:
-        t0 = time.perf_counter()
-        if rollout is None:
-            rollout = agent.collect(self.runner, phase=phase)
-        t1 = time.perf_counter()
-        rewards = self.reward.rewards(rollout.obs, rollout.env_actions)
-        t2 = time.perf_counter()
-        stats = _checked(agent.update(rollout, rewards, rho_hat), "PPO update")
-        t3 = time.perf_counter()
-        for key, dt in (("time/rollout", t1 - t0), ("time/reward_inference", t2 - t1),
-                        ("time/ppo_update", t3 - t2)):
-            timing[key] = timing.get(key, 0.0) + dt
-        stats["reward/learned_mean"] = float(rewards.mean())
-        return rollout, stats
+    def _candidate_update(self, cand: Any, rho_hat: Callable) -> None:
+        """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
+        of the last training rollout (no extra env steps)."""
+        if self.spec.outer.candidate_data == "fresh":
+            _checked(cand.learn(self.runner, self.reward.rewards, rho_hat, "candidate"),
+                     "candidate update")
+            return
+        last = getattr(self.agent, "last_rollout", None)
+        if last is None:
+            raise RunError(f"outer.candidate_data: 'rollout' needs a backend that keeps its last "
+                           f"rollout (the built-in ppo); {self.spec.agent.backend} does not")
+        half = max(1, last.num_steps // 2)
+        start = int(self.rng.integers(0, last.num_steps - half + 1))
+        part = window(last, start, half)
+        _checked(cand.update(part, self.reward.rewards(part.obs, part.env_actions), rho_hat),
+                 "candidate update")
 
-    def _optimistic_update(self, rho_hat: Callable, last_rollout: Any) -> tuple[list, dict]:
-        o, n_eta = self.spec.outer, self.metric.set_size
+    def _optimistic_update(self, rho_hat: Callable) -> tuple[list, dict]:
+        o = self.spec.outer
         if o.candidates == 0:
             seed = derive_seed(self.seed, self.iteration, _SELECT)
             return attach_nu(self.metric, collect_episodes(
                 self.agent, self.eval_runner, o.new_trajectories, "select", seed)), {}
         best, best_eval, scores = None, None, []
-        timing: dict[str, float] = {}
         for k in range(o.candidates):
             cand = self.agent.clone(seed=derive_seed(self.seed, self.iteration, _SELECT, 100 + k))
-            if o.candidate_data == "fresh":
-                self._learned_update(cand, rho_hat, "candidate", timing)
-            else:
-                half = max(1, last_rollout.num_steps // 2)
-                start = int(self.rng.integers(0, last_rollout.num_steps - half + 1))
-                self._learned_update(cand, rho_hat, "candidate", timing,
-                                     window(last_rollout, start, half))
+            self._candidate_update(cand, rho_hat)
             ev = evaluate(cand, self.eval_runner, self.metric, 1, "select",
                           derive_seed(self.seed, self.iteration, _SELECT, k))
             scores.append(ev.score)
@@ -207,8 +199,8 @@ class Trainer:
             new += attach_nu(self.metric, collect_episodes(
                 self.agent, self.eval_runner, more, "select",
                 derive_seed(self.seed, self.iteration, _SELECT, 10_000)))
-        return new[:max(o.new_trajectories, 1)], {"candidates/best": max(scores),
-                                                  "candidates/mean": float(np.mean(scores))}
+        return new[:o.new_trajectories], {"candidates/best": max(scores),
+                                          "candidates/mean": float(np.mean(scores))}
 
     # ---- the start, evaluation, state ----------------------------------------------------
 
