@@ -61,17 +61,20 @@ def train(spec: Spec, seed: int | None = None, run_dir: str | Path | None = None
     seed = spec.train.seed if seed is None else seed
     torch.set_num_threads(spec.train.torch_threads)
     rd = RunDir(run_dir or RunDir.default_path(spec, seed))
+    state = checkpoint.load(rd.checkpoint_file) if resume and rd.checkpoint_file.exists() else None
+    if state is not None:
+        seed = state["seed"]  # a resumed run keeps its own seed whatever the caller passes
     trainer = Trainer(spec, seed)
     log = MetricsLog(rd.metrics_file, columns(trainer))
-    if resume and rd.checkpoint_file.exists():
-        trainer.load_state_dict(checkpoint.load(rd.checkpoint_file))
+    if state is not None:
+        trainer.load_state_dict(state)
         log.truncate_after(trainer.iteration)
         rd.log(f"resumed at iteration {trainer.iteration}, {trainer.counter.method} env steps")
         tb = rd.tensorboard(purge_step=trainer.counter.method)
     else:
         if resume:
             rd.log("no checkpoint found: starting from scratch")
-        rd.write_spec(spec)
+        rd.write_spec(spec, seed)
         rd.log(f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}")
         tb = rd.tensorboard()
     try:

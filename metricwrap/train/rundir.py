@@ -77,17 +77,20 @@ class RunDir:
 
     @staticmethod
     def default_path(spec: Spec, seed: int) -> Path:
-        name = spec.name or Path(spec.source.file).stem if spec.source else spec.name or "run"
+        name = spec.name or (Path(spec.source.file).stem if spec.source else "run")
         stamp = time.strftime("%Y%m%d-%H%M%S")
         return Path(spec.train.out) / str(name) / f"{spec.train.method}-s{seed}-{stamp}"
 
-    def write_spec(self, spec: Spec) -> None:
+    def write_spec(self, spec: Spec, seed: int) -> None:
+        """The resolved spec, with the seed this run uses, so that --resume needs nothing else."""
         from ruamel.yaml import YAML
 
         y = YAML()
         y.default_flow_style = False
         buf = io.StringIO()
-        y.dump(json.loads(spec.model_dump_json()), buf)
+        doc = json.loads(spec.model_dump_json())
+        doc["train"]["seed"] = seed
+        y.dump(doc, buf)
         tmp = self.spec_file.with_name(".spec.yaml.tmp")
         tmp.write_text(buf.getvalue())
         os.replace(tmp, self.spec_file)

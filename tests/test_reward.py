@@ -1,0 +1,122 @@
+"""Reward learning: exact loss from a known reward net, the sign of diversity, optimistic
+sampling's selection, the target network's soft update."""
+
+import numpy as np
+import pytest
+import torch
+
+from metricwrap.metrics import Metric
+from metricwrap.replay import TrajectoryBuffer
+from metricwrap.reward import RewardLearner, diversity, optimistic_sets, soft_update
+from metricwrap.spec import MetricSpec, RewardSpec
+from metricwrap.trajectory import Trajectory
+
+
+def traj(obs_rows, nu):
+    obs = np.asarray(obs_rows, np.float32).reshape(-1, 1)
+    fields = {"obs": obs, "action": np.zeros((len(obs), 1), np.float32), "reward": np.zeros(len(obs))}
+    return Trajectory(fields, np.zeros(1, np.float32), nu=np.asarray(nu, float))
+
+
+def sum_metric(set_size):
+    return Metric(MetricSpec(components={"a": "sum(reward)", "b": "sum(reward)"},
+                             aggregator="a + 2 * b", set_size=set_size))
+
+
+def test_optimistic_sampling_keeps_the_best_sets():
+    metric = sum_metric(set_size=2)
+    buf = TrajectoryBuffer(10)
+    for k in range(6):
+        buf.add(traj([0.0], [k, 0.0]))  # score of a set = mean of its k's
+    rng = np.random.default_rng(0)
+    kept, scores, all_scores = optimistic_sets(buf, metric, rng, keep=3, extra=7)
+    assert kept.shape == (3, 2) and all_scores.shape == (10,)
+    np.testing.assert_allclose(np.sort(scores)[::-1], np.sort(all_scores)[::-1][:3])
+    np.testing.assert_allclose(scores, buf.nus[kept][:, :, 0].mean(1))  # true ρ(mean ν)
+    assert scores.min() >= np.median(all_scores)
+
+
+def test_learned_returns_and_loss_from_a_known_reward_net():
+    # r_ψ(s, a) = s exactly (linear net, no hidden layer, no input scaling); γ = 0.5
+    metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=2))
+    spec = RewardSpec(dim=1, hidden_sizes=[], updates=1, use_target=False)
+    learner = RewardLearner(1, 1, metric, spec, gamma=0.5)
+    with torch.no_grad():
+        lin = learner.net.body[0]
+        lin.weight.copy_(torch.tensor([[1.0, 0.0]]))
+        lin.bias.zero_()
+    buf = TrajectoryBuffer(4)
+    buf.add(traj([1.0, 2.0], [3.0]))       # R = 1 + 0.5·2 = 2
+    buf.add(traj([4.0], [5.0]))            # R = 4
+    batch = buf.gather(np.array([[0, 1]]), gamma=0.5)
+    np.testing.assert_allclose(learner.learned_returns(batch).detach().numpy(), [[2.0], [4.0]])
+    # ρ̂ starts as μ + σ·mean(y): with μ = 0, σ = 1, the set's prediction is mean R = 3, the
+    # true score mean ν = 4, so the fit term is (4 − 3)² = 1
+    returns = learner.learned_returns(batch)
+    pred = learner.rho_hat(returns[batch.sets].mean(1))
+    assert pred.item() == pytest.approx(3.0)
+    assert ((torch.tensor(4.0) - pred) ** 2).item() == pytest.approx(1.0)
+
+
+def test_fit_reduces_the_loss_on_a_learnable_metric():
+    metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=2))
+    spec = RewardSpec(dim=2, hidden_sizes=[16], updates=200, learning_rate=0.01)
+    learner = RewardLearner(1, 1, metric, spec, gamma=1.0, seed=0)
+    buf = TrajectoryBuffer(32)
+    rng = np.random.default_rng(0)
+    for _ in range(32):
+        s = rng.uniform(-1, 1, size=5)
+        buf.add(traj(s, [float((s ** 2).sum())]))  # ν = Σ s², learnable from (s, a)
+    first = learner.fit(buf, np.random.default_rng(1), batch_sets=8, extra_sets=0)
+    later = learner.fit(buf, np.random.default_rng(2), batch_sets=8, extra_sets=0)
+    assert later.fit < 0.2 * first.fit
+
+
+def test_diversity_distances_by_hand():
+    r = torch.tensor([[0.0, 1.0], [2.0, 0.0]])
+    assert diversity(r, "l2").item() == pytest.approx((1 + 4) / 2)
+    assert diversity(r, "wasserstein").item() == pytest.approx((0 + 1) / 2)  # sorted (0,2) vs (0,1)
+    p0, p1 = torch.softmax(r[:, 0], 0), torch.softmax(r[:, 1], 0)
+    kl = (p0 * (p0 / p1).log()).sum() + (p1 * (p1 / p0).log()).sum()
+    assert diversity(r, "kl").item() == pytest.approx(kl.item())
+    m = (p0 + p1) / 2
+    js = 0.5 * (p0 * (p0 / m).log()).sum() + 0.5 * (p1 * (p1 / m).log()).sum()
+    assert diversity(r, "js").item() == pytest.approx(js.item())
+    assert diversity(r[:, :1], "l2").item() == 0.0
+
+
+@pytest.mark.parametrize("distance", ["l2", "wasserstein", "kl", "js"])
+def test_diversity_term_pushes_components_apart(distance):
+    # the loss is fit − λ·div: a descent step on it must *increase* the diversity
+    metric = sum_metric(set_size=2)
+    spec = RewardSpec(dim=2, hidden_sizes=[8], updates=20, learning_rate=0.01,
+                      diversity={"weight": 1000.0, "distance": distance})
+    learner = RewardLearner(1, 1, metric, spec, gamma=1.0, seed=3)
+    buf = TrajectoryBuffer(8)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        buf.add(traj(rng.uniform(-1, 1, 4), [1.0, 1.0]))
+    batch = buf.gather(np.arange(8).reshape(4, 2), 1.0)
+    before = diversity(learner.learned_returns(batch), distance).item()
+    learner.fit(buf, np.random.default_rng(1), batch_sets=4, extra_sets=0)
+    after = diversity(learner.learned_returns(batch), distance).item()
+    assert after > before
+
+
+def test_soft_update_moves_target_by_tau():
+    a, b = torch.nn.Linear(1, 1), torch.nn.Linear(1, 1)
+    with torch.no_grad():
+        a.weight.fill_(1.0), b.weight.fill_(0.0)
+    soft_update(b, a, tau=0.25)
+    assert b.weight.item() == pytest.approx(0.25)
+
+
+def test_agent_rewards_mix_online_and_target():
+    metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret"))
+    learner = RewardLearner(1, 1, metric, RewardSpec(dim=1, hidden_sizes=[], target_mix=0.25), 0.9)
+    with torch.no_grad():
+        learner.net.body[0].weight.copy_(torch.tensor([[2.0, 0.0]]))
+        learner.target.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+        learner.net.body[0].bias.zero_(), learner.target.body[0].bias.zero_()
+    r = learner.rewards(torch.tensor([[[1.0]]]), torch.zeros(1, 1, 1))
+    assert r.item() == pytest.approx(0.25 * 2 + 0.75 * 1)

@@ -1,0 +1,196 @@
+"""Training end to end: determinism, a real kill -9 and resume, clear stops on bad data."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from metricwrap.errors import RunError
+from metricwrap.loader import load_spec_text
+from metricwrap.train import checkpoint, train
+from metricwrap.train.loop import window
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """\
+name: tiny_pendulum
+env:
+  id: Pendulum-v1
+  max_episode_steps: 40
+metric:
+  components:
+    ret: "discounted_sum(reward, 0.99)"
+    upright: "mean(obs[0] > 0.9)"
+  aggregator: "ret / 100 + upright"
+  set_size: 2
+reward:
+  hidden_sizes: [16]
+  updates: 4
+  diversity: {weight: 0.01}
+outer:
+  batch_sets: 4
+  extra_sets: 2
+  candidates: 2
+  new_trajectories: 3
+  replay_capacity: 16
+  initial_trajectories: 8
+  inner_iterations: 1
+agent:
+  params: {num_steps: 128, minibatch_size: 64, update_epochs: 2, hidden_sizes: [16],
+           learning_rate: 0.0008, critic_learning_rate: 0.001}
+train:
+  total_steps: 3000
+  eval_every: 1000
+  eval_sets: 2
+"""
+
+TIMING = ("wall_time", "fps")
+
+
+def rows(run: Path) -> list[dict]:
+    with open(run / "metrics.csv") as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING and not k.startswith("time/")}
+                for r in csv.DictReader(fh)]
+
+
+def test_same_seed_same_metrics(tmp_path):
+    spec = load_spec_text(TINY)
+    a = train(spec, seed=3, run_dir=tmp_path / "a", progress=False)
+    b = train(spec, seed=3, run_dir=tmp_path / "b", progress=False)
+    ra, rb = rows(a.run_dir), rows(b.run_dir)
+    assert ra == rb and len(ra) >= 5
+    # every step is counted, by phase
+    last = ra[-1]
+    parts = sum(int(last[f"steps/{p}"]) for p in ("random", "train", "candidate", "select"))
+    assert int(last["env_steps"]) == parts >= 3000
+    assert int(last["total_steps"]) == parts + int(last["eval_steps"])
+    assert int(last["steps/candidate"]) == 2 * int(last["steps/train"])  # m = 2 fresh rollouts
+    c = train(spec, seed=4, run_dir=tmp_path / "c", progress=False)
+    assert rows(c.run_dir) != ra
+
+
+def test_run_directory_is_complete(tmp_path):
+    result = train(load_spec_text(TINY), seed=0, run_dir=tmp_path / "run", progress=False)
+    for name in ("spec.yaml", "metrics.csv", "checkpoint.pt", "policy.pt", "log.txt"):
+        assert (result.run_dir / name).exists(), name
+    assert any((result.run_dir / "tb").iterdir())
+    state = checkpoint.load(result.run_dir / "checkpoint.pt")  # weights_only: no code runs
+    assert set(state) >= {"agent", "reward", "buffer", "rng", "counter", "iteration"}
+    assert result.final_metric is not None and np.isfinite(result.final_metric)
+
+
+@pytest.mark.slow
+def test_kill_9_then_resume_continues_exactly(tmp_path):
+    spec_file = tmp_path / "tiny.yaml"
+    spec_file.write_text(TINY.replace("total_steps: 3000", "total_steps: 12000"))
+    reference = tmp_path / "reference"
+    cmd = [sys.executable, "-m", "metricwrap.cli", "train", str(spec_file), "--seed", "5",
+           "--no-progress"]
+    subprocess.run(cmd + ["--out", str(reference)], check=True, capture_output=True, timeout=300)
+
+    run = tmp_path / "killed"
+    proc = subprocess.Popen(cmd + ["--out", str(run)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (run / "checkpoint.pt").exists():
+            try:
+                if checkpoint.load(run / "checkpoint.pt")["iteration"] >= 3:
+                    break
+            except Exception:  # noqa: BLE001 - being replaced this instant; the rename is atomic
+                pass
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (run / "policy.pt").exists(), "the run finished before it could be killed"
+    killed_at = checkpoint.load(run / "checkpoint.pt")["iteration"]
+    text = (run / "metrics.csv").read_text()
+    assert text.endswith("\n") or text.count("\n") >= 1  # at most a torn last line, dropped on resume
+
+    subprocess.run([sys.executable, "-m", "metricwrap.cli", "train", str(spec_file), "--resume",
+                    str(run), "--no-progress"], check=True, capture_output=True, timeout=300)
+    assert "resumed at iteration" in (run / "log.txt").read_text()
+    assert killed_at >= 3
+    assert rows(run) == rows(reference)
+
+
+class NaNAfter(gym.Wrapper):
+    def __init__(self, env, after):
+        super().__init__(env)
+        self.after, self.t = after, 0
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        self.t += 1
+        if self.t > self.after:
+            obs = obs * np.nan
+        return obs, r, term, trunc, info
+
+
+gym.register("NaNPendulum-v0", entry_point=lambda **k: NaNAfter(gym.make("Pendulum-v1",
+                                                                       max_episode_steps=40), 600))
+
+
+def test_nan_observation_stops_with_a_clear_message_and_a_good_checkpoint(tmp_path):
+    spec = load_spec_text(TINY.replace("id: Pendulum-v1", "id: NaNPendulum-v0")
+                          .replace("  max_episode_steps: 40\n", ""))
+    with pytest.raises(RunError, match="non-finite observation") as err:
+        train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    assert "last good checkpoint" in str(err.value)
+    state = checkpoint.load(tmp_path / "run" / "checkpoint.pt")
+    assert state["iteration"] == int(rows(tmp_path / "run")[-1]["iteration"])  # log and checkpoint agree
+    assert "stopped:" in (tmp_path / "run" / "log.txt").read_text()
+
+
+def test_nan_metric_component_names_the_component(tmp_path):
+    spec = load_spec_text(TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "log(mean(obs[0] > 2))"'))
+    with pytest.raises(RunError, match="metric.components.upright"):
+        train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+
+
+@pytest.mark.parametrize("method", ["ppo", "single_reward", "reinforce"])
+def test_baselines_run_through_the_same_trainer(tmp_path, method):
+    spec = load_spec_text(TINY + f"  method: {method}\n")
+    result = train(spec, seed=0, run_dir=tmp_path / method, progress=False)
+    assert result.env_steps >= 3000 and np.isfinite(result.final_metric)
+
+
+def test_engineered_reward_replaces_the_env_reward(tmp_path):
+    spec = load_spec_text(TINY + "  method: ppo\n  engineered_reward: \"obs[0] - 0.1 * abs(action[0])\"\n")
+    result = train(spec, seed=0, run_dir=tmp_path / "eng", progress=False)
+    assert np.isfinite(result.final_metric)
+
+
+def test_rollout_window_bootstraps_at_its_end():
+    from metricwrap.agents import Rollout
+
+    T, N, D = 6, 1, 1
+    values = torch.arange(T, dtype=torch.float32).reshape(T, N, D)
+    ro = Rollout(obs=torch.zeros(T, N, 2), actions=torch.zeros(T, N, 1), env_actions=torch.zeros(T, N, 1),
+                 logprobs=torch.zeros(T, N), values=values, terminated=torch.zeros(T, N, dtype=torch.bool),
+                 truncated=torch.zeros(T, N, dtype=torch.bool), bootstrap_values=torch.zeros(T, N, D),
+                 next_value=torch.full((N, D), 99.0), env_reward=torch.zeros(T, N),
+                 episode_start=torch.zeros(T, N, dtype=torch.bool))
+    w = window(ro, 1, 3)
+    assert w.num_steps == 3 and w.values[:, 0, 0].tolist() == [1.0, 2.0, 3.0]
+    assert w.next_value.item() == 4.0
+    assert window(ro, 3, 3).next_value.item() == 99.0
+
+
+@pytest.mark.slow
+def test_cli_train_reacher_20000_steps(tmp_path):
+    out = tmp_path / "reacher"
+    proc = subprocess.run([sys.executable, "-m", "metricwrap.cli", "train", "specs/reacher.yaml",
+                           "--steps", "20000", "--out", str(out), "--no-progress"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "final metric" in proc.stdout
+    assert int(rows(out)[-1]["env_steps"]) >= 20000
