@@ -15,6 +15,7 @@ from .protocol import AgentBackend, Backend
 from .registry import UnknownBackendError
 
 registry.register(_PPO_BACKEND, replace=True)
+registry.register_lazy("rsl_rl", "metricwrap.agents.rsl_rl:BACKEND")
 
 __all__ = [
     "AgentBackend",
