@@ -45,8 +45,10 @@ def aggregate(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 50):
 
 
 def plot_runs(runs: list[Path], out: Path, title: str | None = None,
-              labels: dict[Path, str] | None = None) -> dict[str, dict[str, float]]:
-    """Draw one curve per group of runs; return the final mean ± se per group."""
+              labels: dict[Path, str] | None = None,
+              references: dict[str, float] | None = None) -> dict[str, dict[str, float]]:
+    """Draw one curve per group of runs (and dashed lines for fixed ``references``, e.g.
+    hand-made controllers); return the final mean ± se per group."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -68,6 +70,9 @@ def plot_runs(runs: list[Path], out: Path, title: str | None = None,
         finals = np.array([v[-1] for _, v in curves])
         summary[label] = {"mean": float(finals.mean()), "n": len(finals),
                           "se": float(finals.std(ddof=1) / np.sqrt(len(finals))) if len(finals) > 1 else 0.0}
+    for name, value in (references or {}).items():
+        ax.axhline(value, linestyle="--", linewidth=1, color="gray")
+        ax.annotate(name, (0, value), fontsize=7, color="dimgray", va="bottom")
     ax.set_xlabel("env steps (all steps the method used)")
     ax.set_ylabel("metric ρ(E[ν])")
     ax.set_title(title or "learning curves (mean, ± s.e. dark, ± s.d. light)")

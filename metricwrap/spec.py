@@ -114,6 +114,10 @@ class OuterSpec(Strict):
     initial_trajectories: int | None = Field(
         None, ge=1, description="random-policy trajectories to start with (default: capacity)")
     inner_iterations: int = Field(2, ge=1, description="PPO iterations per outer iteration")
+    rollout_trajectories: bool = Field(
+        True, description="also add the episodes that finish in the inner loop's training "
+                          "rollouts to 𝔅 (free data: no extra env steps; Algorithm 1 adds only "
+                          "the n_E trajectories of the kept policy — set false for the paper's)")
 
 
 class AgentSpec(Strict):

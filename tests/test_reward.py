@@ -120,3 +120,16 @@ def test_agent_rewards_mix_online_and_target():
         learner.net.body[0].bias.zero_(), learner.target.body[0].bias.zero_()
     r = learner.rewards(torch.tensor([[[1.0]]]), torch.zeros(1, 1, 1))
     assert r.item() == pytest.approx(0.25 * 2 + 0.75 * 1)
+
+
+def test_rescaling_the_polynomial_keeps_its_function():
+    from metricwrap.reward.aggregator import PolynomialRhoHat, set_scale
+
+    p = PolynomialRhoHat(dim=2, degree=2)
+    with torch.no_grad():
+        p.coef.copy_(torch.arange(1.0, 6.0))
+        p.bias.fill_(0.5)
+    y = torch.randn(7, 2)
+    before = p(y)
+    set_scale(p, mu=3.0, sigma=4.0)
+    torch.testing.assert_close(p(y), before)

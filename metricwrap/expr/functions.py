@@ -78,6 +78,15 @@ def _cp(name: str) -> Impl:
     return build
 
 
+def _no_convex_form(name: str) -> Impl:
+    def build(*args: Any) -> Any:
+        from ..errors import ExprError
+
+        raise ExprError(f"{name}() has no convex form (curvature unknown)")
+
+    return build
+
+
 def _cp_mean(v: Any) -> Any:
     import cvxpy as cp
 
@@ -97,6 +106,12 @@ FUNCTIONS: dict[str, Function] = {
                  np.abs, torch.abs, _cp("abs")),
         Function("square", "square(x)", "x²", "elementwise",
                  np.square, torch.square, _cp("square")),
+        Function("cos", "cos(x)", "cosine (no curvature certificate)", "elementwise",
+                 np.cos, torch.cos, _no_convex_form("cos")),
+        Function("sin", "sin(x)", "sine (no curvature certificate)", "elementwise",
+                 np.sin, torch.sin, _no_convex_form("sin")),
+        Function("tanh", "tanh(x)", "hyperbolic tangent (no curvature certificate)", "elementwise",
+                 np.tanh, torch.tanh, _no_convex_form("tanh")),
         Function("power", "power(x, p)", "x to a constant power p", "special",
                  np.power, torch.pow, _cp("power")),
         Function("min", "min(x) | min(a, b, ...)",

@@ -62,6 +62,16 @@ class KnownFormRhoHat(nn.Module):
 
 
 def set_scale(rho_hat: nn.Module, mu: float, sigma: float) -> None:
+    """Move (μ, σ) to the current spread of the true scores without changing ρ̂ itself.
+
+    For the polynomial, μ + σ·(ξ·φ(y) + b) = μ' + σ'·(ξ'·φ(y) + b') with ξ' = ξ·σ/σ' and
+    b' = (μ + σ·b − μ')/σ': the fitted function survives the rescaling exactly.
+    """
+    sigma = max(sigma, 1e-6)
     with torch.no_grad():
+        if isinstance(rho_hat, PolynomialRhoHat):
+            old_mu, old_sigma = rho_hat.mu.item(), rho_hat.sigma.item()
+            rho_hat.coef.mul_(old_sigma / sigma)
+            rho_hat.bias.copy_((old_mu + old_sigma * rho_hat.bias - mu) / sigma)
         rho_hat.mu.fill_(mu)
-        rho_hat.sigma.fill_(max(sigma, 1e-6))
+        rho_hat.sigma.fill_(sigma)

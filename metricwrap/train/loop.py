@@ -150,10 +150,13 @@ class Trainer:
         for _ in range(o.inner_iterations):
             stats.update(_checked(self.agent.learn(self.runner, self.reward.rewards, rho_hat),
                                   "policy update"))
+        from_rollouts = self.runner.pop_finished() if o.rollout_trajectories else []
         self.runner.pop_finished()
         t0 = time.perf_counter()
         new, cand_stats = self._optimistic_update(rho_hat)
         timing["time/candidates"] = time.perf_counter() - t0
+        new = attach_nu(self.metric, from_rollouts) + new
+        cand_stats["buffer/added"] = float(len(new))
         for traj in new:
             self.buffer.add(traj)
         self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in new]),
@@ -187,6 +190,7 @@ class Trainer:
         for k in range(o.candidates):
             cand = self.agent.clone(seed=derive_seed(self.seed, self.iteration, _SELECT, 100 + k))
             self._candidate_update(cand, rho_hat)
+            self.runner.pop_finished()  # candidates' training episodes are not the kept policy's
             ev = evaluate(cand, self.eval_runner, self.metric, 1, "select",
                           derive_seed(self.seed, self.iteration, _SELECT, k))
             scores.append(ev.score)

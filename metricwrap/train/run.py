@@ -27,7 +27,7 @@ STAT_COLUMNS = [
     "reward/loss", "reward/fit", "reward/diversity", "reward/kept_score", "reward/all_score",
     "reward/learned_mean", "policy_loss", "value_loss", "entropy", "approx_kl",
     "clip_fraction", "explained_variance", "rho_hat_of_j_hat", "action_std",
-    "candidates/best", "candidates/mean", "reinforce/episodes",
+    "candidates/best", "candidates/mean", "buffer/added", "reinforce/episodes",
     "time/reward_fit", "time/rollout", "time/reward_inference", "time/ppo_update",
     "time/candidates", "time/eval",
 ]

@@ -1,0 +1,88 @@
+"""Shared machinery of the comparison benchmarks: run methods × seeds at equal total env steps
+through `metricwrap train` (resumable: finished runs are kept, interrupted ones resumed),
+then aggregate the run directories into a table and a learning-curve plot."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+@dataclass(frozen=True)
+class Method:
+    label: str
+    spec: str
+    sets: tuple[str, ...] = ()
+
+
+def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:
+    run = out / method.label / f"seed{seed}"
+    if (run / "policy.pt").exists():
+        return run
+    cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", method.spec, "--no-progress"]
+    if (run / "checkpoint.pt").exists():
+        cmd += ["--resume", str(run)]
+    else:
+        cmd += ["--seed", str(seed), "--steps", str(steps), "--out", str(run)]
+    for s in method.sets:
+        cmd += ["--set", s]
+    run.parent.mkdir(parents=True, exist_ok=True)
+    with open(run.parent / f"seed{seed}.log", "a") as log:
+        subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, check=True)
+    return run
+
+
+def run_matrix(methods: list[Method], seeds: list[int], steps: int, out: Path,
+               workers: int = 2) -> dict[str, list[Path]]:
+    jobs = [(m, s) for s in seeds for m in methods]
+    with ThreadPoolExecutor(workers) as pool:
+        runs = list(pool.map(lambda job: run_one(job[0], job[1], steps, out), jobs))
+    grouped: dict[str, list[Path]] = {}
+    for (m, _), run in zip(jobs, runs):
+        grouped.setdefault(m.label, []).append(run)
+    return grouped
+
+
+def final_metrics(run: Path, last: int = 1) -> float:
+    """Mean of the last ``last`` evaluated metrics of a run."""
+    with open(run / "metrics.csv") as fh:
+        vals = [float(r["metric"]) for r in csv.DictReader(fh) if r["metric"]]
+    return float(np.mean(vals[-last:]))
+
+
+def env_steps(run: Path) -> int:
+    with open(run / "metrics.csv") as fh:
+        return int(list(csv.DictReader(fh))[-1]["env_steps"])
+
+
+def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
+    lines = ["| method | final metric (mean ± s.e.) | s.d. | seeds | env steps (mean) |",
+             "|---|---:|---:|---:|---:|"]
+    for label, runs in grouped.items():
+        v = np.array([final_metrics(r, last) for r in runs])
+        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
+        sd = v.std(ddof=1) if len(v) > 1 else 0.0
+        steps = int(np.mean([env_steps(r) for r in runs]))
+        lines.append(f"| {label} | {v.mean():.4f} ± {se:.4f} | {sd:.4f} | {len(v)} | {steps:,} |")
+    return lines
+
+
+def header(title: str, command: str) -> list[str]:
+    import platform
+
+    commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
+    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                if ln.startswith("model name")), "unknown")
+    return [f"# {title}", "", f"- command: `{command}`", f"- commit: {commit}",
+            f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+            f"- machine: {platform.node()}, nproc={subprocess.getoutput('nproc')}, {cpu}", ""]

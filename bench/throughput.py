@@ -1,0 +1,129 @@
+"""Env steps per second: our `ppo` baseline and `lr4gpm` vs Stable-Baselines3 PPO on Hopper-v5.
+
+Same rollout size (2048), minibatch (64), epochs (10), network (64, 64), one env, one torch
+thread, side by side in one process and interleaved over repeats (ratios are what count on a
+shared machine). Periodic evaluation is excluded from all three (SB3 has none); `lr4gpm`'s
+steps include every candidate rollout and candidate evaluation.
+
+    .venv/bin/python bench/throughput.py --steps 20480 --repeats 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+COMMON = {"agent.params.num_steps": 2048, "agent.params.minibatch_size": 64,
+          "agent.params.update_epochs": 10, "agent.params.hidden_sizes": [64, 64]}
+
+
+def run_sb3(steps: int, seed: int) -> dict:
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    env = gym.make("Hopper-v5")
+    model = PPO("MlpPolicy", env, n_steps=2048, batch_size=64, n_epochs=10, seed=seed,
+                device="cpu", policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    dt = time.perf_counter() - t0
+    env.close()
+    return {"steps": steps, "seconds": dt}
+
+
+def run_ours(method: str, steps: int, seed: int) -> dict:
+    from metricwrap.loader import load_spec
+    from metricwrap.train.loop import Trainer
+
+    spec = load_spec(ROOT / "specs/hopper.yaml", {**COMMON, "train.method": method})
+    trainer = Trainer(spec, seed)
+    parts: dict[str, float] = defaultdict(float)
+    t0 = time.perf_counter()
+    trainer.fill_buffer()
+    parts["time/random_fill"] += time.perf_counter() - t0
+    while trainer.counter.method < steps:
+        stats = trainer.iterate()
+        for k, v in stats.items():
+            if k.startswith("time/"):
+                parts[k] += v
+    dt = time.perf_counter() - t0
+    trainer.close()
+    out = {"steps": trainer.counter.method, "seconds": dt, "parts": dict(parts),
+           "phases": {k: v for k, v in trainer.counter.items()}}
+    return out
+
+
+def machine() -> str:
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    return f"{platform.node()}, {torch.get_num_threads()} torch thread(s), nproc={subprocess.getoutput('nproc')}, {cpu}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=20480)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench/results/throughput.md")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    results: dict[str, list[dict]] = defaultdict(list)
+    for r in range(args.repeats):
+        for name, fn in (("sb3_ppo", lambda: run_sb3(args.steps, r)),
+                         ("ppo", lambda: run_ours("ppo", args.steps, r)),
+                         ("lr4gpm", lambda: run_ours("lr4gpm", args.steps, r))):
+            res = fn()
+            res["fps"] = res["steps"] / res["seconds"]
+            results[name].append(res)
+            print(f"repeat {r} {name}: {res['steps']} steps in {res['seconds']:.1f} s = "
+                  f"{res['fps']:.0f} steps/s", flush=True)
+    fps = {k: statistics.median(x["fps"] for x in v) for k, v in results.items()}
+    # wall time for the same env steps = steps / fps
+    lr_ratio = fps["ppo"] / fps["lr4gpm"]
+    lr = results["lr4gpm"][-1]
+    total = lr["seconds"]
+    commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
+    lines = [
+        "# Throughput: our PPO and LR4GPM vs Stable-Baselines3 PPO (Hopper-v5)", "",
+        f"- command: `.venv/bin/python bench/throughput.py --steps {args.steps} --repeats {args.repeats}`",
+        f"- commit: {commit}", f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        f"- machine: {machine()}",
+        "- setting: 1 env, rollout 2048, minibatch 64, 10 epochs, MLP (64, 64), periodic "
+        "evaluation excluded; medians over repeats, interleaved", "",
+        "| runner | env steps/s (median) | runs |", "|---|---:|---|",
+    ]
+    for k in ("sb3_ppo", "ppo", "lr4gpm"):
+        lines.append(f"| {k} | {fps[k]:,.0f} | {', '.join(f'{x['fps']:,.0f}' for x in results[k])} |")
+    lines += [
+        "", f"- **our PPO / SB3 PPO = {fps['ppo'] / fps['sb3_ppo']:.2f}×** (target ≥ 1.5×)",
+        f"- **LR4GPM wall time / our PPO wall time for the same env steps = {lr_ratio:.2f}×** "
+        "(target ≤ 1.5×)", "",
+        f"Where LR4GPM's time goes (last repeat, {lr['steps']} env steps in {total:.1f} s; env "
+        f"steps by phase: {lr['phases']}):", "", "| part | seconds | share |", "|---|---:|---:|",
+    ]
+    for k, v in sorted(lr["parts"].items(), key=lambda kv: -kv[1]):
+        lines.append(f"| {k.removeprefix('time/')} | {v:.2f} | {100 * v / total:.0f} % |")
+    other = total - sum(lr["parts"].values())
+    lines.append(f"| other (clones, buffer, bookkeeping) | {other:.2f} | {100 * other / total:.0f} % |")
+    lines += ["", "`candidates` is the whole optimistic update: each candidate's rollout and PPO "
+              "update plus its evaluation episodes (also counted in rollout/ppo_update above only "
+              "for the inner loop)."]
+    args.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
