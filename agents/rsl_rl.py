@@ -30,6 +30,7 @@ import contextlib
 import copy
 import io
 import time
+import types
 from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
@@ -88,8 +89,8 @@ class MissingExtraError(ImportError, UserError):
     """rsl-rl is not installed: an ImportError that the CLI prints as one line."""
 
 
-def _rsl_rl() -> Any:
-    """Import rsl-rl (and the adapter, which needs it) on first use."""
+def _rsl_rl() -> types.SimpleNamespace:
+    """Import rsl-rl (and the adapter, which needs it) on first use: the classes we build."""
     try:
         from rsl_rl.algorithms import PPO
         from rsl_rl.models import MLPModel
@@ -104,16 +105,10 @@ def _rsl_rl() -> Any:
         raise MissingExtraError(
             "agent.backend: rsl_rl needs rsl-rl, which is not installed "
             f"({err}); install it with: pip install 'metricwrap[rsl-rl]'") from err
-    return _Lib(PPO, MLPModel, GaussianDistribution, OnPolicyRunner, RolloutStorage,
-                rsl_rl_env.RunnerVecEnv)
-
-
-class _Lib:
-    def __init__(self, PPO, MLPModel, GaussianDistribution, OnPolicyRunner, RolloutStorage,
-                 RunnerVecEnv) -> None:
-        self.PPO, self.MLPModel, self.GaussianDistribution = PPO, MLPModel, GaussianDistribution
-        self.OnPolicyRunner, self.RolloutStorage = OnPolicyRunner, RolloutStorage
-        self.RunnerVecEnv = RunnerVecEnv
+    return types.SimpleNamespace(
+        PPO=PPO, MLPModel=MLPModel, GaussianDistribution=GaussianDistribution,
+        OnPolicyRunner=OnPolicyRunner, RolloutStorage=RolloutStorage,
+        RunnerVecEnv=rsl_rl_env.RunnerVecEnv)
 
 
 class RslRlAgent:
@@ -290,7 +285,7 @@ class RslRlAgent:
             "action_std": alg.get_policy().output_std.detach().mean().item(),
             "explained_variance": float(
                 1 - (storage.returns - storage.values).var() / storage.returns.var().clamp_min(1e-8)),
-            "reward/learned_mean": float(env.scalar_reward_sum) / (env.num_envs * steps),
+            "reward/learned_mean": env.scalar_reward_sum / (env.num_envs * steps),
             "time/rollout": t1 - t0 - env.reward_time,
             "time/reward_inference": env.reward_time,
             "time/ppo_update": t2 - t1,

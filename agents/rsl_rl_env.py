@@ -27,10 +27,9 @@ This module imports rsl-rl; `metricwrap.agents.rsl_rl` imports it only when a ba
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
-
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -78,12 +77,15 @@ class RunnerVecEnv(VecEnv):
 
     def _resize(self, num_envs: int) -> None:
         self.num_envs = int(num_envs)
-        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        # The per-step bookkeeping is numpy: a torch call on a tiny tensor costs several µs.
+        # episode_length_buf is a torch view of the numpy counter, as rsl-rl expects a tensor.
+        self._episode_length = np.zeros(self.num_envs, dtype=np.int64)
+        self.episode_length_buf = torch.from_numpy(self._episode_length)
         # Per env: R_ψ of the running episode so far, γ^k for its next step, and whether the
         # episode was seen from its first step (only those give an unbiased R_ψ(η)).
-        self._return = torch.zeros(self.num_envs, self.reward_dim)
-        self._discount = torch.ones(self.num_envs)
-        self._tracked = torch.zeros(self.num_envs, dtype=torch.bool)
+        self._return = np.zeros((self.num_envs, self.reward_dim))
+        self._discount = np.ones(self.num_envs)
+        self._tracked = np.zeros(self.num_envs, dtype=bool)
         self._runner_key: tuple | None = None  # (runner id, its step count) when last unbound
 
     # ---- binding ---------------------------------------------------------------------------
@@ -101,21 +103,21 @@ class RunnerVecEnv(VecEnv):
         if int(runner.num_envs) != self.num_envs:
             self._resize(int(runner.num_envs))
         if self._key(runner) != self._runner_key:
-            self._tracked.zero_()
-            self.episode_length_buf.zero_()
+            self._tracked[:] = False
+            self._episode_length[:] = 0
         start = getattr(runner, "episode_start", None)
         if start is not None:
-            start = torch.as_tensor(np.asarray(start, dtype=bool))
+            start = np.asarray(start, dtype=bool)
             self._restart(start)
-            self.episode_length_buf[start] = 0
+            self._episode_length[start] = 0
         self.max_episode_length = _max_episode_length(runner)
         self.runner, self.reward_fn, self.phase = runner, reward_fn, phase
-        self.weights = None if weights is None else weights.detach().float()
-        self.episode_returns: list[torch.Tensor] = []
-        self.reward_sum = torch.zeros(self.reward_dim)
+        self.weights = None if weights is None else weights.detach().double().numpy()
+        self.episode_returns: list[np.ndarray] = []
+        self.reward_sum = np.zeros(self.reward_dim)
         self.reward_count = 0
         self.reward_time = 0.0  # seconds spent in reward_fn since bind
-        self.scalar_reward_sum = torch.zeros(())  # Σ over steps and envs of the fed rewards
+        self.scalar_reward_sum = 0.0  # Σ over steps and envs of the rewards fed to rsl-rl
 
     def unbind(self) -> None:
         """Forget the runner and the reward function (remembering where the runner stood)."""
@@ -127,7 +129,7 @@ class RunnerVecEnv(VecEnv):
         recorder = getattr(runner, "recorder", None)
         return (id(runner), getattr(recorder, "steps", None) if recorder is not None else object())
 
-    def _restart(self, envs: torch.Tensor) -> None:
+    def _restart(self, envs: np.ndarray) -> None:
         self._return[envs] = 0.0
         self._discount[envs] = 1.0
         self._tracked |= envs
@@ -155,29 +157,31 @@ class RunnerVecEnv(VecEnv):
                               self._low, self._high)
         obs = np.asarray(self.runner.obs, dtype=np.float32)  # s_t, before the step
         result = self.runner.step(env_actions, self.phase)
-        terminated = torch.from_numpy(np.asarray(result.terminated, dtype=bool))
-        truncated = torch.from_numpy(np.asarray(result.truncated, dtype=bool))
-        dones = terminated | truncated
+        truncated = np.asarray(result.truncated, dtype=bool)
+        dones = np.asarray(result.terminated, dtype=bool) | truncated
         if self.reward_fn is None:
-            rewards = torch.from_numpy(np.asarray(result.reward, dtype=np.float32))
+            rewards = np.asarray(result.reward, dtype=np.float32)
         else:
             rewards = self._learned_reward(obs, env_actions, dones)
-        self.scalar_reward_sum += rewards.sum()
-        self.episode_length_buf += 1
-        self.episode_length_buf[dones] = 0
+        mean_reward = float(rewards.mean())
+        self.scalar_reward_sum += mean_reward * self.num_envs
+        self._episode_length += 1
+        self._episode_length[dones] = 0
         next_obs = torch.from_numpy(np.asarray(result.next_obs, dtype=np.float32))
-        extras = {"time_outs": truncated, "log": {"/reward/scalarised": rewards.mean()}}
-        return TensorDict({"policy": next_obs}, batch_size=[self.num_envs]), rewards, dones, extras
+        extras = {"time_outs": torch.from_numpy(truncated),
+                  "log": {"/reward/scalarised": mean_reward}}
+        return (TensorDict({"policy": next_obs}, batch_size=[self.num_envs]),
+                torch.from_numpy(rewards), torch.from_numpy(dones), extras)
 
     def _learned_reward(self, obs: np.ndarray, env_actions: np.ndarray,
-                        dones: torch.Tensor) -> torch.Tensor:
+                        dones: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         vector = self.reward_fn(torch.from_numpy(obs)[None], torch.from_numpy(env_actions)[None])
         self.reward_time += time.perf_counter() - t0
         if tuple(vector.shape) != (1, self.num_envs, self.reward_dim):
             raise ValueError(f"reward_fn must return shape (1, {self.num_envs}, "
                              f"{self.reward_dim}) for one step; got {tuple(vector.shape)}")
-        vector = vector[0].detach().float()
+        vector = vector[0].detach().double().numpy()
         # R_ψ(η) += γ^k r_ψ(s_k, a_k), per env; an episode that ended is complete.
         self._return += self._discount[:, None] * vector
         self._discount *= self.gamma
@@ -186,32 +190,35 @@ class RunnerVecEnv(VecEnv):
         if dones.any():
             complete = dones & self._tracked
             if complete.any():
-                self.episode_returns.append(self._return[complete].clone())
+                self.episode_returns.append(self._return[complete].copy())
             self._restart(dones)
-        return vector @ self.weights  # r_t = ∇ρ̂(Ĵ) · r_ψ(s_t, a_t)
+        return (vector @ self.weights).astype(np.float32)  # r_t = ∇ρ̂(Ĵ) · r_ψ(s_t, a_t)
 
     # ---- what the rollout says about J ------------------------------------------------------
 
     def j_hat(self) -> torch.Tensor | None:
-        """Ĵ from the steps since `bind`: the mean R_ψ(η) of the episodes seen whole; without
-        one, the stationary approximation mean_t r_ψ / (1 − γ). ``None`` if nothing was scored."""
+        """Ĵ ``(D',)`` from the steps since `bind`: the mean R_ψ(η) of the episodes seen whole;
+        without one, the stationary approximation mean_t r_ψ / (1 − γ). ``None`` if nothing
+        was scored."""
         if self.episode_returns:
-            return torch.cat(self.episode_returns).mean(0)
-        if self.reward_count == 0:
+            j = np.concatenate(self.episode_returns).mean(0)
+        elif self.reward_count == 0:
             return None
-        return self.reward_sum / self.reward_count / (1.0 - self.gamma)
+        else:
+            j = self.reward_sum / self.reward_count / (1.0 - self.gamma)
+        return torch.from_numpy(j).float()
 
     def carry_state(self) -> dict:
         """The running episodes' bookkeeping, for an agent's copy (see `load_carry_state`)."""
-        return {"num_envs": self.num_envs, "return": self._return.clone(),
-                "discount": self._discount.clone(), "tracked": self._tracked.clone(),
-                "episode_length_buf": self.episode_length_buf.clone(), "key": self._runner_key}
+        return {"num_envs": self.num_envs, "return": self._return.copy(),
+                "discount": self._discount.copy(), "tracked": self._tracked.copy(),
+                "episode_length": self._episode_length.copy(), "key": self._runner_key}
 
     def load_carry_state(self, state: dict) -> None:
         self._resize(state["num_envs"])
-        self._return, self._discount = state["return"].clone(), state["discount"].clone()
-        self._tracked = state["tracked"].clone()
-        self.episode_length_buf = state["episode_length_buf"].clone()
+        self._return, self._discount = state["return"].copy(), state["discount"].copy()
+        self._tracked = state["tracked"].copy()
+        self._episode_length[:] = state["episode_length"]
         self._runner_key = state["key"]
 
 

@@ -4,6 +4,7 @@ checkpoints, the optional import, and one short real training run through the tr
 from __future__ import annotations
 
 import csv
+import doctest
 import io
 import subprocess
 import sys
@@ -16,11 +17,12 @@ from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from metricwrap.agents import registry
 from metricwrap.agents.rsl_rl import BACKEND, MissingExtraError, RslRlAgent, RslRlConfig
+
 from metricwrap.errors import UserError
 from metricwrap.runner import EnvRunner, StepCounter
 
 pytest.importorskip("rsl_rl")
-from metricwrap.agents.rsl_rl_env import (  # noqa: E402  (needs rsl-rl)
+from metricwrap.agents.rsl_rl_env import (  # needs rsl-rl: after the skip
     UNLIMITED_EPISODE_LENGTH,
     RunnerVecEnv,
     _max_episode_length,
@@ -156,6 +158,12 @@ def test_j_hat_without_a_finished_episode_is_the_stationary_approximation():
 
 
 # ---- the agent ------------------------------------------------------------------------------
+
+def test_docstring_examples_run():
+    from metricwrap.agents import rsl_rl as module
+
+    assert doctest.testmod(module).failed == 0
+
 
 def test_config_defaults_match_the_builtin_ppo_and_errors_name_the_field():
     c = RslRlConfig()
