@@ -125,7 +125,11 @@ def main() -> None:
         "update and computes values and log-probabilities after the rollout in one batch;",
         "rsl-rl runs actor, critic and log-probability in torch at every step (it is built for",
         "thousands of GPU envs per step), so on one CPU env its rollout pays torch's per-call",
-        "overhead several times per step.",
+        "overhead several times per step. With lr4gpm the rsl_rl adapter also calls the reward",
+        "network once per step (r_t = w · r_ψ(s_t, a_t) is fed to rsl-rl as the step happens),",
+        "where the built-in ppo scores a whole rollout in one batched pass after it.",
+        "Final metrics: after about 20 PPO iterations, far from convergence; they show that both",
+        "backends learn, not which learns better (one seed).",
     ]
     RESULTS.write_text("\n".join(lines) + "\n")
     print(f"wrote {RESULTS.relative_to(ROOT)}")
