@@ -141,7 +141,9 @@ def schema(out: Optional[Path] = typer.Option(None, help="write to a file instea
 
 
 # ---- commands contributed by optional parts (each imports its extra only when run) ----------
-# metricwrap sweep / tune: registered here by metricwrap.sweep (optional extra metricwrap[sweep])
+from .sweep.commands import register as _register_sweep  # noqa: E402 (imports no ray/optuna)
+
+_register_sweep(app)
 
 
 def main(argv: list[str] | None = None) -> None:

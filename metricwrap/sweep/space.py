@@ -1,0 +1,198 @@
+"""The search space of ``metricwrap tune``: a YAML file of distributions over spec paths,
+validated like a spec (Pydantic, ``extra="forbid"``, errors located as ``file:line:col``).
+
+    # specs/spaces/tiny_space.yaml
+    params:
+      agent.params.learning_rate: {type: loguniform, low: 1.0e-4, high: 3.0e-3}
+      agent.params.clip_coef:     {type: uniform, low: 0.1, high: 0.3}
+      agent.params.update_epochs: {type: int, low: 1, high: 4}
+      agent.params.activation:    {type: categorical, choices: [tanh, relu]}
+
+Each key is a dotted spec path, as in ``--set``. :func:`check_against_spec` loads the spec at
+both ends of every range (and at every choice), so a path or a bound the spec rejects is an
+error located in the space file before any trial runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
+from ruamel.yaml.comments import CommentedMap
+from ruamel.yaml.error import MarkedYAMLError
+
+from ..errors import SpecError
+from ..loader import SpecSource, _format_validation, _plain, _yaml, load_spec_text
+from ..spec import Strict
+
+Scalar = Union[bool, int, float, str, None]
+
+
+def _above_low(high: float, info: ValidationInfo) -> float:
+    low = info.data.get("low")
+    if low is not None and not high > low:
+        raise ValueError(f"high must be greater than low ({low})")
+    return high
+
+
+class LogUniform(Strict):
+    """A float drawn log-uniformly from [low, high] (learning rates)."""
+
+    type: Literal["loguniform"]
+    low: float = Field(gt=0)
+    high: float
+    _check_high = field_validator("high")(_above_low)
+
+    def suggest(self, trial: Any, name: str) -> float:
+        return trial.suggest_float(name, self.low, self.high, log=True)
+
+    def probes(self) -> dict[str, Any]:
+        return {"low": self.low, "high": self.high}
+
+
+class Uniform(Strict):
+    """A float drawn uniformly from [low, high]."""
+
+    type: Literal["uniform"]
+    low: float
+    high: float
+    _check_high = field_validator("high")(_above_low)
+
+    def suggest(self, trial: Any, name: str) -> float:
+        return trial.suggest_float(name, self.low, self.high)
+
+    def probes(self) -> dict[str, Any]:
+        return {"low": self.low, "high": self.high}
+
+
+class IntRange(Strict):
+    """An integer from low to high inclusive, in steps of ``step`` (or log-uniformly)."""
+
+    type: Literal["int"]
+    low: int
+    high: int
+    step: int = Field(1, ge=1)
+    log: bool = False
+    _check_high = field_validator("high")(_above_low)
+
+    @model_validator(mode="after")
+    def _log_needs_unit_step(self) -> IntRange:
+        if self.log and (self.step != 1 or self.low < 1):
+            raise ValueError("log: true needs step 1 and low ≥ 1")
+        return self
+
+    def suggest(self, trial: Any, name: str) -> int:
+        return trial.suggest_int(name, self.low, self.high, step=self.step, log=self.log)
+
+    def probes(self) -> dict[str, Any]:
+        return {"low": self.low, "high": self.high}
+
+
+class Categorical(Strict):
+    """One of a list of values (numbers, strings, booleans)."""
+
+    type: Literal["categorical"]
+    choices: list[Scalar] = Field(min_length=1)
+
+    def suggest(self, trial: Any, name: str) -> Any:
+        return trial.suggest_categorical(name, self.choices)
+
+    def probes(self) -> dict[str | int, Any]:
+        return dict(enumerate(self.choices))
+
+
+Distribution = Annotated[Union[LogUniform, Uniform, IntRange, Categorical],
+                         Field(discriminator="type")]
+
+
+class SearchSpace(Strict):
+    """A search space: ``params`` maps dotted spec paths to distributions."""
+
+    description: str | None = None
+    params: dict[str, Distribution] = Field(min_length=1)
+
+    _source: Any = None
+
+    @property
+    def source(self) -> SpecSource | None:
+        return self._source
+
+    def suggest(self, trial: Any) -> dict[str, Any]:
+        """Ask an Optuna trial for one value per path: the overrides of one trial."""
+        return {path: dist.suggest(trial, path) for path, dist in self.params.items()}
+
+
+def load_space(path: str | Path) -> SearchSpace:
+    """Load and validate a search-space file; errors are located ``file:line:col``."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise SpecError(f"cannot read search space: {err.strerror}", file=str(path)) from None
+    return load_space_text(text, str(path))
+
+
+def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
+    try:
+        doc = _yaml().load(text)
+    except MarkedYAMLError as err:
+        mark = err.problem_mark
+        raise SpecError(f"invalid YAML: {err.problem}", file=file,
+                        line=mark.line + 1 if mark else None,
+                        col=mark.column + 1 if mark else None) from None
+    if not isinstance(doc, CommentedMap):
+        raise SpecError("a search space must be a YAML mapping with 'params'", file=file,
+                        line=1, col=1)
+    source = SpecSource(file, doc)
+    try:
+        space = SearchSpace.model_validate(_plain(doc))
+    except ValidationError as exc:
+        # an unknown field first: a misspelt key also makes its intended field "missing"
+        first = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
+        loc = _without_tag(list(first["loc"]))
+        if first["type"] == "extra_forbidden":
+            model = (_TAGS.get(str(first["loc"][2])) if len(loc) == 3 and loc[0] == "params"
+                     else SearchSpace)
+            allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
+            line, col = source.key_position(loc)
+            raise SpecError(f"unknown field '{loc[-1]}'{allowed}", file=file, line=line, col=col,
+                            path=".".join(map(str, loc))) from None
+        message = (str(first["ctx"]["error"]) if first["type"] == "value_error"
+                   else _format_validation(first))
+        if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            missing = first["type"] == "union_tag_not_found"
+            message = f"{'required field type is missing; ' if missing else ''}type must be " \
+                      f"one of: {', '.join(_TAGS)}"
+            loc = loc + ["type"]
+        elif "choices" in loc[:-1] and len(loc) > loc.index("choices") + 2:
+            loc = loc[:loc.index("choices") + 2]  # drop the Scalar union's member name
+            message = "each choice must be a number, a string, a boolean or null"
+        raise source.error(loc, message) from None
+    space._source = source
+    return space
+
+
+_TAGS = {"loguniform": LogUniform, "uniform": Uniform, "int": IntRange, "categorical": Categorical}
+
+
+def _without_tag(loc: list[Any]) -> list[Any]:
+    """Pydantic puts the union's tag after the path (``params.<path>.<tag>.low``): drop it."""
+    if len(loc) > 2 and loc[0] == "params" and loc[2] in _TAGS:
+        return loc[:2] + loc[3:]
+    return loc
+
+
+def check_against_spec(space: SearchSpace, spec_text: str, spec_file: str,
+                       fixed: dict[str, Any] | None = None) -> None:
+    """Load the spec at every probe of every distribution (both ends of a range, every
+    choice); the first value the spec rejects is raised, located in the space file."""
+    src = space.source or SpecSource("<space>", CommentedMap())
+    for path, dist in space.params.items():
+        for where, value in dist.probes().items():
+            try:
+                load_spec_text(spec_text, spec_file, {**(fixed or {}), path: value})
+            except SpecError as err:
+                field = ["choices", where] if isinstance(where, int) else [where]
+                raise src.error(["params", path, *field],
+                                f"{path}={value!r} is rejected by the spec: {err}") from None

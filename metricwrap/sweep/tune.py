@@ -1,0 +1,203 @@
+"""``metricwrap tune``: an Optuna study (TPE) whose training runs execute on Ray.
+
+Optuna is used directly, through ask-and-tell, with its own storage: an SQLite file
+``OUT/optuna.db``. The study in that file is the record of the search — every trial's
+parameters, state and value, written in a transaction when it happens — so a search stopped by
+Ctrl-C or ``kill -9`` resumes by running the same command again: finished trials count toward
+``--trials``, and trials left *running* are re-run with the same parameters in the same run
+directories (where :func:`.ray_runner.run_trial` resumes their checkpoints). Ray only places
+the runs (one task per trial × seed, retried on a crash); it holds no state of the search.
+
+Objective of a trial: the mean over its seeds of the mean of the last ``last`` evaluations of
+the spec's metric (``metrics.csv``), maximised.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import io
+import json
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+from .grid import Trial
+from .ray_runner import TrialView, cluster_cpus, run_trial
+from .space import SearchSpace
+from .summary import DONE, FAILED, TrialOutcome
+
+STUDY = "metricwrap"
+
+
+@dataclass
+class SearchResult:
+    outcomes: list[TrialOutcome]
+    best_number: int | None = None
+    best_value: float | None = None
+    best_params: dict[str, Any] = field(default_factory=dict)
+    best_file: Path | None = None
+
+
+def trial_label(number: int) -> str:
+    return f"trial{number:04d}"
+
+
+def run_search(spec_text: str, spec_file: str, space: SearchSpace, *, trials: int, seeds: int,
+               out: Path, fixed: dict[str, Any] | None = None, max_concurrent: int | None = None,
+               cpus_per_trial: int = 1, max_failures: int = 2, last: int = 3,
+               sampler_seed: int = 0, console: Any = None) -> SearchResult:
+    """Run (or continue) the study in ``out`` until it has ``trials`` finished trials; write
+    ``out/best.yaml``. Needs a Ray session (:func:`.ray_runner.ray_session`)."""
+    fixed = fixed or {}
+    out.mkdir(parents=True, exist_ok=True)
+    with _only_search_in(out):
+        return _search(spec_text, spec_file, space, trials, seeds, out, fixed, max_concurrent,
+                       cpus_per_trial, max_failures, last, sampler_seed, console)
+
+
+@contextmanager
+def _only_search_in(out: Path) -> Iterator[None]:
+    """One driver per study: trials it finds *running* are then surely left over."""
+    with open(out / ".tune.lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"another metricwrap tune is running in {out}") from None
+        yield
+
+
+def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, seeds: int,
+            out: Path, fixed: dict[str, Any], max_concurrent: int | None, cpus_per_trial: int,
+            max_failures: int, last: int, sampler_seed: int, console: Any) -> SearchResult:
+    import optuna
+    import ray
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        study_name=STUDY, storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
+        direction="maximize", load_if_exists=True,
+        # constant_liar: runs in flight count as bad guesses, so parallel asks spread out
+        sampler=optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True))
+    _check_same_search(study, space, fixed, seeds, out)
+
+    def run_dir(number: int, seed: int) -> str:
+        return str(out / trial_label(number) / f"seed{seed}")
+
+    remote = ray.remote(num_cpus=cpus_per_trial, max_retries=max_failures,
+                        retry_exceptions=True)(run_trial)
+    in_flight: dict[Any, tuple[int, int]] = {}  # ObjectRef → (trial number, seed)
+    results: dict[int, list[TrialOutcome]] = {}
+    view = TrialView(trials * seeds, score="objective")
+    concurrency = max_concurrent or max(1, cluster_cpus() // cpus_per_trial)
+
+    def submit(number: int, params: dict[str, Any]) -> None:
+        results[number] = []
+        for seed in range(seeds):
+            t = Trial(trial_label(number), {**fixed, **params}, seed, run_dir(number, seed))
+            in_flight[remote.remote(t, spec_text, spec_file, last)] = (number, seed)
+            view.start(t.key)
+
+    finished_states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
+    for frozen in study.get_trials(deepcopy=False):
+        if frozen.state in finished_states:
+            for seed in range(seeds):
+                view.finish((trial_label(frozen.number), seed),
+                            TrialOutcome.load(run_dir(frozen.number, seed))
+                            or TrialOutcome(trial_label(frozen.number), seed, "", FAILED))
+    # trials left running by a stopped search: same parameters, same run directories
+    for frozen in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        submit(frozen.number, frozen.params)
+
+    def finished() -> int:
+        return len(study.get_trials(deepcopy=False, states=finished_states))
+
+    with view.live(console):
+        while True:
+            while len(in_flight) < concurrency and finished() + len(results) < trials:
+                trial = study.ask()
+                submit(trial.number, space.suggest(trial))
+            if not in_flight:
+                break
+            ready, _ = ray.wait(list(in_flight), num_returns=1)
+            number, seed = in_flight.pop(ready[0])
+            try:
+                outcome = ray.get(ready[0])
+            except ray.exceptions.RayError as err:  # crashed max_failures + 1 times
+                outcome = TrialOutcome(trial_label(number), seed, run_dir(number, seed), FAILED,
+                                       error=_last_line(err))
+            view.finish((trial_label(number), seed), outcome)
+            results[number].append(outcome)
+            if len(results[number]) == seeds:
+                _tell(study, number, results.pop(number))
+    return _result(study, seeds, run_dir, spec_text, fixed, out)
+
+
+def _tell(study: Any, number: int, outcomes: list[TrialOutcome]) -> None:
+    import optuna
+
+    values = [o.objective for o in outcomes]
+    if all(o.status == DONE for o in outcomes) and all(v is not None for v in values):
+        study.tell(number, sum(values) / len(values))  # the mean over seeds of the objective
+    else:
+        study.tell(number, state=optuna.trial.TrialState.FAIL)
+
+
+def _check_same_search(study: Any, space: SearchSpace, fixed: dict[str, Any], seeds: int,
+                       out: Path) -> None:
+    """A study resumes only with the search it was started with."""
+    key = json.dumps({"space": space.model_dump(mode="json"), "fixed": fixed, "seeds": seeds},
+                     sort_keys=True)
+    previous = study.user_attrs.get("search")
+    if previous is None:
+        study.set_user_attr("search", key)
+    elif previous != key:
+        raise UserError(f"{out / 'optuna.db'} holds a study with another search space, --set "
+                        f"or --seeds: choose another --out to start a new search")
+
+
+def _result(study: Any, seeds: int, run_dir: Any, spec_text: str, fixed: dict[str, Any],
+            out: Path) -> SearchResult:
+    import optuna
+
+    outcomes = []
+    for frozen in study.get_trials(deepcopy=False):
+        for seed in range(seeds):
+            outcome = TrialOutcome.load(run_dir(frozen.number, seed))
+            if outcome is None:
+                error = "interrupted" if frozen.state.name == "RUNNING" else "crashed"
+                outcome = TrialOutcome(trial_label(frozen.number), seed,
+                                       run_dir(frozen.number, seed), FAILED, frozen.params,
+                                       error=error)
+            outcomes.append(outcome)
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    if not done:
+        return SearchResult(outcomes)
+    best = max(done, key=lambda t: t.value)
+    best_file = write_best_spec(spec_text, {**fixed, **best.params}, out / "best.yaml",
+                                f"best of {len(done)} trials of {out / 'optuna.db'}: trial "
+                                f"{best.number}, objective {best.value:.6g}")
+    return SearchResult(outcomes, best.number, best.value, dict(best.params), best_file)
+
+
+def write_best_spec(spec_text: str, overrides: dict[str, Any], path: Path, note: str) -> Path:
+    """The spec with the best values set in place (its comments kept), ready for
+    ``metricwrap train``."""
+    from ..loader import _yaml, apply_overrides
+
+    y = _yaml()
+    doc = y.load(spec_text)
+    apply_overrides(doc, overrides)
+    doc.yaml_set_start_comment(f"{note}\nset by metricwrap tune: " +
+                               ", ".join(f"{k}={v!r}" for k, v in overrides.items()))
+    buf = io.StringIO()
+    y.dump(doc, buf)
+    path.write_text(buf.getvalue())
+    return path
+
+
+def _last_line(error: BaseException) -> str:
+    lines = [ln for ln in str(error).strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else type(error).__name__

@@ -1,0 +1,222 @@
+"""metricwrap sweep / tune: grid × seeds on Ray Tune, an Optuna search, kill and resume, a
+failing configuration, and located errors in a search-space file.
+
+The Ray tests share one local Ray (2 CPUs, no dashboard) started once for the module; the
+kill-and-resume test's subprocess joins it by address. Without the ``sweep`` extra they skip.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from metricwrap.cli import main
+from metricwrap.errors import SpecError
+from metricwrap.loader import load_spec
+from metricwrap.sweep.grid import configurations, parse_grid_override
+from metricwrap.sweep.space import check_against_spec, load_space, load_space_text
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "specs" / "tiny.yaml"
+SPACE = ROOT / "specs" / "spaces" / "tiny_space.yaml"
+LR = "agent.params.learning_rate"
+
+
+# A ν that kills its worker process once, at its 9th call (after a few checkpoints).
+CRASHING_NU = """
+import os
+import numpy as np
+
+HERE = os.path.dirname(__file__)
+
+
+def nu(trajectory):
+    count = os.path.join(HERE, "calls")
+    n = int(open(count).read()) if os.path.exists(count) else 0
+    open(count, "w").write(str(n + 1))
+    if n == 8 and not os.path.exists(os.path.join(HERE, "crashed")):
+        open(os.path.join(HERE, "crashed"), "w").close()
+        os._exit(1)
+    return float(np.sum(trajectory["reward"]))
+"""
+
+
+@pytest.fixture(scope="module")
+def user_code(tmp_path_factory):
+    """A folder on the Python path of this process and of every Ray worker."""
+    path = tmp_path_factory.mktemp("user_code")
+    (path / "crashing_nu.py").write_text(CRASHING_NU)
+    sys.path.insert(0, str(path))
+    yield path
+    sys.path.remove(str(path))
+
+
+@pytest.fixture(scope="module")
+def ray_address(user_code):
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.tune")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING,
+             log_to_driver=False, _node_ip_address="127.0.0.1",
+             runtime_env={"env_vars": {"PYTHONPATH": str(user_code)}})
+    yield ray.get_runtime_context().gcs_address
+    ray.shutdown()
+
+
+def _cli(*args: str) -> None:
+    try:
+        main(list(args))
+    except SystemExit as ex:
+        assert ex.code in (0, None), f"metricwrap {' '.join(args)} exited with {ex.code}"
+
+
+def _summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+# ---- without Ray ---------------------------------------------------------------------------
+
+def test_grid_values_are_a_yaml_list():
+    assert parse_grid_override("a.b=0.001,3e-4") == ("a.b", [0.001, 0.0003])
+    assert parse_grid_override("h=[64,64],[32]") == ("h", [[64, 64], [32]])
+    labels = [c.label for c in configurations({"h": [[64, 64], [32]], "x": ["tanh"]})]
+    assert labels == ["h=_64,64_", "h=_32_"]
+
+
+def test_space_errors_are_located(tmp_path):
+    text = ("params:\n"
+            "  agent.params.learning_rate: {type: loguniform, low: 1.0e-2, high: 1.0e-4}\n"
+            "  agent.params.clip_coef:\n"
+            "    type: uniform\n"
+            "    low: 0.1\n"
+            "    hihg: 0.3\n")
+    with pytest.raises(SpecError) as err:
+        load_space_text(text.replace("hihg", "high"), "s.yaml")
+    assert str(err.value) == ("s.yaml:2:69: params.agent.params.learning_rate.high: high must "
+                              "be greater than low (0.01)")
+    with pytest.raises(SpecError) as err:  # a misspelt key is named before the missing one
+        load_space_text(text, "s.yaml")
+    assert str(err.value).startswith("s.yaml:6:5: params.agent.params.clip_coef.hihg: unknown "
+                                     "field 'hihg' (expected one of: type, low, high)")
+    with pytest.raises(SpecError) as err:
+        load_space_text("params:\n  x: {type: logunifrom, low: 1, high: 2}\n", "s.yaml")
+    assert str(err.value).startswith("s.yaml:2:13: params.x.type: type must be one of:")
+    # a bound the spec rejects is located at that bound, in the space file
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("params:\n  agent.params.learning_rate: {type: uniform, low: -0.1, high: 0.2}\n")
+    with pytest.raises(SpecError) as err:
+        check_against_spec(load_space(bad), TINY.read_text(), str(TINY))
+    assert str(err.value).startswith(f"{bad}:2:52: params.agent.params.learning_rate.low: "
+                                     "agent.params.learning_rate=-0.1 is rejected by the spec:")
+    assert "greater than 0" in str(err.value)
+    check_against_spec(load_space(SPACE), TINY.read_text(), str(TINY))  # the shipped one is fine
+
+
+def test_missing_extra_is_one_line(monkeypatch, capsys):
+    for name in ("ray", "ray.tune", "optuna"):
+        monkeypatch.setitem(sys.modules, name, None)
+    for command in (["sweep", str(TINY)], ["tune", str(TINY), "--space", str(SPACE)]):
+        with pytest.raises(SystemExit) as ex:
+            main(command)
+        assert ex.value.code == 2
+        assert "pip install 'metricwrap[sweep]'" in capsys.readouterr().err
+
+
+# ---- on Ray --------------------------------------------------------------------------------
+
+def test_sweep_two_configurations_two_seeds(ray_address, tmp_path):
+    out = tmp_path / "sweep"
+    _cli("sweep", str(TINY), "--seeds", "2", "--set", f"{LR}=0.001,0.0003", "--out", str(out))
+    rows = _summary(out)["configurations"]
+    assert [r["label"] for r in rows] == [f"{LR}=0.001", f"{LR}=0.0003"]
+    for r in rows:
+        assert r["n"] == 2 and r["failed"] == 0
+        assert math.isfinite(r["mean"]) and math.isfinite(r["se"])
+        for seed in (0, 1):
+            assert (out / r["label"] / f"seed{seed}" / "metrics.csv").exists()
+    csv_lines = (out / "summary.csv").read_text().splitlines()
+    assert len(csv_lines) == 3 and csv_lines[0].startswith("label,n,mean,se")
+    assert (out / "curves.png").stat().st_size > 0
+
+
+def test_failing_configuration_is_reported(ray_address, tmp_path):
+    out = tmp_path / "sweep"
+    _cli("sweep", str(TINY), "--seeds", "1", "--set", f"{LR}=0.001,-1", "--out", str(out))
+    good, bad = _summary(out)["configurations"]
+    assert good["n"] == 1 and good["failed"] == 0 and math.isfinite(good["mean"])
+    assert bad["n"] == 0 and bad["failed"] == 1 and bad["mean"] is None
+    assert "tiny.yaml" in bad["errors"][0] and "learning_rate" in bad["errors"][0]
+    assert "greater than 0" in (out / "summary.csv").read_text()
+
+
+def test_kill_and_resume(ray_address, tmp_path):
+    out = tmp_path / "sweep"
+    args = ["sweep", str(TINY), "--seeds", "2", "--set", f"{LR}=0.001,0.0003",
+            "--out", str(out), "--max-concurrent", "1"]
+    proc = subprocess.Popen([sys.executable, "-m", "metricwrap.cli", *args,
+                             "--address", ray_address], cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/seed*/outcome.json")):
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, "no trial finished"
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = {p.parent: (p.read_text(), (p.parent / "metrics.csv").stat().st_mtime_ns)
+                for p in out.glob("*/seed*/outcome.json")}
+    assert 1 <= len(finished) < 4
+
+    _cli(*args, "--resume")
+    rows = _summary(out)["configurations"]
+    assert [r["n"] for r in rows] == [2, 2]
+    assert len(list(out.glob("*/seed*/policy.pt"))) == 4
+    for run, (outcome, mtime) in finished.items():
+        assert (run / "outcome.json").read_text() == outcome
+        assert (run / "metrics.csv").stat().st_mtime_ns == mtime
+        log = (run / "log.txt").read_text()
+        assert log.count("start:") == 1 and "resumed" not in log
+
+
+def test_crashed_trial_is_retried_from_its_checkpoint(ray_address, user_code, tmp_path):
+    spec = tmp_path / "crashing.yaml"
+    spec.write_text(TINY.read_text()
+                    .replace("  catalog: standard_rl\n  params: {gamma: 0.99}\n",
+                             "  components: {ret: 'crashing_nu:nu'}\n  aggregator: ret\n")
+                    .replace("total_steps: 1024", "total_steps: 2048"))
+    out = tmp_path / "sweep"
+    _cli("sweep", str(spec), "--seeds", "1", "--out", str(out))
+    assert (user_code / "crashed").exists()  # the worker did die
+    (row,) = _summary(out)["configurations"]
+    assert row["n"] == 1 and row["failed"] == 0
+    log = (out / "base" / "seed0" / "log.txt").read_text()
+    assert log.count("start:") == 1 and log.count("resumed at iteration") == 1
+    iterations = [line.split(",")[0] for line in
+                  (out / "base" / "seed0" / "metrics.csv").read_text().splitlines()[1:]]
+    assert iterations == [str(i) for i in range(9)]  # no iteration lost or repeated
+
+
+def test_optuna_search_writes_best_spec(ray_address, tmp_path):
+    import optuna
+
+    out = tmp_path / "tune"
+    _cli("tune", str(TINY), "--space", str(SPACE), "--trials", "3", "--out", str(out))
+    study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(study.trials) == 3 and len(complete) == 3
+    best = load_spec(out / "best.yaml")
+    for path, value in study.best_trial.params.items():
+        assert best.agent.params[path.split(".")[-1]] == value
+    assert len(_summary(out)["configurations"]) == 3
+    # a rerun with the same --trials finds the study complete and runs nothing
+    _cli("tune", str(TINY), "--space", str(SPACE), "--trials", "3", "--out", str(out))
+    assert len(optuna.load_study(study_name="metricwrap",
+                                 storage=f"sqlite:///{out / 'optuna.db'}").trials) == 3
