@@ -1,7 +1,7 @@
 """Iroko (fat-tree): `lr4gpm` vs `ppo` on Iroko's engineered reward vs the reference
 controllers, on the paper's metric log(throughput) − log(delay), at equal total env steps.
 
-    .venv/bin/python bench/iroko_compare.py --seeds 3 --steps 200000
+    .venv/bin/python -m bench.iroko_compare --seeds 3 --steps 200000
 
 Runs are resumable (re-running skips finished ones). The reference controllers know the
 flows; they are scored with the same metric and protocol (5 sets of n_η fresh episodes).
@@ -77,7 +77,7 @@ def main() -> None:
               labels={r: label for label, runs in grouped.items() for r in runs},
               references={k.split(" (")[0]: v for k, (v, _) in refs.items()})
     lines = header("Iroko fat-tree: LR4GPM vs PPO on the engineered reward vs reference controllers",
-                   f".venv/bin/python bench/iroko_compare.py --seeds {args.seeds} --steps {args.steps}")
+                   f".venv/bin/python -m bench.iroko_compare --seeds {args.seeds} --steps {args.steps}")
     lines += [f"Spec `{SPEC}` (fluid simulation of Iroko's fat-tree, stag_prob_0_2_3 traffic, "
               "10 s episodes); metric log(Mbit/s) − log(ms), evaluated as the mean over 5 sets of "
               "n_η = 10 fresh episodes; every env step the method used is counted (random fill, "

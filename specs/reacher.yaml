@@ -1,5 +1,8 @@
 # Reacher-v5, standard RL as a metric: ν = discounted return, ρ = identity.
-# Hyperparameters: the paper's LR4GPM table (Reacher column).
+# Hyperparameters: the paper's LR4GPM table (Reacher column), except the reward-learning and
+# outer-loop settings marked "tuned", chosen with every env step counted (see
+# bench/results/reacher_learning.md for why: the reward fit needs more gradient steps than the
+# paper's H, and fresh candidate rollouts cost 4× the training steps).
 name: reacher
 env:
   id: Reacher-v5
@@ -11,14 +14,18 @@ metric:
   concave: required        # ρ = identity is affine
 reward:
   hidden_sizes: [64, 64]   # NET_r
-  learning_rate: 0.008     # l_r
-  updates: 32              # H
+  learning_rate: 0.003     # l_r (tuned; the paper: 0.008)
+  updates: 200             # H (tuned; the paper: 32)
+  aggregator: {family: known_form}   # ρ is the identity: ρ̂(y) = a·y + b (tuned)
 outer:
-  batch_sets: 16           # n_B
+  batch_sets: 32           # n_B (tuned; the paper: 16)
   extra_sets: 5            # K
-  candidates: 8            # m
+  candidates: 4            # m (tuned; the paper: 8)
+  candidate_data: rollout  # tuned: candidates update on half-windows of the last rollout
   new_trajectories: 10     # n_E
-  replay_capacity: 64      # n_𝔅
+  replay_capacity: 256     # n_𝔅 (tuned; the paper: 64)
+  initial_trajectories: 64
+  inner_iterations: 4      # tuned
 agent:
   backend: ppo
   params:
@@ -34,4 +41,4 @@ agent:
     ent_coef: 0.0001
 train:
   total_steps: 1000000
-  eval_every: 20000
+  eval_every: 10000

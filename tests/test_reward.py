@@ -74,15 +74,20 @@ def test_fit_reduces_the_loss_on_a_learnable_metric():
 
 def test_diversity_distances_by_hand():
     r = torch.tensor([[0.0, 1.0], [2.0, 0.0]])
-    assert diversity(r, "l2").item() == pytest.approx((1 + 4) / 2)
-    assert diversity(r, "wasserstein").item() == pytest.approx((0 + 1) / 2)  # sorted (0,2) vs (0,1)
-    p0, p1 = torch.softmax(r[:, 0], 0), torch.softmax(r[:, 1], 0)
+    # l2: mean (R0 − R1)² = (1 + 4)/2 = 2.5 over mean R0² + mean R1² = 2 + 0.5
+    assert diversity(r, "l2").item() == pytest.approx(2.5 / 2.5)
+    # W1 of sorted (0, 2) vs (0, 1) = 0.5, over mean |R0| + mean |R1| = 1 + 0.5
+    assert diversity(r, "wasserstein").item() == pytest.approx(0.5 / 1.5)
+    z = r / r.std(0, correction=0)  # (0, 2)/1 and (1, 0)/0.5
+    p0, p1 = torch.softmax(z[:, 0], 0), torch.softmax(z[:, 1], 0)
     kl = (p0 * (p0 / p1).log()).sum() + (p1 * (p1 / p0).log()).sum()
-    assert diversity(r, "kl").item() == pytest.approx(kl.item())
+    assert diversity(r, "kl").item() == pytest.approx(kl.item(), rel=1e-5)
     m = (p0 + p1) / 2
     js = 0.5 * (p0 * (p0 / m).log()).sum() + 0.5 * (p1 * (p1 / m).log()).sum()
-    assert diversity(r, "js").item() == pytest.approx(js.item())
+    assert diversity(r, "js").item() == pytest.approx(js.item(), rel=1e-5)
     assert diversity(r[:, :1], "l2").item() == 0.0
+    # scale-free: maximising it cannot blow the returns up
+    assert diversity(1000 * r, "l2").item() == pytest.approx(diversity(r, "l2").item())
 
 
 @pytest.mark.parametrize("distance", ["l2", "wasserstein", "kl", "js"])
@@ -95,7 +100,7 @@ def test_diversity_term_pushes_components_apart(distance):
     buf = TrajectoryBuffer(8)
     rng = np.random.default_rng(0)
     for _ in range(8):
-        buf.add(traj(rng.uniform(-1, 1, 4), [1.0, 1.0]))
+        buf.add(traj(rng.uniform(-1, 1, 4), rng.uniform(0, 1, 2)))
     batch = buf.gather(np.arange(8).reshape(4, 2), 1.0)
     before = diversity(learner.learned_returns(batch), distance).item()
     learner.fit(buf, np.random.default_rng(1), batch_sets=4, extra_sets=0)
