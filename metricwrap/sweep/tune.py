@@ -78,9 +78,12 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=STUDY, storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
-        direction="maximize", load_if_exists=True,
-        # constant_liar: runs in flight count as bad guesses, so parallel asks spread out
-        sampler=optuna.samplers.TPESampler(seed=sampler_seed, constant_liar=True))
+        direction="maximize", load_if_exists=True)
+    # constant_liar: runs in flight count as bad guesses, so parallel asks spread out. The
+    # seed moves on by the trials already in the study, so a resumed search does not draw
+    # its first proposals again.
+    study.sampler = optuna.samplers.TPESampler(seed=sampler_seed + len(study.trials),
+                                               constant_liar=True)
     _check_same_search(study, space, fixed, seeds, out)
 
     def run_dir(number: int, seed: int) -> str:
@@ -90,6 +93,7 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
                         retry_exceptions=True)(run_trial)
     in_flight: dict[Any, tuple[int, int]] = {}  # ObjectRef → (trial number, seed)
     results: dict[int, list[TrialOutcome]] = {}
+    crashed: dict[tuple[int, int], TrialOutcome] = {}  # outcomes no run directory holds
     view = TrialView(trials * seeds, score="objective")
     concurrency = max_concurrent or max(1, cluster_cpus() // cpus_per_trial)
 
@@ -109,7 +113,10 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
                             or TrialOutcome(trial_label(frozen.number), seed, "", FAILED))
     # trials left running by a stopped search: same parameters, same run directories
     for frozen in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
-        submit(frozen.number, frozen.params)
+        if set(frozen.params) == set(space.params):
+            submit(frozen.number, frozen.params)
+        else:  # stopped between ask and its last suggest: it never ran
+            study.tell(frozen.number, state=optuna.trial.TrialState.FAIL)
 
     def finished() -> int:
         return len(study.get_trials(deepcopy=False, states=finished_states))
@@ -128,11 +135,12 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
             except ray.exceptions.RayError as err:  # crashed max_failures + 1 times
                 outcome = TrialOutcome(trial_label(number), seed, run_dir(number, seed), FAILED,
                                        error=_last_line(err))
+                crashed[(number, seed)] = outcome
             view.finish((trial_label(number), seed), outcome)
             results[number].append(outcome)
             if len(results[number]) == seeds:
                 _tell(study, number, results.pop(number))
-    return _result(study, seeds, run_dir, spec_text, fixed, out)
+    return _result(study, seeds, run_dir, crashed, spec_text, fixed, out)
 
 
 def _tell(study: Any, number: int, outcomes: list[TrialOutcome]) -> None:
@@ -158,14 +166,15 @@ def _check_same_search(study: Any, space: SearchSpace, fixed: dict[str, Any], se
                         f"or --seeds: choose another --out to start a new search")
 
 
-def _result(study: Any, seeds: int, run_dir: Any, spec_text: str, fixed: dict[str, Any],
-            out: Path) -> SearchResult:
+def _result(study: Any, seeds: int, run_dir: Any, crashed: dict[tuple[int, int], TrialOutcome],
+            spec_text: str, fixed: dict[str, Any], out: Path) -> SearchResult:
     import optuna
 
     outcomes = []
     for frozen in study.get_trials(deepcopy=False):
         for seed in range(seeds):
-            outcome = TrialOutcome.load(run_dir(frozen.number, seed))
+            outcome = (crashed.get((frozen.number, seed))
+                       or TrialOutcome.load(run_dir(frozen.number, seed)))
             if outcome is None:
                 error = "interrupted" if frozen.state.name == "RUNNING" else "crashed"
                 outcome = TrialOutcome(trial_label(frozen.number), seed,
