@@ -20,9 +20,10 @@ reward:
 outer:
   batch_sets: 64               # n_B
   extra_sets: 20               # K
-  candidates: 4                # m (the paper: 16)
+  candidates: 3                # m (the paper: 16; each candidate evaluation costs n_η episodes)
   candidate_data: rollout
-  new_trajectories: 20         # n_E
+  new_trajectories: 5          # n_E (the paper: 20; = n_η: the winner's evaluation episodes,
+                               # and the training rollouts' episodes also go to 𝔅)
   replay_capacity: 2048        # n_𝔅
   initial_trajectories: 64
   inner_iterations: 2

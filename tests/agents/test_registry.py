@@ -120,9 +120,9 @@ def test_entry_point_backend_is_discovered(clean_registry, monkeypatch):
         ),
         importlib.metadata.EntryPoint("elsewhere", "toy_entry_module:BACKEND", "other.group"),
     )
-    assert registry.names() == ["ppo", "thirdparty"]
+    assert registry.names() == ["ppo", "rsl_rl", "thirdparty"]
     assert registry.get("thirdparty") is module.BACKEND
-    with pytest.raises(UnknownBackendError, match="known backends: ppo, thirdparty"):
+    with pytest.raises(UnknownBackendError, match="known backends: ppo, rsl_rl, thirdparty"):
         registry.get("elsewhere")
 
 

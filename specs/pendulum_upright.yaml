@@ -1,0 +1,16 @@
+# The worked example of docs/authoring-specs.md: time near upright and torque frugality on
+# Pendulum-v1, aggregated by a generalised Gini welfare (worse-off objective first).
+name: pendulum_upright
+env:
+  id: Pendulum-v1
+  num_envs: 4
+metric:
+  params: {weights: [0.7, 0.3]}
+  components:
+    upright: "mean(obs[0] > 0.9)"          # fraction of steps with cos θ > 0.9
+    frugal: "1 - mean(abs(action[0])) / 2"  # 1 = no torque at all
+  aggregator: "ggf(x, weights)"             # generalised Gini welfare, worse-off first
+  set_size: 10
+  concave: required
+train:
+  total_steps: 200000
