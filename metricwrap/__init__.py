@@ -8,8 +8,9 @@ from .errors import ExprError, RunError, SpecError, UserError
 from .loader import load_spec
 from .metrics import Metric, certify
 from .spec import Spec
+from .wrappers import wrap
 
 __version__ = "0.1.0"
 
 __all__ = ["ExprError", "Metric", "RunError", "Spec", "SpecError", "UserError", "certify",
-           "load_spec"]
+           "load_spec", "wrap"]

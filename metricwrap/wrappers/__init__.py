@@ -1,0 +1,59 @@
+"""Learned metric rewards inside existing training code: ``wrap(env, spec)``.
+
+Example:
+    >>> import gymnasium as gym
+    >>> from metricwrap.loader import load_spec_text
+    >>> spec = load_spec_text("env: {id: Pendulum-v1}\\n"
+    ...     "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}")
+    >>> type(wrap(gym.make("Pendulum-v1"), spec)).__name__
+    'MetricReward'
+    >>> type(wrap(gym.make_vec("Pendulum-v1", num_envs=2), spec)).__name__
+    'MetricRewardVector'
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+
+from ..loader import load_spec
+from ..spec import Spec
+from .env import MetricReward
+from .online import OnlineReward
+from .vector import MetricRewardVector
+
+
+def wrap(env: gym.Env | gym.vector.VectorEnv, spec: Spec | str | Path, *, vector: bool = False,
+         refit_every: int | None = None, seed: int = 0) -> MetricReward | MetricRewardVector:
+    """Wrap ``env`` so that its reward is learned online from ``spec``'s metric.
+
+    Args:
+        env: a ``gymnasium.Env`` (gives a :class:`MetricReward`) or a
+            ``gymnasium.vector.VectorEnv`` (gives a :class:`MetricRewardVector`).
+        spec: a loaded :class:`~metricwrap.Spec` or the path of a YAML spec. Its ``metric``,
+            ``reward``, ``outer`` and ``agent.params.gamma`` are used; ``env`` is not (the env
+            is the one given).
+        vector: return the ``(D',)`` learned reward vector (MO-Gymnasium style, with
+            ``reward_space``) instead of the scalar w · r.
+        refit_every: k, finished episodes between reward refits (default
+            ``spec.outer.new_trajectories``).
+        seed: seeds the reward network's initial weights and the sampling of sets.
+    """
+    if isinstance(spec, (str, Path)):
+        if not Path(spec).is_file():
+            raise FileNotFoundError(f"spec: no spec file at {str(spec)!r}; give a loaded Spec "
+                                    "(metricwrap.load_spec) or the path of a YAML spec")
+        spec = load_spec(spec)
+    elif not isinstance(spec, Spec):
+        raise TypeError(f"spec: expected a metricwrap Spec or the path of a YAML spec; got "
+                        f"{type(spec).__name__}")
+    if isinstance(env, gym.vector.VectorEnv):
+        return MetricRewardVector(env, spec, vector=vector, refit_every=refit_every, seed=seed)
+    if isinstance(env, gym.Env):
+        return MetricReward(env, spec, vector=vector, refit_every=refit_every, seed=seed)
+    raise TypeError(f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "
+                    f"{type(env).__name__} (an SB3 VecEnv? wrap each env before vectorising it)")
+
+
+__all__ = ["MetricReward", "MetricRewardVector", "OnlineReward", "wrap"]

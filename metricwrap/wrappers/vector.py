@@ -1,0 +1,112 @@
+"""A ``gymnasium.vector.VectorWrapper`` whose rewards are learned online from the metric.
+
+Rewards are computed here, at the vector level, for all N sub-envs in one batched pass per step
+(sub-envs cannot return vectors: SyncVectorEnv stores rewards in a float64 ``(N,)`` array), and
+learning is central even when the sub-envs run in AsyncVectorEnv worker processes.
+
+Autoreset (``env.metadata["autoreset_mode"]``):
+
+- NEXT_STEP: the step after an episode ends is a fake transition s_T → s_0 whose action is
+  ignored; its learned reward is 0 (``info["_vector_reward"]`` False) and it is not recorded.
+- SAME_STEP: the returned observation is already s_0 of the next episode and the true final
+  observation is in ``info["final_obs"]``; the step's reward uses s_t, the observation the
+  action was taken in, which the wrapper kept from the previous step.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from ..spec import Spec
+from ..trajectory import EpisodeRecorder, autoreset_mode
+from .online import OnlineReward
+
+
+class MetricRewardVector(gym.vector.VectorWrapper):
+    """Replaces a vector env's rewards with the rewards learned from ``spec``'s metric.
+
+    ``step`` returns ``(N,)`` float64 rewards w · r(s_t, a_t) (``vector=False``) or the
+    ``(N, D')`` float32 vectors r(s_t, a_t) (``vector=True``; then ``single_reward_space`` is
+    Box (D',) and ``reward_space`` Box (N, D')). ``info["vector_reward"]`` ``(N, D')`` and
+    ``info["env_reward"]`` ``(N,)`` carry the learned vectors and the env's own rewards.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from metricwrap.loader import load_spec_text
+        >>> spec = load_spec_text("env: {id: Pendulum-v1}\\n"
+        ...     "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}")
+        >>> envs = MetricRewardVector(gym.make_vec("Pendulum-v1", num_envs=3), spec, vector=True)
+        >>> obs, info = envs.reset(seed=0)
+        >>> obs, r, terminated, truncated, info = envs.step(envs.action_space.sample())
+        >>> r.shape, r.dtype.name, info["env_reward"].shape
+        ((3, 1), 'float32', (3,))
+    """
+
+    def __init__(self, env: VectorEnv, spec: Spec, *, vector: bool = False,
+                 refit_every: int | None = None, seed: int = 0):
+        if not isinstance(env, VectorEnv):
+            raise TypeError(f"env: expected a gymnasium.vector.VectorEnv; got "
+                            f"{type(env).__name__} (for a single env use MetricReward)")
+        super().__init__(env)
+        self.online = OnlineReward(spec, env.single_observation_space, env.single_action_space,
+                                   refit_every=refit_every, seed=seed)
+        self.vector = vector
+        if vector:
+            d = self.online.dim
+            self.single_reward_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
+            self.reward_space = gym.spaces.Box(-np.inf, np.inf, (self.num_envs, d), np.float32)
+        self.mode = autoreset_mode(env)
+        self.recorder = EpisodeRecorder(self.num_envs, self.online.info_keys, self.mode)
+        self._obs: np.ndarray | None = None
+        self._was_done = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | list[int] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Reset every sub-env; unfinished episodes are dropped (they have no ν)."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._obs = np.asarray(obs, dtype=np.float32)
+        self._was_done[:] = False
+        self.recorder.start(self._obs)
+        return obs, info
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        obs_t = self._obs
+        obs, env_reward, terminated, truncated, info = self.env.step(actions)
+        # r(s_t, a_t) for all N sub-envs in one pass: (N, obs_dim), (N, ...) → (N, D')
+        vec = self.online.vector_rewards(obs_t, actions)
+        valid = np.ones(self.num_envs, dtype=bool)
+        if self.mode == AutoresetMode.NEXT_STEP:
+            valid = ~self._was_done  # the fake s_T → s_0 transition earns nothing
+            vec[~valid] = 0.0
+        self._obs = np.asarray(obs, dtype=np.float32)
+        finished = self.recorder.add(actions, self._obs, env_reward, terminated, truncated, info)
+        self._was_done = np.logical_or(terminated, truncated)
+        if finished:
+            self.online.add_episodes(finished)
+        out = dict(info)
+        out["vector_reward"], out["_vector_reward"] = vec, valid
+        out["env_reward"] = np.asarray(env_reward)
+        out["_env_reward"] = np.ones(self.num_envs, dtype=bool)
+        reward = vec if self.vector else self.online.scalarize(vec).astype(np.float64)
+        return obs, reward, terminated, truncated, out
+
+    def state_dict(self) -> dict:
+        """The online reward learning state (see :meth:`OnlineReward.state_dict`)."""
+        return self.online.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        self.online.load_state_dict(state)
+
+    def save(self, path: str | Path) -> None:
+        self.online.save(path)
+
+    def load(self, path: str | Path) -> None:
+        self.online.load(path)

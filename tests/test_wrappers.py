@@ -1,0 +1,273 @@
+"""The reward wrappers: exact learned rewards, episode recording, refits, state, env checkers."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.vector import AutoresetMode
+
+import metricwrap
+from metricwrap.loader import load_spec_text
+from metricwrap.wrappers import MetricReward, MetricRewardVector, wrap
+
+SPEC = """
+env: {id: CartPole-v1}          # not used by the wrappers: the env is the one wrapped
+metric:
+  components: {total: "sum(reward)", tagged: "sum(info.tag)"}
+  aggregator: "total + tagged"
+  set_size: 2
+reward: {hidden_sizes: [], updates: 2, target_mix: 0.5}
+outer: {batch_sets: 2, extra_sets: 1, replay_capacity: 8}
+agent: {params: {gamma: 0.5}}
+"""
+
+
+class Line(gym.Env):
+    """obs = [t, episode]; env reward = 10·t + a; info.tag = t + 100; episode i lasts 2 + i % 2
+    steps, terminated when even, truncated when odd."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, first: int = 0, stride: int = 1):
+        self.episode, self.stride = first - stride, stride
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode += self.stride
+        self.t = 0
+        return self._obs(), {"tag": 100.0}
+
+    def _obs(self):
+        return np.array([self.t, self.episode], np.float32)
+
+    def step(self, action):
+        reward = 10.0 * self.t + float(np.asarray(action).reshape(-1)[0])
+        self.t += 1
+        end = self.t >= 2 + self.episode % 2
+        odd = self.episode % 2 == 1
+        return self._obs(), reward, end and not odd, end and odd, {"tag": self.t + 100.0}
+
+
+def spec(**overrides):
+    return load_spec_text(SPEC, "test.yaml", overrides)
+
+
+def set_linear(net, weight, bias):
+    """r(s, a) = W·[s, a] + b exactly: a bare linear layer, identity input normaliser."""
+    with torch.no_grad():
+        net.body[0].weight.copy_(torch.as_tensor(weight, dtype=torch.float32))
+        net.body[0].bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
+        net.in_mean.zero_()
+        net.in_var.fill_(1.0)
+
+
+W1, B1 = [[1.0, 2.0, 3.0], [0.5, -1.0, 0.0]], [0.25, -0.5]
+W2, B2 = [[-1.0, 0.0, 1.0], [2.0, 1.0, -2.0]], [0.0, 1.0]
+
+
+def known(online):
+    set_linear(online.learner.net, W1, B1)
+    set_linear(online.learner.target, W2, B2)
+
+
+def expected_vector(obs, act):
+    x = np.clip(np.concatenate([obs, act]), -10, 10)  # the normaliser clamps inputs to ±10
+    return 0.5 * (np.array(W1) @ x + B1) + 0.5 * (np.array(W2) @ x + B2)
+
+
+def steps(env, actions, seed=0):
+    """Step through ``actions``, resetting at episode ends; yields (s_t, reward, info)."""
+    obs, _ = env.reset(seed=seed)
+    for a in actions:
+        prev = obs
+        obs, r, term, trunc, info = env.step(np.array([a], np.float32))
+        yield prev, r, info
+        if term or trunc:
+            obs, _ = env.reset()
+
+
+def play(env, actions, seed=0):
+    return list(steps(env, actions, seed))
+
+
+def test_scalar_reward_is_w_dot_r_of_the_state_the_action_was_taken_in():
+    env = wrap(Line(), spec(), refit_every=100)
+    known(env.online)
+    np.testing.assert_array_equal(env.online.weights, [0.5, 0.5])  # w before the first refit
+    for prev, r, info in play(env, [0.5, -0.25, 1.0, 0.0, 0.75]):
+        vec = expected_vector(prev, [info["env_reward"] - 10.0 * prev[0]])
+        assert type(r) is float
+        np.testing.assert_allclose(info["vector_reward"], vec, rtol=1e-6)
+        assert info["vector_reward"].dtype == np.float32 and info["vector_reward"].shape == (2,)
+        assert r == pytest.approx(0.5 * vec[0] + 0.5 * vec[1], rel=1e-6)
+        assert "tag" in info  # the env's own info is kept
+    assert [round(info["env_reward"], 6) for _, _, info in play(env, [0.5, -0.25])] == [0.5, 9.75]
+
+
+def test_vector_output_and_reward_space():
+    env = wrap(Line(), spec(), vector=True, refit_every=100)
+    known(env.online)
+    assert env.reward_space == gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    (prev, r, info), = play(env, [0.5])
+    assert isinstance(r, np.ndarray) and r.dtype == np.float32 and r.shape == (2,)
+    np.testing.assert_allclose(r, expected_vector(prev, [0.5]), rtol=1e-6)
+    np.testing.assert_array_equal(r, info["vector_reward"])
+
+
+def test_buffer_receives_nu_of_each_finished_episode():
+    env = wrap(Line(), spec(), refit_every=100)
+    acts = [0.5, -0.25, 1.0, 0.0, 0.75, 0.5, 0.5]  # episodes of 2, 3, 2 steps
+    play(env, acts)
+    # ν = (Σ env reward, Σ info.tag); rewards 10·t + a, tags t + 100 for t = 1..T
+    expected = [[0.5 + 9.75, 101 + 102], [1.0 + 10.0 + 20.75, 101 + 102 + 103],
+                [0.5 + 10.5, 101 + 102]]
+    np.testing.assert_allclose(env.online.buffer.nus, expected)
+    assert env.online.episodes == 3
+    np.testing.assert_array_equal(env.online.buffer.obs[1].numpy(), [[0, 1], [1, 1], [2, 1]])
+    np.testing.assert_array_equal(env.online.buffer.action[1].numpy(), [[1.0], [0.0], [0.75]])
+
+
+def test_refit_every_k_episodes_and_weights_from_j_hat():
+    env = wrap(Line(), spec(), refit_every=2)
+    online = env.online
+    history = []
+    env.reset(seed=0)
+    for _ in range(12):  # episodes of 2, 3, 2, 3, 2 steps end at steps 2, 5, 7, 10, 12
+        _, _, term, trunc, _ = env.step(np.array([0.5], np.float32))
+        history.append((online.episodes, online.refits))
+        if term or trunc:
+            env.reset()
+    assert [h[0] for h in history] == [0, 1, 1, 1, 2, 2, 3, 3, 3, 4, 4, 5]
+    assert [h[1] for h in history] == [0, 0, 0, 0, 1, 1, 1, 1, 1, 2, 2, 2]
+    assert online.pending == 1
+
+    # w = ∇ρ̂(Ĵ) at the mean learned return of the n_η·k = 4 latest trajectories (γ = 0.5)
+    known(online)
+    with torch.no_grad():  # ρ̂(y) = μ + σ·(c·[y0, y1, y0², y0·y1, y1²] + bias)
+        online.learner.rho_hat.coef.copy_(torch.tensor([1.0, -2.0, 0.5, 0.25, -1.0]))
+        online.learner.rho_hat.sigma.fill_(2.0)
+    online.update_weights()
+    returns = []
+    for k in (1, 2, 3, 4):  # episode k lasts 2 + k % 2 steps, action 0.5 throughout
+        steps = [expected_vector([t, k], [0.5]) * 0.5**t for t in range(2 + k % 2)]
+        returns.append(np.sum(steps, axis=0))
+    j0, j1 = np.mean(returns, axis=0)
+    np.testing.assert_allclose(online.j_hat, [j0, j1], rtol=1e-6)
+    grad = 2.0 * np.array([1.0 + 2 * 0.5 * j0 + 0.25 * j1, -2.0 + 0.25 * j0 - 2 * 1.0 * j1])
+    np.testing.assert_allclose(online.weights, grad, rtol=1e-5)
+
+
+def test_a_refit_changes_the_reward_only_at_the_kth_episode():
+    env = wrap(Line(), spec(), refit_every=2)
+    probe_obs, probe_act = np.array([[1.0, 7.0]]), np.array([[0.3]])
+    seen = []
+    for _ in steps(env, [0.5] * 10):
+        seen.append(env.online.vector_rewards(probe_obs, probe_act)[0].copy())
+    changes = [i for i in range(1, len(seen)) if not np.array_equal(seen[i], seen[i - 1])]
+    assert changes == [4, 9]  # the steps that finished the 2nd and 4th episodes
+
+
+def test_vector_wrapper_records_the_same_episodes_under_both_autoreset_modes():
+    episodes = {}
+    for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        # sub-env 0 plays episodes 0, 2, 4 ... (2 steps), sub-env 1 plays 1, 3, 5 ... (3 steps)
+        envs = gym.vector.SyncVectorEnv([lambda: Line(0, 2), lambda: Line(1, 2)],
+                                        autoreset_mode=mode)
+        env = wrap(envs, spec(**{"outer.replay_capacity": 32}), refit_every=100)
+        assert isinstance(env, MetricRewardVector)
+        known(env.online)
+        obs, _ = env.reset(seed=0)
+        for _ in range(14):
+            act = 0.1 * obs[:, :1] - 0.02 * obs[:, 1:]  # a function of the state: same in both
+            prev = obs
+            obs, r, term, trunc, info = env.step(act)
+            valid = info["_vector_reward"]
+            assert r.shape == (2,) and r.dtype == np.float64
+            for i in np.flatnonzero(valid):
+                np.testing.assert_allclose(info["vector_reward"][i],
+                                           expected_vector(prev[i], act[i]), rtol=1e-6)
+                assert r[i] == pytest.approx(info["vector_reward"][i].mean(), rel=1e-6)
+            # NEXT_STEP's fake reset transition earns exactly 0; SAME_STEP has none
+            assert (r[~valid] == 0).all() and (info["vector_reward"][~valid] == 0).all()
+            assert valid.all() or mode == AutoresetMode.NEXT_STEP
+        buf = env.online.buffer
+        episodes[mode] = [(o.numpy().tolist(), a.numpy().tolist(), n.tolist())
+                          for o, a, n in zip(buf.obs, buf.action, buf.nus)]
+    nxt, same = episodes[AutoresetMode.NEXT_STEP], episodes[AutoresetMode.SAME_STEP]
+    # 14 steps: SAME_STEP finishes 7 + 4 episodes; NEXT_STEP spends a step per reset: 5 + 3
+    assert (len(same), len(nxt)) == (11, 8)
+    assert all(ep in same for ep in nxt)
+    for obs, act, nu in nxt:  # whole episodes from t = 0, s_t the state a_t was taken in
+        ep = int(obs[0][1])
+        assert [row[0] for row in obs] == list(range(2 + ep % 2))
+        np.testing.assert_allclose([a[0] for a in act], [0.1 * t - 0.02 * ep for t in range(len(obs))],
+                                   atol=1e-6)
+
+
+def test_state_round_trip_gives_identical_rewards(tmp_path):
+    a = wrap(Line(), spec(), refit_every=2, seed=3)
+    play(a, [0.5, -0.5, 0.25, 1.0, 0.0, 0.5, 0.5])  # 3 episodes, 1 refit
+    assert a.online.refits == 1
+    a.save(tmp_path / "reward.pt")
+    b = wrap(Line(first=4), spec(), refit_every=2, seed=99)  # the env where a's left off
+    b.load_state_dict(torch.load(tmp_path / "reward.pt", weights_only=True))
+    acts = [0.1 * k for k in range(20)]
+    ra, rb = play(a, acts, seed=5), play(b, acts, seed=5)
+    assert a.online.refits == b.online.refits == 5  # 1 pending + 8 more episodes: 4 refits
+    assert [r for _, r, _ in ra] == [r for _, r, _ in rb]
+    np.testing.assert_array_equal(a.online.weights, b.online.weights)
+
+
+def test_state_of_another_env_is_refused():
+    a = wrap(Line(), spec())
+    b = wrap(gym.make("CartPole-v1"), spec())
+    with pytest.raises(ValueError, match="obs_dim, act_dim"):
+        b.load_state_dict(a.state_dict())
+
+
+def test_discrete_actions_enter_the_reward_one_hot():
+    env = wrap(gym.make("CartPole-v1"), spec(), refit_every=100)
+    w = np.arange(12, dtype=np.float32).reshape(2, 6) / 10
+    set_linear(env.online.learner.net, w, [0.0, 0.0])
+    set_linear(env.online.learner.target, w, [0.0, 0.0])
+    obs, _ = env.reset(seed=0)
+    _, r, _, _, info = env.step(1)
+    np.testing.assert_allclose(info["vector_reward"], w @ np.concatenate([obs, [0.0, 1.0]]),
+                               rtol=1e-6)
+
+
+def test_gamma_comes_from_the_agent_params():
+    assert wrap(Line(), spec()).online.gamma == 0.5
+    assert wrap(Line(), spec(**{"agent.params": {}})).online.gamma == 0.99
+
+
+def test_env_checkers_pass_on_the_wrapped_env():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Pendulum's asymmetric action box; wrapped-env notices
+        gym_check(wrap(gym.make("Pendulum-v1"), spec()))
+        sb3_check(wrap(gym.make("Pendulum-v1"), spec()))
+
+
+def test_wrap_is_public_and_checks_its_arguments(tmp_path):
+    assert metricwrap.wrap is wrap and "wrap" in metricwrap.__all__
+    path = tmp_path / "s.yaml"
+    path.write_text(SPEC)
+    assert isinstance(wrap(Line(), str(path)), MetricReward)
+    with pytest.raises(FileNotFoundError, match="spec: no spec file at .*missing.yaml"):
+        wrap(Line(), tmp_path / "missing.yaml")
+    with pytest.raises(TypeError, match="spec: expected a metricwrap Spec.*got dict"):
+        wrap(Line(), {"env": {}})
+    with pytest.raises(TypeError, match="env: expected a gymnasium.Env.*got str"):
+        wrap("Pendulum-v1", spec())
+    with pytest.raises(ValueError, match="refit_every: expected a positive int"):
+        wrap(Line(), spec(), refit_every=0)
+    with pytest.raises(TypeError, match="env.observation_space.*FlattenObservation"):
+        wrap(gym.make("Blackjack-v1"), spec())
