@@ -149,10 +149,13 @@ _register_sweep(app)
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app, turning user errors into one line and exit status 2."""
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
+    from rich.text import Text
+
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
     except UserError as err:
-        err_console.print(f"[red]error:[/] {err}", highlight=False, soft_wrap=True)
+        # the message is plain text: no rich markup, so "[...]" survives
+        err_console.print(Text("error: ", style="red") + Text(str(err)), soft_wrap=True)
         sys.exit(err.exit_code)
     except typer.Exit as ex:
         sys.exit(ex.exit_code)
@@ -166,6 +169,8 @@ def main(argv: list[str] | None = None) -> None:
             ex.show()
             sys.exit(2)
         raise
+    if isinstance(code, int) and code:
+        sys.exit(code)  # typer.Exit(code) is returned, not raised, outside standalone mode
 
 
 if __name__ == "__main__":

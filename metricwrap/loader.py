@@ -44,6 +44,9 @@ class SpecSource:
             last = i == len(path) - 1
             if isinstance(node, CommentedMap) and part in node:
                 value = node[part]
+                if not _has_position(node, part):  # set by an override: not in the file
+                    node = value
+                    continue
                 scalar = not isinstance(value, (CommentedMap, CommentedSeq))
                 pos = node.lc.value(part) if (last and scalar) else node.lc.key(part)
                 if last and scalar and col_in_value is not None and isinstance(value, str):
@@ -64,7 +67,7 @@ class SpecSource:
             elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
                 node = node[part]
         last = path[-1] if path else None
-        if isinstance(node, CommentedMap) and last in node:
+        if isinstance(node, CommentedMap) and last in node and _has_position(node, last):
             line, col = node.lc.key(last)
             return line + 1, col + 1
         return self.locate(path[:-1])
@@ -73,6 +76,10 @@ class SpecSource:
         line, col = self.locate(path, col_in_value)
         return SpecError(message, file=self.file, line=line, col=col,
                          path=".".join(str(p) for p in path) or None)
+
+
+def _has_position(node: CommentedMap, key: Any) -> bool:
+    return key in (node.lc.data or {})
 
 
 def _plain(node: Any) -> Any:
