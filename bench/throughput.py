@@ -106,7 +106,8 @@ def main() -> None:
         "| runner | env steps/s (median) | runs |", "|---|---:|---|",
     ]
     for k in ("sb3_ppo", "ppo", "lr4gpm"):
-        lines.append(f"| {k} | {fps[k]:,.0f} | {', '.join(f'{x['fps']:,.0f}' for x in results[k])} |")
+        each = ", ".join(f"{x['fps']:,.0f}" for x in results[k])
+        lines.append(f"| {k} | {fps[k]:,.0f} | {each} |")
     lines += [
         "", f"- **our PPO / SB3 PPO = {fps['ppo'] / fps['sb3_ppo']:.2f}×** (target ≥ 1.5×)",
         f"- **LR4GPM wall time / our PPO wall time for the same env steps = {lr_ratio:.2f}×** "
@@ -116,11 +117,11 @@ def main() -> None:
     ]
     for k, v in sorted(lr["parts"].items(), key=lambda kv: -kv[1]):
         lines.append(f"| {k.removeprefix('time/')} | {v:.2f} | {100 * v / total:.0f} % |")
-    other = total - sum(lr["parts"].values())
+    other = total - sum(v for k, v in lr["parts"].items() if not k.startswith("time/candidate_"))
     lines.append(f"| other (clones, buffer, bookkeeping) | {other:.2f} | {100 * other / total:.0f} % |")
-    lines += ["", "`candidates` is the whole optimistic update: each candidate's rollout and PPO "
-              "update plus its evaluation episodes (also counted in rollout/ppo_update above only "
-              "for the inner loop)."]
+    lines += ["", "`candidates` is the whole optimistic update; its parts are the `candidate_*` "
+              "rows (each candidate's fresh rollout, reward inference, PPO update, and its "
+              "evaluation on n_η fresh episodes). The other rows are the inner loop's."]
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -163,13 +163,14 @@ class Trainer:
                             torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in new]))
         return {**fit.as_dict(), **stats, **cand_stats, **timing}
 
-    def _candidate_update(self, cand: Any, rho_hat: Callable) -> None:
+    def _candidate_update(self, cand: Any, rho_hat: Callable) -> dict[str, float]:
         """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
-        of the last training rollout (no extra env steps)."""
+        of the last training rollout (no extra env steps). Returns its timings."""
         if self.spec.outer.candidate_data == "fresh":
-            _checked(cand.learn(self.runner, self.reward.rewards, rho_hat, "candidate"),
-                     "candidate update")
-            return
+            stats = _checked(cand.learn(self.runner, self.reward.rewards, rho_hat, "candidate"),
+                             "candidate update")
+            return {f"time/candidate_{k.split('/', 1)[1]}": v for k, v in stats.items()
+                    if k.startswith("time/")}
         last = getattr(self.agent, "last_rollout", None)
         if last is None:
             raise RunError(f"outer.candidate_data: 'rollout' needs a backend that keeps its last "
@@ -177,8 +178,10 @@ class Trainer:
         half = max(1, last.num_steps // 2)
         start = int(self.rng.integers(0, last.num_steps - half + 1))
         part = window(last, start, half)
+        t0 = time.perf_counter()
         _checked(cand.update(part, self.reward.rewards(part.obs, part.env_actions), rho_hat),
                  "candidate update")
+        return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
     def _optimistic_update(self, rho_hat: Callable) -> tuple[list, dict]:
         o = self.spec.outer
@@ -187,12 +190,17 @@ class Trainer:
             return attach_nu(self.metric, collect_episodes(
                 self.agent, self.eval_runner, o.new_trajectories, "select", seed)), {}
         best, best_eval, scores = None, None, []
+        timing: dict[str, float] = {}
         for k in range(o.candidates):
             cand = self.agent.clone(seed=derive_seed(self.seed, self.iteration, _SELECT, 100 + k))
-            self._candidate_update(cand, rho_hat)
+            for key, dt in self._candidate_update(cand, rho_hat).items():
+                timing[key] = timing.get(key, 0.0) + dt
             self.runner.pop_finished()  # candidates' training episodes are not the kept policy's
+            t0 = time.perf_counter()
             ev = evaluate(cand, self.eval_runner, self.metric, 1, "select",
                           derive_seed(self.seed, self.iteration, _SELECT, k))
+            timing["time/candidate_evaluation"] = (timing.get("time/candidate_evaluation", 0.0)
+                                                   + time.perf_counter() - t0)
             scores.append(ev.score)
             if best_eval is None or ev.score > best_eval.score:
                 best, best_eval = cand, ev
@@ -204,7 +212,7 @@ class Trainer:
                 self.agent, self.eval_runner, more, "select",
                 derive_seed(self.seed, self.iteration, _SELECT, 10_000)))
         return new[:o.new_trajectories], {"candidates/best": max(scores),
-                                          "candidates/mean": float(np.mean(scores))}
+                                          "candidates/mean": float(np.mean(scores)), **timing}
 
     # ---- the start, evaluation, state ----------------------------------------------------
 

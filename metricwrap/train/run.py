@@ -29,7 +29,8 @@ STAT_COLUMNS = [
     "clip_fraction", "explained_variance", "rho_hat_of_j_hat", "action_std",
     "candidates/best", "candidates/mean", "buffer/added", "reinforce/episodes",
     "time/reward_fit", "time/rollout", "time/reward_inference", "time/ppo_update",
-    "time/candidates", "time/eval",
+    "time/candidates", "time/candidate_rollout", "time/candidate_reward_inference",
+    "time/candidate_ppo_update", "time/candidate_evaluation", "time/eval",
 ]
 
 
