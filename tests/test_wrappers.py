@@ -197,16 +197,16 @@ def test_vector_wrapper_records_the_same_episodes_under_both_autoreset_modes():
             assert valid.all() or mode == AutoresetMode.NEXT_STEP
         buf = env.online.buffer
         episodes[mode] = [(o.numpy().tolist(), a.numpy().tolist(), n.tolist())
-                          for o, a, n in zip(buf.obs, buf.action, buf.nus)]
+                          for o, a, n in zip(buf.obs, buf.action, buf.nus, strict=True)]
     nxt, same = episodes[AutoresetMode.NEXT_STEP], episodes[AutoresetMode.SAME_STEP]
     # 14 steps: SAME_STEP finishes 7 + 4 episodes; NEXT_STEP spends a step per reset: 5 + 3
     assert (len(same), len(nxt)) == (11, 8)
     assert all(ep in same for ep in nxt)
-    for obs, act, nu in nxt:  # whole episodes from t = 0, s_t the state a_t was taken in
+    for obs, act, _ in nxt:  # whole episodes from t = 0, s_t the state a_t was taken in
         ep = int(obs[0][1])
         assert [row[0] for row in obs] == list(range(2 + ep % 2))
-        np.testing.assert_allclose([a[0] for a in act], [0.1 * t - 0.02 * ep for t in range(len(obs))],
-                                   atol=1e-6)
+        expected = [0.1 * t - 0.02 * ep for t in range(len(obs))]
+        np.testing.assert_allclose([a[0] for a in act], expected, atol=1e-6)
 
 
 def test_state_round_trip_gives_identical_rewards(tmp_path):

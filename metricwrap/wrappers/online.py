@@ -10,7 +10,7 @@ every transition and learns the reward from the declared metric as episodes fini
    :meth:`RewardLearner.fit` (optimistic sampling, diversity, target soft update);
 3. after each refit the chain-rule weights are recomputed,
 
-       w = ∇ρ̂(Ĵ),   Ĵ = mean over the n_η·k most recent trajectories of R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t)
+       w = ∇ρ̂(Ĵ),   Ĵ = mean of R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t) over the n_η·k latest trajectories
 
    so that the scalar reward w · r_ψ(s, a) has, to first order around Ĵ, the policy gradient of
    ρ̂(J(π)): ∇_θ ρ̂(J) = ∇ρ̂(J) · ∇_θ J.
@@ -159,6 +159,14 @@ class OnlineReward:
         count = min(count, len(self.buffer))
         return np.array([(self.buffer.added - 1 - j) % self.buffer.capacity
                          for j in range(count)], dtype=np.int64)
+
+    def recent_nus(self, count: int) -> np.ndarray:
+        """ν of the ``count`` most recently finished episodes still in the buffer, newest
+        first, ``(≤ count, D)``: the true metric of the training episodes is
+        ``metric.score(recent_nus(n))``."""
+        if len(self.buffer) == 0:
+            return np.zeros((0, self.metric.dim))
+        return self.buffer.nus[self._recent(count)]
 
     def _refit_point(self) -> None:
         new = self._recent(self.pending)

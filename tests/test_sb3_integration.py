@@ -1,0 +1,95 @@
+"""SB3 PPO, unchanged, learns from the wrapped env's learned reward and improves the true metric.
+
+The metric is one the env's reward does not express: how fast the pendulum spins,
+ν = mean_t |θ̇_t| (obs[2] is θ̇), ρ = identity. A random policy keeps |θ̇| ≈ 2.9 and the untrained
+policy (torque ≈ 0) ≈ 2.6; pumping energy in (torque along θ̇) reaches the 8 rad/s cap.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from metricwrap import Metric, wrap
+from metricwrap.check import info_keys
+from metricwrap.loader import load_spec_text
+from metricwrap.trajectory import EpisodeRecorder
+
+SPEC = """
+env: {id: Pendulum-v1}
+metric:
+  components: {spin: "mean(abs(obs[2]))"}
+  aggregator: "spin"
+  set_size: 2
+reward: {updates: 16}
+outer: {batch_sets: 8, extra_sets: 4, replay_capacity: 64}
+agent: {params: {gamma: 0.99}}
+"""
+BUDGET = 20_000   # env steps of PPO on the learned reward (about 20 s on 2 shared cores)
+EPISODES = 10     # fresh evaluation episodes, seeds 1000 ... 1009
+
+
+def true_metric(act, metric: Metric, seed: int = 1000) -> float:
+    """ρ(mean ν) over fresh episodes of ``act(obs) -> action``, recorded by metricwrap itself."""
+    env = gym.make("Pendulum-v1")
+    env.action_space.seed(seed)
+    rec = EpisodeRecorder(1, info_keys(metric), gym.vector.AutoresetMode.NEXT_STEP)
+    nus = []
+    for k in range(EPISODES):
+        obs, _ = env.reset(seed=seed + k)
+        rec.start(obs[None])
+        done = []
+        while not done:
+            a = act(obs)
+            obs, r, term, trunc, info = env.step(a)
+            done = rec.add(a[None], obs[None], [r], [term], [trunc], {})
+        nus.append(metric.nu(done[0].fields))
+    return metric.score(np.stack(nus))
+
+
+def train_and_score(seed: int) -> tuple[float, float, float, int]:
+    """(random, untrained, trained) true metric and the number of refits, for one seed."""
+    from stable_baselines3 import PPO
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        spec = load_spec_text(SPEC, "spin.yaml")
+        metric = Metric(spec.metric)
+        env = wrap(gym.make("Pendulum-v1"), spec, refit_every=5, seed=seed)
+        model = PPO("MlpPolicy", env, n_steps=1024, batch_size=64, gamma=0.99, seed=seed)
+        space = gym.make("Pendulum-v1").action_space
+        space.seed(seed)
+        random_score = true_metric(lambda obs: space.sample(), metric)
+        untrained = true_metric(lambda obs: model.predict(obs, deterministic=True)[0], metric)
+        model.learn(BUDGET)
+        trained = true_metric(lambda obs: model.predict(obs, deterministic=True)[0], metric)
+    finally:
+        torch.set_num_threads(threads)
+    return random_score, untrained, trained, env.online.refits
+
+
+@pytest.mark.slow
+def test_sb3_ppo_on_the_learned_reward_improves_the_declared_metric():
+    random_score, untrained, trained, refits = train_and_score(seed=0)
+    assert refits >= 15  # 100 episodes of 200 steps, a refit every 5
+    assert 2.0 < random_score < 3.2 and untrained < 3.2
+    assert trained > random_score + 0.75, (random_score, untrained, trained)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script, args", [("sb3_ppo.py", ["--steps", "1024"]),
+                                          ("cleanrl_loop.py", ["--total-steps", "2048"])])
+def test_documented_examples_run(script, args, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / script
+    extra = ["--out", str(tmp_path / "run")] if script == "sb3_ppo.py" else []
+    done = subprocess.run([sys.executable, str(path), *args, *extra], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "metric" in done.stdout
