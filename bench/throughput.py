@@ -108,10 +108,16 @@ def main() -> None:
     for k in ("sb3_ppo", "ppo", "lr4gpm"):
         each = ", ".join(f"{x['fps']:,.0f}" for x in results[k])
         lines.append(f"| {k} | {fps[k]:,.0f} | {each} |")
+    # paired ratios: the three runners of one repeat ran back to back, under the same load
+    ppo_vs_sb3 = [p["fps"] / b["fps"] for p, b in zip(results["ppo"], results["sb3_ppo"])]
+    lr_vs_ppo = [p["fps"] / q["fps"] for p, q in zip(results["ppo"], results["lr4gpm"])]
     lines += [
-        "", f"- **our PPO / SB3 PPO = {fps['ppo'] / fps['sb3_ppo']:.2f}×** (target ≥ 1.5×)",
-        f"- **LR4GPM wall time / our PPO wall time for the same env steps = {lr_ratio:.2f}×** "
-        "(target ≤ 1.5×)", "",
+        "", f"- **our PPO / SB3 PPO = {statistics.median(ppo_vs_sb3):.2f}×** (median of the "
+        f"paired per-repeat ratios {', '.join(f'{r:.2f}' for r in ppo_vs_sb3)}; target ≥ 1.5×)",
+        f"- **LR4GPM wall time / our PPO wall time for the same env steps = "
+        f"{statistics.median(lr_vs_ppo):.2f}×** (paired ratios "
+        f"{', '.join(f'{r:.2f}' for r in lr_vs_ppo)}; ratio of medians {lr_ratio:.2f}; "
+        "target ≤ 1.5×)", "",
         f"Where LR4GPM's time goes (last repeat, {lr['steps']} env steps in {total:.1f} s; env "
         f"steps by phase: {lr['phases']}):", "", "| part | seconds | share |", "|---|---:|---:|",
     ]

@@ -194,3 +194,10 @@ def test_cli_train_reacher_20000_steps(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "final metric" in proc.stdout
     assert int(rows(out)[-1]["env_steps"]) >= 20000
+
+
+def test_lr4gpm_on_a_discrete_action_env(tmp_path):
+    spec = load_spec_text(TINY.replace("id: Pendulum-v1", "id: CartPole-v1")
+                          .replace('upright: "mean(obs[0] > 0.9)"', 'upright: "mean(abs(obs[2]) < 0.05)"'))
+    result = train(spec, seed=0, run_dir=tmp_path / "cartpole", progress=False)
+    assert result.env_steps >= 3000 and np.isfinite(result.final_metric)

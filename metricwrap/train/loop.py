@@ -75,7 +75,8 @@ class Trainer:
             raise RunError(f"env.id: observations of shape {obs_space.shape} are not supported "
                            "(flatten them with gymnasium.wrappers.FlattenObservation)")
         self.obs_dim = obs_space.shape[0]
-        self.act_dim = act_space.shape[0] if act_space.shape else int(act_space.n)
+        self.discrete = not act_space.shape
+        self.act_dim = int(act_space.n) if self.discrete else act_space.shape[0]
         backend = registry.get(spec.agent.backend)
         self.reward_dim = self._reward_dim()
         self.agent = backend.create(obs_space, act_space, self.reward_dim, spec.agent.params,
@@ -157,10 +158,7 @@ class Trainer:
         timing["time/candidates"] = time.perf_counter() - t0
         new = attach_nu(self.metric, from_rollouts) + new
         cand_stats["buffer/added"] = float(len(new))
-        for traj in new:
-            self.buffer.add(traj)
-        self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in new]),
-                            torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in new]))
+        self._store(new)
         return {**fit.as_dict(), **stats, **cand_stats, **timing}
 
     def _candidate_update(self, cand: Any, rho_hat: Callable) -> dict[str, float]:
@@ -224,7 +222,14 @@ class Trainer:
         trajs = attach_nu(self.metric, collect_episodes(
             RandomPolicy(self.eval_runner), self.eval_runner, count, "random",
             derive_seed(self.seed, 0, _RANDOM)))
+        self._store(trajs)
+
+    def _store(self, trajs: list) -> None:
+        """Add trajectories to 𝔅 and fold them into the reward net's input statistics; a
+        Discrete action is stored one-hot, as the reward net sees it in rollouts."""
         for t in trajs:
+            if self.discrete and t.action.ndim == 1:
+                t.fields["action"] = np.eye(self.act_dim, dtype=np.float32)[t.action.astype(int)]
             self.buffer.add(t)
         self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in trajs]),
                             torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in trajs]))
