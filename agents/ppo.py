@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import gymnasium as gym
-
 import numpy as np
 import pydantic
 import torch
@@ -58,6 +57,11 @@ class PPOConfig(pydantic.BaseModel, extra="forbid"):
     norm_adv: bool = True
     advantage: Literal["paper", "chain_rule"] = "chain_rule"
     init_log_std: float = 0.0
+    rescale_actions: bool = pydantic.Field(
+        True,
+        description="map the Gaussian's [-1, 1] onto finite Box bounds [low, high] (the "
+        "identity for MuJoCo's [-1, 1]); False clips samples to the bounds instead",
+    )
 
 
 @dataclass
@@ -138,6 +142,11 @@ class PPOAgent:
             self.discrete, self.act_dim = False, action_space.shape[0]
             self._low = action_space.low.astype(np.float32)
             self._high = action_space.high.astype(np.float32)
+            self._rescale = bool(
+                config.rescale_actions
+                and np.isfinite(self._low).all()
+                and np.isfinite(self._high).all()
+            )
         else:
             raise ValueError(
                 f"PPOAgent needs a 1-D Box or a Discrete action space; got {action_space}"
@@ -190,8 +199,19 @@ class PPOAgent:
         else:
             actions = policy.sample(x, self._draws((batch.shape[0],)).numpy())
         if not self.discrete:
-            actions = np.clip(actions, self._low, self._high)
+            actions = self._env_actions(actions)
         return actions[0] if obs.ndim == 1 else actions
+
+    def _env_actions(self, actions: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """What the env receives: a = low + (clip(u, -1, 1) + 1)·(high − low)/2 when rescaling,
+        else clip(u, low, high). The log-probability stays that of the unclipped sample u."""
+        if not self._rescale:
+            return np.clip(actions, self._low, self._high, out=out)
+        u = np.clip(actions, -1.0, 1.0, out=out)
+        u += 1.0
+        u *= 0.5 * (self._high - self._low)
+        u += self._low
+        return u
 
     def _numpy_actor(self) -> NumpyActor:
         # Copied once per parameter change, not once per step.
@@ -250,7 +270,7 @@ class PPOAgent:
             start_buf[t] = start
             action_buf[t] = policy.sample(self._normalize_numpy(obs), draws[t])
             if not self.discrete:
-                np.clip(action_buf[t], self._low, self._high, out=env_action_buf[t])
+                self._env_actions(action_buf[t], out=env_action_buf[t])
             step = runner.step(env_action_buf[t], phase)
             reward_buf[t] = step.reward
             term_buf[t] = step.terminated
@@ -310,8 +330,14 @@ class PPOAgent:
         t2 = time.perf_counter()
         stats = self.update(rollout, rewards, rho_hat)
         t3 = time.perf_counter()
-        stats.update({"time/rollout": t1 - t0, "time/reward_inference": t2 - t1,
-                      "time/ppo_update": t3 - t2, "reward/learned_mean": float(rewards.mean())})
+        stats.update(
+            {
+                "time/rollout": t1 - t0,
+                "time/reward_inference": t2 - t1,
+                "time/ppo_update": t3 - t2,
+                "reward/learned_mean": float(rewards.mean()),
+            }
+        )
         self.last_rollout = rollout
         return stats
 

@@ -109,7 +109,8 @@ class Backend:
         if reward_dim > 1 and not self.supports_vector_critic:
             raise ValueError(
                 f"agent backend {self.name!r} learns from one reward component only; "
-                f"got reward_dim={reward_dim} (use a scalar learned reward or a vector-critic backend)"
+                f"got reward_dim={reward_dim} (use a scalar learned reward or a "
+                "vector-critic backend)"
             )
         if isinstance(params, self.config_model):
             config = params

@@ -46,8 +46,20 @@ from .protocol import Backend
 RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 RhoHat = Callable[[torch.Tensor], torch.Tensor]
 
-Activation = Literal["elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus",
-                     "gelu", "swish", "mish", "identity"]
+Activation = Literal[
+    "elu",
+    "selu",
+    "relu",
+    "crelu",
+    "lrelu",
+    "tanh",
+    "sigmoid",
+    "softplus",
+    "gelu",
+    "swish",
+    "mish",
+    "identity",
+]
 
 
 class RslRlConfig(pydantic.BaseModel, extra="forbid"):
@@ -56,10 +68,12 @@ class RslRlConfig(pydantic.BaseModel, extra="forbid"):
 
     num_steps_per_env: int = pydantic.Field(2048, gt=0, description="rollout steps per env (n_H)")
     learning_rate: float = pydantic.Field(
-        8e-4, gt=0, description="one Adam optimiser for actor and critic (l_a)")
+        8e-4, gt=0, description="one Adam optimiser for actor and critic (l_a)"
+    )
     num_learning_epochs: int = pydantic.Field(10, gt=0)
     num_mini_batches: int = pydantic.Field(
-        16, gt=0, description="minibatches per epoch; 2048 steps / 16 = 128 per minibatch")
+        16, gt=0, description="minibatches per epoch; 2048 steps / 16 = 128 per minibatch"
+    )
     gamma: float = pydantic.Field(0.99, gt=0, lt=1)
     lam: float = pydantic.Field(0.95, ge=0, le=1, description="GAE λ")
     clip_param: float = pydantic.Field(0.2, gt=0)
@@ -68,7 +82,8 @@ class RslRlConfig(pydantic.BaseModel, extra="forbid"):
     use_clipped_value_loss: bool = True
     max_grad_norm: float = pydantic.Field(0.5, gt=0)
     schedule: Literal["fixed", "adaptive"] = pydantic.Field(
-        "fixed", description="'adaptive' scales the learning rate to keep the KL near desired_kl")
+        "fixed", description="'adaptive' scales the learning rate to keep the KL near desired_kl"
+    )
     desired_kl: float | None = pydantic.Field(0.01, gt=0)
     normalize_advantage_per_mini_batch: bool = False
     actor_hidden_dims: list[int] = pydantic.Field([64, 64], min_length=1)
@@ -104,11 +119,16 @@ def _rsl_rl() -> types.SimpleNamespace:
             raise
         raise MissingExtraError(
             "agent.backend: rsl_rl needs rsl-rl, which is not installed "
-            f"({err}); install it with: pip install 'metricwrap[rsl-rl]'") from err
+            f"({err}); install it with: pip install 'metricwrap[rsl-rl]'"
+        ) from err
     return types.SimpleNamespace(
-        PPO=PPO, MLPModel=MLPModel, GaussianDistribution=GaussianDistribution,
-        OnPolicyRunner=OnPolicyRunner, RolloutStorage=RolloutStorage,
-        RunnerVecEnv=rsl_rl_env.RunnerVecEnv)
+        PPO=PPO,
+        MLPModel=MLPModel,
+        GaussianDistribution=GaussianDistribution,
+        OnPolicyRunner=OnPolicyRunner,
+        RolloutStorage=RolloutStorage,
+        RunnerVecEnv=rsl_rl_env.RunnerVecEnv,
+    )
 
 
 class RslRlAgent:
@@ -123,15 +143,24 @@ class RslRlAgent:
             from torch's global generator; the agent swaps its own state in around every call.
     """
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, reward_dim: int,
-                 config: RslRlConfig, seed: int) -> None:
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        reward_dim: int,
+        config: RslRlConfig,
+        seed: int,
+    ) -> None:
         if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
-            raise ValueError(f"the rsl_rl backend needs a 1-D Box observation space; "
-                             f"got {observation_space}")
+            raise ValueError(
+                f"the rsl_rl backend needs a 1-D Box observation space; got {observation_space}"
+            )
         if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
-            raise UserError(f"agent.backend: rsl_rl needs a 1-D Box action space (rsl-rl's "
-                            f"policies are Gaussian or Beta); got {action_space} — use the "
-                            "built-in ppo backend for discrete actions")
+            raise UserError(
+                f"agent.backend: rsl_rl needs a 1-D Box action space (rsl-rl's "
+                f"policies are Gaussian or Beta); got {action_space} — use the "
+                "built-in ppo backend for discrete actions"
+            )
         if reward_dim < 1:
             raise ValueError(f"reward_dim must be at least 1; got {reward_dim}")
         self.lib = _rsl_rl()
@@ -139,41 +168,55 @@ class RslRlAgent:
         self.reward_dim, self.config, self.seed = reward_dim, config, seed
         self._low = action_space.low.astype(np.float32)
         self._high = action_space.high.astype(np.float32)
-        self.env = self.lib.RunnerVecEnv(observation_space, action_space, reward_dim,
-                                         config.gamma)
+        self.env = self.lib.RunnerVecEnv(observation_space, action_space, reward_dim, config.gamma)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             # rsl-rl prints the models and the resolved observation sets as it builds them.
             with contextlib.redirect_stdout(io.StringIO()):
-                self.runner = self.lib.OnPolicyRunner(self.env, self._train_cfg(), log_dir=None,
-                                                      device="cpu")
+                self.runner = self.lib.OnPolicyRunner(
+                    self.env, self._train_cfg(), log_dir=None, device="cpu"
+                )
             self._rng = torch.get_rng_state()
         self.alg = self.runner.alg
-        self.j_hat: torch.Tensor | None = None    # Ĵ for the next learn call, (D',)
+        self.j_hat: torch.Tensor | None = None  # Ĵ for the next learn call, (D',)
         self.weights: torch.Tensor | None = None  # w = ∇ρ̂(Ĵ) of the last learn call, (D',)
 
     def _train_cfg(self) -> dict:
         c, lib = self.config, self.lib
-        model = {"class_name": lib.MLPModel, "activation": c.activation,
-                 "obs_normalization": c.obs_normalization}
+        model = {
+            "class_name": lib.MLPModel,
+            "activation": c.activation,
+            "obs_normalization": c.obs_normalization,
+        }
         return {
             "num_steps_per_env": c.num_steps_per_env,
             "save_interval": 1,  # unused: with log_dir=None rsl-rl writes nothing
             "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
             "algorithm": {
-                "class_name": lib.PPO, "num_learning_epochs": c.num_learning_epochs,
-                "num_mini_batches": c.num_mini_batches, "clip_param": c.clip_param,
-                "gamma": c.gamma, "lam": c.lam, "value_loss_coef": c.value_loss_coef,
-                "entropy_coef": c.entropy_coef, "learning_rate": c.learning_rate,
+                "class_name": lib.PPO,
+                "num_learning_epochs": c.num_learning_epochs,
+                "num_mini_batches": c.num_mini_batches,
+                "clip_param": c.clip_param,
+                "gamma": c.gamma,
+                "lam": c.lam,
+                "value_loss_coef": c.value_loss_coef,
+                "entropy_coef": c.entropy_coef,
+                "learning_rate": c.learning_rate,
                 "max_grad_norm": c.max_grad_norm,
-                "use_clipped_value_loss": c.use_clipped_value_loss, "schedule": c.schedule,
+                "use_clipped_value_loss": c.use_clipped_value_loss,
+                "schedule": c.schedule,
                 "desired_kl": c.desired_kl,
                 "normalize_advantage_per_mini_batch": c.normalize_advantage_per_mini_batch,
             },
-            "actor": {**model, "hidden_dims": list(c.actor_hidden_dims),
-                      "distribution_cfg": {"class_name": lib.GaussianDistribution,
-                                           "init_std": c.init_noise_std,
-                                           "std_type": c.noise_std_type}},
+            "actor": {
+                **model,
+                "hidden_dims": list(c.actor_hidden_dims),
+                "distribution_cfg": {
+                    "class_name": lib.GaussianDistribution,
+                    "init_std": c.init_noise_std,
+                    "std_type": c.noise_std_type,
+                },
+            },
             "critic": {**model, "hidden_dims": list(c.critic_hidden_dims)},
         }
 
@@ -206,8 +249,9 @@ class RslRlAgent:
 
     # ---- learning -------------------------------------------------------------------------
 
-    def learn(self, runner: Any, reward_fn: RewardFn | None, rho_hat: RhoHat,
-              phase: str = "train") -> dict[str, float]:
+    def learn(
+        self, runner: Any, reward_fn: RewardFn | None, rho_hat: RhoHat, phase: str = "train"
+    ) -> dict[str, float]:
         """One rsl-rl iteration: `num_steps_per_env` steps of `runner` under `phase`, then PPO.
 
         `reward_fn=None` trains on the env's own reward. Otherwise the rewards are
@@ -239,21 +283,27 @@ class RslRlAgent:
         with torch.no_grad():
             r = reward_fn(torch.from_numpy(obs)[None], torch.from_numpy(actions)[None])
         if tuple(r.shape) != (1, obs.shape[0], self.reward_dim):
-            raise ValueError(f"reward_fn must return shape (T, N, {self.reward_dim}); "
-                             f"got {tuple(r.shape)} for T=1, N={obs.shape[0]}")
+            raise ValueError(
+                f"reward_fn must return shape (T, N, {self.reward_dim}); "
+                f"got {tuple(r.shape)} for T=1, N={obs.shape[0]}"
+            )
         return r[0].float().mean(0) / (1.0 - self.config.gamma)
 
-    def _bind(self, runner: Any, reward_fn: RewardFn | None, weights: torch.Tensor | None,
-              phase: str) -> None:
+    def _bind(
+        self, runner: Any, reward_fn: RewardFn | None, weights: torch.Tensor | None, phase: str
+    ) -> None:
         n, steps = int(runner.num_envs), self.config.num_steps_per_env
         if n * steps < self.config.num_mini_batches:
-            raise UserError(f"agent.params.num_mini_batches={self.config.num_mini_batches} is "
-                            f"more than the {n * steps} samples of a rollout ({n} envs × "
-                            f"num_steps_per_env={steps}): lower it or raise num_steps_per_env")
+            raise UserError(
+                f"agent.params.num_mini_batches={self.config.num_mini_batches} is "
+                f"more than the {n * steps} samples of a rollout ({n} envs × "
+                f"num_steps_per_env={steps}): lower it or raise num_steps_per_env"
+            )
         self.env.bind(runner, reward_fn, weights, phase)
         if self.alg.storage.num_envs != n:  # built for one env before any runner was seen
             self.alg.storage = self.lib.RolloutStorage(
-                "rl", n, steps, self.env.get_observations(), [self.env.num_actions], "cpu")
+                "rl", n, steps, self.env.get_observations(), [self.env.num_actions], "cpu"
+            )
 
     def _iteration(self) -> dict[str, float]:
         """The body of ``OnPolicyRunner.learn`` for one iteration, without its logger.
@@ -284,7 +334,8 @@ class RslRlAgent:
             "learning_rate": float(alg.learning_rate),
             "action_std": alg.get_policy().output_std.detach().mean().item(),
             "explained_variance": float(
-                1 - (storage.returns - storage.values).var() / storage.returns.var().clamp_min(1e-8)),
+                1 - (storage.returns - storage.values).var() / storage.returns.var().clamp_min(1e-8)
+            ),
             "reward/learned_mean": env.scalar_reward_sum / (env.num_envs * steps),
             "time/rollout": t1 - t0 - env.reward_time,
             "time/reward_inference": env.reward_time,
@@ -294,8 +345,9 @@ class RslRlAgent:
     def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Any:
         raise UserError(_NO_ROLLOUTS)
 
-    def policy_gradient_update(self, obs: torch.Tensor, actions: torch.Tensor,
-                               weights: torch.Tensor) -> dict[str, float]:
+    def policy_gradient_update(
+        self, obs: torch.Tensor, actions: torch.Tensor, weights: torch.Tensor
+    ) -> dict[str, float]:
         raise UserError(_NO_ROLLOUTS)
 
     # ---- copying and checkpoints ----------------------------------------------------------
@@ -303,8 +355,13 @@ class RslRlAgent:
     def clone(self, seed: int | None = None) -> RslRlAgent:
         """An independent copy (networks, optimiser moments, normalisers, Ĵ, RNG), rebuilt
         from scratch; with `seed`, the copy draws its own noise."""
-        other = RslRlAgent(self.observation_space, self.action_space, self.reward_dim,
-                           self.config.model_copy(deep=True), self.seed)
+        other = RslRlAgent(
+            self.observation_space,
+            self.action_space,
+            self.reward_dim,
+            self.config.model_copy(deep=True),
+            self.seed,
+        )
         # deepcopy: Optimizer.load_state_dict keeps same-device tensors, sharing Adam's moments.
         other.load_state_dict(copy.deepcopy(self.state_dict()))
         other.env.load_carry_state(self.env.carry_state())
@@ -328,18 +385,21 @@ class RslRlAgent:
     def load_state_dict(self, state: dict) -> None:
         """Restore `state_dict`'s output; running-episode bookkeeping restarts (fresh runner)."""
         if state["reward_dim"] != self.reward_dim:
-            raise ValueError(f"checkpoint has reward_dim={state['reward_dim']}; "
-                             f"this agent {self.reward_dim}")
+            raise ValueError(
+                f"checkpoint has reward_dim={state['reward_dim']}; this agent {self.reward_dim}"
+            )
         self.alg.load(state["rsl_rl"], None, strict=True)  # sets learning_rate from the optimiser
         self.runner.current_learning_iteration = int(state["iteration"])
         self.j_hat = None if state["j_hat"] is None else state["j_hat"].clone()
         self._rng = state["rng"].clone()
 
 
-_NO_ROLLOUTS = ("agent.backend: rsl_rl runs its rollouts inside learn() and keeps none, so it "
-                "supports train.method lr4gpm, single_reward and ppo with "
-                "outer.candidate_data: fresh; for train.method: reinforce (or candidate_data: "
-                "rollout) use agent.backend: ppo")
+_NO_ROLLOUTS = (
+    "agent.backend: rsl_rl runs its rollouts inside learn() and keeps none, so it "
+    "supports train.method lr4gpm, single_reward and ppo with "
+    "outer.candidate_data: fresh; for train.method: reinforce (or candidate_data: "
+    "rollout) use agent.backend: ppo"
+)
 
 BACKEND = Backend(
     name="rsl_rl",
@@ -347,5 +407,5 @@ BACKEND = Backend(
     factory=RslRlAgent,
     supports_vector_critic=True,
     description="rsl-rl's PPO on the chain-rule scalarised learned reward (pip install "
-                "'metricwrap[rsl-rl]')",
+    "'metricwrap[rsl-rl]')",
 )

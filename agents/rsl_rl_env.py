@@ -58,8 +58,13 @@ class RunnerVecEnv(VecEnv):
         gamma: the discount of the learned returns R_ψ(η) that estimate Ĵ.
     """
 
-    def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
-                 reward_dim: int, gamma: float) -> None:
+    def __init__(
+        self,
+        observation_space: gym.spaces.Box,
+        action_space: gym.spaces.Box,
+        reward_dim: int,
+        gamma: float,
+    ) -> None:
         self.obs_dim = int(observation_space.shape[0])
         self.num_actions = int(action_space.shape[0])
         self.reward_dim = int(reward_dim)
@@ -90,8 +95,9 @@ class RunnerVecEnv(VecEnv):
 
     # ---- binding ---------------------------------------------------------------------------
 
-    def bind(self, runner: Any, reward_fn: RewardFn | None, weights: torch.Tensor | None,
-             phase: str) -> None:
+    def bind(
+        self, runner: Any, reward_fn: RewardFn | None, weights: torch.Tensor | None, phase: str
+    ) -> None:
         """Step `runner` from now on, with rewards ``weights · reward_fn(s, a)`` (or the env's).
 
         Episodes running on `runner` keep their accumulated returns only if this adapter was
@@ -153,8 +159,9 @@ class RunnerVecEnv(VecEnv):
         """
         if self.runner is None:
             raise RuntimeError("RunnerVecEnv.step: no runner bound (call bind first)")
-        env_actions = np.clip(actions.detach().cpu().numpy().astype(np.float32, copy=False),
-                              self._low, self._high)
+        env_actions = np.clip(
+            actions.detach().cpu().numpy().astype(np.float32, copy=False), self._low, self._high
+        )
         obs = np.asarray(self.runner.obs, dtype=np.float32)  # s_t, before the step
         result = self.runner.step(env_actions, self.phase)
         truncated = np.asarray(result.truncated, dtype=bool)
@@ -168,19 +175,28 @@ class RunnerVecEnv(VecEnv):
         self._episode_length += 1
         self._episode_length[dones] = 0
         next_obs = torch.from_numpy(np.asarray(result.next_obs, dtype=np.float32))
-        extras = {"time_outs": torch.from_numpy(truncated),
-                  "log": {"/reward/scalarised": mean_reward}}
-        return (TensorDict({"policy": next_obs}, batch_size=[self.num_envs]),
-                torch.from_numpy(rewards), torch.from_numpy(dones), extras)
+        extras = {
+            "time_outs": torch.from_numpy(truncated),
+            "log": {"/reward/scalarised": mean_reward},
+        }
+        return (
+            TensorDict({"policy": next_obs}, batch_size=[self.num_envs]),
+            torch.from_numpy(rewards),
+            torch.from_numpy(dones),
+            extras,
+        )
 
-    def _learned_reward(self, obs: np.ndarray, env_actions: np.ndarray,
-                        dones: np.ndarray) -> np.ndarray:
+    def _learned_reward(
+        self, obs: np.ndarray, env_actions: np.ndarray, dones: np.ndarray
+    ) -> np.ndarray:
         t0 = time.perf_counter()
         vector = self.reward_fn(torch.from_numpy(obs)[None], torch.from_numpy(env_actions)[None])
         self.reward_time += time.perf_counter() - t0
         if tuple(vector.shape) != (1, self.num_envs, self.reward_dim):
-            raise ValueError(f"reward_fn must return shape (1, {self.num_envs}, "
-                             f"{self.reward_dim}) for one step; got {tuple(vector.shape)}")
+            raise ValueError(
+                f"reward_fn must return shape (1, {self.num_envs}, "
+                f"{self.reward_dim}) for one step; got {tuple(vector.shape)}"
+            )
         vector = vector[0].detach().double().numpy()
         # R_ψ(η) += γ^k r_ψ(s_k, a_k), per env; an episode that ended is complete.
         self._return += self._discount[:, None] * vector
@@ -210,9 +226,14 @@ class RunnerVecEnv(VecEnv):
 
     def carry_state(self) -> dict:
         """The running episodes' bookkeeping, for an agent's copy (see `load_carry_state`)."""
-        return {"num_envs": self.num_envs, "return": self._return.copy(),
-                "discount": self._discount.copy(), "tracked": self._tracked.copy(),
-                "episode_length": self._episode_length.copy(), "key": self._runner_key}
+        return {
+            "num_envs": self.num_envs,
+            "return": self._return.copy(),
+            "discount": self._discount.copy(),
+            "tracked": self._tracked.copy(),
+            "episode_length": self._episode_length.copy(),
+            "key": self._runner_key,
+        }
 
     def load_carry_state(self, state: dict) -> None:
         self._resize(state["num_envs"])

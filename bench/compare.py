@@ -42,8 +42,9 @@ def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:
     return run
 
 
-def run_matrix(methods: list[Method], seeds: list[int], steps: int, out: Path,
-               workers: int = 2) -> dict[str, list[Path]]:
+def run_matrix(
+    methods: list[Method], seeds: list[int], steps: int, out: Path, workers: int = 2
+) -> dict[str, list[Path]]:
     jobs = [(m, s) for s in seeds for m in methods]
     with ThreadPoolExecutor(workers) as pool:
         runs = list(pool.map(lambda job: run_one(job[0], job[1], steps, out), jobs))
@@ -66,8 +67,10 @@ def env_steps(run: Path) -> int:
 
 
 def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
-    lines = ["| method | final metric (mean ± s.e.) | s.d. | seeds | env steps (mean) |",
-             "|---|---:|---:|---:|---:|"]
+    lines = [
+        "| method | final metric (mean ± s.e.) | s.d. | seeds | env steps (mean) |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for label, runs in grouped.items():
         v = np.array([final_metrics(r, last) for r in runs])
         se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
@@ -81,8 +84,20 @@ def header(title: str, command: str) -> list[str]:
     import platform
 
     commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                if ln.startswith("model name")), "unknown")
-    return [f"# {title}", "", f"- command: `{command}`", f"- commit: {commit}",
-            f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
-            f"- machine: {platform.node()}, nproc={subprocess.getoutput('nproc')}, {cpu}", ""]
+    cpu = next(
+        (
+            ln.split(":", 1)[1].strip()
+            for ln in Path("/proc/cpuinfo").read_text().splitlines()
+            if ln.startswith("model name")
+        ),
+        "unknown",
+    )
+    return [
+        f"# {title}",
+        "",
+        f"- command: `{command}`",
+        f"- commit: {commit}",
+        f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        f"- machine: {platform.node()}, nproc={subprocess.getoutput('nproc')}, {cpu}",
+        "",
+    ]

@@ -13,16 +13,21 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from metricwrap.metrics import Metric
 
 from bench.compare import ROOT, Method, header, run_matrix, table
-from metricwrap.envs.iroko import (AIMDController, MaxMinFairController, OracleController,
-                                   ProportionalFairController, UniformController)
+from metricwrap.check import info_keys
+from metricwrap.envs import make_vector_env
+from metricwrap.envs.iroko import (
+    AIMDController,
+    MaxMinFairController,
+    OracleController,
+    ProportionalFairController,
+    UniformController,
+)
 from metricwrap.loader import load_spec
 from metricwrap.plot import plot_runs
 from metricwrap.runner import EnvRunner, StepCounter
-from metricwrap.check import info_keys
-from metricwrap.envs import make_vector_env
-from metricwrap.metrics import Metric
 from metricwrap.train.evaluate import evaluate
 
 SPEC = "specs/iroko.yaml"
@@ -45,14 +50,17 @@ def reference_scores(seed: int = 777) -> dict[str, tuple[float, float]]:
     spec = load_spec(ROOT / SPEC, {"env.num_envs": 1})
     metric = Metric(spec.metric)
     out = {}
-    for name, ctrl in [("oracle (max metric, knows flows)", OracleController(delta=1.0)),
-                       ("proportional fair", ProportionalFairController()),
-                       ("max-min fair", MaxMinFairController()),
-                       ("AIMD (TCP-like)", AIMDController()),
-                       ("uniform full rate", UniformController())]:
+    for name, ctrl in [
+        ("oracle (max metric, knows flows)", OracleController(delta=1.0)),
+        ("proportional fair", ProportionalFairController()),
+        ("max-min fair", MaxMinFairController()),
+        ("AIMD (TCP-like)", AIMDController()),
+        ("uniform full rate", UniformController()),
+    ]:
         runner = EnvRunner(make_vector_env(spec.env), StepCounter(), info_keys(metric))
-        ev = evaluate(ControllerPolicy(ctrl, runner), runner, metric, spec.train.eval_sets,
-                      "eval", seed)
+        ev = evaluate(
+            ControllerPolicy(ctrl, runner), runner, metric, spec.train.eval_sets, "eval", seed
+        )
         out[name] = (ev.score, ev.stderr)
         runner.envs.close()
     return out
@@ -65,26 +73,41 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/iroko")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    methods = [Method("lr4gpm", SPEC),
-               Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
-               Method("single_reward", SPEC, ("train.method=single_reward",)),
-               Method("reinforce", SPEC, ("train.method=reinforce",))]
+    methods = [
+        Method("lr4gpm", SPEC),
+        Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
+        Method("single_reward", SPEC, ("train.method=single_reward",)),
+        Method("reinforce", SPEC, ("train.method=reinforce",)),
+    ]
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     refs = reference_scores()
     plot = ROOT / "bench/results/iroko_comparison.png"
-    plot_runs([r for runs in grouped.values() for r in runs], plot,
-              "Iroko fat-tree: log(throughput) − log(delay)",
-              labels={r: label for label, runs in grouped.items() for r in runs},
-              references={k.split(" (")[0]: v for k, (v, _) in refs.items()})
-    lines = header("Iroko fat-tree: LR4GPM vs PPO on the engineered reward vs reference controllers",
-                   f".venv/bin/python -m bench.iroko_compare --seeds {args.seeds} --steps {args.steps}")
-    lines += [f"Spec `{SPEC}` (fluid simulation of Iroko's fat-tree, stag_prob_0_2_3 traffic, "
-              "10 s episodes); metric log(Mbit/s) − log(ms), evaluated as the mean over 5 sets of "
-              "n_η = 10 fresh episodes; every env step the method used is counted (random fill, "
-              "training and candidate rollouts, candidate evaluations).", ""]
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        plot,
+        "Iroko fat-tree: log(throughput) − log(delay)",
+        labels={r: label for label, runs in grouped.items() for r in runs},
+        references={k.split(" (")[0]: v for k, (v, _) in refs.items()},
+    )
+    lines = header(
+        "Iroko fat-tree: LR4GPM vs PPO on the engineered reward vs reference controllers",
+        f".venv/bin/python -m bench.iroko_compare --seeds {args.seeds} --steps {args.steps}",
+    )
+    lines += [
+        f"Spec `{SPEC}` (fluid simulation of Iroko's fat-tree, stag_prob_0_2_3 traffic, "
+        "10 s episodes); metric log(Mbit/s) − log(ms), evaluated as the mean over 5 sets of "
+        "n_η = 10 fresh episodes; every env step the method used is counted (random fill, "
+        "training and candidate rollouts, candidate evaluations).",
+        "",
+    ]
     lines += table(grouped)
-    lines += ["", "Reference controllers (same metric and protocol; they know the flows):", "",
-              "| controller | metric (± s.e.) |", "|---|---:|"]
+    lines += [
+        "",
+        "Reference controllers (same metric and protocol; they know the flows):",
+        "",
+        "| controller | metric (± s.e.) |",
+        "|---|---:|",
+    ]
     lines += [f"| {k} | {v:.4f} ± {se:.4f} |" for k, (v, se) in refs.items()]
     lines += ["", f"![curves]({plot.name})", ""]
     out = ROOT / "bench/results/iroko_comparison.md"

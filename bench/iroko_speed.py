@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from metricwrap.envs.iroko import IrokoEnv
+from metricwrap.envs.iroko import IrokoEnv  # noqa: E402 (after the sys.path insert)
 
 TARGET = 5_000
 STEPS, REPEATS, WARMUP = 3_000, 5, 200
@@ -54,13 +54,18 @@ def speed(topology: str, traffic: str, **kwargs) -> dict:
     for seed in range(20):
         env.reset(seed=seed)
     reset_ms = (time.perf_counter() - start) / 20 * 1e3
-    return {"median": statistics.median(runs), "min": min(runs), "max": max(runs),
-            "reset_ms": reset_ms, "flows": len(env.flows), "entries": env.sim.num_entries}
+    return {
+        "median": statistics.median(runs),
+        "min": min(runs),
+        "max": max(runs),
+        "reset_ms": reset_ms,
+        "flows": len(env.flows),
+        "entries": env.sim.num_entries,
+    }
 
 
 def episode_totals(topology: str, traffic: str, substeps: int, steps: int = 300) -> np.ndarray:
-    env = IrokoEnv(topology=topology, traffic=traffic, substeps=substeps,
-                   episode_s=steps * 0.1)
+    env = IrokoEnv(topology=topology, traffic=traffic, substeps=substeps, episode_s=steps * 0.1)
     env.reset(seed=0)
     rng = np.random.default_rng(1)
     totals, per_step = np.zeros(3), []
@@ -74,8 +79,12 @@ def episode_totals(topology: str, traffic: str, substeps: int, steps: int = 300)
 
 def accuracy_rows() -> list[str]:
     rows = []
-    for topology, traffic in [("dumbbell", "incast"), ("fat_tree", "hotspot"),
-                              ("fat_tree", "random0"), ("fat_tree", "stag_prob_0_2_3")]:
+    for topology, traffic in [
+        ("dumbbell", "incast"),
+        ("fat_tree", "hotspot"),
+        ("fat_tree", "random0"),
+        ("fat_tree", "stag_prob_0_2_3"),
+    ]:
         ref, ref_steps = episode_totals(topology, traffic, 64)
         ref_metric = np.log(ref[0]) - np.log(ref[1] / ref[0])
         for substeps in (1, 2, 4, 8):
@@ -102,22 +111,37 @@ def profile(topology: str, traffic: str) -> str:
     pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(8)
     lines = [ln for ln in out.getvalue().splitlines() if ln.strip()]
     start = next(i for i, ln in enumerate(lines) if ln.strip().startswith("ncalls"))
-    return "\n".join(lines[start:start + 9])
+    return "\n".join(lines[start : start + 9])
 
 
 def machine() -> str:
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text()
-                .splitlines() if ln.startswith("model name")), platform.processor())
+    cpu = next(
+        (
+            ln.split(":", 1)[1].strip()
+            for ln in Path("/proc/cpuinfo").read_text().splitlines()
+            if ln.startswith("model name")
+        ),
+        platform.processor(),
+    )
     nproc = subprocess.run(["nproc"], capture_output=True, text=True, check=True).stdout.strip()
     return f"{cpu}, nproc={nproc}, Python {platform.python_version()}, numpy {np.__version__}"
 
 
 def main() -> None:
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                            capture_output=True, text=True, check=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain", "--", "metricwrap/envs/iroko",
-                            "bench/iroko_speed.py"], cwd=ROOT, capture_output=True,
-                           text=True, check=True).stdout.strip()
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", "metricwrap/envs/iroko", "bench/iroko_speed.py"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     config = IrokoEnv().config
     lines = [
         "# IrokoEnv speed",
@@ -126,14 +150,20 @@ def main() -> None:
         f"Commit: `{commit}`{' (Iroko code modified since)' if dirty else ''}",
         f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
         f"Machine: {machine()} (shared with other jobs: numbers are noisy)",
-        (f"Default config: interval_s={config.interval_s}, substeps={config.substeps}, "
-         f"state_features={config.state_features}, flow_matrix={config.flow_matrix}"),
+        (
+            f"Default config: interval_s={config.interval_s}, substeps={config.substeps}, "
+            f"state_features={config.state_features}, flow_matrix={config.flow_matrix}"
+        ),
         "",
-        (f"Raw `IrokoEnv.step` (no wrappers), random actions, median of {REPEATS} runs of "
-         f"{STEPS} steps after {WARMUP} warm-up steps; resets at truncation included."),
+        (
+            f"Raw `IrokoEnv.step` (no wrappers), random actions, median of {REPEATS} runs of "
+            f"{STEPS} steps after {WARMUP} warm-up steps; resets at truncation included."
+        ),
         "",
-        ("| case | flows | (flow, port) entries | steps/s median | min | max | reset ms | "
-         f"vs {TARGET:,} |"),
+        (
+            "| case | flows | (flow, port) entries | steps/s median | min | max | reset ms | "
+            f"vs {TARGET:,} |"
+        ),
         "|---|---|---|---|---|---|---|---|",
     ]
     results = {}
@@ -147,9 +177,11 @@ def main() -> None:
         print(lines[-1], flush=True)
     for substeps in (1, 4):
         r = speed("fat_tree", "all_to_all", substeps=substeps)
-        lines.append(f"| fat_tree/all_to_all, substeps={substeps} | {r['flows']} | "
-                     f"{r['entries']} | {r['median']:,.0f} | {r['min']:,.0f} | "
-                     f"{r['max']:,.0f} | {r['reset_ms']:.1f} | (not default) |")
+        lines.append(
+            f"| fat_tree/all_to_all, substeps={substeps} | {r['flows']} | "
+            f"{r['entries']} | {r['median']:,.0f} | {r['min']:,.0f} | "
+            f"{r['max']:,.0f} | {r['reset_ms']:.1f} | (not default) |"
+        )
         print(lines[-1], flush=True)
     lines += [
         "",
@@ -159,20 +191,26 @@ def main() -> None:
         profile("fat_tree", "all_to_all"),
         "```",
         "",
-        ("`FluidNetwork.step` is one Python function whose numpy calls do not show separately: "
-         "per sub-step it runs about 30 small numpy calls for each of the fat-tree's 5 port "
-         "levels (2 for the dumbbell), so its cost is call overhead, roughly proportional to "
-         "levels × substeps and nearly flat in the number of flows. `IrokoEnv.step` adds the "
-         "observation, reward and info (about a tenth of the step)."),
+        (
+            "`FluidNetwork.step` is one Python function whose numpy calls do not show separately: "
+            "per sub-step it runs about 30 small numpy calls for each of the fat-tree's 5 port "
+            "levels (2 for the dumbbell), so its cost is call overhead, roughly proportional to "
+            "levels × substeps and nearly flat in the number of flows. `IrokoEnv.step` adds the "
+            "observation, reward and info (about a tenth of the step)."
+        ),
         "",
         "## Accuracy of the sub-steps (against 64 sub-steps)",
         "",
-        ("One 30 s episode of random actions in [0.2, 1]. Metric = log(throughput) − "
-         "log(delay) of the episode; worst step = the largest per-step error ÷ the largest "
-         "per-step value of the 64-sub-step run."),
+        (
+            "One 30 s episode of random actions in [0.2, 1]. Metric = log(throughput) − "
+            "log(delay) of the episode; worst step = the largest per-step error ÷ the largest "
+            "per-step value of the 64-sub-step run."
+        ),
         "",
-        ("| case | substeps | metric error | delivered error | worst step, delay | "
-         "worst step, backlog |"),
+        (
+            "| case | substeps | metric error | delivered error | worst step, delay | "
+            "worst step, backlog |"
+        ),
         "|---|---|---|---|---|---|",
         *accuracy_rows(),
     ]

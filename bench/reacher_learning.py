@@ -12,22 +12,28 @@ import csv
 from pathlib import Path
 
 import numpy as np
+from metricwrap.metrics import Metric
 
 from bench.compare import ROOT, Method, header, run_matrix, table
 from metricwrap.check import info_keys
 from metricwrap.envs import make_vector_env
 from metricwrap.loader import load_spec
-from metricwrap.metrics import Metric
 from metricwrap.plot import plot_runs
 from metricwrap.runner import EnvRunner, StepCounter
 from metricwrap.train.evaluate import RandomPolicy, evaluate
 
 SPEC = "specs/reacher.yaml"
 # PPO on the true reward with the paper's standard-PPO table (Reacher column)
-PPO_SETS = ("train.method=ppo", "agent.params.learning_rate=0.0005",
-            "agent.params.critic_learning_rate=0.0005", "agent.params.num_steps=2048",
-            "agent.params.minibatch_size=64", "agent.params.gae_lambda=0.999",
-            "agent.params.clip_coef=0.2", "agent.params.ent_coef=0.001")
+PPO_SETS = (
+    "train.method=ppo",
+    "agent.params.learning_rate=0.0005",
+    "agent.params.critic_learning_rate=0.0005",
+    "agent.params.num_steps=2048",
+    "agent.params.minibatch_size=64",
+    "agent.params.gae_lambda=0.999",
+    "agent.params.clip_coef=0.2",
+    "agent.params.ent_coef=0.001",
+)
 
 
 def random_score(seed: int = 999) -> tuple[float, float]:
@@ -42,7 +48,9 @@ def random_score(seed: int = 999) -> tuple[float, float]:
 def curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
     with open(run / "metrics.csv") as fh:
         rows = [r for r in csv.DictReader(fh) if r["metric"]]
-    return np.array([float(r["env_steps"]) for r in rows]), np.array([float(r["metric"]) for r in rows])
+    return np.array([float(r["env_steps"]) for r in rows]), np.array(
+        [float(r["metric"]) for r in rows]
+    )
 
 
 def at(runs: list[Path], steps: float) -> np.ndarray:
@@ -59,20 +67,34 @@ def main() -> None:
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out)
     rand, rand_se = random_score()
     plot = ROOT / "bench/results/reacher_learning.png"
-    plot_runs([r for runs in grouped.values() for r in runs], plot, "Reacher-v5: discounted return",
-              labels={r: k for k, runs in grouped.items() for r in runs},
-              references={"uniformly random": rand})
-    lines = header("Reacher-v5 learning check: LR4GPM vs PPO on the true reward",
-                   f".venv/bin/python -m bench.reacher_learning --seeds {args.seeds} --steps {args.steps}")
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        plot,
+        "Reacher-v5: discounted return",
+        labels={r: k for k, runs in grouped.items() for r in runs},
+        references={"uniformly random": rand},
+    )
+    lines = header(
+        "Reacher-v5 learning check: LR4GPM vs PPO on the true reward",
+        f".venv/bin/python -m bench.reacher_learning --seeds {args.seeds} --steps {args.steps}",
+    )
     lines += table(grouped)
-    lines += ["", f"Uniformly random policy: {rand:.3f} ± {rand_se:.3f} (20 sets of 5 episodes).", "",
-              "Gap closed by LR4GPM, (lr4gpm − random) / (ppo − random), at equal total env steps "
-              "(each run's evaluated curve interpolated):", "",
-              "| env steps | lr4gpm | ppo | gap closed |", "|---:|---:|---:|---:|"]
+    lines += [
+        "",
+        f"Uniformly random policy: {rand:.3f} ± {rand_se:.3f} (20 sets of 5 episodes).",
+        "",
+        "Gap closed by LR4GPM, (lr4gpm − random) / (ppo − random), at equal total env steps "
+        "(each run's evaluated curve interpolated):",
+        "",
+        "| env steps | lr4gpm | ppo | gap closed |",
+        "|---:|---:|---:|---:|",
+    ]
     end = min(curve(r)[0][-1] for runs in grouped.values() for r in runs)
     for s in np.linspace(end / 4, end, 4):
         lr, ppo = at(grouped["lr4gpm"], s).mean(), at(grouped["ppo (true reward)"], s).mean()
-        lines.append(f"| {s:,.0f} | {lr:.2f} | {ppo:.2f} | {100 * (lr - rand) / (ppo - rand):.0f} % |")
+        lines.append(
+            f"| {s:,.0f} | {lr:.2f} | {ppo:.2f} | {100 * (lr - rand) / (ppo - rand):.0f} % |"
+        )
     lines += ["", f"![curves]({plot.name})", ""]
     (ROOT / "bench/results/reacher_learning.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -32,8 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from metricwrap.loader import load_spec
-from metricwrap.train import train
+from metricwrap.loader import load_spec  # noqa: E402 (after the sys.path insert)
+from metricwrap.train import train  # noqa: E402 (after the sys.path insert)
 
 SEED = 0
 CASES = [  # (method, spec, total env steps)
@@ -46,8 +46,15 @@ RESULTS = ROOT / "bench" / "results" / "rsl_rl_vs_ppo.md"
 
 
 def run(method: str, spec_path: str, steps: int, out: Path) -> dict:
-    spec = load_spec(str(ROOT / spec_path), {"train.method": method, "train.total_steps": steps,
-                                        "train.eval_every": steps, "train.eval_sets": 4})
+    spec = load_spec(
+        str(ROOT / spec_path),
+        {
+            "train.method": method,
+            "train.total_steps": steps,
+            "train.eval_every": steps,
+            "train.eval_sets": 4,
+        },
+    )
     start = time.perf_counter()
     result = train(spec, seed=SEED, run_dir=out, progress=False)
     wall = time.perf_counter() - start
@@ -55,10 +62,18 @@ def run(method: str, spec_path: str, steps: int, out: Path) -> dict:
         rows = [r for r in csv.DictReader(fh) if r["time/rollout"]]
     rollout = [float(r["time/rollout"]) + float(r["time/reward_inference"] or 0) for r in rows]
     update = [float(r["time/ppo_update"]) for r in rows]
-    return {"method": method, "backend": spec.agent.backend, "steps": result.env_steps,
-            "eval_steps": result.eval_steps, "wall": wall, "sps": result.env_steps / wall,
-            "rollout_sps": 2048 / statistics.mean(rollout), "update_s": statistics.mean(update),
-            "metric": result.final_metric, "iterations": len(rows)}
+    return {
+        "method": method,
+        "backend": spec.agent.backend,
+        "steps": result.env_steps,
+        "eval_steps": result.eval_steps,
+        "wall": wall,
+        "sps": result.env_steps / wall,
+        "rollout_sps": 2048 / statistics.mean(rollout),
+        "update_s": statistics.mean(update),
+        "metric": result.final_metric,
+        "iterations": len(rows),
+    }
 
 
 def cpu_model() -> str:
@@ -72,13 +87,34 @@ def cpu_model() -> str:
 
 
 def git_commit() -> str:
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                            capture_output=True, text=True, check=False).stdout.strip() or "unknown"
+    commit = (
+        subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=False,
+        ).stdout.strip()
+        or "unknown"
+    )
     dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--", "agents/rsl_rl.py", "agents/rsl_rl_env.py",
-         "agents/ppo.py", "specs/hopper.yaml", "specs/hopper_rsl_rl.yaml",
-         "bench/rsl_rl_vs_ppo.py"],
-        cwd=ROOT, capture_output=True, text=True, check=False).stdout.strip()
+        [
+            "git",
+            "status",
+            "--porcelain",
+            "--",
+            "agents/rsl_rl.py",
+            "agents/rsl_rl_env.py",
+            "agents/ppo.py",
+            "specs/hopper.yaml",
+            "specs/hopper_rsl_rl.yaml",
+            "bench/rsl_rl_vs_ppo.py",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    ).stdout.strip()
     return f"{commit} (backend/bench files modified)" if dirty else commit
 
 
@@ -87,9 +123,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i, (method, spec_path, steps) in enumerate(CASES):
             r = run(method, spec_path, steps, Path(tmp) / f"run{i}")
-            print(f"{r['method']:7s} {r['backend']:7s} {r['steps']:6d} steps  {r['wall']:6.1f} s  "
-                  f"{r['sps']:6.0f} steps/s  rollout {r['rollout_sps']:6.0f} steps/s  "
-                  f"update {r['update_s']:.2f} s  metric {r['metric']:.1f}", flush=True)
+            print(
+                f"{r['method']:7s} {r['backend']:7s} {r['steps']:6d} steps  {r['wall']:6.1f} s  "
+                f"{r['sps']:6.0f} steps/s  rollout {r['rollout_sps']:6.0f} steps/s  "
+                f"update {r['update_s']:.2f} s  metric {r['metric']:.1f}",
+                flush=True,
+            )
             results.append(r)
     import torch
 
@@ -99,24 +138,37 @@ def main() -> None:
         "- Command: `.venv/bin/python bench/rsl_rl_vs_ppo.py`",
         f"- Commit: {git_commit()}",
         f"- Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
-        (f"- Machine: {cpu_model()}, nproc={os.cpu_count()}, Python "
-         f"{platform.python_version()}, torch {torch.__version__} (CPU; shared with other jobs: "
-         "absolute numbers are noisy)"),
-        (f"- Seed {SEED}; one env (`env.num_envs: 1`); 2048 steps per rollout, 10 epochs of "
-         "16 minibatches of 128; lr4gpm with the specs' outer loop (8 fresh-rollout candidates)"),
+        (
+            f"- Machine: {cpu_model()}, nproc={os.cpu_count()}, Python "
+            f"{platform.python_version()}, torch {torch.__version__} (CPU; shared with other jobs: "
+            "absolute numbers are noisy)"
+        ),
+        (
+            f"- Seed {SEED}; one env (`env.num_envs: 1`); 2048 steps per rollout, 10 epochs of "
+            "16 minibatches of 128; lr4gpm with the specs' outer loop (8 fresh-rollout candidates)"
+        ),
         "",
-        ("| method | backend | env steps | wall s | env steps/s | rollout steps/s | "
-         "PPO update s | final metric |"),
+        (
+            "| method | backend | env steps | wall s | env steps/s | rollout steps/s | "
+            "PPO update s | final metric |"
+        ),
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
-        lines.append(f"| {r['method']} | {r['backend']} | {r['steps']:,} | {r['wall']:.1f} | "
-                     f"{r['sps']:,.0f} | {r['rollout_sps']:,.0f} | {r['update_s']:.2f} | "
-                     f"{r['metric']:.1f} |")
+        lines.append(
+            f"| {r['method']} | {r['backend']} | {r['steps']:,} | {r['wall']:.1f} | "
+            f"{r['sps']:,.0f} | {r['rollout_sps']:,.0f} | {r['update_s']:.2f} | "
+            f"{r['metric']:.1f} |"
+        )
     by = {(r["method"], r["backend"]): r for r in results}
-    lines += ["", "Ratios rsl_rl / ppo (env steps/s): " + ", ".join(
-        f"{m} {by[(m, 'rsl_rl')]['sps'] / by[(m, 'ppo')]['sps']:.2f}×"
-        for m in dict.fromkeys(r["method"] for r in results))]
+    lines += [
+        "",
+        "Ratios rsl_rl / ppo (env steps/s): "
+        + ", ".join(
+            f"{m} {by[(m, 'rsl_rl')]['sps'] / by[(m, 'ppo')]['sps']:.2f}×"
+            for m in dict.fromkeys(r["method"] for r in results)
+        ),
+    ]
     lines += [
         "",
         "env steps/s: the method's env steps (evaluation excluded) over the whole run's wall",

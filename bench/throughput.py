@@ -24,8 +24,12 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-COMMON = {"agent.params.num_steps": 2048, "agent.params.minibatch_size": 64,
-          "agent.params.update_epochs": 10, "agent.params.hidden_sizes": [64, 64]}
+COMMON = {
+    "agent.params.num_steps": 2048,
+    "agent.params.minibatch_size": 64,
+    "agent.params.update_epochs": 10,
+    "agent.params.hidden_sizes": [64, 64],
+}
 
 
 def run_sb3(steps: int, seed: int) -> dict:
@@ -33,8 +37,17 @@ def run_sb3(steps: int, seed: int) -> dict:
     from stable_baselines3 import PPO
 
     env = gym.make("Hopper-v5")
-    model = PPO("MlpPolicy", env, n_steps=2048, batch_size=64, n_epochs=10, seed=seed,
-                device="cpu", policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=2048,
+        batch_size=64,
+        n_epochs=10,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={"net_arch": [64, 64]},
+        verbose=0,
+    )
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     dt = time.perf_counter() - t0
@@ -59,8 +72,12 @@ def run_ours(method: str, steps: int, seed: int) -> dict:
                 parts[k] += v
     dt = time.perf_counter() - t0
     trainer.close()
-    out = {"steps": trainer.counter.method, "seconds": dt, "parts": dict(parts),
-           "phases": {k: v for k, v in trainer.counter.items()}}
+    out = {
+        "steps": trainer.counter.method,
+        "seconds": dt,
+        "parts": dict(parts),
+        "phases": {k: v for k, v in trainer.counter.items()},
+    }
     return out
 
 
@@ -70,7 +87,8 @@ def machine() -> str:
         if line.startswith("model name"):
             cpu = line.split(":", 1)[1].strip()
             break
-    return f"{platform.node()}, {torch.get_num_threads()} torch thread(s), nproc={subprocess.getoutput('nproc')}, {cpu}"
+    nproc = subprocess.getoutput("nproc")
+    return f"{platform.node()}, {torch.get_num_threads()} torch thread(s), nproc={nproc}, {cpu}"
 
 
 def main() -> None:
@@ -82,14 +100,19 @@ def main() -> None:
     torch.set_num_threads(1)
     results: dict[str, list[dict]] = defaultdict(list)
     for r in range(args.repeats):
-        for name, fn in (("sb3_ppo", lambda: run_sb3(args.steps, r)),
-                         ("ppo", lambda: run_ours("ppo", args.steps, r)),
-                         ("lr4gpm", lambda: run_ours("lr4gpm", args.steps, r))):
+        for name, fn in (
+            ("sb3_ppo", lambda r=r: run_sb3(args.steps, r)),
+            ("ppo", lambda r=r: run_ours("ppo", args.steps, r)),
+            ("lr4gpm", lambda r=r: run_ours("lr4gpm", args.steps, r)),
+        ):
             res = fn()
             res["fps"] = res["steps"] / res["seconds"]
             results[name].append(res)
-            print(f"repeat {r} {name}: {res['steps']} steps in {res['seconds']:.1f} s = "
-                  f"{res['fps']:.0f} steps/s", flush=True)
+            print(
+                f"repeat {r} {name}: {res['steps']} steps in {res['seconds']:.1f} s = "
+                f"{res['fps']:.0f} steps/s",
+                flush=True,
+            )
     fps = {k: statistics.median(x["fps"] for x in v) for k, v in results.items()}
     # wall time for the same env steps = steps / fps
     lr_ratio = fps["ppo"] / fps["lr4gpm"]
@@ -97,13 +120,18 @@ def main() -> None:
     total = lr["seconds"]
     commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
     lines = [
-        "# Throughput: our PPO and LR4GPM vs Stable-Baselines3 PPO (Hopper-v5)", "",
-        f"- command: `.venv/bin/python bench/throughput.py --steps {args.steps} --repeats {args.repeats}`",
-        f"- commit: {commit}", f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        "# Throughput: our PPO and LR4GPM vs Stable-Baselines3 PPO (Hopper-v5)",
+        "",
+        "- command: `.venv/bin/python bench/throughput.py "
+        f"--steps {args.steps} --repeats {args.repeats}`",
+        f"- commit: {commit}",
+        f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
         f"- machine: {machine()}",
         "- setting: 1 env, rollout 2048, minibatch 64, 10 epochs, MLP (64, 64), periodic "
-        "evaluation excluded; medians over repeats, interleaved", "",
-        "| runner | env steps/s (median) | runs |", "|---|---:|---|",
+        "evaluation excluded; medians over repeats, interleaved",
+        "",
+        "| runner | env steps/s (median) | runs |",
+        "|---|---:|---|",
     ]
     for k in ("sb3_ppo", "ppo", "lr4gpm"):
         each = ", ".join(f"{x['fps']:,.0f}" for x in results[k])
@@ -112,22 +140,32 @@ def main() -> None:
     ppo_vs_sb3 = [p["fps"] / b["fps"] for p, b in zip(results["ppo"], results["sb3_ppo"])]
     lr_vs_ppo = [p["fps"] / q["fps"] for p, q in zip(results["ppo"], results["lr4gpm"])]
     lines += [
-        "", f"- **our PPO / SB3 PPO = {statistics.median(ppo_vs_sb3):.2f}×** (median of the "
+        "",
+        f"- **our PPO / SB3 PPO = {statistics.median(ppo_vs_sb3):.2f}×** (median of the "
         f"paired per-repeat ratios {', '.join(f'{r:.2f}' for r in ppo_vs_sb3)}; target ≥ 1.5×)",
         f"- **LR4GPM wall time / our PPO wall time for the same env steps = "
         f"{statistics.median(lr_vs_ppo):.2f}×** (paired ratios "
         f"{', '.join(f'{r:.2f}' for r in lr_vs_ppo)}; ratio of medians {lr_ratio:.2f}; "
-        "target ≤ 1.5×)", "",
+        "target ≤ 1.5×)",
+        "",
         f"Where LR4GPM's time goes (last repeat, {lr['steps']} env steps in {total:.1f} s; env "
-        f"steps by phase: {lr['phases']}):", "", "| part | seconds | share |", "|---|---:|---:|",
+        f"steps by phase: {lr['phases']}):",
+        "",
+        "| part | seconds | share |",
+        "|---|---:|---:|",
     ]
     for k, v in sorted(lr["parts"].items(), key=lambda kv: -kv[1]):
         lines.append(f"| {k.removeprefix('time/')} | {v:.2f} | {100 * v / total:.0f} % |")
     other = total - sum(v for k, v in lr["parts"].items() if not k.startswith("time/candidate_"))
-    lines.append(f"| other (clones, buffer, bookkeeping) | {other:.2f} | {100 * other / total:.0f} % |")
-    lines += ["", "`candidates` is the whole optimistic update; its parts are the `candidate_*` "
-              "rows (each candidate's fresh rollout, reward inference, PPO update, and its "
-              "evaluation on n_η fresh episodes). The other rows are the inner loop's."]
+    lines.append(
+        f"| other (clones, buffer, bookkeeping) | {other:.2f} | {100 * other / total:.0f} % |"
+    )
+    lines += [
+        "",
+        "`candidates` is the whole optimistic update; its parts are the `candidate_*` "
+        "rows (each candidate's fresh rollout, reward inference, PPO update, and its "
+        "evaluation on n_η fresh episodes). The other rows are the inner loop's.",
+    ]
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -42,7 +42,7 @@ def mlp(n_in: int, n_out: int, out_std: float) -> nn.Sequential:
 class Agent(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, reward_dim: int):
         super().__init__()
-        self.critic = mlp(obs_dim, reward_dim, 1.0)   # V(s) ∈ R^D', one output per component
+        self.critic = mlp(obs_dim, reward_dim, 1.0)  # V(s) ∈ R^D', one output per component
         self.actor_mean = mlp(obs_dim, act_dim, 0.01)
         self.actor_logstd = nn.Parameter(torch.zeros(1, act_dim))
 
@@ -74,8 +74,11 @@ def main() -> None:
 
     spec = metricwrap.load_spec(args.spec) if args.spec else load_spec_text(SPIN, "spin.yaml")
     # SAME_STEP autoreset: obs after a done step is s_0 of the next episode, no fake steps.
-    envs = gym.make_vec(args.env_id, num_envs=args.num_envs,
-                        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP})
+    envs = gym.make_vec(
+        args.env_id,
+        num_envs=args.num_envs,
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+    )
     envs = gym.wrappers.vector.ClipAction(envs)
     envs = metricwrap.wrap(envs, spec, vector=True, refit_every=5, seed=args.seed)
     N, T, D = args.num_envs, args.num_steps, envs.single_reward_space.shape[0]
@@ -106,7 +109,7 @@ def main() -> None:
                 values[t] = agent.critic(next_obs)
             actions[t] = action
             next_obs_np, reward, term, trunc, _ = envs.step(action.numpy())
-            rewards[t] = torch.as_tensor(reward)                     # (N, D') learned vectors
+            rewards[t] = torch.as_tensor(reward)  # (N, D') learned vectors
             next_obs = torch.as_tensor(next_obs_np, dtype=torch.float32)
             next_done = torch.as_tensor(np.logical_or(term, trunc), dtype=torch.float32)
 
@@ -150,9 +153,11 @@ def main() -> None:
         finished = envs.online.episodes - episodes_before
         if finished:
             nus = envs.online.recent_nus(finished)
-            print(f"iteration {iteration}: {iteration * batch} steps, true metric of the "
-                  f"{len(nus)} episodes finished = {envs.online.metric.score(nus):.3f}, "
-                  f"refits = {envs.online.refits}, w = {weights.numpy().round(3)}")
+            print(
+                f"iteration {iteration}: {iteration * batch} steps, true metric of the "
+                f"{len(nus)} episodes finished = {envs.online.metric.score(nus):.3f}, "
+                f"refits = {envs.online.refits}, w = {weights.numpy().round(3)}"
+            )
     envs.close()
 
 

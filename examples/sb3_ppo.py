@@ -47,8 +47,14 @@ def true_metric(act, env_id: str, metric: metricwrap.Metric, episodes: int, seed
         while not done:
             a = act(obs)
             obs, r, term, trunc, info = env.step(a)
-            done = rec.add(np.asarray(a)[None], obs[None], [r], [term], [trunc],
-                           {key: [value] for key, value in info.items()})
+            done = rec.add(
+                np.asarray(a)[None],
+                obs[None],
+                [r],
+                [term],
+                [trunc],
+                {key: [value] for key, value in info.items()},
+            )
         nus.append(metric.nu(done[0].fields))
     return metric.score(np.stack(nus))
 
@@ -74,8 +80,10 @@ def main() -> None:
     print(f"random policy:  metric = {before:.3f}")
     model.learn(args.steps)
     policy = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
-    print(f"trained policy: metric = {true_metric(policy, args.env, metric, 10, 1000):.3f} "
-          f"({env.online.refits} reward refits, w = {env.online.weights.round(3)})")
+    print(
+        f"trained policy: metric = {true_metric(policy, args.env, metric, 10, 1000):.3f} "
+        f"({env.online.refits} reward refits, w = {env.online.weights.round(3)})"
+    )
 
     # The reward learning state goes next to the learner's checkpoint; to resume, wrap a new env
     # with the same spec, env.load(...) and PPO.load(..., env=env).

@@ -7,8 +7,9 @@ expressions, ρ as an expression, and the params they use). A spec names one wit
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -26,44 +27,74 @@ def _objectives(source: str, dim: int, gamma_name: str = "gamma") -> dict[str, s
 
 def standard_rl(gamma: float = 0.99) -> MetricDef:
     """Standard RL: ν = Σ_t γ^t r_t, ρ = identity."""
-    return MetricDef("standard_rl", standard_rl.__doc__, {"ret": "discounted_sum(reward, gamma)"},
-                     "ret", {"gamma": gamma})
+    return MetricDef(
+        "standard_rl",
+        standard_rl.__doc__,
+        {"ret": "discounted_sum(reward, gamma)"},
+        "ret",
+        {"gamma": gamma},
+    )
 
 
-def fairness(dim: int = 2, source: str = "info.vector_reward", gamma: float = 0.99,
-             weights: list[float] | None = None) -> MetricDef:
+def fairness(
+    dim: int = 2,
+    source: str = "info.vector_reward",
+    gamma: float = 0.99,
+    weights: list[float] | None = None,
+) -> MetricDef:
     """Fairness (Siddique et al.): ν = vector discounted return, ρ = generalised Gini welfare
     GGF_w with non-increasing weights (default w_i = 2^-i, normalised)."""
-    w = weights or [2.0 ** -i for i in range(dim)]
+    w = weights or [2.0**-i for i in range(dim)]
     total = sum(w)
     w = [wi / total for wi in w]
-    return MetricDef("fairness", fairness.__doc__, _objectives(source, dim), "ggf(x, weights)",
-                     {"gamma": gamma, "weights": w})
+    return MetricDef(
+        "fairness",
+        fairness.__doc__,
+        _objectives(source, dim),
+        "ggf(x, weights)",
+        {"gamma": gamma, "weights": w},
+    )
 
 
 def risk_sensitive(beta: float = -0.1, gamma: float = 0.99) -> MetricDef:
     """Risk-sensitive (Fei et al.): ν = exp(β·Σ_t γ^t r_t), ρ = (1/β)·log(x), the entropic risk
     (1/β)·log E[exp(β·return)]; β < 0 is risk-averse."""
-    return MetricDef("risk_sensitive", risk_sensitive.__doc__,
-                     {"exp_return": "exp(beta * discounted_sum(reward, gamma))"},
-                     "log(exp_return) / beta", {"beta": beta, "gamma": gamma})
+    return MetricDef(
+        "risk_sensitive",
+        risk_sensitive.__doc__,
+        {"exp_return": "exp(beta * discounted_sum(reward, gamma))"},
+        "log(exp_return) / beta",
+        {"beta": beta, "gamma": gamma},
+    )
 
 
-def concave_utility(dim: int = 2, source: str = "info.vector_reward", gamma: float = 0.99,
-                    shift: float = 1.0) -> MetricDef:
+def concave_utility(
+    dim: int = 2, source: str = "info.vector_reward", gamma: float = 0.99, shift: float = 1.0
+) -> MetricDef:
     """Concave utility of the vector return (Cheung): ν = vector return, ρ = Σ_i log(x_i + c)
     (proportional fairness of the objectives; concave)."""
-    return MetricDef("concave_utility", concave_utility.__doc__, _objectives(source, dim),
-                     "sum(log(x + shift))", {"gamma": gamma, "shift": shift})
+    return MetricDef(
+        "concave_utility",
+        concave_utility.__doc__,
+        _objectives(source, dim),
+        "sum(log(x + shift))",
+        {"gamma": gamma, "shift": shift},
+    )
 
 
-def expected_utility(dim: int = 2, source: str = "info.vector_reward",
-                     gamma: float = 0.99) -> MetricDef:
+def expected_utility(
+    dim: int = 2, source: str = "info.vector_reward", gamma: float = 0.99
+) -> MetricDef:
     """Expected utility (Roijers et al.): ν = u(vector return) with u = min over objectives,
     ρ = identity."""
     returns = ", ".join(f"discounted_sum({source}[{i}], gamma)" for i in range(dim))
-    return MetricDef("expected_utility", expected_utility.__doc__,
-                     {"utility": f"min({returns})"}, "utility", {"gamma": gamma})
+    return MetricDef(
+        "expected_utility",
+        expected_utility.__doc__,
+        {"utility": f"min({returns})"},
+        "utility",
+        {"gamma": gamma},
+    )
 
 
 def networking(delta: float = 1.0) -> MetricDef:
@@ -71,40 +102,61 @@ def networking(delta: float = 1.0) -> MetricDef:
     delivered over the delivery time (Mbit/s), delay = mean per-byte delay (ms). Reads the info
     fields bytes_delivered, delay_bytes (Σ bytes × their delay, byte·s) and interval_s."""
     return MetricDef(
-        "networking", networking.__doc__,
-        {"throughput": "8e-6 * sum(info.bytes_delivered) / (length() * last(info.interval_s))",
-         "delay": "1000 * sum(info.delay_bytes) / max(sum(info.bytes_delivered), 1)"},
-        "log(throughput) - delta * log(delay)", {"delta": delta})
+        "networking",
+        networking.__doc__,
+        {
+            "throughput": "8e-6 * sum(info.bytes_delivered) / (length() * last(info.interval_s))",
+            "delay": "1000 * sum(info.delay_bytes) / max(sum(info.bytes_delivered), 1)",
+        },
+        "log(throughput) - delta * log(delay)",
+        {"delta": delta},
+    )
 
 
-def driving(max_steps: float = 600.0, alpha: float = 0.4, beta: float = 0.1,
-            gamma: float = 0.5) -> MetricDef:
+def driving(
+    max_steps: float = 600.0, alpha: float = 0.4, beta: float = 0.1, gamma: float = 0.5
+) -> MetricDef:
     """DAI-2020 driving score: α·A·(1 − B/B_max) + β·(1 − C/W_road) + γ·D/L_route, with
     A = route completed without crash or leaving the road, B = steps taken, C/W_road = mean
     distance to the lane centre over half the road width, D/L_route = distance along the route
     over its length."""
     return MetricDef(
-        "driving", driving.__doc__,
-        {"safe": "last(info.lap_complete) * (1 - any(info.crashed)) * all(info.on_road)",
-         "time": "length()",
-         "lane": "mean(info.lane_offset) / last(info.half_road_width)",
-         "distance": "last(info.progress) / last(info.route_length)"},
+        "driving",
+        driving.__doc__,
+        {
+            "safe": "last(info.lap_complete) * (1 - any(info.crashed)) * all(info.on_road)",
+            "time": "length()",
+            "lane": "mean(info.lane_offset) / last(info.half_road_width)",
+            "distance": "last(info.progress) / last(info.route_length)",
+        },
         "alpha * safe * (1 - time / max_steps) + beta * (1 - lane) + gamma * distance",
-        {"max_steps": max_steps, "alpha": alpha, "beta": beta, "gamma": gamma})
+        {"max_steps": max_steps, "alpha": alpha, "beta": beta, "gamma": gamma},
+    )
 
 
 def sharpe(gamma: float = 0.99) -> MetricDef:
     """Sharpe ratio of the return: ν = (R, R²), ρ = E[R] / sqrt(E[R²] − E[R]²)."""
-    return MetricDef("sharpe", sharpe.__doc__,
-                     {"ret": "discounted_sum(reward, gamma)",
-                      "ret_sq": "square(discounted_sum(reward, gamma))"},
-                     "ret / sqrt(ret_sq - square(ret))", {"gamma": gamma})
+    return MetricDef(
+        "sharpe",
+        sharpe.__doc__,
+        {"ret": "discounted_sum(reward, gamma)", "ret_sq": "square(discounted_sum(reward, gamma))"},
+        "ret / sqrt(ret_sq - square(ret))",
+        {"gamma": gamma},
+    )
 
 
 CATALOG: dict[str, Callable[..., MetricDef]] = {
     f.__name__: f
-    for f in [standard_rl, fairness, risk_sensitive, concave_utility, expected_utility,
-              networking, driving, sharpe]
+    for f in [
+        standard_rl,
+        fairness,
+        risk_sensitive,
+        concave_utility,
+        expected_utility,
+        networking,
+        driving,
+        sharpe,
+    ]
 }
 
 

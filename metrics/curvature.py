@@ -12,8 +12,10 @@ from dataclasses import dataclass
 from ..errors import ExprError
 from ..expr import RhoExpr
 
-CAVEAT = ("DCP analysis is sufficient, not necessary: 'unknown' means cvxpy could not certify "
-          "the curvature, not that ρ is non-concave")
+CAVEAT = (
+    "DCP analysis is sufficient, not necessary: 'unknown' means cvxpy could not certify "
+    "the curvature, not that ρ is non-concave"
+)
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """A compiled metric: ν components and the aggregator ρ, ready to evaluate.
 
-    performance(π) = ρ( E_{η~π}[ ν(η) ] ),   ν: trajectory → R^D,   ρ: R^D → R
+performance(π) = ρ( E_{η~π}[ ν(η) ] ),   ν: trajectory → R^D,   ρ: R^D → R
 """
 
 from __future__ import annotations
@@ -8,7 +8,8 @@ from __future__ import annotations
 import importlib
 import math
 import re
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 import torch
@@ -37,7 +38,8 @@ class _UserComponent:
         module, _, attr = ref.partition(":")
         try:
             self.fn: Callable[[Mapping[str, np.ndarray]], float] = getattr(
-                importlib.import_module(module), attr)
+                importlib.import_module(module), attr
+            )
         except (ImportError, AttributeError) as err:
             raise ExprError(f"cannot import user code '{ref}': {err}") from None
         self.source = ref
@@ -53,14 +55,17 @@ def resolve_definition(spec: MetricSpec) -> tuple[dict[str, str], str, dict[str,
     if spec.catalog is not None:
         fn = catalog.CATALOG.get(spec.catalog)
         if fn is None:
-            raise ExprError(f"unknown catalog metric '{spec.catalog}' "
-                            f"(known: {', '.join(catalog.CATALOG)})")
+            raise ExprError(
+                f"unknown catalog metric '{spec.catalog}' (known: {', '.join(catalog.CATALOG)})"
+            )
         import inspect
 
         accepted = set(inspect.signature(fn).parameters)
         entry = fn(**{k: v for k, v in params.items() if k in accepted})
-        params = {**entry.params, **{k: v for k, v in params.items() if k not in accepted
-                                      or k in entry.params}}
+        params = {
+            **entry.params,
+            **{k: v for k, v in params.items() if k not in accepted or k in entry.params},
+        }
         components = components or dict(entry.components)
         aggregator = aggregator or entry.aggregator
     params = {k: v for k, v in params.items() if not isinstance(v, str)}
@@ -91,8 +96,11 @@ class Metric:
         self.components: dict[str, Any] = {}
         for name, source in components.items():
             try:
-                self.components[name] = (_UserComponent(source) if _USER_CODE.match(source)
-                                         else NuExpr(source, self.params))
+                self.components[name] = (
+                    _UserComponent(source)
+                    if _USER_CODE.match(source)
+                    else NuExpr(source, self.params)
+                )
             except ExprError as err:
                 err.source = f"components.{name}"
                 raise
@@ -120,8 +128,11 @@ class Metric:
             except KeyError as err:
                 raise ComponentError(name, str(err.args[0] if err.args else err)) from None
             if not math.isfinite(out[i]):
-                raise ComponentError(name, f"'{comp.source}' gave {out[i]} on a trajectory of "
-                                           f"{len(next(iter(trajectory.values())))} steps")
+                raise ComponentError(
+                    name,
+                    f"'{comp.source}' gave {out[i]} on a trajectory of "
+                    f"{len(next(iter(trajectory.values())))} steps",
+                )
         return out
 
     def rho(self, nu_mean: np.ndarray) -> np.ndarray:

@@ -12,5 +12,14 @@ from .wrappers import wrap
 
 __version__ = "0.1.0"
 
-__all__ = ["ExprError", "Metric", "RunError", "Spec", "SpecError", "UserError", "certify",
-           "load_spec", "wrap"]
+__all__ = [
+    "ExprError",
+    "Metric",
+    "RunError",
+    "Spec",
+    "SpecError",
+    "UserError",
+    "certify",
+    "load_spec",
+    "wrap",
+]

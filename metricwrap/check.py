@@ -22,7 +22,7 @@ class CheckReport:
     certificate: Certificate
     trajectories: list[Trajectory]
     nus: np.ndarray  # (episodes, D)
-    rho: float       # ρ(mean ν) over the episodes
+    rho: float  # ρ(mean ν) over the episodes
 
     @property
     def env_steps(self) -> int:
@@ -37,8 +37,9 @@ def info_keys(metric: Metric) -> set[str] | None:
     return {f.split(".", 1)[1] for f in fields if f.startswith("info.")}
 
 
-def random_episodes(spec: Spec, metric: Metric, episodes: int, seed: int,
-                    max_steps: int = 100_000) -> list[Trajectory]:
+def random_episodes(
+    spec: Spec, metric: Metric, episodes: int, seed: int, max_steps: int = 100_000
+) -> list[Trajectory]:
     """``episodes`` whole episodes of a uniformly random policy in one env."""
     envs = make_vector_env(spec.env, num_envs=1)
     try:

@@ -10,7 +10,6 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 from rich.console import Console
@@ -18,8 +17,11 @@ from rich.table import Table
 
 from .errors import UserError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Train RL agents from a declared global performance metric (LR4GPM).")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Train RL agents from a declared global performance metric (LR4GPM).",
+)
 console = Console()
 err_console = Console(stderr=True)
 
@@ -37,10 +39,12 @@ def _load(path: Path, sets: list[str] | None = None, extra: dict | None = None):
 
 
 @app.command()
-def check(spec: Path = typer.Argument(..., help="the YAML spec"),
-          episodes: int = typer.Option(3, help="random-policy episodes to evaluate"),
-          seed: Optional[int] = typer.Option(None, help="seed (default: train.seed)"),
-          set: Optional[List[str]] = typer.Option(None, "--set", help="override key.path=value")):
+def check(
+    spec: Path = typer.Argument(..., help="the YAML spec"),
+    episodes: int = typer.Option(3, help="random-policy episodes to evaluate"),
+    seed: int | None = typer.Option(None, help="seed (default: train.seed)"),
+    set: list[str] | None = typer.Option(None, "--set", help="override key.path=value"),
+):
     """Validate SPEC, print its curvature certificate and ν, ρ on random-policy episodes."""
     from .check import run_check
 
@@ -54,8 +58,10 @@ def check(spec: Path = typer.Argument(..., help="the YAML spec"),
         console.print(f"  {name} = {comp.source}", highlight=False)
     console.print(f"ρ = {m.aggregator.source}", highlight=False)
     console.print(f"curvature of ρ: {report.certificate.describe()}", highlight=False)
-    table = Table(title=f"uniformly random policy, {len(report.trajectories)} episodes "
-                        f"({report.env_steps} env steps)")
+    table = Table(
+        title=f"uniformly random policy, {len(report.trajectories)} episodes "
+        f"({report.env_steps} env steps)"
+    )
     table.add_column("episode")
     table.add_column("steps", justify="right")
     for name in m.names:
@@ -77,13 +83,15 @@ def _print_resolved(spec) -> None:
 
 
 @app.command()
-def train(spec: Path = typer.Argument(..., help="the YAML spec"),
-          seed: Optional[int] = typer.Option(None, help="seed (default: train.seed)"),
-          steps: Optional[int] = typer.Option(None, help="total env steps (train.total_steps)"),
-          out: Optional[Path] = typer.Option(None, help="the run directory"),
-          resume: Optional[Path] = typer.Option(None, help="continue this run directory"),
-          set: Optional[List[str]] = typer.Option(None, "--set", help="override key.path=value"),
-          progress: bool = typer.Option(True, help="live progress display")):
+def train(
+    spec: Path = typer.Argument(..., help="the YAML spec"),
+    seed: int | None = typer.Option(None, help="seed (default: train.seed)"),
+    steps: int | None = typer.Option(None, help="total env steps (train.total_steps)"),
+    out: Path | None = typer.Option(None, help="the run directory"),
+    resume: Path | None = typer.Option(None, help="continue this run directory"),
+    set: list[str] | None = typer.Option(None, "--set", help="override key.path=value"),
+    progress: bool = typer.Option(True, help="live progress display"),
+):
     """Train per SPEC; writes a run directory (metrics.csv, TensorBoard, checkpoints, policy)."""
     from .train import train as run_training
 
@@ -94,42 +102,59 @@ def train(spec: Path = typer.Argument(..., help="the YAML spec"),
     else:
         loaded = _load(spec, set, extra)
         run_dir = out
-    result = run_training(loaded, seed=seed if resume is None else loaded.train.seed,
-                          run_dir=run_dir, resume=resume is not None, progress=progress)
+    result = run_training(
+        loaded,
+        seed=seed if resume is None else loaded.train.seed,
+        run_dir=run_dir,
+        resume=resume is not None,
+        progress=progress,
+    )
     console.print(f"run directory: {result.run_dir}", highlight=False)
-    console.print(f"final metric: {result.final_metric}   env steps: {result.env_steps} "
-                  f"(+ {result.eval_steps} evaluation steps)", highlight=False)
+    console.print(
+        f"final metric: {result.final_metric}   env steps: {result.env_steps} "
+        f"(+ {result.eval_steps} evaluation steps)",
+        highlight=False,
+    )
 
 
 @app.command("eval")
-def eval_(run: Path = typer.Argument(..., help="a run directory"),
-          sets: int = typer.Option(5, help="sets of n_η fresh trajectories"),
-          seed: int = typer.Option(12345, help="evaluation seed")):
+def eval_(
+    run: Path = typer.Argument(..., help="a run directory"),
+    sets: int = typer.Option(5, help="sets of n_η fresh trajectories"),
+    seed: int = typer.Option(12345, help="evaluation seed"),
+):
     """Evaluate RUN's saved policy on the true metric."""
     from .evaluation import evaluate_run
 
     trainer, ev = evaluate_run(run, sets, seed)
-    console.print(f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
-                  f"{trainer.metric.set_size} trajectories)", highlight=False)
+    console.print(
+        f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
+        f"{trainer.metric.set_size} trajectories)",
+        highlight=False,
+    )
     for name, value in zip(trainer.metric.names, ev.nu_mean):
         console.print(f"  mean {name} = {value:.6g}", highlight=False)
 
 
 @app.command()
-def plot(runs: List[Path] = typer.Argument(..., help="run directories (seeds are grouped)"),
-         out: Path = typer.Option(Path("curves.png"), help="the PNG to write"),
-         title: Optional[str] = typer.Option(None)):
+def plot(
+    runs: list[Path] = typer.Argument(..., help="run directories (seeds are grouped)"),
+    out: Path = typer.Option(Path("curves.png"), help="the PNG to write"),
+    title: str | None = typer.Option(None),
+):
     """Draw learning curves (mean, standard-error and standard-deviation bands) to a PNG."""
     from .plot import plot_runs
 
     summary = plot_runs(list(runs), out, title)
     for label, s in summary.items():
-        console.print(f"{label}: final {s['mean']:.4g} ± {s['se']:.3g} (n={s['n']})", highlight=False)
+        console.print(
+            f"{label}: final {s['mean']:.4g} ± {s['se']:.3g} (n={s['n']})", highlight=False
+        )
     console.print(f"wrote {out}", highlight=False)
 
 
 @app.command()
-def schema(out: Optional[Path] = typer.Option(None, help="write to a file instead of stdout")):
+def schema(out: Path | None = typer.Option(None, help="write to a file instead of stdout")):
     """Print the JSON Schema of a spec (for editor completion and validation)."""
     from .spec import Spec
 

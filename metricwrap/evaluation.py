@@ -24,6 +24,8 @@ def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Tra
     trainer = Trainer(spec, spec.train.seed)
     try:
         trainer.agent.load_state_dict(checkpoint.load(source)["agent"])
-        return trainer, evaluate(trainer.agent, trainer.eval_runner, trainer.metric, sets, "eval", seed)
+        return trainer, evaluate(
+            trainer.agent, trainer.eval_runner, trainer.metric, sets, "eval", seed
+        )
     finally:
         trainer.close()

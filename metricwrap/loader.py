@@ -12,9 +12,10 @@ from __future__ import annotations
 import io
 import keyword
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml import YAML
@@ -33,8 +34,9 @@ class SpecSource:
     file: str
     doc: Any
 
-    def locate(self, path: Sequence[str | int],
-               col_in_value: int | None = None) -> tuple[int | None, int | None]:
+    def locate(
+        self, path: Sequence[str | int], col_in_value: int | None = None
+    ) -> tuple[int | None, int | None]:
         """1-based (line, col) of the value at ``path``, or of its nearest present parent.
 
         ``col_in_value`` (1-based, within a string value) points inside an expression.
@@ -72,10 +74,13 @@ class SpecSource:
             return line + 1, col + 1
         return self.locate(path[:-1])
 
-    def error(self, path: Sequence[str | int], message: str, col_in_value: int | None = None) -> SpecError:
+    def error(
+        self, path: Sequence[str | int], message: str, col_in_value: int | None = None
+    ) -> SpecError:
         line, col = self.locate(path, col_in_value)
-        return SpecError(message, file=self.file, line=line, col=col,
-                         path=".".join(str(p) for p in path) or None)
+        return SpecError(
+            message, file=self.file, line=line, col=col, path=".".join(str(p) for p in path) or None
+        )
 
 
 def _has_position(node: CommentedMap, key: Any) -> bool:
@@ -156,16 +161,23 @@ def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec
     return load_spec_text(text, str(path), overrides)
 
 
-def load_spec_text(text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None) -> Spec:
+def load_spec_text(
+    text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None
+) -> Spec:
     try:
         doc = _yaml().load(text)
     except MarkedYAMLError as err:
         mark = err.problem_mark
-        raise SpecError(f"invalid YAML: {err.problem}", file=file,
-                        line=mark.line + 1 if mark else None,
-                        col=mark.column + 1 if mark else None) from None
+        raise SpecError(
+            f"invalid YAML: {err.problem}",
+            file=file,
+            line=mark.line + 1 if mark else None,
+            col=mark.column + 1 if mark else None,
+        ) from None
     if not isinstance(doc, CommentedMap):
-        raise SpecError("a spec must be a YAML mapping with env, metric, ...", file=file, line=1, col=1)
+        raise SpecError(
+            "a spec must be a YAML mapping with env, metric, ...", file=file, line=1, col=1
+        )
     if overrides:
         apply_overrides(doc, overrides)
     source = SpecSource(file, doc)
@@ -179,8 +191,13 @@ def load_spec_text(text: str, file: str = "<spec>", overrides: dict[str, Any] | 
             model = _model_at(Spec, loc[:-1])
             allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
             line, col = source.key_position(loc)
-            raise SpecError(f"unknown field '{loc[-1]}'{allowed}", file=file, line=line, col=col,
-                            path=".".join(map(str, loc))) from None
+            raise SpecError(
+                f"unknown field '{loc[-1]}'{allowed}",
+                file=file,
+                line=line,
+                col=col,
+                path=".".join(map(str, loc)),
+            ) from None
         raise source.error(loc, _format_validation(first)) from None
     spec._source = source
     resolve(spec)
@@ -195,8 +212,10 @@ def resolve(spec: Spec) -> None:
     m = spec.metric
     for name in m.components:
         if not name.isidentifier() or keyword.iskeyword(name) or name.startswith("__"):
-            raise src.error(["metric", "components", name],
-                            f"component name '{name}' must be an identifier and not a keyword")
+            raise src.error(
+                ["metric", "components", name],
+                f"component name '{name}' must be an identifier and not a keyword",
+            )
     try:
         metric = Metric(m)
     except ExprError as err:
@@ -209,17 +228,25 @@ def resolve(spec: Spec) -> None:
             raise src.error(parts, err.message) from None
         raise src.error(parts, err.message, err.col) from None
     if m.dim is not None and m.dim != metric.dim:
-        raise src.error(["metric", "dim"], f"dim is {m.dim} but the metric has {metric.dim} "
-                                           f"components ({', '.join(metric.names)})")
+        raise src.error(
+            ["metric", "dim"],
+            f"dim is {m.dim} but the metric has {metric.dim} "
+            f"components ({', '.join(metric.names)})",
+        )
     if m.concave == "required":
         cert = certify(metric.aggregator)
         if not cert.concave:
-            raise src.error(["metric", "aggregator"],
-                            f"concavity is required but cvxpy certifies ρ as {cert.describe()}")
+            raise src.error(
+                ["metric", "aggregator"],
+                f"concavity is required but cvxpy certifies ρ as {cert.describe()}",
+            )
     r = spec.reward
     if r.aggregator.family == "known_form" and r.dim not in (None, metric.dim):
-        raise src.error(["reward", "dim"], f"the known_form aggregator needs reward.dim == "
-                                           f"{metric.dim} (the metric's D), got {r.dim}")
+        raise src.error(
+            ["reward", "dim"],
+            f"the known_form aggregator needs reward.dim == "
+            f"{metric.dim} (the metric's D), got {r.dim}",
+        )
     if spec.train.engineered_reward is not None:
         from .expr import StepExpr
 
@@ -245,15 +272,26 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> None:
         if first["type"] == "extra_forbidden":
             line, col = src.key_position(loc)
             allowed = ", ".join(backend.config_model.model_fields)
-            raise SpecError(f"unknown parameter '{loc[-1]}' of backend '{backend.name}' "
-                            f"(expected one of: {allowed})", file=src.file, line=line, col=col,
-                            path=".".join(map(str, loc))) from None
+            raise SpecError(
+                f"unknown parameter '{loc[-1]}' of backend '{backend.name}' "
+                f"(expected one of: {allowed})",
+                file=src.file,
+                line=line,
+                col=col,
+                path=".".join(map(str, loc)),
+            ) from None
         raise src.error(loc, _format_validation(first)) from None
     lr_r = spec.reward.learning_rate
     lr_c = getattr(config, "critic_learning_rate", None)
     lr_a = getattr(config, "learning_rate", None)
-    if spec.train.method == "lr4gpm" and lr_c is not None and lr_a is not None \
-            and not lr_r >= lr_c >= lr_a:
-        warnings.warn(f"{src.file}: learning rates should satisfy reward ({lr_r}) ≥ critic "
-                      f"({lr_c}) ≥ actor ({lr_a}) (the paper's two-timescale condition)",
-                      stacklevel=3)
+    if (
+        spec.train.method == "lr4gpm"
+        and lr_c is not None
+        and lr_a is not None
+        and not lr_r >= lr_c >= lr_a
+    ):
+        warnings.warn(
+            f"{src.file}: learning rates should satisfy reward ({lr_r}) ≥ critic "
+            f"({lr_c}) ≥ actor ({lr_a}) (the paper's two-timescale condition)",
+            stacklevel=3,
+        )

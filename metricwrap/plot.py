@@ -44,9 +44,13 @@ def aggregate(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 50):
     return grid, mean, se, sd
 
 
-def plot_runs(runs: list[Path], out: Path, title: str | None = None,
-              labels: dict[Path, str] | None = None,
-              references: dict[str, float] | None = None) -> dict[str, dict[str, float]]:
+def plot_runs(
+    runs: list[Path],
+    out: Path,
+    title: str | None = None,
+    labels: dict[Path, str] | None = None,
+    references: dict[str, float] | None = None,
+) -> dict[str, dict[str, float]]:
     """Draw one curve per group of runs (and dashed lines for fixed ``references``, e.g.
     hand-made controllers); return the final mean ± se per group."""
     import matplotlib
@@ -68,8 +72,11 @@ def plot_runs(runs: list[Path], out: Path, title: str | None = None,
         ax.fill_between(grid, mean - sd, mean + sd, color=line.get_color(), alpha=0.12)
         ax.fill_between(grid, mean - se, mean + se, color=line.get_color(), alpha=0.3)
         finals = np.array([v[-1] for _, v in curves])
-        summary[label] = {"mean": float(finals.mean()), "n": len(finals),
-                          "se": float(finals.std(ddof=1) / np.sqrt(len(finals))) if len(finals) > 1 else 0.0}
+        summary[label] = {
+            "mean": float(finals.mean()),
+            "n": len(finals),
+            "se": float(finals.std(ddof=1) / np.sqrt(len(finals))) if len(finals) > 1 else 0.0,
+        }
     for name, value in (references or {}).items():
         ax.axhline(value, linestyle="--", linewidth=1, color="gray")
         ax.annotate(name, (0, value), fontsize=7, color="dimgray", va="bottom")

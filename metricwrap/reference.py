@@ -33,8 +33,11 @@ def _models(model: type[BaseModel], prefix: str, out: list[str]) -> None:
     for name, field in model.model_fields.items():
         path = f"{prefix}{name}"
         ann = field.annotation
-        default = "required" if field.is_required() else (
-            repr(field.default_factory()) if field.default_factory else repr(field.default))
+        default = (
+            "required"
+            if field.is_required()
+            else (repr(field.default_factory()) if field.default_factory else repr(field.default))
+        )
         if isinstance(ann, type) and issubclass(ann, BaseModel):
             out.append(f"| `{path}` | section | | {(ann.__doc__ or '').strip().splitlines()[0]} |")
             _models(ann, path + ".", out)
@@ -44,22 +47,48 @@ def _models(model: type[BaseModel], prefix: str, out: list[str]) -> None:
 
 
 def generate() -> str:
-    lines = ["## Reference", "", "### Reducers (ν components only)", "",
-             "| reducer | meaning |", "|---|---|"]
+    lines = [
+        "## Reference",
+        "",
+        "### Reducers (ν components only)",
+        "",
+        "| reducer | meaning |",
+        "|---|---|",
+    ]
     lines += [f"| `{r.signature}` | {r.doc} |" for r in REDUCERS.values()]
     lines += ["", "### Functions (ν and ρ)", "", "| function | meaning |", "|---|---|"]
     lines += [f"| `{f.signature}` | {f.doc} |" for f in FUNCTIONS.values()]
-    lines += ["", "Operators: `+ - * / **`, comparisons `< <= > >= == !=` (1 or 0), constant "
-              "subscripts `x[0]`, list literals of constants `[0.5, 0.3]`.", "",
-              "### Per-step fields of a trajectory", "", "| field | meaning |", "|---|---|"]
+    lines += [
+        "",
+        "Operators: `+ - * / **`, comparisons `< <= > >= == !=` (1 or 0), constant "
+        "subscripts `x[0]`, list literals of constants `[0.5, 0.3]`.",
+        "",
+        "### Per-step fields of a trajectory",
+        "",
+        "| field | meaning |",
+        "|---|---|",
+    ]
     lines += [f"| `{k}` | {v} |" for k, v in FIELDS.items()]
-    lines += ["", "### Catalog metrics (`metric.catalog`)", "", "| name | parameters | meaning |",
-              "|---|---|---|"]
+    lines += [
+        "",
+        "### Catalog metrics (`metric.catalog`)",
+        "",
+        "| name | parameters | meaning |",
+        "|---|---|---|",
+    ]
     for name, fn in CATALOG.items():
-        params = ", ".join(f"{p.name}={p.default!r}" for p in inspect.signature(fn).parameters.values())
+        params = ", ".join(
+            f"{p.name}={p.default!r}" for p in inspect.signature(fn).parameters.values()
+        )
         doc = " ".join((fn.__doc__ or "").split())
         lines.append(f"| `{name}` | `{params}` | {doc} |")
-    lines += ["", "### Spec fields", "", "| field | type | default | meaning |", "|---|---|---|---|"]
+    lines += [
+        "",
+        "### Spec fields",
+        "",
+        "| field | type | default | meaning |",
+        "|---|---|---|---|",
+    ]
     _models(Spec, "", lines)
     return "\n".join(lines) + "\n"
 

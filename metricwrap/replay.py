@@ -41,7 +41,8 @@ class TrajectoryBuffer:
         >>> from metricwrap.trajectory import Trajectory
         >>> buf = TrajectoryBuffer(capacity=2)
         >>> for k in range(3):
-        ...     f = {"obs": np.zeros((k + 1, 3), np.float32), "action": np.zeros((k + 1, 1), np.float32),
+        ...     f = {"obs": np.zeros((k + 1, 3), np.float32),
+        ...          "action": np.zeros((k + 1, 1), np.float32),
         ...          "reward": np.zeros(k + 1)}
         ...     buf.add(Trajectory(f, np.zeros(3, np.float32), nu=np.array([float(k)])))
         >>> len(buf), sorted(buf.nus[:, 0].tolist())   # the oldest was evicted
@@ -98,15 +99,20 @@ class TrajectoryBuffer:
         starts = torch.cumsum(lengths, 0) - lengths
         t = torch.arange(int(lengths.sum())) - torch.repeat_interleave(starts, lengths)
         return FlatBatch(
-            obs=torch.cat(obs), action=torch.cat([self.action[i] for i in unique]),
+            obs=torch.cat(obs),
+            action=torch.cat([self.action[i] for i in unique]),
             discount=torch.pow(torch.tensor(gamma, dtype=torch.float32), t.float()),
-            row_traj=row_traj, sets=torch.as_tensor(inverse.reshape(sets.shape)),
-            nu=self.nus[sets])
+            row_traj=row_traj,
+            sets=torch.as_tensor(inverse.reshape(sets.shape)),
+            nu=self.nus[sets],
+        )
 
     def state_dict(self) -> dict:
         lengths = [len(o) for o in self.obs]
         return {
-            "capacity": self.capacity, "next": self._next, "added": self.added,
+            "capacity": self.capacity,
+            "next": self._next,
+            "added": self.added,
             "lengths": torch.tensor(lengths, dtype=torch.long),
             "obs": torch.cat(self.obs) if self.obs else torch.zeros(0),
             "action": torch.cat(self.action) if self.action else torch.zeros(0),

@@ -40,11 +40,11 @@ class StepCounter(Counter):
 
 @dataclass
 class StepResult:
-    next_obs: np.ndarray    # (N, obs_dim) == runner.obs after the step
-    final_obs: np.ndarray   # (N, obs_dim) the true s_{t+1}
-    reward: np.ndarray      # (N,) the env's own reward, or the engineered one
+    next_obs: np.ndarray  # (N, obs_dim) == runner.obs after the step
+    final_obs: np.ndarray  # (N, obs_dim) the true s_{t+1}
+    reward: np.ndarray  # (N,) the env's own reward, or the engineered one
     terminated: np.ndarray  # (N,) bool
-    truncated: np.ndarray   # (N,) bool
+    truncated: np.ndarray  # (N,) bool
 
 
 class EnvRunner:
@@ -55,8 +55,13 @@ class EnvRunner:
     ``StepResult.reward`` (the engineered-reward PPO baseline).
     """
 
-    def __init__(self, envs: VectorEnv, counter: StepCounter, info_keys: set[str] | None,
-                 engineered: StepExpr | None = None):
+    def __init__(
+        self,
+        envs: VectorEnv,
+        counter: StepCounter,
+        info_keys: set[str] | None,
+        engineered: StepExpr | None = None,
+    ):
         if autoreset_mode(envs) != AutoresetMode.SAME_STEP:
             raise ValueError("EnvRunner needs envs built with autoreset_mode=SAME_STEP")
         self.envs, self.counter, self.engineered = envs, counter, engineered
@@ -98,27 +103,46 @@ class EnvRunner:
             self.finished.append(traj)
         self.obs = next_obs
         self.episode_start = done
-        return StepResult(next_obs, final_obs, np.asarray(reward, dtype=np.float32),
-                          np.asarray(term, dtype=bool), np.asarray(trunc, dtype=bool))
+        return StepResult(
+            next_obs,
+            final_obs,
+            np.asarray(reward, dtype=np.float32),
+            np.asarray(term, dtype=bool),
+            np.asarray(trunc, dtype=bool),
+        )
 
     def pop_finished(self) -> list[Trajectory]:
         out, self.finished = self.finished, []
         return out
 
-    def _engineered(self, actions: np.ndarray, reward: np.ndarray, term: np.ndarray,
-                    trunc: np.ndarray, info: dict[str, Any], done: np.ndarray) -> np.ndarray:
+    def _engineered(
+        self,
+        actions: np.ndarray,
+        reward: np.ndarray,
+        term: np.ndarray,
+        trunc: np.ndarray,
+        info: dict[str, Any],
+        done: np.ndarray,
+    ) -> np.ndarray:
         # Per step: r_t = expression over this step's fields; the final step's info of an
         # episode lives in info["final_info"] under SAME_STEP.
-        fields: dict[str, Any] = {"reward": reward, "obs": self.obs, "action": actions,
-                                  "terminated": term, "truncated": trunc}
+        fields: dict[str, Any] = {
+            "reward": reward,
+            "obs": self.obs,
+            "action": actions,
+            "terminated": term,
+            "truncated": trunc,
+        }
         final = info.get("final_info", {})
         for name in self.engineered.fields:
             if not name.startswith("info."):
                 continue
             key = name.split(".", 1)[1]
             if key not in info and key not in final:
-                raise RunError(f"train.engineered_reward reads info.{key}, which the env does "
-                               f"not provide (info keys: {', '.join(sorted(info))})")
+                raise RunError(
+                    f"train.engineered_reward reads info.{key}, which the env does "
+                    f"not provide (info keys: {', '.join(sorted(info))})"
+                )
             value = np.array(info.get(key, np.zeros(self.num_envs)), dtype=np.float64)
             if done.any() and key in final:
                 value[done] = np.asarray(final[key], dtype=np.float64)[done]
@@ -129,6 +153,8 @@ class EnvRunner:
     def _checked(obs: np.ndarray, where: str) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         if not np.isfinite(obs).all():
-            raise RunError(f"the env returned a non-finite observation at {where} "
-                           f"(indices {np.argwhere(~np.isfinite(obs))[:3].tolist()})")
+            raise RunError(
+                f"the env returned a non-finite observation at {where} "
+                f"(indices {np.argwhere(~np.isfinite(obs))[:3].tolist()})"
+            )
         return obs

@@ -8,7 +8,7 @@ agent backend's own parameters are validated by that backend's model when resolv
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr
 
@@ -21,15 +21,19 @@ class EnvSpec(Strict):
     """The environment: a Gymnasium id, its kwargs, and how many run in parallel."""
 
     id: str = Field(description="Gymnasium environment id, e.g. Hopper-v5 or metricwrap/Iroko-v0")
-    kwargs: dict[str, Any] = Field(default_factory=dict, description="keyword arguments of gym.make")
+    kwargs: dict[str, Any] = Field(
+        default_factory=dict, description="keyword arguments of gym.make"
+    )
     num_envs: int = Field(1, ge=1, description="parallel environments (gymnasium vector env)")
     vectorization: Literal["sync", "async"] = Field(
-        "sync", description="SyncVectorEnv or AsyncVectorEnv (sync was faster in every "
-                            "measurement on 2 cores)")
+        "sync",
+        description="SyncVectorEnv or AsyncVectorEnv (sync was faster in every "
+        "measurement on 2 cores)",
+    )
     max_episode_steps: int | None = Field(None, ge=1, description="override the env's time limit")
 
 
-Number = Union[int, float, list[float], str]  # str only for catalog options (e.g. source)
+Number = int | float | list[float] | str  # str only for catalog options (e.g. source)
 
 
 class MetricSpec(Strict):
@@ -41,18 +45,24 @@ class MetricSpec(Strict):
     """
 
     catalog: str | None = Field(
-        None, description="a ready-made metric from the catalog (see `metricwrap schema` docs); "
-                          "components/aggregator given here override it")
-    params: dict[str, Number] = Field(default_factory=dict,
-                                      description="constants usable in ν and ρ")
+        None,
+        description="a ready-made metric from the catalog (see `metricwrap schema` docs); "
+        "components/aggregator given here override it",
+    )
+    params: dict[str, Number] = Field(
+        default_factory=dict, description="constants usable in ν and ρ"
+    )
     components: dict[str, str] = Field(
-        default_factory=dict, description="ν: name → expression of reducers, or 'pkg.mod:func'")
+        default_factory=dict, description="ν: name → expression of reducers, or 'pkg.mod:func'"
+    )
     aggregator: str | None = Field(None, description="ρ: expression over the component names")
     dim: int | None = Field(None, ge=1, description="D, the number of components (checked)")
     set_size: int = Field(5, ge=1, description="n_η: trajectories per set that ρ scores")
     concave: Literal["required", "report"] = Field(
-        "report", description="'required': an aggregator not certified concave by cvxpy's DCP "
-                              "analysis is an error")
+        "report",
+        description="'required': an aggregator not certified concave by cvxpy's DCP "
+        "analysis is an error",
+    )
 
 
 class PolynomialAggregator(Strict):
@@ -69,8 +79,9 @@ class KnownFormAggregator(Strict):
     family: Literal["known_form"] = "known_form"
 
 
-AggregatorSpec = Annotated[Union[PolynomialAggregator, KnownFormAggregator],
-                           Field(discriminator="family")]
+AggregatorSpec = Annotated[
+    PolynomialAggregator | KnownFormAggregator, Field(discriminator="family")
+]
 
 
 class DiversitySpec(Strict):
@@ -78,7 +89,8 @@ class DiversitySpec(Strict):
 
     weight: float = Field(0.0, ge=0.0, description="λ_RD (0 disables)")
     distance: Literal["l2", "wasserstein", "kl", "js"] = Field(
-        "l2", description="squared L2 (the paper's choice), Wasserstein-1, KL or JS")
+        "l2", description="squared L2 (the paper's choice), Wasserstein-1, KL or JS"
+    )
 
 
 class RewardSpec(Strict):
@@ -92,8 +104,7 @@ class RewardSpec(Strict):
     aggregator: AggregatorSpec = Field(default_factory=PolynomialAggregator)
     use_target: bool = Field(True, description="train the agent on a target-smoothed reward")
     target_rate: float = Field(0.1, gt=0, le=1, description="τ: ψ⁻ ← τ·ψ + (1−τ)·ψ⁻")
-    target_mix: float = Field(0.5, ge=0, le=1,
-                              description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
+    target_mix: float = Field(0.5, ge=0, le=1, description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
     diversity: DiversitySpec = Field(default_factory=DiversitySpec)
 
 
@@ -101,23 +112,31 @@ class OuterSpec(Strict):
     """The outer loop of Algorithm 1."""
 
     batch_sets: int = Field(32, ge=1, description="n_B: sets per reward-learning minibatch")
-    extra_sets: int = Field(10, ge=0, description="K: extra sets drawn for optimistic sampling "
-                                                 "(0 disables it)")
-    candidates: int = Field(8, ge=0, description="m: candidate policies of the optimistic "
-                                                 "update (0 disables it)")
+    extra_sets: int = Field(
+        10, ge=0, description="K: extra sets drawn for optimistic sampling (0 disables it)"
+    )
+    candidates: int = Field(
+        8, ge=0, description="m: candidate policies of the optimistic update (0 disables it)"
+    )
     candidate_data: Literal["fresh", "rollout"] = Field(
-        "fresh", description="'fresh': one new rollout per candidate (Algorithm 1); 'rollout': "
-                             "each candidate updates on a random half of the last rollout")
-    new_trajectories: int = Field(10, ge=1, description="n_E: trajectories of the kept policy "
-                                                        "added to the replay buffer")
+        "fresh",
+        description="'fresh': one new rollout per candidate (Algorithm 1); 'rollout': "
+        "each candidate updates on a random half of the last rollout",
+    )
+    new_trajectories: int = Field(
+        10, ge=1, description="n_E: trajectories of the kept policy added to the replay buffer"
+    )
     replay_capacity: int = Field(64, ge=2, description="n_𝔅: whole trajectories kept")
     initial_trajectories: int | None = Field(
-        None, ge=1, description="random-policy trajectories to start with (default: capacity)")
+        None, ge=1, description="random-policy trajectories to start with (default: capacity)"
+    )
     inner_iterations: int = Field(2, ge=1, description="PPO iterations per outer iteration")
     rollout_trajectories: bool = Field(
-        True, description="also add the episodes that finish in the inner loop's training "
-                          "rollouts to 𝔅 (free data: no extra env steps; Algorithm 1 adds only "
-                          "the n_E trajectories of the kept policy — set false for the paper's)")
+        True,
+        description="also add the episodes that finish in the inner loop's training "
+        "rollouts to 𝔅 (free data: no extra env steps; Algorithm 1 adds only "
+        "the n_E trajectories of the kept policy — set false for the paper's)",
+    )
 
 
 class AgentSpec(Strict):
@@ -131,11 +150,15 @@ class TrainSpec(Strict):
     """The run: which method, how long, where."""
 
     method: Literal["lr4gpm", "ppo", "single_reward", "reinforce"] = Field(
-        "lr4gpm", description="lr4gpm; ppo on the env's own (or engineered) reward; "
-                              "single_reward (D' = 1); reinforce directly on ρ")
+        "lr4gpm",
+        description="lr4gpm; ppo on the env's own (or engineered) reward; "
+        "single_reward (D' = 1); reinforce directly on ρ",
+    )
     engineered_reward: str | None = Field(
-        None, description="method ppo: a per-step reward expression over fields, e.g. "
-                          "'info.progress_delta - 5 * info.crashed'")
+        None,
+        description="method ppo: a per-step reward expression over fields, e.g. "
+        "'info.progress_delta - 5 * info.crashed'",
+    )
     total_steps: int = Field(1_000_000, ge=1, description="env steps, every step counted")
     seed: int = 0
     eval_every: int = Field(20_000, ge=1, description="env steps between evaluations")

@@ -14,8 +14,9 @@ Autoreset (Gymnasium 1.x, ``env.metadata["autoreset_mode"]``):
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
@@ -28,8 +29,8 @@ class Trajectory:
     fields: dict[str, np.ndarray]
     final_obs: np.ndarray
     nu: np.ndarray | None = None  # ν(η), shape (D,), set once the metric evaluated it
-    env: int = -1                 # the sub-env that played it
-    end_step: int = -1            # the recorder's step count at its last step
+    env: int = -1  # the sub-env that played it
+    end_step: int = -1  # the recorder's step count at its last step
 
     @property
     def length(self) -> int:
@@ -101,9 +102,15 @@ class EpisodeRecorder:
         self._was_done[:] = False
         self.steps = 0
 
-    def add(self, actions: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray,
-            terminated: np.ndarray, truncated: np.ndarray,
-            infos: Mapping[str, Any]) -> list[Trajectory]:
+    def add(
+        self,
+        actions: np.ndarray,
+        next_obs: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        infos: Mapping[str, Any],
+    ) -> list[Trajectory]:
         """Record one vector step; return the episodes that finished at it."""
         assert self._obs is not None, "call start(obs) after reset first"
         finished: list[Trajectory] = []
@@ -133,8 +140,13 @@ class EpisodeRecorder:
         return finished
 
     def _record_info(self, ep: _Open, infos: Mapping[str, Any], i: int) -> None:
-        keys = self.info_keys if self.info_keys is not None else [
-            k for k in infos if not k.startswith("_") and k not in ("final_obs", "final_info")]
+        keys = (
+            self.info_keys
+            if self.info_keys is not None
+            else [
+                k for k in infos if not k.startswith("_") and k not in ("final_obs", "final_info")
+            ]
+        )
         for key in keys:
             if key not in infos:
                 ep.info.setdefault(key, []).append(None)

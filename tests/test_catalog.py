@@ -7,8 +7,8 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from metricwrap.metrics import CATALOG, Metric, certify
+
 from metricwrap.spec import MetricSpec
 
 
@@ -49,8 +49,11 @@ def test_concave_utility_and_expected_utility():
 def test_networking_throughput_and_delay():
     m = metric("networking", delta=1.0)
     # 4 steps of 0.5 s, 1e6 bytes delivered in total, each byte delayed 2 ms
-    traj = {"info.bytes_delivered": np.full(4, 2.5e5), "info.delay_bytes": np.full(4, 2.5e5 * 0.002),
-            "info.interval_s": np.full(4, 0.5)}
+    traj = {
+        "info.bytes_delivered": np.full(4, 2.5e5),
+        "info.delay_bytes": np.full(4, 2.5e5 * 0.002),
+        "info.interval_s": np.full(4, 0.5),
+    }
     nu = m.nu(traj)
     assert nu.tolist() == pytest.approx([8e-6 * 1e6 / 2.0, 2.0])  # 4 Mbit/s, 2 ms
     assert m.score(nu[None]) == pytest.approx(np.log(4.0) - np.log(2.0))
@@ -58,17 +61,28 @@ def test_networking_throughput_and_delay():
 
 def test_driving_competition_score():
     m = metric("driving", max_steps=100)
-    finished = {"info.lap_complete": np.array([0.0, 1.0]), "info.crashed": np.zeros(2),
-                "info.on_road": np.ones(2), "info.lane_offset": np.array([0.5, 1.5]),
-                "info.half_road_width": np.full(2, 4.0), "info.progress": np.array([10.0, 20.0]),
-                "info.route_length": np.full(2, 20.0)}
-    crashed = {**finished, "info.lap_complete": np.zeros(2), "info.crashed": np.array([0.0, 1.0]),
-               "info.progress": np.array([5.0, 10.0])}
+    finished = {
+        "info.lap_complete": np.array([0.0, 1.0]),
+        "info.crashed": np.zeros(2),
+        "info.on_road": np.ones(2),
+        "info.lane_offset": np.array([0.5, 1.5]),
+        "info.half_road_width": np.full(2, 4.0),
+        "info.progress": np.array([10.0, 20.0]),
+        "info.route_length": np.full(2, 20.0),
+    }
+    crashed = {
+        **finished,
+        "info.lap_complete": np.zeros(2),
+        "info.crashed": np.array([0.0, 1.0]),
+        "info.progress": np.array([5.0, 10.0]),
+    }
     nus = np.stack([m.nu(finished), m.nu(crashed)])
     assert nus.tolist() == [[1.0, 2.0, 0.25, 1.0], [0.0, 2.0, 0.25, 0.5]]
     a, b, c, d = nus.mean(0)
     expected = 0.4 * a * (1 - b / 100) + 0.1 * (1 - c) + 0.5 * d
-    assert m.score(nus) == pytest.approx(expected) == pytest.approx(0.4 * 0.5 * 0.98 + 0.075 + 0.375)
+    assert (
+        m.score(nus) == pytest.approx(expected) == pytest.approx(0.4 * 0.5 * 0.98 + 0.075 + 0.375)
+    )
 
 
 def test_sharpe_ratio():
@@ -104,5 +118,6 @@ def test_curvature_certificates():
     cert = metric("networking").certificate()
     assert cert.curvature == "unknown" and "sufficient, not necessary" in cert.describe()
     from metricwrap.expr import RhoExpr
+
     # increasing GGF weights are not concave, and the order is kept (no silent re-sort)
     assert certify(RhoExpr("ggf(x, [0.1, 0.9])", ["a", "b"])).curvature == "convex"

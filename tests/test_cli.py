@@ -26,8 +26,13 @@ metric:
 
 
 def run_cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "metricwrap.cli", *args], capture_output=True,
-                          text=True, timeout=300, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
 
 
 def test_check_prints_curvature_and_random_policy_values():
@@ -79,17 +84,26 @@ def test_schema_is_json_schema_of_the_spec(capsys):
 
 def write_run(path: Path, steps, values):
     path.mkdir(parents=True)
-    lines = ["iteration,env_steps,metric"] + [f"{i},{s},{v}" for i, (s, v) in enumerate(zip(steps, values))]
+    lines = ["iteration,env_steps,metric"] + [
+        f"{i},{s},{v}" for i, (s, v) in enumerate(zip(steps, values))
+    ]
     (path / "metrics.csv").write_text("\n".join(lines) + "\n")
 
 
 def test_plot_aggregates_seeds_with_se_and_sd(tmp_path):
     write_run(tmp_path / "exp/ppo-s0", [0, 100, 200], [0.0, 1.0, 2.0])
     write_run(tmp_path / "exp/ppo-s1", [0, 100, 200], [0.0, 3.0, 4.0])
-    grid, mean, se, sd = aggregate([(np.array([0, 100, 200]), np.array([0.0, 1, 2])),
-                                    (np.array([0, 100, 200]), np.array([0.0, 3, 4]))], points=3)
+    grid, mean, se, sd = aggregate(
+        [
+            (np.array([0, 100, 200]), np.array([0.0, 1, 2])),
+            (np.array([0, 100, 200]), np.array([0.0, 3, 4])),
+        ],
+        points=3,
+    )
     assert mean.tolist() == [0.0, 2.0, 3.0]
-    assert sd[-1] == pytest.approx(np.std([2, 4], ddof=1)) and se[-1] == pytest.approx(sd[-1] / np.sqrt(2))
+    assert sd[-1] == pytest.approx(np.std([2, 4], ddof=1)) and se[-1] == pytest.approx(
+        sd[-1] / np.sqrt(2)
+    )
     out = tmp_path / "c.png"
     summary = plot_runs([tmp_path / "exp/ppo-s0", tmp_path / "exp/ppo-s1"], out)
     assert out.stat().st_size > 1000

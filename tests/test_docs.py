@@ -1,7 +1,6 @@
 """The authoring guide's reference is generated; its worked example passes `check`."""
 
 import re
-from pathlib import Path
 
 from metricwrap.check import run_check
 from metricwrap.loader import load_spec_text
@@ -10,7 +9,9 @@ from metricwrap.reference import DOC, render
 
 def test_reference_section_is_current():
     text = DOC.read_text()
-    assert render(text) == text, "docs/authoring-specs.md is stale: run python -m metricwrap.reference"
+    assert render(text) == text, (
+        "docs/authoring-specs.md is stale: run python -m metricwrap.reference"
+    )
 
 
 def test_worked_example_checks(tmp_path):

@@ -8,22 +8,25 @@ from metricwrap.errors import ExprError
 from metricwrap.expr import MissingFieldError, NuExpr, RhoExpr, StepExpr
 
 
-@pytest.mark.parametrize("source, col, fragment", [
-    ("__import__('os').system('ls')", 1, "dunder"),
-    ("a + lg(b)", 5, "unknown function 'lg'; did you mean 'log'"),
-    ("a.real", 1, "attribute access is not allowed"),
-    ("(lambda: 1)()", 1, "only calls of named functions"),
-    ("sum([i for i in x])", 5, "ListComp is not allowed"),
-    ("x[a]", 3, "constant integer subscripts"),
-    ("a if b else 1", 1, "IfExp is not allowed"),
-    ("a +", 4, "syntax error"),
-    ("open('f')", 1, "unknown function 'open'"),
-    ("a and b", 1, "BoolOp is not allowed"),
-    ("c", 1, "unknown name 'c'"),
-    ("x[5]", 3, "index 5 out of range"),
-    ("ggf(x, [1, 2])", 8, "ggf weights have length 2, x has 3"),
-    ("'a'", 1, "only numbers"),
-])
+@pytest.mark.parametrize(
+    "source, col, fragment",
+    [
+        ("__import__('os').system('ls')", 1, "dunder"),
+        ("a + lg(b)", 5, "unknown function 'lg'; did you mean 'log'"),
+        ("a.real", 1, "attribute access is not allowed"),
+        ("(lambda: 1)()", 1, "only calls of named functions"),
+        ("sum([i for i in x])", 5, "ListComp is not allowed"),
+        ("x[a]", 3, "constant integer subscripts"),
+        ("a if b else 1", 1, "IfExp is not allowed"),
+        ("a +", 4, "syntax error"),
+        ("open('f')", 1, "unknown function 'open'"),
+        ("a and b", 1, "BoolOp is not allowed"),
+        ("c", 1, "unknown name 'c'"),
+        ("x[5]", 3, "index 5 out of range"),
+        ("ggf(x, [1, 2])", 8, "ggf weights have length 2, x has 3"),
+        ("'a'", 1, "only numbers"),
+    ],
+)
 def test_rejected_expressions_name_the_column(source, col, fragment):
     with pytest.raises(ExprError) as err:
         RhoExpr(source, ["a", "b", "cc"])
@@ -41,10 +44,12 @@ def test_rho_numbers_by_hand():
 
 def test_ggf_sorts_values_and_keeps_weight_order():
     # values sorted ascending (1, 2, 5); weights applied in the order given
-    assert RhoExpr("ggf(x, [0.6, 0.3, 0.1])", ["a", "b", "c"]).numpy(np.array([5.0, 1.0, 2.0])) \
-        == pytest.approx(0.6 * 1 + 0.3 * 2 + 0.1 * 5)
-    assert RhoExpr("ggf(x, [0.1, 0.3, 0.6])", ["a", "b", "c"]).numpy(np.array([5.0, 1.0, 2.0])) \
-        == pytest.approx(0.1 * 1 + 0.3 * 2 + 0.6 * 5)
+    assert RhoExpr("ggf(x, [0.6, 0.3, 0.1])", ["a", "b", "c"]).numpy(
+        np.array([5.0, 1.0, 2.0])
+    ) == pytest.approx(0.6 * 1 + 0.3 * 2 + 0.1 * 5)
+    assert RhoExpr("ggf(x, [0.1, 0.3, 0.6])", ["a", "b", "c"]).numpy(
+        np.array([5.0, 1.0, 2.0])
+    ) == pytest.approx(0.1 * 1 + 0.3 * 2 + 0.6 * 5)
 
 
 def test_aggregates_of_scalars_and_vectors():
@@ -98,8 +103,13 @@ def test_nu_errors():
 
 def test_step_expression_elementwise():
     r = StepExpr("info.progress - 0.1 * abs(info.offset) - 5 * info.crashed")
-    out = r.evaluate({"info.progress": np.array([1.0, 2.0]), "info.offset": np.array([-1.0, 0.0]),
-                      "info.crashed": np.array([0.0, 1.0])})
+    out = r.evaluate(
+        {
+            "info.progress": np.array([1.0, 2.0]),
+            "info.offset": np.array([-1.0, 0.0]),
+            "info.crashed": np.array([0.0, 1.0]),
+        }
+    )
     np.testing.assert_allclose(out, [0.9, -3.0])
     with pytest.raises(ExprError):
         StepExpr("sum(reward)")

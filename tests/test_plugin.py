@@ -34,26 +34,60 @@ def site(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("plugin")
     shutil.copytree(PLUGIN, root / "src", ignore=shutil.ignore_patterns("__pycache__"))
     target = root / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
-                    "--no-index", "--quiet", "--target", str(target), str(root / "src")],
-                   check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--quiet",
+            "--target",
+            str(target),
+            str(root / "src"),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     (dist,) = target.glob("toy_plugin-*.dist-info")
     assert "toy_ppo = toy_plugin:BACKEND" in (dist / "entry_points.txt").read_text()
     return target
 
 
 def metricwrap(site: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(site), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    return subprocess.run([sys.executable, "-m", "metricwrap.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(site), *filter(None, [os.environ.get("PYTHONPATH")])]),
+    }
+    return subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_installed_plugin_backend_trains_by_name(site, tmp_path):
     (tmp_path / "tiny.yaml").write_text(SPEC)
     run = tmp_path / "run"
-    done = metricwrap(site, "train", "tiny.yaml", "--set", "agent.backend=toy_ppo",
-                      "--steps", "256", "--out", str(run), "--no-progress", cwd=tmp_path)
+    done = metricwrap(
+        site,
+        "train",
+        "tiny.yaml",
+        "--set",
+        "agent.backend=toy_ppo",
+        "--steps",
+        "256",
+        "--out",
+        str(run),
+        "--no-progress",
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     with open(run / "metrics.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -65,8 +99,19 @@ def test_installed_plugin_backend_trains_by_name(site, tmp_path):
 
 def test_unknown_backend_is_one_line_listing_the_known_ones(site, tmp_path):
     (tmp_path / "tiny.yaml").write_text(SPEC)
-    done = metricwrap(site, "train", "tiny.yaml", "--set", "agent.backend=nope", "--steps",
-                      "64", "--out", str(tmp_path / "run"), "--no-progress", cwd=tmp_path)
+    done = metricwrap(
+        site,
+        "train",
+        "tiny.yaml",
+        "--set",
+        "agent.backend=nope",
+        "--steps",
+        "64",
+        "--out",
+        str(tmp_path / "run"),
+        "--no-progress",
+        cwd=tmp_path,
+    )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr

@@ -4,8 +4,8 @@ sampling's selection, the target network's soft update."""
 import numpy as np
 import pytest
 import torch
-
 from metricwrap.metrics import Metric
+
 from metricwrap.replay import TrajectoryBuffer
 from metricwrap.reward import RewardLearner, diversity, optimistic_sets, soft_update
 from metricwrap.spec import MetricSpec, RewardSpec
@@ -14,13 +14,22 @@ from metricwrap.trajectory import Trajectory
 
 def traj(obs_rows, nu):
     obs = np.asarray(obs_rows, np.float32).reshape(-1, 1)
-    fields = {"obs": obs, "action": np.zeros((len(obs), 1), np.float32), "reward": np.zeros(len(obs))}
+    fields = {
+        "obs": obs,
+        "action": np.zeros((len(obs), 1), np.float32),
+        "reward": np.zeros(len(obs)),
+    }
     return Trajectory(fields, np.zeros(1, np.float32), nu=np.asarray(nu, float))
 
 
 def sum_metric(set_size):
-    return Metric(MetricSpec(components={"a": "sum(reward)", "b": "sum(reward)"},
-                             aggregator="a + 2 * b", set_size=set_size))
+    return Metric(
+        MetricSpec(
+            components={"a": "sum(reward)", "b": "sum(reward)"},
+            aggregator="a + 2 * b",
+            set_size=set_size,
+        )
+    )
 
 
 def test_optimistic_sampling_keeps_the_best_sets():
@@ -46,8 +55,8 @@ def test_learned_returns_and_loss_from_a_known_reward_net():
         lin.weight.copy_(torch.tensor([[1.0, 0.0]]))
         lin.bias.zero_()
     buf = TrajectoryBuffer(4)
-    buf.add(traj([1.0, 2.0], [3.0]))       # R = 1 + 0.5·2 = 2
-    buf.add(traj([4.0], [5.0]))            # R = 4
+    buf.add(traj([1.0, 2.0], [3.0]))  # R = 1 + 0.5·2 = 2
+    buf.add(traj([4.0], [5.0]))  # R = 4
     batch = buf.gather(np.array([[0, 1]]), gamma=0.5)
     np.testing.assert_allclose(learner.learned_returns(batch).detach().numpy(), [[2.0], [4.0]])
     # ρ̂ starts as μ + σ·mean(y): with μ = 0, σ = 1, the set's prediction is mean R = 3, the
@@ -66,7 +75,7 @@ def test_fit_reduces_the_loss_on_a_learnable_metric():
     rng = np.random.default_rng(0)
     for _ in range(32):
         s = rng.uniform(-1, 1, size=5)
-        buf.add(traj(s, [float((s ** 2).sum())]))  # ν = Σ s², learnable from (s, a)
+        buf.add(traj(s, [float((s**2).sum())]))  # ν = Σ s², learnable from (s, a)
     first = learner.fit(buf, np.random.default_rng(1), batch_sets=8, extra_sets=0)
     later = learner.fit(buf, np.random.default_rng(2), batch_sets=8, extra_sets=0)
     assert later.fit < 0.2 * first.fit
@@ -94,8 +103,13 @@ def test_diversity_distances_by_hand():
 def test_diversity_term_pushes_components_apart(distance):
     # the loss is fit − λ·div: a descent step on it must *increase* the diversity
     metric = sum_metric(set_size=2)
-    spec = RewardSpec(dim=2, hidden_sizes=[8], updates=20, learning_rate=0.01,
-                      diversity={"weight": 1000.0, "distance": distance})
+    spec = RewardSpec(
+        dim=2,
+        hidden_sizes=[8],
+        updates=20,
+        learning_rate=0.01,
+        diversity={"weight": 1000.0, "distance": distance},
+    )
     learner = RewardLearner(1, 1, metric, spec, gamma=1.0, seed=3)
     buf = TrajectoryBuffer(8)
     rng = np.random.default_rng(0)

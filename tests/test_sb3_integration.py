@@ -27,8 +27,8 @@ reward: {updates: 16}
 outer: {batch_sets: 8, extra_sets: 4, replay_capacity: 64}
 agent: {params: {gamma: 0.99}}
 """
-BUDGET = 20_000   # env steps of PPO on the learned reward (about 20 s on 2 shared cores)
-EPISODES = 10     # fresh evaluation episodes, seeds 1000 ... 1009
+BUDGET = 20_000  # env steps of PPO on the learned reward (about 20 s on 2 shared cores)
+EPISODES = 10  # fresh evaluation episodes, seeds 1000 ... 1009
 
 
 def true_metric(act, metric: Metric, seed: int = 1000) -> float:
@@ -80,8 +80,10 @@ def test_sb3_ppo_on_the_learned_reward_improves_the_declared_metric():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("script, args", [("sb3_ppo.py", ["--steps", "1024"]),
-                                          ("cleanrl_loop.py", ["--total-steps", "2048"])])
+@pytest.mark.parametrize(
+    "script, args",
+    [("sb3_ppo.py", ["--steps", "1024"]), ("cleanrl_loop.py", ["--total-steps", "2048"])],
+)
 def test_documented_examples_run(script, args, tmp_path):
     import subprocess
     import sys
@@ -89,7 +91,12 @@ def test_documented_examples_run(script, args, tmp_path):
 
     path = Path(__file__).resolve().parents[1] / "examples" / script
     extra = ["--out", str(tmp_path / "run")] if script == "sb3_ppo.py" else []
-    done = subprocess.run([sys.executable, str(path), *args, *extra], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, str(path), *args, *extra],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "metric" in done.stdout

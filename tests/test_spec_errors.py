@@ -49,8 +49,9 @@ def test_dangerous_expression_is_rejected_with_its_column():
 
 def test_wrong_dimension():
     err = error_of(GOOD + "  dim: 3\n")
-    assert str(err) == ("specs/bad.yaml:8:8: metric.dim: dim is 3 but the metric has 2 "
-                        "components (ret, steps)")
+    assert str(err) == (
+        "specs/bad.yaml:8:8: metric.dim: dim is 3 but the metric has 2 components (ret, steps)"
+    )
 
 
 def test_malformed_yaml():
@@ -96,8 +97,12 @@ def test_overrides_apply_before_validation():
 def test_cli_prints_one_line_and_exits_2(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(GOOD.replace("log(ret)", "lg(ret)"))
-    proc = subprocess.run([sys.executable, "-m", "metricwrap.cli", "check", str(bad)],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", "check", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and f"{bad}:7:16: metric.aggregator" in lines[0]

@@ -64,9 +64,14 @@ def user_code(tmp_path_factory):
 def ray_address(user_code):
     ray = pytest.importorskip("ray")
     pytest.importorskip("ray.tune")
-    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING,
-             log_to_driver=False, _node_ip_address="127.0.0.1",
-             runtime_env={"env_vars": {"PYTHONPATH": str(user_code)}})
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        logging_level=logging.WARNING,
+        log_to_driver=False,
+        _node_ip_address="127.0.0.1",
+        runtime_env={"env_vars": {"PYTHONPATH": str(user_code)}},
+    )
     yield ray.get_runtime_context().gcs_address
     ray.shutdown()
 
@@ -84,6 +89,7 @@ def _summary(out: Path) -> dict:
 
 # ---- without Ray ---------------------------------------------------------------------------
 
+
 def test_grid_values_are_a_yaml_list():
     assert parse_grid_override("a.b=0.001,3e-4") == ("a.b", [0.001, 0.0003])
     assert parse_grid_override("h=[64,64],[32]") == ("h", [[64, 64], [32]])
@@ -92,20 +98,25 @@ def test_grid_values_are_a_yaml_list():
 
 
 def test_space_errors_are_located(tmp_path):
-    text = ("params:\n"
-            "  agent.params.learning_rate: {type: loguniform, low: 1.0e-2, high: 1.0e-4}\n"
-            "  agent.params.clip_coef:\n"
-            "    type: uniform\n"
-            "    low: 0.1\n"
-            "    hihg: 0.3\n")
+    text = (
+        "params:\n"
+        "  agent.params.learning_rate: {type: loguniform, low: 1.0e-2, high: 1.0e-4}\n"
+        "  agent.params.clip_coef:\n"
+        "    type: uniform\n"
+        "    low: 0.1\n"
+        "    hihg: 0.3\n"
+    )
     with pytest.raises(SpecError) as err:
         load_space_text(text.replace("hihg", "high"), "s.yaml")
-    assert str(err.value) == ("s.yaml:2:69: params.agent.params.learning_rate.high: high must "
-                              "be greater than low (0.01)")
+    assert str(err.value) == (
+        "s.yaml:2:69: params.agent.params.learning_rate.high: high must be greater than low (0.01)"
+    )
     with pytest.raises(SpecError) as err:  # a misspelt key is named before the missing one
         load_space_text(text, "s.yaml")
-    assert str(err.value).startswith("s.yaml:6:5: params.agent.params.clip_coef.hihg: unknown "
-                                     "field 'hihg' (expected one of: type, low, high)")
+    assert str(err.value).startswith(
+        "s.yaml:6:5: params.agent.params.clip_coef.hihg: unknown "
+        "field 'hihg' (expected one of: type, low, high)"
+    )
     with pytest.raises(SpecError) as err:
         load_space_text("params:\n  x: {type: logunifrom, low: 1, high: 2}\n", "s.yaml")
     assert str(err.value).startswith("s.yaml:2:13: params.x.type: type must be one of:")
@@ -114,8 +125,10 @@ def test_space_errors_are_located(tmp_path):
     bad.write_text("params:\n  agent.params.learning_rate: {type: uniform, low: -0.1, high: 0.2}\n")
     with pytest.raises(SpecError) as err:
         check_against_spec(load_space(bad), TINY.read_text(), str(TINY))
-    assert str(err.value).startswith(f"{bad}:2:52: params.agent.params.learning_rate.low: "
-                                     "agent.params.learning_rate=-0.1 is rejected by the spec:")
+    assert str(err.value).startswith(
+        f"{bad}:2:52: params.agent.params.learning_rate.low: "
+        "agent.params.learning_rate=-0.1 is rejected by the spec:"
+    )
     assert "greater than 0" in str(err.value)
     check_against_spec(load_space(SPACE), TINY.read_text(), str(TINY))  # the shipped one is fine
 
@@ -131,6 +144,7 @@ def test_missing_extra_is_one_line(monkeypatch, capsys):
 
 
 # ---- on Ray --------------------------------------------------------------------------------
+
 
 def test_sweep_two_configurations_two_seeds(ray_address, tmp_path):
     out = tmp_path / "sweep"
@@ -159,11 +173,25 @@ def test_failing_configuration_is_reported(ray_address, tmp_path):
 
 def test_kill_and_resume(ray_address, tmp_path):
     out = tmp_path / "sweep"
-    args = ["sweep", str(TINY), "--seeds", "2", "--set", f"{LR}=0.001,0.0003",
-            "--out", str(out), "--max-concurrent", "1"]
-    proc = subprocess.Popen([sys.executable, "-m", "metricwrap.cli", *args,
-                             "--address", ray_address], cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    args = [
+        "sweep",
+        str(TINY),
+        "--seeds",
+        "2",
+        "--set",
+        f"{LR}=0.001,0.0003",
+        "--out",
+        str(out),
+        "--max-concurrent",
+        "1",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "metricwrap.cli", *args, "--address", ray_address],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.monotonic() + 120
     while not list(out.glob("*/seed*/outcome.json")):
         assert proc.poll() is None, proc.stderr.read().decode()
@@ -171,8 +199,10 @@ def test_kill_and_resume(ray_address, tmp_path):
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    finished = {p.parent: (p.read_text(), (p.parent / "metrics.csv").stat().st_mtime_ns)
-                for p in out.glob("*/seed*/outcome.json")}
+    finished = {
+        p.parent: (p.read_text(), (p.parent / "metrics.csv").stat().st_mtime_ns)
+        for p in out.glob("*/seed*/outcome.json")
+    }
     assert 1 <= len(finished) < 4
 
     _cli(*args, "--resume")
@@ -188,10 +218,14 @@ def test_kill_and_resume(ray_address, tmp_path):
 
 def test_crashed_trial_is_retried_from_its_checkpoint(ray_address, user_code, tmp_path):
     spec = tmp_path / "crashing.yaml"
-    spec.write_text(TINY.read_text()
-                    .replace("  catalog: standard_rl\n  params: {gamma: 0.99}\n",
-                             "  components: {ret: 'crashing_nu:nu'}\n  aggregator: ret\n")
-                    .replace("total_steps: 1024", "total_steps: 2048"))
+    spec.write_text(
+        TINY.read_text()
+        .replace(
+            "  catalog: standard_rl\n  params: {gamma: 0.99}\n",
+            "  components: {ret: 'crashing_nu:nu'}\n  aggregator: ret\n",
+        )
+        .replace("total_steps: 1024", "total_steps: 2048")
+    )
     out = tmp_path / "sweep"
     _cli("sweep", str(spec), "--seeds", "1", "--out", str(out))
     assert (user_code / "crashed").exists()  # the worker did die
@@ -199,8 +233,10 @@ def test_crashed_trial_is_retried_from_its_checkpoint(ray_address, user_code, tm
     assert row["n"] == 1 and row["failed"] == 0
     log = (out / "base" / "seed0" / "log.txt").read_text()
     assert log.count("start:") == 1 and log.count("resumed at iteration") == 1
-    iterations = [line.split(",")[0] for line in
-                  (out / "base" / "seed0" / "metrics.csv").read_text().splitlines()[1:]]
+    iterations = [
+        line.split(",")[0]
+        for line in (out / "base" / "seed0" / "metrics.csv").read_text().splitlines()[1:]
+    ]
     assert iterations == [str(i) for i in range(9)]  # no iteration lost or repeated
 
 
@@ -218,5 +254,11 @@ def test_optuna_search_writes_best_spec(ray_address, tmp_path):
     assert len(_summary(out)["configurations"]) == 3
     # a rerun with the same --trials finds the study complete and runs nothing
     _cli("tune", str(TINY), "--space", str(SPACE), "--trials", "3", "--out", str(out))
-    assert len(optuna.load_study(study_name="metricwrap",
-                                 storage=f"sqlite:///{out / 'optuna.db'}").trials) == 3
+    assert (
+        len(
+            optuna.load_study(
+                study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}"
+            ).trials
+        )
+        == 3
+    )

@@ -57,8 +57,10 @@ TIMING = ("wall_time", "fps")
 
 def rows(run: Path) -> list[dict]:
     with open(run / "metrics.csv") as fh:
-        return [{k: v for k, v in r.items() if k not in TIMING and not k.startswith("time/")}
-                for r in csv.DictReader(fh)]
+        return [
+            {k: v for k, v in r.items() if k not in TIMING and not k.startswith("time/")}
+            for r in csv.DictReader(fh)
+        ]
 
 
 def test_same_seed_same_metrics(tmp_path):
@@ -92,13 +94,25 @@ def test_kill_9_then_resume_continues_exactly(tmp_path):
     spec_file = tmp_path / "tiny.yaml"
     spec_file.write_text(TINY.replace("total_steps: 3000", "total_steps: 12000"))
     reference = tmp_path / "reference"
-    cmd = [sys.executable, "-m", "metricwrap.cli", "train", str(spec_file), "--seed", "5",
-           "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "metricwrap.cli",
+        "train",
+        str(spec_file),
+        "--seed",
+        "5",
+        "--no-progress",
+    ]
     subprocess.run(cmd + ["--out", str(reference)], check=True, capture_output=True, timeout=300)
 
     run = tmp_path / "killed"
-    proc = subprocess.Popen(cmd + ["--out", str(run)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd + ["--out", str(run)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + 120
     while time.time() < deadline:
         if (run / "checkpoint.pt").exists():
@@ -113,10 +127,25 @@ def test_kill_9_then_resume_continues_exactly(tmp_path):
     assert not (run / "policy.pt").exists(), "the run finished before it could be killed"
     killed_at = checkpoint.load(run / "checkpoint.pt")["iteration"]
     text = (run / "metrics.csv").read_text()
-    assert text.endswith("\n") or text.count("\n") >= 1  # at most a torn last line, dropped on resume
+    assert (
+        text.endswith("\n") or text.count("\n") >= 1
+    )  # at most a torn last line, dropped on resume
 
-    subprocess.run([sys.executable, "-m", "metricwrap.cli", "train", str(spec_file), "--resume",
-                    str(run), "--no-progress"], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "metricwrap.cli",
+            "train",
+            str(spec_file),
+            "--resume",
+            str(run),
+            "--no-progress",
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     assert "resumed at iteration" in (run / "log.txt").read_text()
     assert killed_at >= 3
     assert rows(run) == rows(reference)
@@ -135,23 +164,32 @@ class NaNAfter(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
-gym.register("NaNPendulum-v0", entry_point=lambda **k: NaNAfter(gym.make("Pendulum-v1",
-                                                                       max_episode_steps=40), 600))
+gym.register(
+    "NaNPendulum-v0",
+    entry_point=lambda **k: NaNAfter(gym.make("Pendulum-v1", max_episode_steps=40), 600),
+)
 
 
 def test_nan_observation_stops_with_a_clear_message_and_a_good_checkpoint(tmp_path):
-    spec = load_spec_text(TINY.replace("id: Pendulum-v1", "id: NaNPendulum-v0")
-                          .replace("  max_episode_steps: 40\n", ""))
+    spec = load_spec_text(
+        TINY.replace("id: Pendulum-v1", "id: NaNPendulum-v0").replace(
+            "  max_episode_steps: 40\n", ""
+        )
+    )
     with pytest.raises(RunError, match="non-finite observation") as err:
         train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
     assert "last good checkpoint" in str(err.value)
     state = checkpoint.load(tmp_path / "run" / "checkpoint.pt")
-    assert state["iteration"] == int(rows(tmp_path / "run")[-1]["iteration"])  # log and checkpoint agree
+    assert state["iteration"] == int(
+        rows(tmp_path / "run")[-1]["iteration"]
+    )  # log and checkpoint agree
     assert "stopped:" in (tmp_path / "run" / "log.txt").read_text()
 
 
 def test_nan_metric_component_names_the_component(tmp_path):
-    spec = load_spec_text(TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "log(mean(obs[0] > 2))"'))
+    spec = load_spec_text(
+        TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "log(mean(obs[0] > 2))"')
+    )
     with pytest.raises(RunError, match="metric.components.upright"):
         train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
 
@@ -164,7 +202,9 @@ def test_baselines_run_through_the_same_trainer(tmp_path, method):
 
 
 def test_engineered_reward_replaces_the_env_reward(tmp_path):
-    spec = load_spec_text(TINY + "  method: ppo\n  engineered_reward: \"obs[0] - 0.1 * abs(action[0])\"\n")
+    spec = load_spec_text(
+        TINY + '  method: ppo\n  engineered_reward: "obs[0] - 0.1 * abs(action[0])"\n'
+    )
     result = train(spec, seed=0, run_dir=tmp_path / "eng", progress=False)
     assert np.isfinite(result.final_metric)
 
@@ -174,11 +214,19 @@ def test_rollout_window_bootstraps_at_its_end():
 
     T, N, D = 6, 1, 1
     values = torch.arange(T, dtype=torch.float32).reshape(T, N, D)
-    ro = Rollout(obs=torch.zeros(T, N, 2), actions=torch.zeros(T, N, 1), env_actions=torch.zeros(T, N, 1),
-                 logprobs=torch.zeros(T, N), values=values, terminated=torch.zeros(T, N, dtype=torch.bool),
-                 truncated=torch.zeros(T, N, dtype=torch.bool), bootstrap_values=torch.zeros(T, N, D),
-                 next_value=torch.full((N, D), 99.0), env_reward=torch.zeros(T, N),
-                 episode_start=torch.zeros(T, N, dtype=torch.bool))
+    ro = Rollout(
+        obs=torch.zeros(T, N, 2),
+        actions=torch.zeros(T, N, 1),
+        env_actions=torch.zeros(T, N, 1),
+        logprobs=torch.zeros(T, N),
+        values=values,
+        terminated=torch.zeros(T, N, dtype=torch.bool),
+        truncated=torch.zeros(T, N, dtype=torch.bool),
+        bootstrap_values=torch.zeros(T, N, D),
+        next_value=torch.full((N, D), 99.0),
+        env_reward=torch.zeros(T, N),
+        episode_start=torch.zeros(T, N, dtype=torch.bool),
+    )
     w = window(ro, 1, 3)
     assert w.num_steps == 3 and w.values[:, 0, 0].tolist() == [1.0, 2.0, 3.0]
     assert w.next_value.item() == 4.0
@@ -188,16 +236,34 @@ def test_rollout_window_bootstraps_at_its_end():
 @pytest.mark.slow
 def test_cli_train_reacher_20000_steps(tmp_path):
     out = tmp_path / "reacher"
-    proc = subprocess.run([sys.executable, "-m", "metricwrap.cli", "train", "specs/reacher.yaml",
-                           "--steps", "20000", "--out", str(out), "--no-progress"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "metricwrap.cli",
+            "train",
+            "specs/reacher.yaml",
+            "--steps",
+            "20000",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "final metric" in proc.stdout
     assert int(rows(out)[-1]["env_steps"]) >= 20000
 
 
 def test_lr4gpm_on_a_discrete_action_env(tmp_path):
-    spec = load_spec_text(TINY.replace("id: Pendulum-v1", "id: CartPole-v1")
-                          .replace('upright: "mean(obs[0] > 0.9)"', 'upright: "mean(abs(obs[2]) < 0.05)"'))
+    spec = load_spec_text(
+        TINY.replace("id: Pendulum-v1", "id: CartPole-v1").replace(
+            'upright: "mean(obs[0] > 0.9)"', 'upright: "mean(abs(obs[2]) < 0.05)"'
+        )
+    )
     result = train(spec, seed=0, run_dir=tmp_path / "cartpole", progress=False)
     assert result.env_steps >= 3000 and np.isfinite(result.final_metric)

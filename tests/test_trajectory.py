@@ -27,8 +27,13 @@ class Counter(gym.Env):
         self.t += 1
         done = self.t >= self.episode + 2
         obs = np.array([self.episode, self.t], np.float32)
-        return obs, float(self.t), done and self.episode % 2 == 0, done and self.episode % 2 == 1, \
-            {"tag": 10.0 * self.t}
+        return (
+            obs,
+            float(self.t),
+            done and self.episode % 2 == 0,
+            done and self.episode % 2 == 1,
+            {"tag": 10.0 * self.t},
+        )
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
@@ -46,10 +51,12 @@ def test_recorded_episodes_are_exact(mode):
         t = by_episode[ep]
         n = ep + 2
         assert t.length == n
-        assert t.fields["obs"][:, 1].tolist() == list(range(n))        # s_0 .. s_{T-1}
-        assert t.fields["reward"].tolist() == [float(k) for k in range(1, n + 1)]  # no fake 0 reward
+        assert t.fields["obs"][:, 1].tolist() == list(range(n))  # s_0 .. s_{T-1}
+        assert t.fields["reward"].tolist() == [
+            float(k) for k in range(1, n + 1)
+        ]  # no fake 0 reward
         assert t.fields["info.tag"].tolist() == [10.0 * k for k in range(1, n + 1)]
-        assert t.final_obs.tolist() == [ep, n]                          # the true s_T
+        assert t.final_obs.tolist() == [ep, n]  # the true s_T
         assert t.fields["terminated"][-1] == float(ep % 2 == 0)
         assert t.fields["truncated"][-1] == float(ep % 2 == 1)
         assert t.fields["terminated"][:-1].sum() == t.fields["truncated"][:-1].sum() == 0

@@ -113,7 +113,7 @@ def test_vector_output_and_reward_space():
     env = wrap(Line(), spec(), vector=True, refit_every=100)
     known(env.online)
     assert env.reward_space == gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
-    (prev, r, info), = play(env, [0.5])
+    ((prev, r, info),) = play(env, [0.5])
     assert isinstance(r, np.ndarray) and r.dtype == np.float32 and r.shape == (2,)
     np.testing.assert_allclose(r, expected_vector(prev, [0.5]), rtol=1e-6)
     np.testing.assert_array_equal(r, info["vector_reward"])
@@ -124,8 +124,11 @@ def test_buffer_receives_nu_of_each_finished_episode():
     acts = [0.5, -0.25, 1.0, 0.0, 0.75, 0.5, 0.5]  # episodes of 2, 3, 2 steps
     play(env, acts)
     # ν = (Σ env reward, Σ info.tag); rewards 10·t + a, tags t + 100 for t = 1..T
-    expected = [[0.5 + 9.75, 101 + 102], [1.0 + 10.0 + 20.75, 101 + 102 + 103],
-                [0.5 + 10.5, 101 + 102]]
+    expected = [
+        [0.5 + 9.75, 101 + 102],
+        [1.0 + 10.0 + 20.75, 101 + 102 + 103],
+        [0.5 + 10.5, 101 + 102],
+    ]
     np.testing.assert_allclose(env.online.buffer.nus, expected)
     assert env.online.episodes == 3
     np.testing.assert_array_equal(env.online.buffer.obs[1].numpy(), [[0, 1], [1, 1], [2, 1]])
@@ -176,8 +179,9 @@ def test_vector_wrapper_records_the_same_episodes_under_both_autoreset_modes():
     episodes = {}
     for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
         # sub-env 0 plays episodes 0, 2, 4 ... (2 steps), sub-env 1 plays 1, 3, 5 ... (3 steps)
-        envs = gym.vector.SyncVectorEnv([lambda: Line(0, 2), lambda: Line(1, 2)],
-                                        autoreset_mode=mode)
+        envs = gym.vector.SyncVectorEnv(
+            [lambda: Line(0, 2), lambda: Line(1, 2)], autoreset_mode=mode
+        )
         env = wrap(envs, spec(**{"outer.replay_capacity": 32}), refit_every=100)
         assert isinstance(env, MetricRewardVector)
         known(env.online)
@@ -189,15 +193,18 @@ def test_vector_wrapper_records_the_same_episodes_under_both_autoreset_modes():
             valid = info["_vector_reward"]
             assert r.shape == (2,) and r.dtype == np.float64
             for i in np.flatnonzero(valid):
-                np.testing.assert_allclose(info["vector_reward"][i],
-                                           expected_vector(prev[i], act[i]), rtol=1e-6)
+                np.testing.assert_allclose(
+                    info["vector_reward"][i], expected_vector(prev[i], act[i]), rtol=1e-6
+                )
                 assert r[i] == pytest.approx(info["vector_reward"][i].mean(), rel=1e-6)
             # NEXT_STEP's fake reset transition earns exactly 0; SAME_STEP has none
             assert (r[~valid] == 0).all() and (info["vector_reward"][~valid] == 0).all()
             assert valid.all() or mode == AutoresetMode.NEXT_STEP
         buf = env.online.buffer
-        episodes[mode] = [(o.numpy().tolist(), a.numpy().tolist(), n.tolist())
-                          for o, a, n in zip(buf.obs, buf.action, buf.nus, strict=True)]
+        episodes[mode] = [
+            (o.numpy().tolist(), a.numpy().tolist(), n.tolist())
+            for o, a, n in zip(buf.obs, buf.action, buf.nus, strict=True)
+        ]
     nxt, same = episodes[AutoresetMode.NEXT_STEP], episodes[AutoresetMode.SAME_STEP]
     # 14 steps: SAME_STEP finishes 7 + 4 episodes; NEXT_STEP spends a step per reset: 5 + 3
     assert (len(same), len(nxt)) == (11, 8)
@@ -237,8 +244,9 @@ def test_discrete_actions_enter_the_reward_one_hot():
     set_linear(env.online.learner.target, w, [0.0, 0.0])
     obs, _ = env.reset(seed=0)
     _, r, _, _, info = env.step(1)
-    np.testing.assert_allclose(info["vector_reward"], w @ np.concatenate([obs, [0.0, 1.0]]),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        info["vector_reward"], w @ np.concatenate([obs, [0.0, 1.0]]), rtol=1e-6
+    )
 
 
 def test_gamma_comes_from_the_agent_params():

@@ -9,8 +9,10 @@ import gymnasium as gym
 
 from .make import make_vector_env
 
-for _id, _entry in [("metricwrap/Iroko-v0", "metricwrap.envs.iroko:IrokoEnv"),
-                    ("metricwrap/DrivingLoop-v0", "metricwrap.envs.driving:DrivingLoopEnv")]:
+for _id, _entry in [
+    ("metricwrap/Iroko-v0", "metricwrap.envs.iroko:IrokoEnv"),
+    ("metricwrap/DrivingLoop-v0", "metricwrap.envs.driving:DrivingLoopEnv"),
+]:
     if _id not in gym.registry:
         gym.register(_id, entry_point=_entry)
 

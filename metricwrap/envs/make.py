@@ -9,8 +9,9 @@ from ..errors import UserError
 from ..spec import EnvSpec
 
 
-def make_vector_env(spec: EnvSpec, autoreset: AutoresetMode = AutoresetMode.SAME_STEP,
-                    num_envs: int | None = None) -> gym.vector.VectorEnv:
+def make_vector_env(
+    spec: EnvSpec, autoreset: AutoresetMode = AutoresetMode.SAME_STEP, num_envs: int | None = None
+) -> gym.vector.VectorEnv:
     """A Sync/AsyncVectorEnv of ``spec.num_envs`` copies of ``spec.id``.
 
     Example:

@@ -8,5 +8,14 @@ from .compile import MissingFieldError, NuExpr, RhoExpr, StepExpr
 from .functions import FIELDS, FUNCTIONS, REDUCERS
 from .parser import Scope, parse
 
-__all__ = ["FIELDS", "FUNCTIONS", "REDUCERS", "MissingFieldError", "NuExpr", "RhoExpr",
-           "Scope", "StepExpr", "parse"]
+__all__ = [
+    "FIELDS",
+    "FUNCTIONS",
+    "REDUCERS",
+    "MissingFieldError",
+    "NuExpr",
+    "RhoExpr",
+    "Scope",
+    "StepExpr",
+    "parse",
+]

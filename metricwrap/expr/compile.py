@@ -12,7 +12,8 @@ Three compiled forms share one walker over the checked tree:
 from __future__ import annotations
 
 import ast
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import torch
@@ -79,7 +80,9 @@ class _Torch:
     def stack(vals: list[Any]) -> Any:
         ref = next((v for v in vals if isinstance(v, torch.Tensor)), None)
         dtype = ref.dtype if ref is not None else torch.float64
-        ts = [v if isinstance(v, torch.Tensor) else torch.tensor(float(v), dtype=dtype) for v in vals]
+        ts = [
+            v if isinstance(v, torch.Tensor) else torch.tensor(float(v), dtype=dtype) for v in vals
+        ]
         return torch.stack(torch.broadcast_tensors(*ts), -1)
 
     @staticmethod
@@ -126,9 +129,12 @@ class _Cvxpy:
 
 
 _CMP = {
-    ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b,
-    ast.Gt: lambda a, b: a > b, ast.GtE: lambda a, b: a >= b,
-    ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b,
+    ast.Lt: lambda a, b: a < b,
+    ast.LtE: lambda a, b: a <= b,
+    ast.Gt: lambda a, b: a > b,
+    ast.GtE: lambda a, b: a >= b,
+    ast.Eq: lambda a, b: a == b,
+    ast.NotEq: lambda a, b: a != b,
 }
 BACKENDS = {"numpy": _Numpy, "torch": _Torch, "cvxpy": _Cvxpy}
 
@@ -140,8 +146,16 @@ class _Walker:
     trajectory length (ν level only).
     """
 
-    def __init__(self, kinds: dict[int, Kind], scope: Scope, backend: Any, lookup: Any,
-                 field: Any = None, length: int | None = None, like: Any = None):
+    def __init__(
+        self,
+        kinds: dict[int, Kind],
+        scope: Scope,
+        backend: Any,
+        lookup: Any,
+        field: Any = None,
+        length: int | None = None,
+        like: Any = None,
+    ):
         self.kinds, self.scope, self.b = kinds, scope, backend
         self.lookup, self.field, self.length, self.like = lookup, field, length, like
 
@@ -198,15 +212,20 @@ class _Walker:
         # A scalar of level ≥ value combined with a vector gets a trailing axis: (..., ) → (..., 1).
         vals = [self.ev(o) for o in operands]
         if self.kind(node).vector:
-            vals = [self.b.expand(v) if not self.kind(o).vector and self.kind(o).level != CONST
-                    else v for v, o in zip(vals, operands)]
+            vals = [
+                self.b.expand(v) if not self.kind(o).vector and self.kind(o).level != CONST else v
+                for v, o in zip(vals, operands)
+            ]
         return vals
 
     def _call(self, node: ast.Call) -> Any:
         name = node.func.id
         if name == "length":
-            return REDUCERS["length"].numpy(self.length) if self.b.name == "numpy" else \
-                REDUCERS["length"].torch(self.length)
+            return (
+                REDUCERS["length"].numpy(self.length)
+                if self.b.name == "numpy"
+                else REDUCERS["length"].torch(self.length)
+            )
         kinds = [self.kind(a) for a in node.args]
         if self.scope.trajectory and name in REDUCERS and kinds and kinds[0].level == STEP:
             red = REDUCERS[name]
@@ -248,8 +267,13 @@ def _fields_used(tree: ast.Expression) -> set[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Attribute):
             used.add(f"info.{node.attr}")
-        elif isinstance(node, ast.Name) and node.id in ("reward", "obs", "action",
-                                                          "terminated", "truncated"):
+        elif isinstance(node, ast.Name) and node.id in (
+            "reward",
+            "obs",
+            "action",
+            "terminated",
+            "truncated",
+        ):
             used.add(node.id)
     return used
 
@@ -267,11 +291,20 @@ class RhoExpr:
         torch.Size([1, 2])
     """
 
-    def __init__(self, source: str, names: list[str], params: Mapping[str, Any] | None = None,
-                 vector_name: str = "x"):
+    def __init__(
+        self,
+        source: str,
+        names: list[str],
+        params: Mapping[str, Any] | None = None,
+        vector_name: str = "x",
+    ):
         self.source, self.names = source, list(names)
-        self.scope = Scope(variables={n: i for i, n in enumerate(names)}, vector_name=vector_name,
-                           size=len(names), params=dict(params or {}))
+        self.scope = Scope(
+            variables={n: i for i, n in enumerate(names)},
+            vector_name=vector_name,
+            size=len(names),
+            params=dict(params or {}),
+        )
         self.tree, self.kinds = parse(source, self.scope)
 
     @property
@@ -302,7 +335,7 @@ class RhoExpr:
         return out.expand(x.shape[:-1]) if out.dim() == 0 else out
 
     def cvxpy(self, x: Any) -> Any:
-        """ρ as a cvxpy expression of a ``(D,)`` variable (raises ExprError if not representable)."""
+        """ρ as a cvxpy expression of a ``(D,)`` variable (ExprError if not representable)."""
         return self._run("cvxpy", x)
 
 
@@ -340,7 +373,8 @@ class NuExpr:
 
         with np.errstate(all="ignore"):
             out = _Walker(self.kinds, self.scope, b, lookup, field=field, length=length).ev(
-                self.tree.body)
+                self.tree.body
+            )
         return float(out)
 
 
@@ -350,7 +384,8 @@ class StepExpr:
     Example:
         >>> import numpy as np
         >>> r = StepExpr("info.progress_delta - 5 * info.crashed")
-        >>> r.evaluate({"info.progress_delta": np.array([1.0, 2.0]), "info.crashed": np.array([0, 1])})
+        >>> r.evaluate({"info.progress_delta": np.array([1.0, 2.0]),
+        ...             "info.crashed": np.array([0, 1])})
         array([ 1., -3.])
     """
 

@@ -111,13 +111,16 @@ class Checker:
             return self.check(node.operand)
         if isinstance(node, ast.BinOp):
             if not isinstance(node.op, _BINOPS):
-                raise self.fail(node, f"operator {type(node.op).__name__} is not allowed "
-                                      "(allowed: + - * / **)")
+                raise self.fail(
+                    node, f"operator {type(node.op).__name__} is not allowed (allowed: + - * / **)"
+                )
             return self._join(node, [self.check(node.left), self.check(node.right)])
         if isinstance(node, ast.Compare):
             if not all(isinstance(op, _CMPOPS) for op in node.ops):
                 raise self.fail(node, "only < <= > >= == != comparisons are allowed")
-            return self._join(node, [self.check(node.left)] + [self.check(c) for c in node.comparators])
+            return self._join(
+                node, [self.check(node.left)] + [self.check(c) for c in node.comparators]
+            )
         if isinstance(node, ast.List):
             for elt in node.elts:
                 if self.check(elt).level != CONST:
@@ -156,16 +159,25 @@ class Checker:
                 raise self.fail(node, "use info.<key> to read a field of the env's info")
         if name in FUNCTIONS or name in REDUCERS:
             raise self.fail(node, f"'{name}' is a function: call it, e.g. {name}(...)")
-        raise self.fail(node, f"unknown name '{name}'{_did_you_mean(name, s.known_names())} "
-                              f"(known: {', '.join(s.known_names()) or 'none'})")
+        raise self.fail(
+            node,
+            f"unknown name '{name}'{_did_you_mean(name, s.known_names())} "
+            f"(known: {', '.join(s.known_names()) or 'none'})",
+        )
 
     def _attribute(self, node: ast.Attribute) -> Kind:
-        if not (isinstance(node.value, ast.Name) and node.value.id == "info"
-                and (self.scope.trajectory or self.scope.step_only)):
+        if not (
+            isinstance(node.value, ast.Name)
+            and node.value.id == "info"
+            and (self.scope.trajectory or self.scope.step_only)
+        ):
             if not isinstance(node.value, ast.Name):
                 self.check(node.value)  # report the innermost offence first (e.g. a dunder)
-            raise self.fail(node, "attribute access is not allowed (only info.<key> in a "
-                                  "ν component or a per-step reward)")
+            raise self.fail(
+                node,
+                "attribute access is not allowed (only info.<key> in a "
+                "ν component or a per-step reward)",
+            )
         if node.attr.startswith("_"):
             raise self.fail(node, f"info key '{node.attr}' may not start with '_'")
         # An info field may be a scalar or a vector per step; its shape is known only at run time.
@@ -181,7 +193,9 @@ class Checker:
         if not base.vector:
             raise self.fail(node, "subscript of a scalar")
         if base.size is not None and not -base.size <= idx.value < base.size:
-            raise self.fail(idx, f"index {idx.value} out of range for a vector of length {base.size}")
+            raise self.fail(
+                idx, f"index {idx.value} out of range for a vector of length {base.size}"
+            )
         return Kind(base.level)
 
     def _call(self, node: ast.Call) -> Kind:
@@ -196,8 +210,11 @@ class Checker:
             raise self.fail(node.func, f"dunder name '{name}' is not allowed")
         known = self.scope.known_functions()
         if name not in known:
-            raise self.fail(node.func, f"unknown function '{name}'{_did_you_mean(name, known)} "
-                                       f"(known: {', '.join(known)})")
+            raise self.fail(
+                node.func,
+                f"unknown function '{name}'{_did_you_mean(name, known)} "
+                f"(known: {', '.join(known)})",
+            )
         args = [self.check(a) for a in node.args]
         if name == "length":
             if args:
@@ -206,8 +223,11 @@ class Checker:
         if self.scope.trajectory and name in REDUCERS and len(args) >= 1 and args[0].level == STEP:
             return self._reducer(node, name, args)
         if name not in FUNCTIONS:
-            raise self.fail(node, f"{REDUCERS[name].signature} needs a per-step argument "
-                                  "(a field such as reward or info.<key>)")
+            raise self.fail(
+                node,
+                f"{REDUCERS[name].signature} needs a per-step argument "
+                "(a field such as reward or info.<key>)",
+            )
         fn = FUNCTIONS[name]
         if fn.kind == "elementwise":
             if len(args) != 1:
@@ -219,17 +239,22 @@ class Checker:
             return args[0]
         if name == "ggf":
             if len(args) != 2 or not args[0].vector or args[1].level != CONST or not args[1].vector:
-                raise self.fail(node, "ggf(x, weights) needs a vector x and a constant list of weights")
+                raise self.fail(
+                    node, "ggf(x, weights) needs a vector x and a constant list of weights"
+                )
             if args[0].size is not None and args[1].size != args[0].size:
-                raise self.fail(node.args[1], f"ggf weights have length {args[1].size}, "
-                                              f"x has {args[0].size}")
+                raise self.fail(
+                    node.args[1], f"ggf weights have length {args[1].size}, x has {args[0].size}"
+                )
             return Kind(args[0].level)
         # aggregate: one vector, or several scalars stacked into a vector
         if not args:
             raise self.fail(node, f"{fn.signature} needs at least one argument")
         if len(args) == 1:
             if not args[0].vector:
-                raise self.fail(node, f"{name}() of a single scalar: pass a vector or several values")
+                raise self.fail(
+                    node, f"{name}() of a single scalar: pass a vector or several values"
+                )
             return Kind(args[0].level)
         if any(a.vector for a in args):
             raise self.fail(node, f"{name}(a, b, ...) takes scalars; pass one vector instead")
@@ -271,9 +296,13 @@ def parse(source: str, scope: Scope) -> tuple[ast.Expression, dict[int, Kind]]:
         if kind.vector:
             raise ExprError("a per-step reward must be a scalar", 1)
     elif kind.level == STEP:
-        raise ExprError("a ν component must reduce per-step fields over the trajectory, "
-                        "e.g. sum(reward) or last(info.x)", 1)
+        raise ExprError(
+            "a ν component must reduce per-step fields over the trajectory, "
+            "e.g. sum(reward) or last(info.x)",
+            1,
+        )
     elif kind.vector:
-        raise ExprError("the expression gives a vector; reduce it to one number "
-                        "(e.g. sum(...), x[0])", 1)
+        raise ExprError(
+            "the expression gives a vector; reduce it to one number (e.g. sum(...), x[0])", 1
+        )
     return tree, checker.kinds

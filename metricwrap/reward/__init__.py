@@ -5,5 +5,13 @@ from .diversity import diversity
 from .learner import FitStats, RewardLearner, optimistic_sets
 from .network import RewardNet, soft_update
 
-__all__ = ["FitStats", "KnownFormRhoHat", "PolynomialRhoHat", "RewardLearner", "RewardNet",
-           "diversity", "optimistic_sets", "soft_update"]
+__all__ = [
+    "FitStats",
+    "KnownFormRhoHat",
+    "PolynomialRhoHat",
+    "RewardLearner",
+    "RewardNet",
+    "diversity",
+    "optimistic_sets",
+    "soft_update",
+]

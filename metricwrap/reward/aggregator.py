@@ -10,7 +10,7 @@ seen at the last fit) lets the polynomial work in standardised units:
 from __future__ import annotations
 
 import itertools
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -29,8 +29,11 @@ class PolynomialRhoHat(nn.Module):
 
     def __init__(self, dim: int, degree: int = 2):
         super().__init__()
-        self.monomials = [m for k in range(1, degree + 1)
-                          for m in itertools.combinations_with_replacement(range(dim), k)]
+        self.monomials = [
+            m
+            for k in range(1, degree + 1)
+            for m in itertools.combinations_with_replacement(range(dim), k)
+        ]
         coef = torch.zeros(len(self.monomials))
         coef[:dim] = 1.0 / dim  # start as the mean of the components: increasing in each
         self.coef = nn.Parameter(coef)

@@ -38,8 +38,10 @@ def diversity(returns: torch.Tensor, distance: str) -> torch.Tensor:
         return returns.new_zeros(())
     if distance == "l2":
         sq = (returns**2).mean(0)
-        return sum(((returns[:, i] - returns[:, j]) ** 2).mean() / (sq[i] + sq[j] + EPS)
-                   for i, j in _pairs(d))
+        return sum(
+            ((returns[:, i] - returns[:, j]) ** 2).mean() / (sq[i] + sq[j] + EPS)
+            for i, j in _pairs(d)
+        )
     if distance == "wasserstein":
         s = torch.sort(returns, dim=0).values
         mag = returns.abs().mean(0)
@@ -48,13 +50,20 @@ def diversity(returns: torch.Tensor, distance: str) -> torch.Tensor:
     logp = torch.log_softmax(z, dim=0)
     p = logp.exp()
     if distance == "kl":
-        return sum((p[:, i] * (logp[:, i] - logp[:, j])).sum()
-                   for i in range(d) for j in range(d) if i != j)
+        return sum(
+            (p[:, i] * (logp[:, i] - logp[:, j])).sum()
+            for i in range(d)
+            for j in range(d)
+            if i != j
+        )
     if distance == "js":
         total = returns.new_zeros(())
         for i, j in _pairs(d):
             logm = torch.log(0.5 * (p[:, i] + p[:, j]))
-            total = total + 0.5 * (p[:, i] * (logp[:, i] - logm)).sum() \
+            total = (
+                total
+                + 0.5 * (p[:, i] * (logp[:, i] - logm)).sum()
                 + 0.5 * (p[:, j] * (logp[:, j] - logm)).sum()
+            )
         return total
     raise ValueError(f"unknown diversity distance {distance!r} (known: l2, wasserstein, kl, js)")

@@ -37,15 +37,16 @@ class FitStats:
     loss: float
     fit: float
     diversity: float
-    kept_score: float   # mean true score of the kept sets
-    all_score: float    # mean true score of all drawn sets (kept ≥ all: optimism)
+    kept_score: float  # mean true score of the kept sets
+    all_score: float  # mean true score of all drawn sets (kept ≥ all: optimism)
 
     def as_dict(self) -> dict[str, float]:
         return {f"reward/{k}": v for k, v in self.__dict__.items()}
 
 
-def optimistic_sets(buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator,
-                    keep: int, extra: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def optimistic_sets(
+    buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator, keep: int, extra: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Draw ``keep + extra`` sets, keep the ``keep`` best by the true metric.
 
     Returns the kept sets ``(keep, n_η)``, their true scores ``(keep,)`` and the scores of all
@@ -60,8 +61,16 @@ def optimistic_sets(buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Gen
 class RewardLearner:
     """r_ψ, its target ψ⁻, ρ̂_ξ and their optimiser."""
 
-    def __init__(self, obs_dim: int, act_dim: int, metric: Metric, spec: RewardSpec,
-                 gamma: float, dim: int | None = None, seed: int = 0):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        metric: Metric,
+        spec: RewardSpec,
+        gamma: float,
+        dim: int | None = None,
+        seed: int = 0,
+    ):
         self.metric, self.spec, self.gamma = metric, spec, gamma
         self.dim = dim or spec.dim or metric.dim
         with torch.random.fork_rng():
@@ -84,16 +93,18 @@ class RewardLearner:
         out = rows.new_zeros(int(batch.row_traj.max()) + 1, self.dim)
         return out.index_add_(0, batch.row_traj, rows)
 
-    def fit(self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int,
-            extra_sets: int) -> FitStats:
+    def fit(
+        self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int, extra_sets: int
+    ) -> FitStats:
         """H gradient steps on the reward loss; then soft-update the target."""
         spread = metric_spread(buffer, self.metric, rng)
         set_scale(self.rho_hat, *spread)
         sigma = spread[1]
         stats = []
         for _ in range(self.spec.updates):
-            sets, scores, all_scores = optimistic_sets(buffer, self.metric, rng, batch_sets,
-                                                       extra_sets)
+            sets, scores, all_scores = optimistic_sets(
+                buffer, self.metric, rng, batch_sets, extra_sets
+            )
             batch = buffer.gather(sets, self.gamma)
             returns = self.learned_returns(batch)
             pred = self.rho_hat(returns[batch.sets].mean(dim=1))
@@ -102,8 +113,10 @@ class RewardLearner:
             div = diversity(returns, self.spec.diversity.distance)
             loss = fit - self.spec.diversity.weight * div
             if not torch.isfinite(loss):
-                raise RunError(f"the reward network diverged (reward loss {loss.item()}); "
-                               "lower reward.learning_rate or reward.diversity.weight")
+                raise RunError(
+                    f"the reward network diverged (reward loss {loss.item()}); "
+                    "lower reward.learning_rate or reward.diversity.weight"
+                )
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -135,8 +148,12 @@ class RewardLearner:
         return rho_hat
 
     def state_dict(self) -> dict:
-        return {"net": self.net.state_dict(), "target": self.target.state_dict(),
-                "rho_hat": self.rho_hat.state_dict(), "optimizer": self.optimizer.state_dict()}
+        return {
+            "net": self.net.state_dict(),
+            "target": self.target.state_dict(),
+            "rho_hat": self.rho_hat.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.net.load_state_dict(state["net"])
@@ -145,8 +162,9 @@ class RewardLearner:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
-def metric_spread(buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator,
-                  num_sets: int = 256) -> tuple[float, float]:
+def metric_spread(
+    buffer: TrajectoryBuffer, metric: Metric, rng: np.random.Generator, num_sets: int = 256
+) -> tuple[float, float]:
     """(μ, σ) of the true score over random sets of the buffer (σ floored for constant data)."""
     sets = buffer.sample_sets(rng, num_sets, metric.set_size)
     scores = metric.rho(buffer.nus[sets].mean(axis=1))

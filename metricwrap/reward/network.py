@@ -23,8 +23,14 @@ class RewardNet(nn.Module):
         torch.Size([5, 4])
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, dim: int, hidden_sizes: list[int],
-                 activation: str = "relu"):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        dim: int,
+        hidden_sizes: list[int],
+        activation: str = "relu",
+    ):
         super().__init__()
         layers: list[nn.Module] = []
         width = obs_dim + act_dim
@@ -65,10 +71,12 @@ class RewardNet(nn.Module):
     def predict(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """numpy in, numpy out, no gradients."""
         with torch.no_grad():
-            return self(torch.as_tensor(obs, dtype=torch.float32),
-                        torch.as_tensor(action, dtype=torch.float32)).numpy()
+            return self(
+                torch.as_tensor(obs, dtype=torch.float32),
+                torch.as_tensor(action, dtype=torch.float32),
+            ).numpy()
 
-    def copy(self) -> "RewardNet":
+    def copy(self) -> RewardNet:
         return copy.deepcopy(self)
 
 

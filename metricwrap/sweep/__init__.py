@@ -10,5 +10,13 @@ from .grid import Trial, expand_grid, parse_grid_override
 from .space import SearchSpace, load_space
 from .summary import ConfigSummary, TrialOutcome, summarize
 
-__all__ = ["ConfigSummary", "SearchSpace", "Trial", "TrialOutcome", "expand_grid",
-           "load_space", "parse_grid_override", "summarize"]
+__all__ = [
+    "ConfigSummary",
+    "SearchSpace",
+    "Trial",
+    "TrialOutcome",
+    "expand_grid",
+    "load_space",
+    "parse_grid_override",
+    "summarize",
+]

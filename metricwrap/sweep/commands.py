@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib
 import sys
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any
 
 import typer
 from rich.console import Console
@@ -35,9 +35,13 @@ def require_extra(command: str, modules: tuple[str, ...]) -> None:
             # printed here, not raised as a UserError: the CLI prints those as rich markup,
             # which would swallow the "[sweep]" of the hint
             Console(stderr=True).print(
-                Text.assemble(("error:", "red"), f" metricwrap {command} needs "
-                              f"{name.split('.')[0]}, which is not installed: {EXTRA_HINT}"),
-                soft_wrap=True)
+                Text.assemble(
+                    ("error:", "red"),
+                    f" metricwrap {command} needs "
+                    f"{name.split('.')[0]}, which is not installed: {EXTRA_HINT}",
+                ),
+                soft_wrap=True,
+            )
             sys.exit(UserError.exit_code)
 
 
@@ -55,27 +59,31 @@ def _grid(sets: list[str] | None) -> dict[str, list[Any]]:
     for text in sets or []:
         key, values = parse_grid_override(text)
         if key in grid:
-            raise UserError(f"--set {key} is given twice: list its values once, "
-                            f"{key}=v1,v2,...")
+            raise UserError(f"--set {key} is given twice: list its values once, {key}=v1,v2,...")
         grid[key] = values
     return grid
 
 
-def sweep(spec: Path = typer.Argument(..., help="the YAML spec"),
-          seeds: int = typer.Option(3, min=1, help="seeds per configuration (0 … N−1)"),
-          set: Optional[List[str]] = typer.Option(
-              None, "--set", help="key.path=v1,v2,...: one grid axis (repeat for a product)"),
-          address: Optional[str] = typer.Option(
-              None, help="join a Ray cluster (HOST:6379 or 'auto'); default: Ray on this machine"),
-          max_concurrent: Optional[int] = typer.Option(
-              None, min=1, help="trials at once (default: the cluster's cores)"),
-          num_cpus: Optional[int] = typer.Option(
-              None, min=1, help="cores of a local Ray (default: all)"),
-          out: Optional[Path] = typer.Option(None, help="sweep folder (default: sweeps/<spec>)"),
-          resume: bool = typer.Option(False, help="continue the sweep in OUT: finished trials "
-                                                  "are kept, interrupted ones resume"),
-          max_failures: int = typer.Option(2, min=0, help="retries of a crashed trial"),
-          last: int = typer.Option(3, min=1, help="evaluations averaged for the objective")):
+def sweep(
+    spec: Path = typer.Argument(..., help="the YAML spec"),
+    seeds: int = typer.Option(3, min=1, help="seeds per configuration (0 … N−1)"),
+    set: list[str] | None = typer.Option(
+        None, "--set", help="key.path=v1,v2,...: one grid axis (repeat for a product)"
+    ),
+    address: str | None = typer.Option(
+        None, help="join a Ray cluster (HOST:6379 or 'auto'); default: Ray on this machine"
+    ),
+    max_concurrent: int | None = typer.Option(
+        None, min=1, help="trials at once (default: the cluster's cores)"
+    ),
+    num_cpus: int | None = typer.Option(None, min=1, help="cores of a local Ray (default: all)"),
+    out: Path | None = typer.Option(None, help="sweep folder (default: sweeps/<spec>)"),
+    resume: bool = typer.Option(
+        False, help="continue the sweep in OUT: finished trials are kept, interrupted ones resume"
+    ),
+    max_failures: int = typer.Option(2, min=0, help="retries of a crashed trial"),
+    last: int = typer.Option(3, min=1, help="evaluations averaged for the objective"),
+):
     """Run SPEC over a grid of --set values × seeds on Ray Tune; summarise per configuration."""
     require_extra("sweep", ("ray.tune",))
     from ..loader import load_spec_text
@@ -88,8 +96,10 @@ def sweep(spec: Path = typer.Argument(..., help="the YAML spec"),
     grid = _grid(set)
     trials = expand_grid(grid, range(seeds), out)
     if not resume and any((Path(t.run_dir) / "metrics.csv").exists() for t in trials):
-        raise UserError(f"{out} already holds trials of a sweep: pass --resume to continue it, "
-                        f"or choose another --out")
+        raise UserError(
+            f"{out} already holds trials of a sweep: pass --resume to continue it, "
+            f"or choose another --out"
+        )
     # the driver validates every configuration once: a value the spec rejects is reported in
     # the summary and never scheduled
     rejected: dict[str, str] = {}
@@ -102,39 +112,59 @@ def sweep(spec: Path = typer.Argument(..., help="the YAML spec"),
     if rejected and len(rejected) == len(configurations(grid)):
         raise UserError(next(iter(rejected.values())))
     runnable = [t for t in trials if t.label not in rejected]
-    console.print(f"sweep: {len(trials)} trials ({len(trials) // seeds} configurations × "
-                  f"{seeds} seeds) → {out}", highlight=False)
+    console.print(
+        f"sweep: {len(trials)} trials ({len(trials) // seeds} configurations × "
+        f"{seeds} seeds) → {out}",
+        highlight=False,
+    )
     with ray_session(address, num_cpus):
-        ran = {o.run_dir: o for o in run_sweep(
-            runnable, text, str(spec), out, max_concurrent=max_concurrent,
-            cpus_per_trial=threads, max_failures=max_failures, last=last, console=console)}
-    outcomes = [ran.get(t.run_dir) or TrialOutcome(t.label, t.seed, t.run_dir, FAILED,
-                                                  t.overrides, error=rejected[t.label])
-                for t in trials]
+        ran = {
+            o.run_dir: o
+            for o in run_sweep(
+                runnable,
+                text,
+                str(spec),
+                out,
+                max_concurrent=max_concurrent,
+                cpus_per_trial=threads,
+                max_failures=max_failures,
+                last=last,
+                console=console,
+            )
+        }
+    outcomes = [
+        ran.get(t.run_dir)
+        or TrialOutcome(t.label, t.seed, t.run_dir, FAILED, t.overrides, error=rejected[t.label])
+        for t in trials
+    ]
     _report(outcomes, out, "sweep", last)
     unfinished = sum(o.status == INTERRUPTED for o in outcomes)
     if unfinished:
-        console.print(f"{unfinished} trials did not finish: run the same command with --resume",
-                      highlight=False)
+        console.print(
+            f"{unfinished} trials did not finish: run the same command with --resume",
+            highlight=False,
+        )
         sys.exit(130)  # as an interrupted command
 
 
-def tune(spec: Path = typer.Argument(..., help="the YAML spec"),
-         space: Path = typer.Option(..., help="the search-space YAML file"),
-         trials: int = typer.Option(20, min=1, help="trials in the study (a rerun completes it)"),
-         seeds: int = typer.Option(1, min=1, help="seeds per trial; the objective is their mean"),
-         set: Optional[List[str]] = typer.Option(None, "--set",
-                                                 help="fixed override key.path=value"),
-         address: Optional[str] = typer.Option(
-             None, help="join a Ray cluster (HOST:6379 or 'auto'); default: Ray on this machine"),
-         max_concurrent: Optional[int] = typer.Option(
-             None, min=1, help="training runs at once (default: the cluster's cores)"),
-         num_cpus: Optional[int] = typer.Option(None, min=1,
-                                                help="cores of a local Ray (default: all)"),
-         out: Optional[Path] = typer.Option(None, help="study folder (default: tune/<spec>)"),
-         max_failures: int = typer.Option(2, min=0, help="retries of a crashed run"),
-         last: int = typer.Option(3, min=1, help="evaluations averaged for the objective"),
-         sampler_seed: int = typer.Option(0, help="seed of Optuna's TPE sampler")):
+def tune(
+    spec: Path = typer.Argument(..., help="the YAML spec"),
+    space: Path = typer.Option(..., help="the search-space YAML file"),
+    trials: int = typer.Option(20, min=1, help="trials in the study (a rerun completes it)"),
+    seeds: int = typer.Option(1, min=1, help="seeds per trial; the objective is their mean"),
+    set: list[str] | None = typer.Option(None, "--set", help="fixed override key.path=value"),
+    address: str | None = typer.Option(
+        None, help="join a Ray cluster (HOST:6379 or 'auto'); default: Ray on this machine"
+    ),
+    max_concurrent: int | None = typer.Option(
+        None, min=1, help="training runs at once (default: the cluster's cores)"
+    ),
+    num_cpus: int | None = typer.Option(None, min=1, help="cores of a local Ray (default: all)"),
+    out: Path | None = typer.Option(None, help="study folder (default: tune/<spec>)"),
+    max_failures: int = typer.Option(2, min=0, help="retries of a crashed run"),
+    last: int = typer.Option(3, min=1, help="evaluations averaged for the objective"),
+    sampler_seed: int = typer.Option(0, help="seed of Optuna's TPE sampler"),
+):
     """Search SPEC's hyperparameters over SPACE with Optuna (TPE), each run on Ray; writes the
     best configuration to OUT/best.yaml."""
     require_extra("tune", ("ray", "optuna"))
@@ -150,20 +180,35 @@ def tune(spec: Path = typer.Argument(..., help="the YAML spec"),
     search_space = load_space(space)
     check_against_spec(search_space, text, str(spec), fixed)
     with ray_session(address, num_cpus):
-        result = run_search(text, str(spec), search_space, trials=trials, seeds=seeds, out=out,
-                            fixed=fixed, max_concurrent=max_concurrent, cpus_per_trial=threads,
-                            max_failures=max_failures, last=last, sampler_seed=sampler_seed,
-                            console=console)
+        result = run_search(
+            text,
+            str(spec),
+            search_space,
+            trials=trials,
+            seeds=seeds,
+            out=out,
+            fixed=fixed,
+            max_concurrent=max_concurrent,
+            cpus_per_trial=threads,
+            max_failures=max_failures,
+            last=last,
+            sampler_seed=sampler_seed,
+            console=console,
+        )
     _report(result.outcomes, out, "tune", last)
     if result.best_file is None:
         raise UserError(f"no trial of {out} completed: see {out / 'summary.csv'} for the errors")
     over = f"{seeds} seed{'s' * (seeds > 1)}"
-    console.print(f"best trial {result.best_number}: objective {result.best_value:.6g} "
-                  f"(mean of the last {last} evaluations, over {over})", highlight=False)
+    console.print(
+        f"best trial {result.best_number}: objective {result.best_value:.6g} "
+        f"(mean of the last {last} evaluations, over {over})",
+        highlight=False,
+    )
     for key, value in result.best_params.items():
         console.print(f"  {key} = {value!r}", highlight=False)
-    console.print(f"wrote {result.best_file}  (metricwrap train {result.best_file})",
-                  highlight=False)
+    console.print(
+        f"wrote {result.best_file}  (metricwrap train {result.best_file})", highlight=False
+    )
 
 
 def _report(outcomes: list, out: Path, title: str, last: int) -> None:
@@ -173,5 +218,6 @@ def _report(outcomes: list, out: Path, title: str, last: int) -> None:
     print_summary(rows, console, title, last)
     csv_path, json_path = write_summary(rows, outcomes, out)
     curves = plot_curves(outcomes, out / "curves.png", title=f"{title}: {out}")
-    console.print(f"wrote {csv_path}, {json_path}" + (f", {curves}" if curves else ""),
-                  highlight=False)
+    console.print(
+        f"wrote {csv_path}, {json_path}" + (f", {curves}" if curves else ""), highlight=False
+    )

@@ -65,8 +65,10 @@ def parse_grid_override(text: str) -> tuple[str, list[Any]]:
     try:
         values = _plain(YAML(typ="safe").load(f"[{raw}]"))
     except YAMLError:
-        raise SpecError(f"--set '{text}': the values must be a comma-separated list of YAML "
-                        f"values (quote a string that contains a comma)") from None
+        raise SpecError(
+            f"--set '{text}': the values must be a comma-separated list of YAML "
+            f"values (quote a string that contains a comma)"
+        ) from None
     if not key or not values:
         raise SpecError(f"--set '{text}' must give a key and at least one value")
     return key, values
@@ -81,8 +83,10 @@ def configurations(grid: dict[str, list[Any]]) -> list[Configuration]:
         label = ",".join(f"{k}={_show(overrides[k])}" for k in varying) or BASE_LABEL
         label = _UNSAFE.sub("_", label)
         if label in seen:
-            raise SpecError(f"two configurations of the grid share the folder name '{label}': "
-                            f"give each value of a --set list once")
+            raise SpecError(
+                f"two configurations of the grid share the folder name '{label}': "
+                f"give each value of a --set list once"
+            )
         seen.add(label)
         configs.append(Configuration(label, overrides))
     return configs
@@ -91,8 +95,11 @@ def configurations(grid: dict[str, list[Any]]) -> list[Configuration]:
 def expand_grid(grid: dict[str, list[Any]], seeds: Sequence[int], out: str | Path) -> list[Trial]:
     """Every configuration × every seed, each with its run directory ``out/<label>/seed<k>``."""
     out = Path(out)
-    return [Trial(c.label, c.overrides, s, str(out / c.label / f"seed{s}"))
-            for c in configurations(grid) for s in seeds]
+    return [
+        Trial(c.label, c.overrides, s, str(out / c.label / f"seed{s}"))
+        for c in configurations(grid)
+        for s in seeds
+    ]
 
 
 def _show(value: Any) -> str:

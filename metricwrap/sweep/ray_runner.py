@@ -51,8 +51,9 @@ def run_trial(trial: Trial, spec_text: str, spec_file: str, last: int = 3) -> Tr
             return previous
 
         def failed(err: Exception) -> TrialOutcome:
-            outcome = TrialOutcome(trial.label, trial.seed, trial.run_dir, FAILED,
-                                   trial.overrides, error=str(err))
+            outcome = TrialOutcome(
+                trial.label, trial.seed, trial.run_dir, FAILED, trial.overrides, error=str(err)
+            )
             outcome.save()
             return outcome
 
@@ -68,10 +69,16 @@ def run_trial(trial: Trial, spec_text: str, spec_file: str, last: int = 3) -> Tr
             result = train(spec, seed=trial.seed, run_dir=run_dir, resume=resume, progress=False)
         except RunError as err:
             return failed(err)
-        outcome = TrialOutcome(trial.label, trial.seed, trial.run_dir, DONE, trial.overrides,
-                               final=result.final_metric,
-                               objective=objective_of(read_evaluations(run_dir), last),
-                               env_steps=result.env_steps)
+        outcome = TrialOutcome(
+            trial.label,
+            trial.seed,
+            trial.run_dir,
+            DONE,
+            trial.overrides,
+            final=result.final_metric,
+            objective=objective_of(read_evaluations(run_dir), last),
+            env_steps=result.env_steps,
+        )
         outcome.save()
         return outcome
 
@@ -119,14 +126,27 @@ def _tune_trainable(config: dict[str, Any], spec_text: str, spec_file: str, last
     from ray import tune
 
     outcome = run_trial(Trial(**config["trial"]), spec_text, spec_file, last)
-    tune.report({"status": outcome.status,
-                 "metric": math.nan if outcome.final is None else outcome.final,
-                 "outcome_json": json.dumps(asdict(outcome))})
+    tune.report(
+        {
+            "status": outcome.status,
+            "metric": math.nan if outcome.final is None else outcome.final,
+            "outcome_json": json.dumps(asdict(outcome)),
+        }
+    )
 
 
-def run_sweep(trials: list[Trial], spec_text: str, spec_file: str, out: Path, *,
-              max_concurrent: int | None = None, cpus_per_trial: int = 1,
-              max_failures: int = 2, last: int = 3, console: Any = None) -> list[TrialOutcome]:
+def run_sweep(
+    trials: list[Trial],
+    spec_text: str,
+    spec_file: str,
+    out: Path,
+    *,
+    max_concurrent: int | None = None,
+    cpus_per_trial: int = 1,
+    max_failures: int = 2,
+    last: int = 3,
+    console: Any = None,
+) -> list[TrialOutcome]:
     """Run every trial not already done (per its ``outcome.json``) with Ray Tune; return
     the outcomes of all of them, in order. Needs a Ray session (:func:`ray_session`)."""
     from ray import tune
@@ -141,21 +161,29 @@ def run_sweep(trials: list[Trial], spec_text: str, spec_file: str, out: Path, *,
     if pending:
         concurrency = max_concurrent or max(1, cluster_cpus() // cpus_per_trial)
         trainable = tune.with_resources(
-            tune.with_parameters(_tune_trainable, spec_text=spec_text, spec_file=spec_file,
-                                 last=last),
-            {"cpu": cpus_per_trial})
+            tune.with_parameters(
+                _tune_trainable, spec_text=spec_text, spec_file=spec_file, last=last
+            ),
+            {"cpu": cpus_per_trial},
+        )
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our view replaces Tune's reporter
         tuner = tune.Tuner(
             trainable,
             param_space={"trial": tune.grid_search([asdict(t) for t in pending])},
-            tune_config=tune.TuneConfig(max_concurrent_trials=concurrency, num_samples=1,
-                                        trial_name_creator=_trial_name,
-                                        trial_dirname_creator=_trial_name),
+            tune_config=tune.TuneConfig(
+                max_concurrent_trials=concurrency,
+                num_samples=1,
+                trial_name_creator=_trial_name,
+                trial_dirname_creator=_trial_name,
+            ),
             run_config=tune.RunConfig(
                 name=time.strftime("sweep-%Y%m%d-%H%M%S"),
-                storage_path=str(Path(out).resolve() / "ray"), verbose=0,
+                storage_path=str(Path(out).resolve() / "ray"),
+                verbose=0,
                 failure_config=tune.FailureConfig(max_failures=max_failures),
-                callbacks=[_view_callback(view)]))
+                callbacks=[_view_callback(view)],
+            ),
+        )
         with view.live(console):
             results = tuner.fit()
         for result in results:
@@ -166,11 +194,14 @@ def run_sweep(trials: list[Trial], spec_text: str, spec_file: str, out: Path, *,
             if reported:
                 outcomes[t.key] = TrialOutcome(**json.loads(reported))
             elif result.error is not None:
-                outcomes[t.key] = TrialOutcome(t.label, t.seed, t.run_dir, FAILED, t.overrides,
-                                               error=_last_line(result.error))
-    return [outcomes.get(t.key) or TrialOutcome(t.label, t.seed, t.run_dir, INTERRUPTED,
-                                                t.overrides, error="interrupted")
-            for t in trials]
+                outcomes[t.key] = TrialOutcome(
+                    t.label, t.seed, t.run_dir, FAILED, t.overrides, error=_last_line(result.error)
+                )
+    return [
+        outcomes.get(t.key)
+        or TrialOutcome(t.label, t.seed, t.run_dir, INTERRUPTED, t.overrides, error="interrupted")
+        for t in trials
+    ]
 
 
 def _trial_name(trial: Any) -> str:
@@ -187,8 +218,12 @@ def _last_line(error: BaseException) -> str:
 class TrialView:
     """Live counts of trials pending / running / done / failed and the best metric so far."""
 
-    def __init__(self, total: int, finished: dict[tuple[str, int], TrialOutcome] | None = None,
-                 score: str = "final"):
+    def __init__(
+        self,
+        total: int,
+        finished: dict[tuple[str, int], TrialOutcome] | None = None,
+        score: str = "final",
+    ):
         self.total, self.score = total, score  # "final" or "objective" (TrialOutcome fields)
         self.state: dict[tuple[str, int], str] = {}
         self.best: tuple[float, str] | None = None
@@ -225,11 +260,14 @@ class TrialView:
         best = "-" if self.best is None else f"{self.best[0]:.4g} ({self.best[1]})"
         what = "metric" if self.score == "final" else "objective"
         return Group(
-            Text.from_markup(f"[bold]{self.total} trials[/]  running {c['running']}  "
-                             f"[green]done {c['done']}[/]  [red]failed {c['failed']}[/]  "
-                             f"pending {c['pending']}{retries}  "
-                             f"{time.monotonic() - self.started:,.0f} s"),
-            Text(f"best {what} so far: {best}", no_wrap=True, overflow="ellipsis"))
+            Text.from_markup(
+                f"[bold]{self.total} trials[/]  running {c['running']}  "
+                f"[green]done {c['done']}[/]  [red]failed {c['failed']}[/]  "
+                f"pending {c['pending']}{retries}  "
+                f"{time.monotonic() - self.started:,.0f} s"
+            ),
+            Text(f"best {what} so far: {best}", no_wrap=True, overflow="ellipsis"),
+        )
 
     @contextmanager
     def live(self, console: Any) -> Iterator[None]:

@@ -16,7 +16,7 @@ error located in the space file before any trial runs.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 from ruamel.yaml.comments import CommentedMap
@@ -26,7 +26,7 @@ from ..errors import SpecError
 from ..loader import SpecSource, _format_validation, _plain, _yaml, load_spec_text
 from ..spec import Strict
 
-Scalar = Union[bool, int, float, str, None]
+Scalar = bool | int | float | str | None
 
 
 def _above_low(high: float, info: ValidationInfo) -> float:
@@ -102,8 +102,7 @@ class Categorical(Strict):
         return dict(enumerate(self.choices))
 
 
-Distribution = Annotated[Union[LogUniform, Uniform, IntRange, Categorical],
-                         Field(discriminator="type")]
+Distribution = Annotated[LogUniform | Uniform | IntRange | Categorical, Field(discriminator="type")]
 
 
 class SearchSpace(Strict):
@@ -138,12 +137,16 @@ def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
         doc = _yaml().load(text)
     except MarkedYAMLError as err:
         mark = err.problem_mark
-        raise SpecError(f"invalid YAML: {err.problem}", file=file,
-                        line=mark.line + 1 if mark else None,
-                        col=mark.column + 1 if mark else None) from None
+        raise SpecError(
+            f"invalid YAML: {err.problem}",
+            file=file,
+            line=mark.line + 1 if mark else None,
+            col=mark.column + 1 if mark else None,
+        ) from None
     if not isinstance(doc, CommentedMap):
-        raise SpecError("a search space must be a YAML mapping with 'params'", file=file,
-                        line=1, col=1)
+        raise SpecError(
+            "a search space must be a YAML mapping with 'params'", file=file, line=1, col=1
+        )
     source = SpecSource(file, doc)
     try:
         space = SearchSpace.model_validate(_plain(doc))
@@ -152,21 +155,34 @@ def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
         first = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
         loc = _without_tag(list(first["loc"]))
         if first["type"] == "extra_forbidden":
-            model = (_TAGS.get(str(first["loc"][2])) if len(loc) == 3 and loc[0] == "params"
-                     else SearchSpace)
+            model = (
+                _TAGS.get(str(first["loc"][2]))
+                if len(loc) == 3 and loc[0] == "params"
+                else SearchSpace
+            )
             allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
             line, col = source.key_position(loc)
-            raise SpecError(f"unknown field '{loc[-1]}'{allowed}", file=file, line=line, col=col,
-                            path=".".join(map(str, loc))) from None
-        message = (str(first["ctx"]["error"]) if first["type"] == "value_error"
-                   else _format_validation(first))
+            raise SpecError(
+                f"unknown field '{loc[-1]}'{allowed}",
+                file=file,
+                line=line,
+                col=col,
+                path=".".join(map(str, loc)),
+            ) from None
+        message = (
+            str(first["ctx"]["error"])
+            if first["type"] == "value_error"
+            else _format_validation(first)
+        )
         if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
             missing = first["type"] == "union_tag_not_found"
-            message = f"{'required field type is missing; ' if missing else ''}type must be " \
-                      f"one of: {', '.join(_TAGS)}"
+            message = (
+                f"{'required field type is missing; ' if missing else ''}type must be "
+                f"one of: {', '.join(_TAGS)}"
+            )
             loc = loc + ["type"]
         elif "choices" in loc[:-1] and len(loc) > loc.index("choices") + 2:
-            loc = loc[:loc.index("choices") + 2]  # drop the Scalar union's member name
+            loc = loc[: loc.index("choices") + 2]  # drop the Scalar union's member name
             message = "each choice must be a number, a string, a boolean or null"
         raise source.error(loc, message) from None
     space._source = source
@@ -183,8 +199,9 @@ def _without_tag(loc: list[Any]) -> list[Any]:
     return loc
 
 
-def check_against_spec(space: SearchSpace, spec_text: str, spec_file: str,
-                       fixed: dict[str, Any] | None = None) -> None:
+def check_against_spec(
+    space: SearchSpace, spec_text: str, spec_file: str, fixed: dict[str, Any] | None = None
+) -> None:
     """Load the spec at every probe of every distribution (both ends of a range, every
     choice); the first value the spec rejects is raised, located in the space file."""
     src = space.source or SpecSource("<space>", CommentedMap())
@@ -194,5 +211,6 @@ def check_against_spec(space: SearchSpace, spec_text: str, spec_file: str,
                 load_spec_text(spec_text, spec_file, {**(fixed or {}), path: value})
             except SpecError as err:
                 field = ["choices", where] if isinstance(where, int) else [where]
-                raise src.error(["params", path, *field],
-                                f"{path}={value!r} is rejected by the spec: {err}") from None
+                raise src.error(
+                    ["params", path, *field], f"{path}={value!r} is rejected by the spec: {err}"
+                ) from None

@@ -74,9 +74,9 @@ class ConfigSummary:
 
     label: str
     overrides: dict[str, Any]
-    n: int                   # seeds that finished
-    mean: float | None       # mean final metric over them
-    se: float | None         # standard error s/√n (None below two seeds)
+    n: int  # seeds that finished
+    mean: float | None  # mean final metric over them
+    se: float | None  # standard error s/√n (None below two seeds)
     objective: float | None  # mean over seeds of the last-k objective
     failed: int
     errors: list[str]
@@ -95,19 +95,27 @@ def summarize(outcomes: list[TrialOutcome]) -> list[ConfigSummary]:
         # se = s / √n with the sample standard deviation s (ddof = 1)
         se = float(finals.std(ddof=1) / math.sqrt(len(finals))) if len(finals) > 1 else None
         errors = list(dict.fromkeys(o.error for o in group if o.status != DONE and o.error))
-        rows.append(ConfigSummary(
-            label=label, overrides=group[0].overrides, n=len(done),
-            mean=float(finals.mean()) if len(finals) else None, se=se,
-            objective=float(np.mean(objectives)) if objectives else None,
-            failed=sum(o.status != DONE for o in group), errors=errors))
+        rows.append(
+            ConfigSummary(
+                label=label,
+                overrides=group[0].overrides,
+                n=len(done),
+                mean=float(finals.mean()) if len(finals) else None,
+                se=se,
+                objective=float(np.mean(objectives)) if objectives else None,
+                failed=sum(o.status != DONE for o in group),
+                errors=errors,
+            )
+        )
     return rows
 
 
 CSV_COLUMNS = ["label", "n", "mean", "se", "objective", "failed", "error", "overrides"]
 
 
-def write_summary(rows: list[ConfigSummary], outcomes: list[TrialOutcome],
-                  out: str | Path) -> tuple[Path, Path]:
+def write_summary(
+    rows: list[ConfigSummary], outcomes: list[TrialOutcome], out: str | Path
+) -> tuple[Path, Path]:
     """``out/summary.csv`` (one row per configuration) and ``out/summary.json`` (the same
     rows and every trial)."""
     out = Path(out)
@@ -117,37 +125,71 @@ def write_summary(rows: list[ConfigSummary], outcomes: list[TrialOutcome],
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
         for r in rows:
-            w.writerow([r.label, r.n, _cell(r.mean), _cell(r.se), _cell(r.objective), r.failed,
-                        " | ".join(r.errors), json.dumps(r.overrides)])
-    json_path.write_text(json.dumps({"configurations": [asdict(r) for r in rows],
-                                     "trials": [asdict(o) for o in outcomes]}, indent=2) + "\n")
+            w.writerow(
+                [
+                    r.label,
+                    r.n,
+                    _cell(r.mean),
+                    _cell(r.se),
+                    _cell(r.objective),
+                    r.failed,
+                    " | ".join(r.errors),
+                    json.dumps(r.overrides),
+                ]
+            )
+    json_path.write_text(
+        json.dumps(
+            {"configurations": [asdict(r) for r in rows], "trials": [asdict(o) for o in outcomes]},
+            indent=2,
+        )
+        + "\n"
+    )
     return csv_path, json_path
 
 
-def print_summary(rows: list[ConfigSummary], console: Any, title: str = "sweep",
-                  last: int = 3) -> None:
+def print_summary(
+    rows: list[ConfigSummary], console: Any, title: str = "sweep", last: int = 3
+) -> None:
     from rich.table import Table
 
     table = Table(title=f"{title}: final metric over seeds (mean ± s.e.)")
-    for name, justify in [("configuration", "left"), ("n", "right"), ("mean", "right"),
-                          ("± s.e.", "right"), (f"mean of last {last} evals", "right"),
-                          ("failed", "right"), ("error", "left")]:
+    for name, justify in [
+        ("configuration", "left"),
+        ("n", "right"),
+        ("mean", "right"),
+        ("± s.e.", "right"),
+        (f"mean of last {last} evals", "right"),
+        ("failed", "right"),
+        ("error", "left"),
+    ]:
         table.add_column(name, justify=justify, overflow="fold")
     best = max((r.mean for r in rows if r.mean is not None), default=None)
     for r in rows:
         style = "bold green" if best is not None and r.mean == best else None
-        table.add_row(r.label, str(r.n), _show(r.mean), _show(r.se), _show(r.objective),
-                      str(r.failed) if r.failed else "", "; ".join(r.errors), style=style)
+        table.add_row(
+            r.label,
+            str(r.n),
+            _show(r.mean),
+            _show(r.se),
+            _show(r.objective),
+            str(r.failed) if r.failed else "",
+            "; ".join(r.errors),
+            style=style,
+        )
     console.print(table)
 
 
-def plot_curves(outcomes: list[TrialOutcome], out: str | Path,
-                title: str | None = None) -> Path | None:
+def plot_curves(
+    outcomes: list[TrialOutcome], out: str | Path, title: str | None = None
+) -> Path | None:
     """Learning curves of every done trial, one curve per configuration, to ``out``."""
     from ..plot import plot_runs
 
-    runs = {Path(o.run_dir): o.label for o in outcomes
-            if o.status == DONE and read_evaluations(o.run_dir)}
+    runs = {
+        Path(o.run_dir): o.label
+        for o in outcomes
+        if o.status == DONE and read_evaluations(o.run_dir)
+    }
     if not runs:
         return None
     out = Path(out)

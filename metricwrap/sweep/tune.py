@@ -45,17 +45,42 @@ def trial_label(number: int) -> str:
     return f"trial{number:04d}"
 
 
-def run_search(spec_text: str, spec_file: str, space: SearchSpace, *, trials: int, seeds: int,
-               out: Path, fixed: dict[str, Any] | None = None, max_concurrent: int | None = None,
-               cpus_per_trial: int = 1, max_failures: int = 2, last: int = 3,
-               sampler_seed: int = 0, console: Any = None) -> SearchResult:
+def run_search(
+    spec_text: str,
+    spec_file: str,
+    space: SearchSpace,
+    *,
+    trials: int,
+    seeds: int,
+    out: Path,
+    fixed: dict[str, Any] | None = None,
+    max_concurrent: int | None = None,
+    cpus_per_trial: int = 1,
+    max_failures: int = 2,
+    last: int = 3,
+    sampler_seed: int = 0,
+    console: Any = None,
+) -> SearchResult:
     """Run (or continue) the study in ``out`` until it has ``trials`` finished trials; write
     ``out/best.yaml``. Needs a Ray session (:func:`.ray_runner.ray_session`)."""
     fixed = fixed or {}
     out.mkdir(parents=True, exist_ok=True)
     with _only_search_in(out):
-        return _search(spec_text, spec_file, space, trials, seeds, out, fixed, max_concurrent,
-                       cpus_per_trial, max_failures, last, sampler_seed, console)
+        return _search(
+            spec_text,
+            spec_file,
+            space,
+            trials,
+            seeds,
+            out,
+            fixed,
+            max_concurrent,
+            cpus_per_trial,
+            max_failures,
+            last,
+            sampler_seed,
+            console,
+        )
 
 
 @contextmanager
@@ -69,28 +94,45 @@ def _only_search_in(out: Path) -> Iterator[None]:
         yield
 
 
-def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, seeds: int,
-            out: Path, fixed: dict[str, Any], max_concurrent: int | None, cpus_per_trial: int,
-            max_failures: int, last: int, sampler_seed: int, console: Any) -> SearchResult:
+def _search(
+    spec_text: str,
+    spec_file: str,
+    space: SearchSpace,
+    trials: int,
+    seeds: int,
+    out: Path,
+    fixed: dict[str, Any],
+    max_concurrent: int | None,
+    cpus_per_trial: int,
+    max_failures: int,
+    last: int,
+    sampler_seed: int,
+    console: Any,
+) -> SearchResult:
     import optuna
     import ray
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
-        study_name=STUDY, storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
-        direction="maximize", load_if_exists=True)
+        study_name=STUDY,
+        storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
+        direction="maximize",
+        load_if_exists=True,
+    )
     # constant_liar: runs in flight count as bad guesses, so parallel asks spread out. The
     # seed moves on by the trials already in the study, so a resumed search does not draw
     # its first proposals again.
-    study.sampler = optuna.samplers.TPESampler(seed=sampler_seed + len(study.trials),
-                                               constant_liar=True)
+    study.sampler = optuna.samplers.TPESampler(
+        seed=sampler_seed + len(study.trials), constant_liar=True
+    )
     _check_same_search(study, space, fixed, seeds, out)
 
     def run_dir(number: int, seed: int) -> str:
         return str(out / trial_label(number) / f"seed{seed}")
 
-    remote = ray.remote(num_cpus=cpus_per_trial, max_retries=max_failures,
-                        retry_exceptions=True)(run_trial)
+    remote = ray.remote(num_cpus=cpus_per_trial, max_retries=max_failures, retry_exceptions=True)(
+        run_trial
+    )
     in_flight: dict[Any, tuple[int, int]] = {}  # ObjectRef → (trial number, seed)
     results: dict[int, list[TrialOutcome]] = {}
     crashed: dict[tuple[int, int], TrialOutcome] = {}  # outcomes no run directory holds
@@ -108,9 +150,11 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
     for frozen in study.get_trials(deepcopy=False):
         if frozen.state in finished_states:
             for seed in range(seeds):
-                view.finish((trial_label(frozen.number), seed),
-                            TrialOutcome.load(run_dir(frozen.number, seed))
-                            or TrialOutcome(trial_label(frozen.number), seed, "", FAILED))
+                view.finish(
+                    (trial_label(frozen.number), seed),
+                    TrialOutcome.load(run_dir(frozen.number, seed))
+                    or TrialOutcome(trial_label(frozen.number), seed, "", FAILED),
+                )
     # trials left running by a stopped search: same parameters, same run directories
     for frozen in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         if set(frozen.params) == set(space.params):
@@ -133,8 +177,9 @@ def _search(spec_text: str, spec_file: str, space: SearchSpace, trials: int, see
             try:
                 outcome = ray.get(ready[0])
             except ray.exceptions.RayError as err:  # crashed max_failures + 1 times
-                outcome = TrialOutcome(trial_label(number), seed, run_dir(number, seed), FAILED,
-                                       error=_last_line(err))
+                outcome = TrialOutcome(
+                    trial_label(number), seed, run_dir(number, seed), FAILED, error=_last_line(err)
+                )
                 crashed[(number, seed)] = outcome
             view.finish((trial_label(number), seed), outcome)
             results[number].append(outcome)
@@ -153,41 +198,62 @@ def _tell(study: Any, number: int, outcomes: list[TrialOutcome]) -> None:
         study.tell(number, state=optuna.trial.TrialState.FAIL)
 
 
-def _check_same_search(study: Any, space: SearchSpace, fixed: dict[str, Any], seeds: int,
-                       out: Path) -> None:
+def _check_same_search(
+    study: Any, space: SearchSpace, fixed: dict[str, Any], seeds: int, out: Path
+) -> None:
     """A study resumes only with the search it was started with."""
-    key = json.dumps({"space": space.model_dump(mode="json"), "fixed": fixed, "seeds": seeds},
-                     sort_keys=True)
+    key = json.dumps(
+        {"space": space.model_dump(mode="json"), "fixed": fixed, "seeds": seeds}, sort_keys=True
+    )
     previous = study.user_attrs.get("search")
     if previous is None:
         study.set_user_attr("search", key)
     elif previous != key:
-        raise UserError(f"{out / 'optuna.db'} holds a study with another search space, --set "
-                        f"or --seeds: choose another --out to start a new search")
+        raise UserError(
+            f"{out / 'optuna.db'} holds a study with another search space, --set "
+            f"or --seeds: choose another --out to start a new search"
+        )
 
 
-def _result(study: Any, seeds: int, run_dir: Any, crashed: dict[tuple[int, int], TrialOutcome],
-            spec_text: str, fixed: dict[str, Any], out: Path) -> SearchResult:
+def _result(
+    study: Any,
+    seeds: int,
+    run_dir: Any,
+    crashed: dict[tuple[int, int], TrialOutcome],
+    spec_text: str,
+    fixed: dict[str, Any],
+    out: Path,
+) -> SearchResult:
     import optuna
 
     outcomes = []
     for frozen in study.get_trials(deepcopy=False):
         for seed in range(seeds):
-            outcome = (crashed.get((frozen.number, seed))
-                       or TrialOutcome.load(run_dir(frozen.number, seed)))
+            outcome = crashed.get((frozen.number, seed)) or TrialOutcome.load(
+                run_dir(frozen.number, seed)
+            )
             if outcome is None:
                 error = "interrupted" if frozen.state.name == "RUNNING" else "crashed"
-                outcome = TrialOutcome(trial_label(frozen.number), seed,
-                                       run_dir(frozen.number, seed), FAILED, frozen.params,
-                                       error=error)
+                outcome = TrialOutcome(
+                    trial_label(frozen.number),
+                    seed,
+                    run_dir(frozen.number, seed),
+                    FAILED,
+                    frozen.params,
+                    error=error,
+                )
             outcomes.append(outcome)
     done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not done:
         return SearchResult(outcomes)
     best = max(done, key=lambda t: t.value)
-    best_file = write_best_spec(spec_text, {**fixed, **best.params}, out / "best.yaml",
-                                f"best of {len(done)} trials of {out / 'optuna.db'}: trial "
-                                f"{best.number}, objective {best.value:.6g}")
+    best_file = write_best_spec(
+        spec_text,
+        {**fixed, **best.params},
+        out / "best.yaml",
+        f"best of {len(done)} trials of {out / 'optuna.db'}: trial "
+        f"{best.number}, objective {best.value:.6g}",
+    )
     return SearchResult(outcomes, best.number, best.value, dict(best.params), best_file)
 
 
@@ -199,8 +265,9 @@ def write_best_spec(spec_text: str, overrides: dict[str, Any], path: Path, note:
     y = _yaml()
     doc = y.load(spec_text)
     apply_overrides(doc, overrides)
-    doc.yaml_set_start_comment(f"{note}\nset by metricwrap tune: " +
-                               ", ".join(f"{k}={v!r}" for k, v in overrides.items()))
+    doc.yaml_set_start_comment(
+        f"{note}\nset by metricwrap tune: " + ", ".join(f"{k}={v!r}" for k, v in overrides.items())
+    )
     buf = io.StringIO()
     y.dump(doc, buf)
     path.write_text(buf.getvalue())

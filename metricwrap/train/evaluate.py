@@ -21,9 +21,9 @@ from ..trajectory import Trajectory
 
 @dataclass
 class Evaluation:
-    score: float               # mean over sets of ρ(mean ν)
-    stderr: float              # standard error over sets
-    nu_mean: np.ndarray        # (D,) mean ν over all trajectories
+    score: float  # mean over sets of ρ(mean ν)
+    stderr: float  # standard error over sets
+    nu_mean: np.ndarray  # (D,) mean ν over all trajectories
     trajectories: list[Trajectory]
 
 
@@ -38,8 +38,9 @@ def attach_nu(metric: Metric, trajectories: list[Trajectory]) -> list[Trajectory
     return trajectories
 
 
-def collect_episodes(policy: Any, runner: EnvRunner, count: int, phase: str, seed: int,
-                     max_steps: int = 10_000_000) -> list[Trajectory]:
+def collect_episodes(
+    policy: Any, runner: EnvRunner, count: int, phase: str, seed: int, max_steps: int = 10_000_000
+) -> list[Trajectory]:
     """``count`` whole episodes of ``policy`` (an object with ``act(obs)``) from a fresh reset."""
     if count <= 0:
         return []
@@ -57,14 +58,17 @@ def collect_episodes(policy: Any, runner: EnvRunner, count: int, phase: str, see
     return ordered[:count]
 
 
-def evaluate(policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str,
-             seed: int) -> Evaluation:
+def evaluate(
+    policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str, seed: int
+) -> Evaluation:
     trajs = attach_nu(metric, collect_episodes(policy, runner, sets * metric.set_size, phase, seed))
     nus = np.stack([t.nu for t in trajs]).reshape(sets, metric.set_size, -1)
     scores = metric.rho(nus.mean(axis=1))
     if not np.isfinite(scores).all():
-        raise RunError(f"the metric ρ gave {scores.tolist()} on fresh trajectories "
-                       f"(mean ν = {nus.mean(axis=(0, 1)).tolist()})")
+        raise RunError(
+            f"the metric ρ gave {scores.tolist()} on fresh trajectories "
+            f"(mean ν = {nus.mean(axis=(0, 1)).tolist()})"
+        )
     stderr = float(scores.std(ddof=1) / math.sqrt(sets)) if sets > 1 else 0.0
     return Evaluation(float(scores.mean()), stderr, nus.reshape(-1, nus.shape[-1]).mean(0), trajs)
 

@@ -22,12 +22,15 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 from ..agents import registry
+from ..check import info_keys
+from ..envs import make_vector_env
 from ..errors import RunError
 from ..expr import StepExpr
 from ..metrics import Metric
@@ -35,8 +38,6 @@ from ..replay import TrajectoryBuffer
 from ..reward import RewardLearner
 from ..runner import EnvRunner, StepCounter
 from ..spec import Spec
-from ..check import info_keys
-from ..envs import make_vector_env
 from .evaluate import RandomPolicy, attach_nu, collect_episodes, evaluate
 
 
@@ -72,20 +73,30 @@ class Trainer:
         self.eval_runner = EnvRunner(make_vector_env(spec.env), self.counter, keys)
         obs_space, act_space = self.runner.single_observation_space, self.runner.single_action_space
         if len(obs_space.shape) != 1:
-            raise RunError(f"env.id: observations of shape {obs_space.shape} are not supported "
-                           "(flatten them with gymnasium.wrappers.FlattenObservation)")
+            raise RunError(
+                f"env.id: observations of shape {obs_space.shape} are not supported "
+                "(flatten them with gymnasium.wrappers.FlattenObservation)"
+            )
         self.obs_dim = obs_space.shape[0]
         self.discrete = not act_space.shape
         self.act_dim = int(act_space.n) if self.discrete else act_space.shape[0]
         backend = registry.get(spec.agent.backend)
         self.reward_dim = self._reward_dim()
-        self.agent = backend.create(obs_space, act_space, self.reward_dim, spec.agent.params,
-                                    derive_seed(seed, 0))
+        self.agent = backend.create(
+            obs_space, act_space, self.reward_dim, spec.agent.params, derive_seed(seed, 0)
+        )
         self.gamma = float(getattr(self.agent.config, "gamma", 0.99))
         self.reward: RewardLearner | None = None
         if self.method in ("lr4gpm", "single_reward"):
-            self.reward = RewardLearner(self.obs_dim, self.act_dim, self.metric, spec.reward,
-                                        self.gamma, dim=self.reward_dim, seed=derive_seed(seed, 5))
+            self.reward = RewardLearner(
+                self.obs_dim,
+                self.act_dim,
+                self.metric,
+                spec.reward,
+                self.gamma,
+                dim=self.reward_dim,
+                seed=derive_seed(seed, 5),
+            )
         self.buffer = TrajectoryBuffer(spec.outer.replay_capacity)
         self.rng = np.random.default_rng(derive_seed(seed, 6))
         self.iteration = 0
@@ -132,11 +143,13 @@ class Trainer:
         weights = torch.zeros(rollout.num_steps, rollout.num_envs)
         for t, w in zip(trajs, w_episode.tolist()):
             end = t.end_step - start
-            weights[end - t.length + 1:end + 1, t.env] = w
+            weights[end - t.length + 1 : end + 1, t.env] = w
         flat = rollout.num_steps * rollout.num_envs
         stats = self.agent.policy_gradient_update(
-            rollout.obs.reshape(flat, -1), rollout.actions.reshape(flat, *rollout.actions.shape[2:]),
-            weights.reshape(flat))
+            rollout.obs.reshape(flat, -1),
+            rollout.actions.reshape(flat, *rollout.actions.shape[2:]),
+            weights.reshape(flat),
+        )
         stats["reinforce/episodes"] = float(len(trajs))
         return _checked(stats, "REINFORCE update")
 
@@ -149,8 +162,11 @@ class Trainer:
         rho_hat = self.reward.rho_hat_fn()
         stats: dict[str, float] = {}
         for _ in range(o.inner_iterations):
-            stats.update(_checked(self.agent.learn(self.runner, self.reward.rewards, rho_hat),
-                                  "policy update"))
+            stats.update(
+                _checked(
+                    self.agent.learn(self.runner, self.reward.rewards, rho_hat), "policy update"
+                )
+            )
         from_rollouts = self.runner.pop_finished() if o.rollout_trajectories else []
         self.runner.pop_finished()
         t0 = time.perf_counter()
@@ -165,28 +181,39 @@ class Trainer:
         """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
         of the last training rollout (no extra env steps). Returns its timings."""
         if self.spec.outer.candidate_data == "fresh":
-            stats = _checked(cand.learn(self.runner, self.reward.rewards, rho_hat, "candidate"),
-                             "candidate update")
-            return {f"time/candidate_{k.split('/', 1)[1]}": v for k, v in stats.items()
-                    if k.startswith("time/")}
+            stats = _checked(
+                cand.learn(self.runner, self.reward.rewards, rho_hat, "candidate"),
+                "candidate update",
+            )
+            return {
+                f"time/candidate_{k.split('/', 1)[1]}": v
+                for k, v in stats.items()
+                if k.startswith("time/")
+            }
         last = getattr(self.agent, "last_rollout", None)
         if last is None:
-            raise RunError(f"outer.candidate_data: 'rollout' needs a backend that keeps its last "
-                           f"rollout (the built-in ppo); {self.spec.agent.backend} does not")
+            raise RunError(
+                f"outer.candidate_data: 'rollout' needs a backend that keeps its last "
+                f"rollout (the built-in ppo); {self.spec.agent.backend} does not"
+            )
         half = max(1, last.num_steps // 2)
         start = int(self.rng.integers(0, last.num_steps - half + 1))
         part = window(last, start, half)
         t0 = time.perf_counter()
-        _checked(cand.update(part, self.reward.rewards(part.obs, part.env_actions), rho_hat),
-                 "candidate update")
+        _checked(
+            cand.update(part, self.reward.rewards(part.obs, part.env_actions), rho_hat),
+            "candidate update",
+        )
         return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
     def _optimistic_update(self, rho_hat: Callable) -> tuple[list, dict]:
         o = self.spec.outer
         if o.candidates == 0:
             seed = derive_seed(self.seed, self.iteration, _SELECT)
-            return attach_nu(self.metric, collect_episodes(
-                self.agent, self.eval_runner, o.new_trajectories, "select", seed)), {}
+            return attach_nu(
+                self.metric,
+                collect_episodes(self.agent, self.eval_runner, o.new_trajectories, "select", seed),
+            ), {}
         best, best_eval, scores = None, None, []
         timing: dict[str, float] = {}
         for k in range(o.candidates):
@@ -195,10 +222,17 @@ class Trainer:
                 timing[key] = timing.get(key, 0.0) + dt
             self.runner.pop_finished()  # candidates' training episodes are not the kept policy's
             t0 = time.perf_counter()
-            ev = evaluate(cand, self.eval_runner, self.metric, 1, "select",
-                          derive_seed(self.seed, self.iteration, _SELECT, k))
-            timing["time/candidate_evaluation"] = (timing.get("time/candidate_evaluation", 0.0)
-                                                   + time.perf_counter() - t0)
+            ev = evaluate(
+                cand,
+                self.eval_runner,
+                self.metric,
+                1,
+                "select",
+                derive_seed(self.seed, self.iteration, _SELECT, k),
+            )
+            timing["time/candidate_evaluation"] = (
+                timing.get("time/candidate_evaluation", 0.0) + time.perf_counter() - t0
+            )
             scores.append(ev.score)
             if best_eval is None or ev.score > best_eval.score:
                 best, best_eval = cand, ev
@@ -206,11 +240,21 @@ class Trainer:
         new = list(best_eval.trajectories)
         more = o.new_trajectories - len(new)
         if more > 0:
-            new += attach_nu(self.metric, collect_episodes(
-                self.agent, self.eval_runner, more, "select",
-                derive_seed(self.seed, self.iteration, _SELECT, 10_000)))
-        return new[:o.new_trajectories], {"candidates/best": max(scores),
-                                          "candidates/mean": float(np.mean(scores)), **timing}
+            new += attach_nu(
+                self.metric,
+                collect_episodes(
+                    self.agent,
+                    self.eval_runner,
+                    more,
+                    "select",
+                    derive_seed(self.seed, self.iteration, _SELECT, 10_000),
+                ),
+            )
+        return new[: o.new_trajectories], {
+            "candidates/best": max(scores),
+            "candidates/mean": float(np.mean(scores)),
+            **timing,
+        }
 
     # ---- the start, evaluation, state ----------------------------------------------------
 
@@ -219,9 +263,16 @@ class Trainer:
         if self.reward is None:
             return
         count = self.spec.outer.initial_trajectories or self.spec.outer.replay_capacity
-        trajs = attach_nu(self.metric, collect_episodes(
-            RandomPolicy(self.eval_runner), self.eval_runner, count, "random",
-            derive_seed(self.seed, 0, _RANDOM)))
+        trajs = attach_nu(
+            self.metric,
+            collect_episodes(
+                RandomPolicy(self.eval_runner),
+                self.eval_runner,
+                count,
+                "random",
+                derive_seed(self.seed, 0, _RANDOM),
+            ),
+        )
         self._store(trajs)
 
     def _store(self, trajs: list) -> None:
@@ -231,12 +282,20 @@ class Trainer:
             if self.discrete and t.action.ndim == 1:
                 t.fields["action"] = np.eye(self.act_dim, dtype=np.float32)[t.action.astype(int)]
             self.buffer.add(t)
-        self.reward.observe(torch.cat([torch.as_tensor(t.obs) for t in trajs]),
-                            torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in trajs]))
+        self.reward.observe(
+            torch.cat([torch.as_tensor(t.obs) for t in trajs]),
+            torch.cat([torch.as_tensor(t.action).reshape(t.length, -1) for t in trajs]),
+        )
 
     def evaluate(self) -> dict[str, float]:
-        ev = evaluate(self.agent, self.eval_runner, self.metric, self.spec.train.eval_sets, "eval",
-                      derive_seed(self.seed, self.iteration, _EVAL))
+        ev = evaluate(
+            self.agent,
+            self.eval_runner,
+            self.metric,
+            self.spec.train.eval_sets,
+            "eval",
+            derive_seed(self.seed, self.iteration, _EVAL),
+        )
         row = {"metric": ev.score, "metric_se": ev.stderr}
         row.update({f"nu/{n}": float(v) for n, v in zip(self.metric.names, ev.nu_mean)})
         self.last_eval = row
@@ -244,10 +303,16 @@ class Trainer:
 
     def state_dict(self) -> dict:
         state = {
-            "iteration": self.iteration, "next_eval": self.next_eval, "wall": self.wall,
-            "counter": dict(self.counter), "rng": self.rng.bit_generator.state,
-            "agent": self.agent.state_dict(), "buffer": self.buffer.state_dict(),
-            "last_eval": self.last_eval, "method": self.method, "seed": self.seed,
+            "iteration": self.iteration,
+            "next_eval": self.next_eval,
+            "wall": self.wall,
+            "counter": dict(self.counter),
+            "rng": self.rng.bit_generator.state,
+            "agent": self.agent.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "last_eval": self.last_eval,
+            "method": self.method,
+            "seed": self.seed,
         }
         if self.reward is not None:
             state["reward"] = self.reward.state_dict()

@@ -21,16 +21,45 @@ from . import checkpoint
 from .loop import Trainer
 from .rundir import MetricsLog, RunDir
 
-BASE_COLUMNS = ["iteration", "env_steps", "eval_steps", "total_steps", "wall_time", "fps",
-                "metric", "metric_se"] + [f"steps/{p}" for p in METHOD_PHASES]
+BASE_COLUMNS = [
+    "iteration",
+    "env_steps",
+    "eval_steps",
+    "total_steps",
+    "wall_time",
+    "fps",
+    "metric",
+    "metric_se",
+] + [f"steps/{p}" for p in METHOD_PHASES]
 STAT_COLUMNS = [
-    "reward/loss", "reward/fit", "reward/diversity", "reward/kept_score", "reward/all_score",
-    "reward/learned_mean", "policy_loss", "value_loss", "entropy", "approx_kl",
-    "clip_fraction", "explained_variance", "rho_hat_of_j_hat", "action_std",
-    "candidates/best", "candidates/mean", "buffer/added", "reinforce/episodes",
-    "time/reward_fit", "time/rollout", "time/reward_inference", "time/ppo_update",
-    "time/candidates", "time/candidate_rollout", "time/candidate_reward_inference",
-    "time/candidate_ppo_update", "time/candidate_evaluation", "time/eval",
+    "reward/loss",
+    "reward/fit",
+    "reward/diversity",
+    "reward/kept_score",
+    "reward/all_score",
+    "reward/learned_mean",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "approx_kl",
+    "clip_fraction",
+    "explained_variance",
+    "rho_hat_of_j_hat",
+    "action_std",
+    "candidates/best",
+    "candidates/mean",
+    "buffer/added",
+    "reinforce/episodes",
+    "time/reward_fit",
+    "time/rollout",
+    "time/reward_inference",
+    "time/ppo_update",
+    "time/candidates",
+    "time/candidate_rollout",
+    "time/candidate_reward_inference",
+    "time/candidate_ppo_update",
+    "time/candidate_evaluation",
+    "time/eval",
 ]
 
 
@@ -46,13 +75,19 @@ def columns(trainer: Trainer) -> list[str]:
     return BASE_COLUMNS + [f"nu/{n}" for n in trainer.metric.names] + STAT_COLUMNS
 
 
-def train(spec: Spec, seed: int | None = None, run_dir: str | Path | None = None,
-          resume: bool = False, progress: bool = True) -> RunResult:
+def train(
+    spec: Spec,
+    seed: int | None = None,
+    run_dir: str | Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> RunResult:
     """Train per ``spec``; a plain function of (spec, seed, run directory) for sweep engines.
 
     Example (a tiny run):
         >>> from metricwrap.loader import load_spec
-        >>> spec = load_spec("specs/reacher.yaml", {"train.total_steps": 3000, "train.method": "ppo",
+        >>> spec = load_spec("specs/reacher.yaml", {
+        ...     "train.total_steps": 3000, "train.method": "ppo",
         ...     "agent.params.num_steps": 500, "train.eval_every": 3000, "train.eval_sets": 1})
         >>> import tempfile; out = tempfile.mkdtemp()
         >>> result = train(spec, seed=1, run_dir=out, progress=False)
@@ -76,27 +111,40 @@ def train(spec: Spec, seed: int | None = None, run_dir: str | Path | None = None
         if resume:
             rd.log("no checkpoint found: starting from scratch")
         rd.write_spec(spec, seed)
-        rd.log(f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}")
+        rd.log(
+            f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}"
+        )
         tb = rd.tensorboard()
     try:
         _loop(trainer, spec, rd, log, tb, progress)
     except RunError as err:
-        rd.log(f"stopped: {err} (last good checkpoint: {rd.checkpoint_file}, iteration "
-               f"{_checkpoint_iteration(rd)})")
-        raise RunError(f"{err} — the run stopped; its last good checkpoint is "
-                       f"{rd.checkpoint_file} (resume with --resume {rd.path})") from None
+        rd.log(
+            f"stopped: {err} (last good checkpoint: {rd.checkpoint_file}, iteration "
+            f"{_checkpoint_iteration(rd)})"
+        )
+        raise RunError(
+            f"{err} — the run stopped; its last good checkpoint is "
+            f"{rd.checkpoint_file} (resume with --resume {rd.path})"
+        ) from None
     except KeyboardInterrupt:
         rd.log("interrupted; resume with --resume")
         raise
     finally:
         rd.close()
         trainer.close()
-    torch.save({"agent": trainer.agent.state_dict(), "spec": spec.model_dump_json(),
-                **({"reward": trainer.reward.state_dict()} if trainer.reward else {})},
-               rd.policy_file)
+    torch.save(
+        {
+            "agent": trainer.agent.state_dict(),
+            "spec": spec.model_dump_json(),
+            **({"reward": trainer.reward.state_dict()} if trainer.reward else {}),
+        },
+        rd.policy_file,
+    )
     final = trainer.last_eval.get("metric")
-    rd.log(f"done: metric={final} env_steps={trainer.counter.method} "
-           f"eval_steps={trainer.counter['eval']}")
+    rd.log(
+        f"done: metric={final} env_steps={trainer.counter.method} "
+        f"eval_steps={trainer.counter['eval']}"
+    )
     return RunResult(rd.path, final, trainer.counter.method, trainer.counter["eval"])
 
 
@@ -108,17 +156,33 @@ def _checkpoint_iteration(rd: RunDir) -> Any:
 
 
 def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, show: bool) -> None:
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     total = spec.train.total_steps
-    columns_ = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                TextColumn("steps  metric {task.fields[metric]}  {task.fields[fps]} steps/s"),
-                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    columns_ = [
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("steps  metric {task.fields[metric]}  {task.fields[fps]} steps/s"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    ]
     with Progress(*columns_, disable=not show, transient=False) as bar:
-        task = bar.add_task(f"{spec.name or 'run'} {spec.train.method}", total=total,
-                            completed=min(trainer.counter.method, total),
-                            metric=_fmt(trainer.last_eval.get("metric")), fps="-")
+        task = bar.add_task(
+            f"{spec.name or 'run'} {spec.train.method}",
+            total=total,
+            completed=min(trainer.counter.method, total),
+            metric=_fmt(trainer.last_eval.get("metric")),
+            fps="-",
+        )
         if trainer.iteration == 0:
             trainer.fill_buffer()
             _evaluate_and_log(trainer, log, tb, {}, 0.0)
@@ -139,23 +203,35 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
                 _log_row(trainer, log, tb, stats, fps, evaluated=False)
             if trainer.iteration % spec.train.checkpoint_every == 0 or done:
                 _save(trainer, rd)
-            bar.update(task, completed=min(trainer.counter.method, total),
-                       metric=_fmt(trainer.last_eval.get("metric")), fps=f"{fps:,.0f}")
+            bar.update(
+                task,
+                completed=min(trainer.counter.method, total),
+                metric=_fmt(trainer.last_eval.get("metric")),
+                fps=f"{fps:,.0f}",
+            )
 
 
 def _evaluate_and_log(trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float) -> None:
     t0 = time.perf_counter()
     trainer.evaluate()
     trainer.wall += time.perf_counter() - t0
-    _log_row(trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True)
+    _log_row(
+        trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True
+    )
 
 
-def _log_row(trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float,
-             evaluated: bool) -> None:
+def _log_row(
+    trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float, evaluated: bool
+) -> None:
     c = trainer.counter
-    row: dict[str, Any] = {"iteration": trainer.iteration, "env_steps": c.method,
-                           "eval_steps": c["eval"], "total_steps": c.total,
-                           "wall_time": round(trainer.wall, 3), "fps": round(fps, 1)}
+    row: dict[str, Any] = {
+        "iteration": trainer.iteration,
+        "env_steps": c.method,
+        "eval_steps": c["eval"],
+        "total_steps": c.total,
+        "wall_time": round(trainer.wall, 3),
+        "fps": round(fps, 1),
+    }
     row.update({f"steps/{p}": c[p] for p in METHOD_PHASES})
     if evaluated:
         row.update(trainer.last_eval)

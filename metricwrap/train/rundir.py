@@ -1,11 +1,11 @@
 """The run directory: resolved spec, metrics.csv, TensorBoard events, checkpoints, policy.
 
-    RUN/spec.yaml        the resolved spec (every default filled in); --resume reloads it
-    RUN/metrics.csv      one row per outer iteration; never a torn row
-    RUN/tb/              TensorBoard events
-    RUN/checkpoint.pt    the last good checkpoint (atomic)
-    RUN/policy.pt        the final policy
-    RUN/log.txt          a readable log, including why a run stopped
+RUN/spec.yaml        the resolved spec (every default filled in); --resume reloads it
+RUN/metrics.csv      one row per outer iteration; never a torn row
+RUN/tb/              TensorBoard events
+RUN/checkpoint.pt    the last good checkpoint (atomic)
+RUN/policy.pt        the final policy
+RUN/log.txt          a readable log, including why a run stopped
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ class MetricsLog:
     def append(self, row: dict[str, Any]) -> None:
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(
-            ["" if row.get(c) is None else _fmt(row[c]) for c in self.columns])
+            ["" if row.get(c) is None else _fmt(row[c]) for c in self.columns]
+        )
         self._write_raw(buf.getvalue())
 
     def _write_raw(self, text: str, mode: str = "a") -> None:

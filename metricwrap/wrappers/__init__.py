@@ -24,8 +24,14 @@ from .online import OnlineReward
 from .vector import MetricRewardVector
 
 
-def wrap(env: gym.Env | gym.vector.VectorEnv, spec: Spec | str | Path, *, vector: bool = False,
-         refit_every: int | None = None, seed: int = 0) -> MetricReward | MetricRewardVector:
+def wrap(
+    env: gym.Env | gym.vector.VectorEnv,
+    spec: Spec | str | Path,
+    *,
+    vector: bool = False,
+    refit_every: int | None = None,
+    seed: int = 0,
+) -> MetricReward | MetricRewardVector:
     """Wrap ``env`` so that its reward is learned online from ``spec``'s metric.
 
     Args:
@@ -42,18 +48,24 @@ def wrap(env: gym.Env | gym.vector.VectorEnv, spec: Spec | str | Path, *, vector
     """
     if isinstance(spec, (str, Path)):
         if not Path(spec).is_file():
-            raise FileNotFoundError(f"spec: no spec file at {str(spec)!r}; give a loaded Spec "
-                                    "(metricwrap.load_spec) or the path of a YAML spec")
+            raise FileNotFoundError(
+                f"spec: no spec file at {str(spec)!r}; give a loaded Spec "
+                "(metricwrap.load_spec) or the path of a YAML spec"
+            )
         spec = load_spec(spec)
     elif not isinstance(spec, Spec):
-        raise TypeError(f"spec: expected a metricwrap Spec or the path of a YAML spec; got "
-                        f"{type(spec).__name__}")
+        raise TypeError(
+            f"spec: expected a metricwrap Spec or the path of a YAML spec; got "
+            f"{type(spec).__name__}"
+        )
     if isinstance(env, gym.vector.VectorEnv):
         return MetricRewardVector(env, spec, vector=vector, refit_every=refit_every, seed=seed)
     if isinstance(env, gym.Env):
         return MetricReward(env, spec, vector=vector, refit_every=refit_every, seed=seed)
-    raise TypeError(f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "
-                    f"{type(env).__name__} (an SB3 VecEnv? wrap each env before vectorising it)")
+    raise TypeError(
+        f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "
+        f"{type(env).__name__} (an SB3 VecEnv? wrap each env before vectorising it)"
+    )
 
 
 __all__ = ["MetricReward", "MetricRewardVector", "OnlineReward", "wrap"]

@@ -39,16 +39,27 @@ class MetricReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ('float', ['env_reward', 'vector_reward'])
     """
 
-    def __init__(self, env: gym.Env, spec: Spec, *, vector: bool = False,
-                 refit_every: int | None = None, seed: int = 0):
+    def __init__(
+        self,
+        env: gym.Env,
+        spec: Spec,
+        *,
+        vector: bool = False,
+        refit_every: int | None = None,
+        seed: int = 0,
+    ):
         if not isinstance(env, gym.Env):
-            raise TypeError(f"env: expected a gymnasium.Env; got {type(env).__name__} (for a "
-                            "vector env use MetricRewardVector)")
-        gym.utils.RecordConstructorArgs.__init__(self, spec=spec, vector=vector,
-                                                 refit_every=refit_every, seed=seed)
+            raise TypeError(
+                f"env: expected a gymnasium.Env; got {type(env).__name__} (for a "
+                "vector env use MetricRewardVector)"
+            )
+        gym.utils.RecordConstructorArgs.__init__(
+            self, spec=spec, vector=vector, refit_every=refit_every, seed=seed
+        )
         gym.Wrapper.__init__(self, env)
-        self.online = OnlineReward(spec, env.observation_space, env.action_space,
-                                   refit_every=refit_every, seed=seed)
+        self.online = OnlineReward(
+            spec, env.observation_space, env.action_space, refit_every=refit_every, seed=seed
+        )
         self.vector = vector
         if vector:
             self.reward_space = gym.spaces.Box(-np.inf, np.inf, (self.online.dim,), np.float32)
@@ -56,24 +67,32 @@ class MetricReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.recorder = EpisodeRecorder(1, self.online.info_keys, AutoresetMode.NEXT_STEP)
         self._obs: np.ndarray | None = None
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         """Reset the env; an unfinished episode is dropped (it has no ν)."""
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = np.asarray(obs, dtype=np.float32)
         self.recorder.start(self._obs[None])
         return obs, info
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat | np.ndarray, bool, bool,
-                                         dict[str, Any]]:
+    def step(
+        self, action: Any
+    ) -> tuple[Any, SupportsFloat | np.ndarray, bool, bool, dict[str, Any]]:
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(action)
         vec = self.online.vector_rewards(obs_t[None], [action])[0]
         self._obs = np.asarray(obs, dtype=np.float32)
-        finished = self.recorder.add(np.asarray([action]), self._obs[None], [env_reward],
-                                     [terminated], [truncated], self._batched(info))
+        finished = self.recorder.add(
+            np.asarray([action]),
+            self._obs[None],
+            [env_reward],
+            [terminated],
+            [truncated],
+            self._batched(info),
+        )
         if finished:
             self.online.add_episodes(finished)
         out = dict(info)

@@ -43,14 +43,18 @@ def _action_dim(space: gym.Space) -> int:
         return int(space.n)
     if isinstance(space, gym.spaces.Box):
         return int(np.prod(space.shape))
-    raise TypeError(f"env.action_space: a {type(space).__name__} is not supported; metricwrap "
-                    "learns rewards for Box or Discrete actions (flatten others with a wrapper)")
+    raise TypeError(
+        f"env.action_space: a {type(space).__name__} is not supported; metricwrap "
+        "learns rewards for Box or Discrete actions (flatten others with a wrapper)"
+    )
 
 
 def _obs_dim(space: gym.Space) -> int:
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
-        raise TypeError(f"env.observation_space: {space} is not supported; the reward network "
-                        "takes a 1-D Box (wrap the env in gymnasium.wrappers.FlattenObservation)")
+        raise TypeError(
+            f"env.observation_space: {space} is not supported; the reward network "
+            "takes a 1-D Box (wrap the env in gymnasium.wrappers.FlattenObservation)"
+        )
     return int(space.shape[0])
 
 
@@ -79,13 +83,22 @@ class OnlineReward:
         [1.0]
     """
 
-    def __init__(self, spec: Spec, observation_space: gym.Space, action_space: gym.Space, *,
-                 refit_every: int | None = None, seed: int = 0):
+    def __init__(
+        self,
+        spec: Spec,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        *,
+        refit_every: int | None = None,
+        seed: int = 0,
+    ):
         if not isinstance(spec, Spec):
             raise TypeError(f"spec: expected a metricwrap Spec; got {type(spec).__name__}")
         if refit_every is not None and (not isinstance(refit_every, int) or refit_every < 1):
-            raise ValueError(f"refit_every: expected a positive int (finished episodes between "
-                             f"refits); got {refit_every!r}")
+            raise ValueError(
+                f"refit_every: expected a positive int (finished episodes between "
+                f"refits); got {refit_every!r}"
+            )
         self.spec = spec
         self.metric = Metric(spec.metric)
         self.info_keys = info_keys(self.metric)
@@ -93,16 +106,17 @@ class OnlineReward:
         self.obs_dim, self.act_dim = _obs_dim(observation_space), _action_dim(action_space)
         self.gamma = float(spec.agent.params.get("gamma", 0.99))
         self.refit_every = refit_every or spec.outer.new_trajectories
-        self.learner = RewardLearner(self.obs_dim, self.act_dim, self.metric, spec.reward,
-                                     self.gamma, seed=seed)
+        self.learner = RewardLearner(
+            self.obs_dim, self.act_dim, self.metric, spec.reward, self.gamma, seed=seed
+        )
         self.dim = self.learner.dim
         self.buffer = TrajectoryBuffer(spec.outer.replay_capacity)
         self.rng = np.random.default_rng(seed)
-        self.episodes = 0   # finished episodes received
-        self.pending = 0    # of which since the last refit point
-        self.refits = 0     # refits done
+        self.episodes = 0  # finished episodes received
+        self.pending = 0  # of which since the last refit point
+        self.refits = 0  # refits done
         self.weights = np.full(self.dim, 1.0 / self.dim, dtype=np.float32)  # w
-        self.j_hat = np.zeros(self.dim, dtype=np.float32)                   # Ĵ
+        self.j_hat = np.zeros(self.dim, dtype=np.float32)  # Ĵ
         self.last_fit: FitStats | None = None
 
     # ---- per step ------------------------------------------------------------------------
@@ -144,8 +158,9 @@ class OnlineReward:
             except ComponentError as err:
                 raise RunError(str(err)) from None
             fields = dict(traj.fields, action=self.encode_actions(traj.action))
-            self.buffer.add(Trajectory(fields, traj.final_obs, nu=nu, env=traj.env,
-                                       end_step=traj.end_step))
+            self.buffer.add(
+                Trajectory(fields, traj.final_obs, nu=nu, env=traj.env, end_step=traj.end_step)
+            )
             self.episodes += 1
             self.pending += 1
         if self.pending < self.refit_every:
@@ -157,8 +172,10 @@ class OnlineReward:
         """Buffer positions of the ``count`` most recently added trajectories (the a-th ever
         added sits at a mod capacity)."""
         count = min(count, len(self.buffer))
-        return np.array([(self.buffer.added - 1 - j) % self.buffer.capacity
-                         for j in range(count)], dtype=np.int64)
+        return np.array(
+            [(self.buffer.added - 1 - j) % self.buffer.capacity for j in range(count)],
+            dtype=np.int64,
+        )
 
     def recent_nus(self, count: int) -> np.ndarray:
         """ν of the ``count`` most recently finished episodes still in the buffer, newest
@@ -170,8 +187,10 @@ class OnlineReward:
 
     def _refit_point(self) -> None:
         new = self._recent(self.pending)
-        self.learner.observe(torch.cat([self.buffer.obs[i] for i in new]),
-                             torch.cat([self.buffer.action[i] for i in new]))
+        self.learner.observe(
+            torch.cat([self.buffer.obs[i] for i in new]),
+            torch.cat([self.buffer.action[i] for i in new]),
+        )
         self.pending = 0
         if len(self.buffer) < self.metric.set_size:
             return
@@ -195,9 +214,11 @@ class OnlineReward:
             (grad,) = torch.autograd.grad(self.learner.rho_hat(point), point, allow_unused=True)
         grad = torch.zeros_like(point) if grad is None else grad
         if not torch.isfinite(grad).all():
-            raise RunError(f"the gradient of ρ̂ at Ĵ={j_hat.tolist()} is {grad.tolist()}: not "
-                           "finite (reward.aggregator.family known_form with a ρ undefined at "
-                           "the learned returns? use family: polynomial)")
+            raise RunError(
+                f"the gradient of ρ̂ at Ĵ={j_hat.tolist()} is {grad.tolist()}: not "
+                "finite (reward.aggregator.family known_form with a ρ undefined at "
+                "the learned returns? use family: polynomial)"
+            )
         self.j_hat = j_hat.numpy().astype(np.float32)
         self.weights = grad.numpy().astype(np.float32)
 
@@ -207,9 +228,12 @@ class OnlineReward:
         """Everything but the episode in progress; loads with ``torch.load(weights_only=True)``."""
         return {
             "dims": [self.obs_dim, self.act_dim, self.dim],
-            "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
-            "rng": self.rng.bit_generator.state, "episodes": self.episodes,
-            "pending": self.pending, "refits": self.refits,
+            "learner": self.learner.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "episodes": self.episodes,
+            "pending": self.pending,
+            "refits": self.refits,
             "weights": torch.from_numpy(self.weights.copy()),
             "j_hat": torch.from_numpy(self.j_hat.copy()),
         }
@@ -217,14 +241,17 @@ class OnlineReward:
     def load_state_dict(self, state: dict) -> None:
         dims = [self.obs_dim, self.act_dim, self.dim]
         if list(state["dims"]) != dims:
-            raise ValueError(f"state: saved for (obs_dim, act_dim, D') = {tuple(state['dims'])}, "
-                             f"this wrapper has {tuple(dims)}; load it into a wrapper of the "
-                             "same env and spec")
+            raise ValueError(
+                f"state: saved for (obs_dim, act_dim, D') = {tuple(state['dims'])}, "
+                f"this wrapper has {tuple(dims)}; load it into a wrapper of the "
+                "same env and spec"
+            )
         self.learner.load_state_dict(state["learner"])
         self.buffer.load_state_dict(state["buffer"])
         self.rng.bit_generator.state = state["rng"]
-        self.episodes, self.pending, self.refits = (int(state[k]) for k in
-                                                    ("episodes", "pending", "refits"))
+        self.episodes, self.pending, self.refits = (
+            int(state[k]) for k in ("episodes", "pending", "refits")
+        )
         self.weights = state["weights"].numpy().copy()
         self.j_hat = state["j_hat"].numpy().copy()
 

@@ -47,14 +47,28 @@ class MetricRewardVector(gym.vector.VectorWrapper):
         ((3, 1), 'float32', (3,))
     """
 
-    def __init__(self, env: VectorEnv, spec: Spec, *, vector: bool = False,
-                 refit_every: int | None = None, seed: int = 0):
+    def __init__(
+        self,
+        env: VectorEnv,
+        spec: Spec,
+        *,
+        vector: bool = False,
+        refit_every: int | None = None,
+        seed: int = 0,
+    ):
         if not isinstance(env, VectorEnv):
-            raise TypeError(f"env: expected a gymnasium.vector.VectorEnv; got "
-                            f"{type(env).__name__} (for a single env use MetricReward)")
+            raise TypeError(
+                f"env: expected a gymnasium.vector.VectorEnv; got "
+                f"{type(env).__name__} (for a single env use MetricReward)"
+            )
         super().__init__(env)
-        self.online = OnlineReward(spec, env.single_observation_space, env.single_action_space,
-                                   refit_every=refit_every, seed=seed)
+        self.online = OnlineReward(
+            spec,
+            env.single_observation_space,
+            env.single_action_space,
+            refit_every=refit_every,
+            seed=seed,
+        )
         self.vector = vector
         if vector:
             d = self.online.dim
@@ -65,8 +79,9 @@ class MetricRewardVector(gym.vector.VectorWrapper):
         self._obs: np.ndarray | None = None
         self._was_done = np.zeros(self.num_envs, dtype=bool)
 
-    def reset(self, *, seed: int | list[int] | None = None,
-              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         """Reset every sub-env; unfinished episodes are dropped (they have no ν)."""
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = np.asarray(obs, dtype=np.float32)
@@ -74,8 +89,7 @@ class MetricRewardVector(gym.vector.VectorWrapper):
         self.recorder.start(self._obs)
         return obs, info
 
-    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray,
-                                          dict[str, Any]]:
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs

@@ -102,7 +102,9 @@ def test_paper_advantage_log_sum_metric():
 def test_chain_rule_weights_are_metric_gradient():
     # ρ̂(x) = log x0 + 2·x1 at Ĵ = [4, 1]: ∇ρ̂ = (1/4, 2); Â = A0/4 + 2·A1
     # env 0: 0.1875, −0.25, 0.25 + 4;   env 1: 0.5 + 3.5, 1.5 + 18, 0.25 + 6
-    rho = lambda x: torch.log(x[..., 0]) + 2 * x[..., 1]
+    def rho(x):
+        return torch.log(x[..., 0]) + 2 * x[..., 1]
+
     adv = chain_rule_advantage(ADVANTAGES, t([4, 1]), rho)
     assert torch.equal(adv, t([[0.1875, 4.0], [-0.25, 19.5], [4.25, 6.25]]))
     assert not adv.requires_grad
@@ -123,7 +125,10 @@ def test_identity_metric_reduces_both_estimators_to_gae():
     advantages, returns = gae(
         rewards, values, BOOTSTRAP[..., :1], NEXT_VALUE[:, :1], TERMINATED, TRUNCATED, GAMMA, LAM
     )
-    identity = lambda x: x[..., 0]
+
+    def identity(x):
+        return x[..., 0]
+
     assert torch.equal(paper_advantage(returns, values, identity), advantages[..., 0])
     j_hat = estimate_j_hat(values, torch.ones(3, 2, dtype=torch.bool))
     assert torch.equal(chain_rule_advantage(advantages, j_hat, identity), advantages[..., 0])

@@ -117,11 +117,23 @@ def params(agent: PPOAgent) -> list[torch.Tensor]:
 
 def test_learns_continuous_target():
     runner = TargetRunner(num_envs=8, horizon=16)
-    agent = make_agent(runner, num_steps=64, minibatch_size=64)
+    agent = make_agent(runner, num_steps=64, minibatch_size=64, rescale_actions=False)
     means = train(agent, runner, 20)
     # A random Gaussian policy (σ = 1) scores about −0.9; tracking the target scores near 0.
     assert np.mean(means[:2]) < -0.7
     assert np.mean(means[-3:]) > -0.35
+
+
+def test_actions_are_rescaled_onto_finite_bounds():
+    # u ∈ [-1, 1] ↦ low + (u + 1)·(high − low)/2; outside [-1, 1] it is clipped first
+    agent = PPOAgent(Box(-1, 1, (1,)), Box(0.001, 1.0, (2,)), 1, PPOConfig(hidden_sizes=[4]), 0)
+    np.testing.assert_allclose(agent._env_actions(np.array([[0.0, 1.0], [-3.0, 0.5]])),
+                               [[0.5005, 1.0], [0.001, 0.75025]], rtol=1e-6)
+    np.testing.assert_allclose(agent.act(np.zeros((1, 1), np.float32), deterministic=True),
+                               [[0.5005, 0.5005]], rtol=1e-6)
+    unbounded = PPOAgent(Box(-1, 1, (1,)), Box(-np.inf, np.inf, (1,)), 1,
+                         PPOConfig(hidden_sizes=[4]), 0)
+    assert unbounded._env_actions(np.array([[5.0]])).tolist() == [[5.0]]  # no finite bounds
 
 
 def test_learns_discrete_bandit():
@@ -182,10 +194,11 @@ def test_rollout_shapes_and_clipping():
     assert rollout.logprobs.shape == rollout.env_reward.shape == (T, N)
     assert rollout.values.shape == rollout.bootstrap_values.shape == (T, N, 2)
     assert rollout.next_value.shape == (N, 2)
-    # The env received the clipped action; the rollout keeps the unclipped sample.
+    # The env received the clipped sample mapped onto Box(-2, 2); the rollout keeps the
+    # unclipped sample for the log-probabilities.
     sent = torch.from_numpy(np.stack(runner.received))
     assert torch.equal(sent, rollout.env_actions)
-    assert torch.equal(rollout.env_actions, rollout.actions.clamp(-2, 2))
+    torch.testing.assert_close(rollout.env_actions, 2 * rollout.actions.clamp(-1, 1))
     assert (rollout.actions.abs() > 2).any()  # σ = e makes clipping certain at this size
 
 

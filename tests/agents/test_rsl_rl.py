@@ -56,9 +56,12 @@ class CountEnv(gym.Env):
 def toy_runner() -> EnvRunner:
     """Env 0 terminates at its 2nd step; env 1 is truncated (time limit) at its 3rd."""
     envs = SyncVectorEnv(
-        [lambda: gym.wrappers.TimeLimit(CountEnv(0, terminate_at=2), 10),
-         lambda: gym.wrappers.TimeLimit(CountEnv(1), 3)],
-        autoreset_mode=AutoresetMode.SAME_STEP)
+        [
+            lambda: gym.wrappers.TimeLimit(CountEnv(0, terminate_at=2), 10),
+            lambda: gym.wrappers.TimeLimit(CountEnv(1), 3),
+        ],
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
     runner = EnvRunner(envs, StepCounter(), None)
     runner.reset(seed=0)
     return runner
@@ -66,8 +69,10 @@ def toy_runner() -> EnvRunner:
 
 def constant_reward(value: list[float]):
     """r_ψ(s, a) = `value` for every step: ``(T, N, obs), (T, N, act) -> (T, N, D)``."""
+
     def reward_fn(obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return torch.tensor(value).expand(*obs.shape[:2], len(value))
+
     return reward_fn
 
 
@@ -84,16 +89,24 @@ def linear(x: torch.Tensor) -> torch.Tensor:
     return x[..., 0] - 0.5 * x[..., 1]
 
 
-SMALL = {"num_steps_per_env": 6, "num_mini_batches": 2, "num_learning_epochs": 1,
-         "actor_hidden_dims": [8], "critic_hidden_dims": [8], "gamma": GAMMA}
+SMALL = {
+    "num_steps_per_env": 6,
+    "num_mini_batches": 2,
+    "num_learning_epochs": 1,
+    "actor_hidden_dims": [8],
+    "critic_hidden_dims": [8],
+    "gamma": GAMMA,
+}
 
 
 def agent(reward_dim: int = 2, seed: int = 0, **params) -> RslRlAgent:
-    return BACKEND.create(CountEnv.observation_space, CountEnv.action_space, reward_dim,
-                          {**SMALL, **params}, seed)
+    return BACKEND.create(
+        CountEnv.observation_space, CountEnv.action_space, reward_dim, {**SMALL, **params}, seed
+    )
 
 
 # ---- the adapter ------------------------------------------------------------------------------
+
 
 def test_adapter_step_gives_obs_rewards_dones_and_time_outs():
     runner = toy_runner()
@@ -104,8 +117,8 @@ def test_adapter_step_gives_obs_rewards_dones_and_time_outs():
     actions = torch.tensor([[5.0], [-0.5]])  # env 0's is clipped to the bound 1
     expected = [  # (obs after the step, dones, time_outs)
         ([[1, 0], [1, 10]], [False, False], [False, False]),
-        ([[0, 0], [2, 10]], [True, False], [False, False]),    # env 0 terminates: reset obs
-        ([[1, 0], [0, 10]], [False, True], [False, True]),     # env 1 is truncated
+        ([[0, 0], [2, 10]], [True, False], [False, False]),  # env 0 terminates: reset obs
+        ([[1, 0], [0, 10]], [False, True], [False, True]),  # env 1 is truncated
         ([[0, 0], [1, 10]], [True, False], [False, False]),
     ]
     for obs, dones, time_outs in expected:
@@ -123,8 +136,9 @@ def test_max_episode_length_comes_from_the_env_spec():
     from metricwrap.envs import make_vector_env
     from metricwrap.spec import EnvSpec
 
-    runner = EnvRunner(make_vector_env(EnvSpec(id="Pendulum-v1", max_episode_steps=40)),
-                       StepCounter(), None)
+    runner = EnvRunner(
+        make_vector_env(EnvSpec(id="Pendulum-v1", max_episode_steps=40)), StepCounter(), None
+    )
     env = RunnerVecEnv(Box(-8, 8, (3,)), Box(-2, 2, (1,)), 1, GAMMA)
     env.bind(runner, None, None, "train")
     assert env.max_episode_length == 40
@@ -134,7 +148,7 @@ def test_max_episode_length_comes_from_the_env_spec():
 def test_adapter_feeds_weighted_learned_reward_of_the_clipped_action():
     env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2, GAMMA)
     env.bind(toy_runner(), obs_reward, torch.tensor([0.25, 2.0]), "train")
-    env.step(torch.tensor([[0.5], [3.0]]))                    # s_0: t = 0
+    env.step(torch.tensor([[0.5], [3.0]]))  # s_0: t = 0
     _, rewards, _, _ = env.step(torch.tensor([[0.5], [3.0]]))  # s_1: t = 1
     # r = 0.25·t + 2·clip(a): env 0: 0.25 + 1, env 1: 0.25 + 2 (a clipped to 1)
     assert rewards.tolist() == [1.25, 2.25]
@@ -159,6 +173,7 @@ def test_j_hat_without_a_finished_episode_is_the_stationary_approximation():
 
 # ---- the agent ------------------------------------------------------------------------------
 
+
 def test_docstring_examples_run():
     from metricwrap.agents import rsl_rl as module
 
@@ -167,8 +182,13 @@ def test_docstring_examples_run():
 
 def test_config_defaults_match_the_builtin_ppo_and_errors_name_the_field():
     c = RslRlConfig()
-    assert (c.learning_rate, c.gamma, c.lam, c.clip_param, c.num_steps_per_env) == \
-        (8e-4, 0.99, 0.95, 0.2, 2048)
+    assert (c.learning_rate, c.gamma, c.lam, c.clip_param, c.num_steps_per_env) == (
+        8e-4,
+        0.99,
+        0.95,
+        0.2,
+        2048,
+    )
     assert c.num_steps_per_env // c.num_mini_batches == 128
     with pytest.raises(Exception, match="num_steps"):
         RslRlConfig(num_steps=10)
@@ -197,8 +217,14 @@ def test_learn_counts_steps_and_reports_losses_and_times():
     runner = toy_runner()
     stats = agent(reward_dim=1).learn(runner, None, lambda v: v[..., 0], phase="candidate")
     assert runner.counter["candidate"] == 12
-    for key in ("policy_loss", "value_loss", "entropy", "action_std", "time/rollout",
-                "time/ppo_update"):
+    for key in (
+        "policy_loss",
+        "value_loss",
+        "entropy",
+        "action_std",
+        "time/rollout",
+        "time/ppo_update",
+    ):
         assert np.isfinite(stats[key]), key
 
 
@@ -254,10 +280,12 @@ def test_discrete_actions_are_refused_with_the_fix():
 
 
 def test_lazy_entry_imports_rsl_rl_only_when_an_agent_is_built():
-    code = ("import sys; from metricwrap.agents import registry; b = registry.get('rsl_rl'); "
-            "assert 'rsl_rl' not in sys.modules; import gymnasium as gym; "
-            "b.create(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-1, 1, (1,)), 1); "
-            "assert 'rsl_rl' in sys.modules")
+    code = (
+        "import sys; from metricwrap.agents import registry; b = registry.get('rsl_rl'); "
+        "assert 'rsl_rl' not in sys.modules; import gymnasium as gym; "
+        "b.create(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-1, 1, (1,)), 1); "
+        "assert 'rsl_rl' in sys.modules"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     assert registry.get("rsl_rl") is BACKEND
 

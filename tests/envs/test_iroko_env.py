@@ -15,11 +15,18 @@ def dumbbell(**kwargs):
     return IrokoEnv(topology="dumbbell", traffic="incast", **kwargs)
 
 
-@pytest.mark.parametrize("kwargs", [
-    {"topology": "dumbbell", "traffic": "incast"},
-    {"topology": "fat_tree", "traffic": "random0", "state_features": ["olimit", "drops"],
-     "flow_matrix": True},
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"topology": "dumbbell", "traffic": "incast"},
+        {
+            "topology": "fat_tree",
+            "traffic": "random0",
+            "state_features": ["olimit", "drops"],
+            "flow_matrix": True,
+        },
+    ],
+)
 def test_check_env_passes(kwargs):
     check_env(IrokoEnv(**kwargs), skip_render_check=True)
 
@@ -65,8 +72,8 @@ def test_first_steps_by_hand():
     np.testing.assert_allclose(obs[-4:], [1, 1, 1, 1])
     # s1->s2: 250 kB arrive, 125 kB leave, 125 kB queued; its interface receives nothing back.
     np.testing.assert_allclose(ports[0], [0.3125, 0.0, 0.0, 1.0], rtol=1e-6)
-    np.testing.assert_allclose(ports[2], [0.0, 0.0, 1.0, 0.0])      # s1->h0: rx from h0
-    np.testing.assert_allclose(ports[4], [0.0, 0.0, 0.0, 0.5])      # s2->h2: half of C
+    np.testing.assert_allclose(ports[2], [0.0, 0.0, 1.0, 0.0])  # s1->h0: rx from h0
+    np.testing.assert_allclose(ports[4], [0.0, 0.0, 0.0, 0.5])  # s2->h2: half of C
     assert info["bytes_sent"] == 250_000.0
     assert info["bytes_delivered"] == 125_000.0
     assert info["backlog_bytes"] == 125_000.0
@@ -102,7 +109,7 @@ def test_flow_matrix_marks_sources_and_destinations():
     ports = obs[:-4].reshape(6, 8)
     assert ports[0].tolist() == [1, 1, 0, 0, 0, 0, 1, 1]  # s1->s2 carries 0->2 and 1->3
     assert ports[4].tolist() == [1, 0, 0, 0, 0, 0, 1, 0]  # s2->h2 carries 0->2
-    assert ports[1].tolist() == [0] * 8                   # s2->s1 carries nothing
+    assert ports[1].tolist() == [0] * 8  # s2->s1 carries nothing
 
 
 def test_episode_is_truncated_after_episode_s():
@@ -140,18 +147,21 @@ def test_same_seed_same_episode_different_seed_different_traffic():
     assert any(not np.array_equal(o1, o2) for (o1, _), (o2, _) in zip(first, other))
 
 
-@pytest.mark.parametrize("kwargs, named", [
-    ({"topology": "ring"}, "topology='ring'"),
-    ({"traffic": "bogus"}, "traffic='bogus'"),
-    ({"interval_s": 1.0}, "interval_s=1.0"),
-    ({"substeps": 0}, "substeps=0"),
-    ({"state_features": ["backlog", "queue"]}, "state_features.1='queue'"),
-    ({"state_features": ["backlog", "backlog"]}, "state_features"),
-    ({"link_bw_mbps": -1}, "link_bw_mbps=-1"),
-    ({"episode_s": 0.01}, "episode_s"),
-    ({"render_mode": "human"}, "render_mode='human'"),
-    ({"colour": "red"}, "colour='red'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, named",
+    [
+        ({"topology": "ring"}, "topology='ring'"),
+        ({"traffic": "bogus"}, "traffic='bogus'"),
+        ({"interval_s": 1.0}, "interval_s=1.0"),
+        ({"substeps": 0}, "substeps=0"),
+        ({"state_features": ["backlog", "queue"]}, "state_features.1='queue'"),
+        ({"state_features": ["backlog", "backlog"]}, "state_features"),
+        ({"link_bw_mbps": -1}, "link_bw_mbps=-1"),
+        ({"episode_s": 0.01}, "episode_s"),
+        ({"render_mode": "human"}, "render_mode='human'"),
+        ({"colour": "red"}, "colour='red'"),
+    ],
+)
 def test_bad_config_names_the_argument(kwargs, named):
     with pytest.raises(ValueError, match=named.replace(".", r"\.").replace("[", r"\[")):
         IrokoEnv(**kwargs)

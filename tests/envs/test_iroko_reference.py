@@ -75,12 +75,17 @@ def lexicographic_max_min(a):
         free = np.isnan(fixed)
         x, t = cp.Variable(h), cp.Variable()
         base = [a @ x <= 1, x <= 1, x[free] >= t] + (
-            [x[~free] == fixed[~free]] if (~free).any() else [])
+            [x[~free] == fixed[~free]] if (~free).any() else []
+        )
         cp.Problem(cp.Maximize(t), base).solve(solver=cp.CLARABEL)
         level = t.value
         for j in np.flatnonzero(free):
-            probe = cp.Problem(cp.Maximize(x[j]), base[:-1] + [x[free] >= level - 1e-9]
-                               + ([x[~free] == fixed[~free]] if (~free).any() else []))
+            probe = cp.Problem(
+                cp.Maximize(x[j]),
+                base[:-1]
+                + [x[free] >= level - 1e-9]
+                + ([x[~free] == fixed[~free]] if (~free).any() else []),
+            )
             probe.solve(solver=cp.CLARABEL)
             if x.value[j] <= level + 1e-6:
                 fixed[j] = level
@@ -111,12 +116,17 @@ def test_oracle_prefers_short_paths_on_hotspot():
 # The metric ------------------------------------------------------------------------------------
 def test_evaluate_uniform_on_dumbbell_incast_by_hand():
     """First interval at 0.001 of C per host (2 x 125 B), then the bottleneck's 125 kB each."""
-    result = evaluate_controller({"topology": "dumbbell", "traffic": "incast", "episode_s": 1.0},
-                                 UniformController(), episodes=2, seed=0)
+    result = evaluate_controller(
+        {"topology": "dumbbell", "traffic": "incast", "episode_s": 1.0},
+        UniformController(),
+        episodes=2,
+        seed=0,
+    )
     assert result["throughput"] == pytest.approx(250.0 + 9 * 125_000.0)
     assert result["delay"] > 0.1  # a full queue: 400 kB ahead of each byte = 0.32 s
     assert result["metric"] == pytest.approx(
-        math.log(result["throughput"]) - math.log(result["delay"]))
+        math.log(result["throughput"]) - math.log(result["delay"])
+    )
     assert len(result["episodes"]) == 2
 
 
@@ -129,13 +139,21 @@ def test_oracle_builds_no_queue_and_its_delay_is_the_path_delay():
     assert zero_delay["metric"] == pytest.approx(math.log(zero_delay["throughput"]))
 
 
-@pytest.mark.parametrize("topology, pattern", [("dumbbell", "incast"), ("fat_tree", "hotspot"),
-                                               ("fat_tree", "random0")])
+@pytest.mark.parametrize(
+    "topology, pattern", [("dumbbell", "incast"), ("fat_tree", "hotspot"), ("fat_tree", "random0")]
+)
 def test_oracle_beats_the_others_on_congested_patterns(topology, pattern):
     kwargs = {"topology": topology, "traffic": pattern, "episode_s": 3.0}
-    scores = {type(c).__name__: evaluate_controller(kwargs, c)["metric"]
-              for c in [OracleController(), ProportionalFairController(),
-                        MaxMinFairController(), AIMDController(), UniformController()]}
+    scores = {
+        type(c).__name__: evaluate_controller(kwargs, c)["metric"]
+        for c in [
+            OracleController(),
+            ProportionalFairController(),
+            MaxMinFairController(),
+            AIMDController(),
+            UniformController(),
+        ]
+    }
     assert scores["OracleController"] >= max(scores.values()) - 1e-6  # ties: float32 actions
     assert scores["OracleController"] > scores["UniformController"] + 1.0
 
@@ -145,8 +163,8 @@ def test_aimd_adds_then_halves_on_congestion():
     env = env_for(topology="dumbbell", traffic="incast")
     aimd = AIMDController(alpha=0.25, beta=0.5, mark_fraction=0.05, initial=0.5)
     aimd.reset(env)
-    np.testing.assert_allclose(aimd.act(env), 0.5)        # nothing observed yet
-    env.step(np.ones(4, dtype=np.float32))                # rates in force: 0.001, no queue
-    np.testing.assert_allclose(aimd.act(env), 0.75)       # all hosts add alpha
-    env.step(np.ones(4, dtype=np.float32))                # full rate: s1->s2 queue 125 kB
+    np.testing.assert_allclose(aimd.act(env), 0.5)  # nothing observed yet
+    env.step(np.ones(4, dtype=np.float32))  # rates in force: 0.001, no queue
+    np.testing.assert_allclose(aimd.act(env), 0.75)  # all hosts add alpha
+    env.step(np.ones(4, dtype=np.float32))  # full rate: s1->s2 queue 125 kB
     np.testing.assert_allclose(aimd.act(env), [0.375, 0.375, 1.0, 1.0])  # senders marked

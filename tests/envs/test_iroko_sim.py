@@ -15,8 +15,13 @@ def network(topo, pattern, seed=0, base_delay=0.0):
     flows = make_flows(pattern, topo, seed)
     paths = choose_paths(topo, flows, salt=seed)
     port_paths = [[link for link in path if link < topo.num_ports] for path in paths]
-    net = FluidNetwork(port_paths, topo.port_level, np.full(topo.num_ports, C),
-                       np.full(topo.num_ports, QMAX), np.full(len(flows), base_delay))
+    net = FluidNetwork(
+        port_paths,
+        topo.port_level,
+        np.full(topo.num_ports, C),
+        np.full(topo.num_ports, QMAX),
+        np.full(len(flows), base_delay),
+    )
     return net, flows, paths
 
 
@@ -27,8 +32,8 @@ def test_fat_tree_shape_and_ecmp_path_sets():
     assert topo.num_ports == 80  # 8 edge x 4 + 8 agg x 4 + 4 core x 4 switch interfaces
     assert topo.num_links == 96
     assert np.bincount(topo.port_level).tolist() == [16, 16, 16, 16, 16]
-    assert len(topo.paths[(0, 1)]) == 1 and len(topo.paths[(0, 1)][0]) == 2   # same edge
-    assert len(topo.paths[(0, 2)]) == 2 and len(topo.paths[(0, 2)][0]) == 4   # same pod
+    assert len(topo.paths[(0, 1)]) == 1 and len(topo.paths[(0, 1)][0]) == 2  # same edge
+    assert len(topo.paths[(0, 2)]) == 2 and len(topo.paths[(0, 2)][0]) == 4  # same pod
     assert len(topo.paths[(0, 15)]) == 4 and len(topo.paths[(0, 15)][0]) == 6  # other pod
     names = [topo.link_name(link) for link in topo.paths[(0, 15)][0]]
     assert names[0] == "h0->e0" and names[-1] == "e7->h15"
@@ -60,8 +65,9 @@ def test_ecmp_spreads_stride_traffic_over_the_core():
     topo = fat_tree(4)
     net, flows, _ = network(topo, "stride8")
     res = net.step(np.full(len(flows), 0.1 * C), 0.1, 2)
-    core_ports = [p for p in range(topo.num_ports)
-                  if topo.node_names[topo.link_src[p]].startswith("c")]
+    core_ports = [
+        p for p in range(topo.num_ports) if topo.node_names[topo.link_src[p]].startswith("c")
+    ]
     busy_cores = {topo.link_src[p] for p in core_ports if res.port_sent[p] > 0}
     assert len(busy_cores) > 1
 
@@ -129,7 +135,7 @@ def test_delay_of_a_filling_queue_by_hand():
     res = net.step(np.full(2, 0.25 * C), 0.1, 1)
     # Second interval: 62.5 kB arrive, 125 kB served, q 125 kB -> 62.5 kB; wait 93.75e3/C s.
     admitted_delay = 62.5e3 * (125e3 + 62.5e3) / (2 * C)
-    held_delay = 125e3 * 0.05       # the 125 kB still queued, each byte having waited 0.05 s
+    held_delay = 125e3 * 0.05  # the 125 kB still queued, each byte having waited 0.05 s
     pool = 125e3 + 62.5e3
     served = 125e3 / pool
     expected = (held_delay + admitted_delay) * served + 125e3 * 0.00375
@@ -151,33 +157,43 @@ def test_service_never_exceeds_capacity_and_idle_ports_pass_traffic_through():
 
 @pytest.mark.parametrize(
     "topo, pattern",
-    [(dumbbell(), "incast"), (dumbbell(), "all_to_all"), (fat_tree(4), "all_to_all"),
-     (fat_tree(4), "hotspot"), (fat_tree(4), "random1"), (fat_tree(4), "stag_prob_1_2_3")],
+    [
+        (dumbbell(), "incast"),
+        (dumbbell(), "all_to_all"),
+        (fat_tree(4), "all_to_all"),
+        (fat_tree(4), "hotspot"),
+        (fat_tree(4), "random1"),
+        (fat_tree(4), "stag_prob_1_2_3"),
+    ],
 )
 def test_bytes_are_conserved_every_step(topo, pattern):
     net, flows, _ = network(topo, pattern, seed=3)
     rng = np.random.default_rng(1)
     backlog, flow_backlog = np.zeros(topo.num_ports), np.zeros(len(flows))
     dropped = 0.0
-    for step in range(40):
+    for _step in range(40):
         per_host = C * rng.uniform(0.7, 1.0, topo.num_hosts)
         counts = np.bincount(flows[:, 0], minlength=topo.num_hosts)
         res = net.step(per_host[flows[:, 0]] / counts[flows[:, 0]], 0.1, 3)
         scale = C * 0.1
         # per port: arrived = sent + dropped + change in backlog
         np.testing.assert_allclose(
-            res.port_arrived - res.port_sent - res.port_dropped, res.backlog - backlog,
-            atol=1e-9 * scale)
+            res.port_arrived - res.port_sent - res.port_dropped,
+            res.backlog - backlog,
+            atol=1e-9 * scale,
+        )
         # per flow and overall: sent = delivered + dropped + change in in-network backlog
         now = net.flow_backlog()
         np.testing.assert_allclose(
-            res.flow_sent - res.flow_delivered - res.flow_dropped, now - flow_backlog,
-            atol=1e-9 * scale)
+            res.flow_sent - res.flow_delivered - res.flow_dropped,
+            now - flow_backlog,
+            atol=1e-9 * scale,
+        )
         assert res.flow_dropped.sum() == pytest.approx(res.port_dropped.sum(), abs=1e-9 * scale)
         # the per-flow contents of each port add up to its backlog
         np.testing.assert_allclose(
-            np.bincount(net.entry_port, net.content, topo.num_ports), res.backlog,
-            atol=1e-9 * scale)
+            np.bincount(net.entry_port, net.content, topo.num_ports), res.backlog, atol=1e-9 * scale
+        )
         assert net.content.min() >= 0.0
         backlog, flow_backlog = res.backlog, now
         dropped += res.port_dropped.sum()

@@ -11,7 +11,8 @@ highway-env's racetrack lanes overlap at some joins (lane 1 of ``g->h`` runs 2.6
 covers, are not counted twice. A vehicle at lane-local abscissa ``s`` on lane ``(u, v, i)`` of
 segment ``k`` sits at
 
-    x = offset_k + (s - trim) * ref_k / (length - trim),   ref_k = mean over lanes of (length - trim),
+    x = offset_k + (s - trim) * ref_k / (length - trim),
+    ref_k = mean over lanes of (length - trim),
 
 that is, its fraction along its own lane mapped onto the segment's reference (the road's centre
 line for concentric arcs, where length is proportional to radius). The loop length is

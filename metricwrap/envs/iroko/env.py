@@ -50,8 +50,16 @@ MTU_BYTES = 1500
 MIN_RATE_BPS = 10_000.0  # Iroko's lowest host rate, 10 kbit/s
 FEATURES = ("backlog", "olimit", "drops", "bw_rx", "bw_tx")
 DEFAULT_TRAFFIC = {"fat_tree": "stag_prob_0_2_3", "dumbbell": "incast"}
-INFO_KEYS = ("bytes_sent", "bytes_delivered", "bytes_dropped", "backlog_bytes", "delay_bytes",
-             "interval_s", "sim_time_s", "env_reward")
+INFO_KEYS = (
+    "bytes_sent",
+    "bytes_delivered",
+    "bytes_dropped",
+    "backlog_bytes",
+    "delay_bytes",
+    "interval_s",
+    "sim_time_s",
+    "env_reward",
+)
 
 
 def iroko_queue_bytes(link_bw_mbps: float) -> float:
@@ -107,7 +115,8 @@ class IrokoConfig(BaseModel):
             where = ".".join(str(part) for part in first["loc"])
             if first["type"] == "extra_forbidden":
                 message = f"unknown argument {where}={first['input']!r}; expected one of " + (
-                    ", ".join(cls.model_fields))
+                    ", ".join(cls.model_fields)
+                )
             elif where:
                 message = f"{where}={first['input']!r} is invalid: {first['msg']}"
             else:
@@ -156,7 +165,8 @@ class IrokoEnv(gym.Env):
         self.topology = topo = make_topology(config.topology)
         self.capacity_Bps = config.link_bw_mbps * 1e6 / 8.0
         self.queue_bytes = (
-            iroko_queue_bytes(config.link_bw_mbps) if config.queue_bytes is None
+            iroko_queue_bytes(config.link_bw_mbps)
+            if config.queue_bytes is None
             else float(config.queue_bytes)
         )
         self.num_hosts, self.num_ports = topo.num_hosts, topo.num_ports

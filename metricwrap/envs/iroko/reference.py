@@ -117,8 +117,7 @@ def max_min_fair(a: np.ndarray, tol: float = 1e-12) -> np.ndarray:
         growth = a[:, ~frozen].sum(axis=1)  # (L,) load added per unit of t
         slack = 1.0 - a @ x
         rising = growth > tol
-        t = min(np.min(slack[rising] / growth[rising], initial=np.inf),
-                np.min(1.0 - x[~frozen]))
+        t = min(np.min(slack[rising] / growth[rising], initial=np.inf), np.min(1.0 - x[~frozen]))
         x[~frozen] += t
         full = rising & (1.0 - a @ x <= tol * (1.0 + growth))
         frozen |= (a[full] > 0).any(axis=0) | (x >= 1.0 - tol)
@@ -177,9 +176,19 @@ class AIMDController(Controller):
     mark); otherwise it adds ``alpha`` (fraction of capacity per interval).
     """
 
-    def __init__(self, alpha: float = 0.02, beta: float = 0.5, mark_fraction: float = 0.05,
-                 initial: float = 0.1):
-        self.alpha, self.beta, self.mark_fraction, self.initial = alpha, beta, mark_fraction, initial
+    def __init__(
+        self,
+        alpha: float = 0.02,
+        beta: float = 0.5,
+        mark_fraction: float = 0.05,
+        initial: float = 0.1,
+    ):
+        self.alpha, self.beta, self.mark_fraction, self.initial = (
+            alpha,
+            beta,
+            mark_fraction,
+            initial,
+        )
 
     def reset(self, env) -> None:
         self.rates = np.full(env.unwrapped.num_hosts, self.initial)
@@ -220,8 +229,7 @@ def evaluate_controller(
     for i in range(episodes):
         env.reset(seed=seed + i)
         controller.reset(env)
-        row = {"bytes_delivered": 0.0, "duration_s": 0.0, "delay_bytes": 0.0,
-               "bytes_dropped": 0.0}
+        row = {"bytes_delivered": 0.0, "duration_s": 0.0, "delay_bytes": 0.0, "bytes_dropped": 0.0}
         truncated = False
         while not truncated:
             _, _, _, truncated, info = env.step(controller.act(env))
@@ -231,8 +239,10 @@ def evaluate_controller(
             row["bytes_dropped"] += info["bytes_dropped"]
         row.update(_metric(row["bytes_delivered"], row["duration_s"], row["delay_bytes"], delta))
         rows.append(row)
-    mean = {k: float(np.mean([r[k] for r in rows]))
-            for k in ("bytes_delivered", "duration_s", "delay_bytes")}
+    mean = {
+        k: float(np.mean([r[k] for r in rows]))
+        for k in ("bytes_delivered", "duration_s", "delay_bytes")
+    }
     result = _metric(mean["bytes_delivered"], mean["duration_s"], mean["delay_bytes"], delta)
     return {**result, "delta": delta, "episodes": rows}
 
@@ -240,8 +250,11 @@ def evaluate_controller(
 def _metric(delivered: float, duration: float, delay_bytes: float, delta: float) -> dict:
     throughput = delivered / duration
     delay = delay_bytes / delivered
-    return {"throughput": throughput, "delay": delay,
-            "metric": math.log(throughput) - delta * math.log(delay)}
+    return {
+        "throughput": throughput,
+        "delay": delay,
+        "metric": math.log(throughput) - delta * math.log(delay),
+    }
 
 
 def _rows(a: np.ndarray) -> np.ndarray:

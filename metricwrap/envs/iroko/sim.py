@@ -104,8 +104,11 @@ class FluidNetwork:
         self.base_delay = np.asarray(base_delay, dtype=np.float64)
 
         # Entries (flow, hop) ordered by (port level, flow): one contiguous slice per level.
-        hops = [(int(port_level[p]), f, k, p) for f, path in enumerate(port_paths)
-                for k, p in enumerate(path)]
+        hops = [
+            (int(port_level[p]), f, k, p)
+            for f, path in enumerate(port_paths)
+            for k, p in enumerate(path)
+        ]
         for f, path in enumerate(port_paths):
             if len(path) == 0 or np.any(np.diff(port_level[list(path)]) <= 0):
                 raise ValueError(f"flow {f}: path {list(path)} must visit increasing levels")
@@ -122,12 +125,12 @@ class FluidNetwork:
         )
         self._pred = np.array(pred, dtype=np.int64)
         self.num_entries = len(hops)
-        self.content = np.zeros(self.num_entries)     # c_e bytes
+        self.content = np.zeros(self.num_entries)  # c_e bytes
         self.content_delay = np.zeros(self.num_entries)  # byte·seconds carried by c_e
-        self.backlog = np.zeros(num_ports)            # q_p bytes
+        self.backlog = np.zeros(num_ports)  # q_p bytes
         self._out = np.zeros(num_flows + self.num_entries)
         self._out_delay = np.zeros(num_flows + self.num_entries)
-        self._port_acc = np.zeros((4, num_ports))     # arrived, sent, dropped, busy
+        self._port_acc = np.zeros((4, num_ports))  # arrived, sent, dropped, busy
         self._entry_drop = np.zeros(self.num_entries)
         self._levels: list[tuple] = []
         self._dt = None
@@ -149,21 +152,23 @@ class FluidNetwork:
             p0, p1 = int(self.entry_port[e0:e1].min()), int(self.entry_port[e0:e1].max()) + 1
             cap = self.capacity[p0:p1]
             f = self.num_flows
-            self._levels.append((
-                self._pred[e0:e1],
-                self.entry_port[e0:e1] - p0,       # local port index
-                p1 - p0,
-                self.backlog[p0:p1],
-                cap * dt,
-                self.queue_bytes[p0:p1],
-                0.5 / cap,
-                self.content[e0:e1],
-                self.content_delay[e0:e1],
-                self._out[f + e0:f + e1],
-                self._out_delay[f + e0:f + e1],
-                self._entry_drop[e0:e1],
-                self._port_acc[:, p0:p1],
-            ))
+            self._levels.append(
+                (
+                    self._pred[e0:e1],
+                    self.entry_port[e0:e1] - p0,  # local port index
+                    p1 - p0,
+                    self.backlog[p0:p1],
+                    cap * dt,
+                    self.queue_bytes[p0:p1],
+                    0.5 / cap,
+                    self.content[e0:e1],
+                    self.content_delay[e0:e1],
+                    self._out[f + e0 : f + e1],
+                    self._out_delay[f + e0 : f + e1],
+                    self._entry_drop[e0:e1],
+                    self._port_acc[:, p0:p1],
+                )
+            )
 
     def step(self, flow_rate: np.ndarray, interval_s: float, substeps: int) -> StepResult:
         """Advance one interval with constant per-flow sending rates.
@@ -183,8 +188,21 @@ class FluidNetwork:
         delivered = np.zeros(f)
         delivered_delay = np.zeros(f)
         for _ in range(substeps):
-            for (pred, lport, nports, q, cdt, qmax, half_inv_c, c, cd, o, od, edrop,
-                 acc) in self._levels:
+            for (
+                pred,
+                lport,
+                nports,
+                q,
+                cdt,
+                qmax,
+                half_inv_c,
+                c,
+                cd,
+                o,
+                od,
+                edrop,
+                acc,
+            ) in self._levels:
                 x = out[pred]
                 xd = out_delay[pred]
                 arrived = np.bincount(lport, x, nports)
@@ -193,9 +211,9 @@ class FluidNetwork:
                 left = total - sent
                 q1 = np.minimum(left, qmax)
                 dropped = left - q1
-                keep = (arrived - dropped) / (arrived + TINY)    # admitted fraction
-                serve = sent / (sent + q1 + TINY)                # served fraction of pool
-                wait = (q + q1) * half_inv_c                      # (q + q')/(2C)
+                keep = (arrived - dropped) / (arrived + TINY)  # admitted fraction
+                serve = sent / (sent + q1 + TINY)  # served fraction of pool
+                wait = (q + q1) * half_inv_c  # (q + q')/(2C)
                 k = keep[lport]
                 adm = x * k
                 pool = c + adm
@@ -211,8 +229,7 @@ class FluidNetwork:
                 acc[2] += dropped
                 if track_busy:
                     # Backlogged time ÷ dt: all of it if q' > 0, else time to drain q at C − in.
-                    acc[3] += np.divide(q, cdt - arrived + TINY, out=np.ones(nports),
-                                        where=q1 == 0)
+                    acc[3] += np.divide(q, cdt - arrived + TINY, out=np.ones(nports), where=q1 == 0)
                 q[:] = q1
             delivered += out[last]
             delivered_delay += out_delay[last]

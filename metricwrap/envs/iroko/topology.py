@@ -122,9 +122,7 @@ def fat_tree(k: int = 4) -> Topology:
     return _build("fat_tree", hosts, core + agg + edge, edges, host_edge, host_pod)
 
 
-def choose_paths(
-    topo: Topology, flows: np.ndarray, salt: int
-) -> list[tuple[int, ...]]:
+def choose_paths(topo: Topology, flows: np.ndarray, salt: int) -> list[tuple[int, ...]]:
     """ECMP: each flow takes one of its pair's equal-cost paths by a deterministic hash.
 
     The hash covers ``(salt, src, dst, flow index)`` like a switch hashing a 5-tuple, so two

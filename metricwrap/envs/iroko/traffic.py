@@ -129,9 +129,7 @@ def _random_destinations(n: int, m: int, rng: np.random.Generator) -> np.ndarray
     return np.array(pairs)
 
 
-def _staggered(
-    topo: Topology, p_edge: float, p_pod: float, rng: np.random.Generator
-) -> np.ndarray:
+def _staggered(topo: Topology, p_edge: float, p_pod: float, rng: np.random.Generator) -> np.ndarray:
     """One flow per host: same edge w.p. ``p_edge``, same pod w.p. ``p_pod``, else elsewhere."""
     pairs = []
     for src in range(topo.num_hosts):
