@@ -62,9 +62,17 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=200_000)
     ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/reacher")
+    ap.add_argument(
+        "--estimators",
+        action="store_true",
+        help="also run lr4gpm with the paper's advantage estimator",
+    )
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     methods = [Method("lr4gpm", SPEC), Method("ppo (true reward)", SPEC, PPO_SETS)]
-    grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out)
+    if args.estimators:  # the same LR4GPM with the paper's advantage ρ̂(G_t) − ρ̂(V(s_t))
+        methods.append(Method("lr4gpm (paper advantage)", SPEC, ("agent.params.advantage=paper",)))
+    grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     rand, rand_se = random_score()
     plot = ROOT / "bench/results/reacher_learning.png"
     plot_runs(
@@ -76,7 +84,8 @@ def main() -> None:
     )
     lines = header(
         "Reacher-v5 learning check: LR4GPM vs PPO on the true reward",
-        f".venv/bin/python -m bench.reacher_learning --seeds {args.seeds} --steps {args.steps}",
+        f".venv/bin/python -m bench.reacher_learning --seeds {args.seeds} --steps {args.steps}"
+        + (" --estimators" if args.estimators else ""),
     )
     lines += table(grouped)
     lines += [
