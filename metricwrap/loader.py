@@ -87,11 +87,11 @@ def _has_position(node: CommentedMap, key: Any) -> bool:
     return key in (node.lc.data or {})
 
 
-def _plain(node: Any) -> Any:
+def plain(node: Any) -> Any:
     if isinstance(node, dict):
-        return {str(k): _plain(v) for k, v in node.items()}
+        return {str(k): plain(v) for k, v in node.items()}
     if isinstance(node, list):
-        return [_plain(v) for v in node]
+        return [plain(v) for v in node]
     if isinstance(node, str):
         return str(node)
     return node
@@ -110,7 +110,7 @@ def _model_at(model: type[BaseModel], path: Sequence[str | int]) -> type[BaseMod
     return model
 
 
-def _format_validation(err: dict[str, Any]) -> str:
+def format_validation(err: dict[str, Any]) -> str:
     kind, msg = err["type"], err["msg"]
     if kind == "missing":
         return f"required field '{err['loc'][-1]}' is missing"
@@ -119,7 +119,8 @@ def _format_validation(err: dict[str, Any]) -> str:
     return f"{msg[0].lower() + msg[1:]}; got {shown}"
 
 
-def _yaml() -> YAML:
+def yaml_rt() -> YAML:
+    """ruamel.yaml round-trip loader: keeps positions and quoting for located errors."""
     y = YAML(typ="rt")
     y.preserve_quotes = True
     return y
@@ -142,7 +143,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SpecError(f"override '{text}' must look like key.path=value")
     key, _, raw = text.partition("=")
-    return key.strip(), _plain(YAML(typ="safe").load(io.StringIO(raw)))
+    return key.strip(), plain(YAML(typ="safe").load(io.StringIO(raw)))
 
 
 def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
@@ -161,11 +162,13 @@ def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec
     return load_spec_text(text, str(path), overrides)
 
 
-def load_spec_text(
-    text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None
-) -> Spec:
+def read_mapping(text: str, file: str, what: str) -> CommentedMap:
+    """Parse YAML text that must be a mapping, keeping positions; errors are located.
+
+    ``what`` completes "a ... must be a YAML mapping" (e.g. "spec with env, metric, ...").
+    """
     try:
-        doc = _yaml().load(text)
+        doc = yaml_rt().load(text)
     except MarkedYAMLError as err:
         mark = err.problem_mark
         raise SpecError(
@@ -175,14 +178,19 @@ def load_spec_text(
             col=mark.column + 1 if mark else None,
         ) from None
     if not isinstance(doc, CommentedMap):
-        raise SpecError(
-            "a spec must be a YAML mapping with env, metric, ...", file=file, line=1, col=1
-        )
+        raise SpecError(f"a {what} must be a YAML mapping", file=file, line=1, col=1)
+    return doc
+
+
+def load_spec_text(
+    text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None
+) -> Spec:
+    doc = read_mapping(text, file, "spec (env, metric, ...)")
     if overrides:
         apply_overrides(doc, overrides)
     source = SpecSource(file, doc)
     try:
-        spec = Spec.model_validate(_plain(doc))
+        spec = Spec.model_validate(plain(doc))
     except ValidationError as exc:
         errors = exc.errors()
         first = errors[0]
@@ -198,7 +206,7 @@ def load_spec_text(
                 col=col,
                 path=".".join(map(str, loc)),
             ) from None
-        raise source.error(loc, _format_validation(first)) from None
+        raise source.error(loc, format_validation(first)) from None
     spec._source = source
     resolve(spec)
     return spec
@@ -280,7 +288,7 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> None:
                 col=col,
                 path=".".join(map(str, loc)),
             ) from None
-        raise src.error(loc, _format_validation(first)) from None
+        raise src.error(loc, format_validation(first)) from None
     lr_r = spec.reward.learning_rate
     lr_c = getattr(config, "critic_learning_rate", None)
     lr_a = getattr(config, "learning_rate", None)

@@ -27,7 +27,7 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from ..errors import SpecError
-from ..loader import _plain
+from ..loader import plain
 
 BASE_LABEL = "base"
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=,+-]")
@@ -63,7 +63,7 @@ def parse_grid_override(text: str) -> tuple[str, list[Any]]:
     key, _, raw = text.partition("=")
     key = key.strip()
     try:
-        values = _plain(YAML(typ="safe").load(f"[{raw}]"))
+        values = plain(YAML(typ="safe").load(f"[{raw}]"))
     except YAMLError:
         raise SpecError(
             f"--set '{text}': the values must be a comma-separated list of YAML "

@@ -20,10 +20,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 from ruamel.yaml.comments import CommentedMap
-from ruamel.yaml.error import MarkedYAMLError
 
 from ..errors import SpecError
-from ..loader import SpecSource, _format_validation, _plain, _yaml, load_spec_text
+from ..loader import SpecSource, format_validation, load_spec_text, plain, read_mapping
 from ..spec import Strict
 
 Scalar = bool | int | float | str | None
@@ -133,23 +132,10 @@ def load_space(path: str | Path) -> SearchSpace:
 
 
 def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
-    try:
-        doc = _yaml().load(text)
-    except MarkedYAMLError as err:
-        mark = err.problem_mark
-        raise SpecError(
-            f"invalid YAML: {err.problem}",
-            file=file,
-            line=mark.line + 1 if mark else None,
-            col=mark.column + 1 if mark else None,
-        ) from None
-    if not isinstance(doc, CommentedMap):
-        raise SpecError(
-            "a search space must be a YAML mapping with 'params'", file=file, line=1, col=1
-        )
+    doc = read_mapping(text, file, "search space (with 'params')")
     source = SpecSource(file, doc)
     try:
-        space = SearchSpace.model_validate(_plain(doc))
+        space = SearchSpace.model_validate(plain(doc))
     except ValidationError as exc:
         # an unknown field first: a misspelt key also makes its intended field "missing"
         first = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
@@ -172,7 +158,7 @@ def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
         message = (
             str(first["ctx"]["error"])
             if first["type"] == "value_error"
-            else _format_validation(first)
+            else format_validation(first)
         )
         if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
             missing = first["type"] == "union_tag_not_found"

@@ -260,9 +260,9 @@ def _result(
 def write_best_spec(spec_text: str, overrides: dict[str, Any], path: Path, note: str) -> Path:
     """The spec with the best values set in place (its comments kept), ready for
     ``metricwrap train``."""
-    from ..loader import _yaml, apply_overrides
+    from ..loader import apply_overrides, yaml_rt
 
-    y = _yaml()
+    y = yaml_rt()
     doc = y.load(spec_text)
     apply_overrides(doc, overrides)
     doc.yaml_set_start_comment(
