@@ -81,23 +81,14 @@ def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
 
 
 def header(title: str, command: str) -> list[str]:
-    import platform
+    from bench.provenance import git_commit, machine
 
-    commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if ln.startswith("model name")
-        ),
-        "unknown",
-    )
     return [
         f"# {title}",
         "",
         f"- command: `{command}`",
-        f"- commit: {commit}",
+        f"- commit: {git_commit('agents', 'metrics', 'metricwrap', 'specs', 'bench/*.py')}",
         f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
-        f"- machine: {platform.node()}, nproc={subprocess.getoutput('nproc')}, {cpu}",
+        f"- machine: {machine()}",
         "",
     ]

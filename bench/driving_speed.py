@@ -18,7 +18,6 @@ import os
 import platform
 import pstats
 import statistics
-import subprocess
 import sys
 import time
 import warnings
@@ -28,6 +27,7 @@ from pathlib import Path
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers racetrack-v0)
 
+from bench.provenance import cpu_model, git_commit
 from metricwrap.envs.driving import DrivingLoopEnv
 
 TARGET = 400.0  # steps/s, single process, default configuration
@@ -65,35 +65,6 @@ def measure(env: gym.Env, steps: int, seed: int) -> float:
         if terminated or truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def git_commit() -> str:
-    root = Path(__file__).resolve().parent.parent
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"],
-        check=False,
-        capture_output=True,
-        text=True,
-        cwd=root,
-    ).stdout.strip()
-    dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--", "metricwrap/envs/driving", "bench/driving_speed.py"],
-        check=False,
-        capture_output=True,
-        text=True,
-        cwd=root,
-    ).stdout.strip()
-    return f"{commit} (driving/bench files modified)" if dirty else commit
 
 
 def profile_parts(steps: int, seed: int) -> tuple[float, list[tuple[str, float]]]:
@@ -147,7 +118,7 @@ def main() -> None:
         "# Driving loop speed",
         "",
         f"- Command: `{command.strip()}` (from the repository root)",
-        f"- Commit: {git_commit()}",
+        f"- Commit: {git_commit('metricwrap/envs/driving', 'bench/driving_speed.py')}",
         f"- Date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
         f"- Machine: {machine}",
         f"- Method: {method}",

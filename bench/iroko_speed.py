@@ -15,10 +15,8 @@ from __future__ import annotations
 import cProfile
 import datetime
 import io
-import platform
 import pstats
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.provenance import git_commit, machine  # noqa: E402 (after the sys.path insert)
 from metricwrap.envs.iroko import IrokoEnv  # noqa: E402 (after the sys.path insert)
 
 TARGET = 5_000
@@ -114,40 +113,14 @@ def profile(topology: str, traffic: str) -> str:
     return "\n".join(lines[start : start + 9])
 
 
-def machine() -> str:
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if ln.startswith("model name")
-        ),
-        platform.processor(),
-    )
-    nproc = subprocess.run(["nproc"], capture_output=True, text=True, check=True).stdout.strip()
-    return f"{cpu}, nproc={nproc}, Python {platform.python_version()}, numpy {np.__version__}"
-
-
 def main() -> None:
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--", "metricwrap/envs/iroko", "bench/iroko_speed.py"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
+    commit = git_commit("metricwrap/envs/iroko", "bench/iroko_speed.py")
     config = IrokoEnv().config
     lines = [
         "# IrokoEnv speed",
         "",
         "Command: `.venv/bin/python bench/iroko_speed.py`",
-        f"Commit: `{commit}`{' (Iroko code modified since)' if dirty else ''}",
+        f"Commit: `{commit}`",
         f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
         f"Machine: {machine()} (shared with other jobs: numbers are noisy)",
         (

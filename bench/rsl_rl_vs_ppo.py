@@ -23,7 +23,6 @@ import datetime
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,6 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.provenance import cpu_model, git_commit  # noqa: E402 (after the sys.path insert)
 from metricwrap.loader import load_spec  # noqa: E402 (after the sys.path insert)
 from metricwrap.train import train  # noqa: E402 (after the sys.path insert)
 
@@ -76,48 +76,6 @@ def run(method: str, spec_path: str, steps: int, out: Path) -> dict:
     }
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def git_commit() -> str:
-    commit = (
-        subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            check=False,
-        ).stdout.strip()
-        or "unknown"
-    )
-    dirty = subprocess.run(
-        [
-            "git",
-            "status",
-            "--porcelain",
-            "--",
-            "agents/rsl_rl.py",
-            "agents/rsl_rl_env.py",
-            "agents/ppo.py",
-            "specs/hopper.yaml",
-            "specs/hopper_rsl_rl.yaml",
-            "bench/rsl_rl_vs_ppo.py",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=False,
-    ).stdout.strip()
-    return f"{commit} (backend/bench files modified)" if dirty else commit
-
-
 def main() -> None:
     results = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -136,7 +94,7 @@ def main() -> None:
         "# rsl_rl backend vs built-in ppo backend (Hopper-v5)",
         "",
         "- Command: `.venv/bin/python bench/rsl_rl_vs_ppo.py`",
-        f"- Commit: {git_commit()}",
+        f"- Commit: {git_commit('agents', 'bench/rsl_rl_vs_ppo.py')}",
         f"- Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
         (
             f"- Machine: {cpu_model()}, nproc={os.cpu_count()}, Python "

@@ -11,9 +11,7 @@ steps include every candidate rollout and candidate evaluation.
 from __future__ import annotations
 
 import argparse
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -23,6 +21,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from bench.provenance import git_commit, machine  # noqa: E402 (after the sys.path insert)
 
 COMMON = {
     "agent.params.num_steps": 2048,
@@ -81,16 +81,6 @@ def run_ours(method: str, steps: int, seed: int) -> dict:
     return out
 
 
-def machine() -> str:
-    cpu = "unknown"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    nproc = subprocess.getoutput("nproc")
-    return f"{platform.node()}, {torch.get_num_threads()} torch thread(s), nproc={nproc}, {cpu}"
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=20480)
@@ -118,7 +108,7 @@ def main() -> None:
     lr_ratio = fps["ppo"] / fps["lr4gpm"]
     lr = results["lr4gpm"][-1]
     total = lr["seconds"]
-    commit = subprocess.getoutput(f"git -C {ROOT} rev-parse --short HEAD")
+    commit = git_commit("agents", "metrics", "metricwrap", "bench/*.py")
     lines = [
         "# Throughput: our PPO and LR4GPM vs Stable-Baselines3 PPO (Hopper-v5)",
         "",
@@ -126,7 +116,7 @@ def main() -> None:
         f"--steps {args.steps} --repeats {args.repeats}`",
         f"- commit: {commit}",
         f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
-        f"- machine: {machine()}",
+        f"- machine: {machine()}, 1 torch thread",
         "- setting: 1 env, rollout 2048, minibatch 64, 10 epochs, MLP (64, 64), periodic "
         "evaluation excluded; medians over repeats, interleaved",
         "",

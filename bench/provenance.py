@@ -1,0 +1,44 @@
+"""Where a benchmark number came from: the commit (and whether the measured code had
+uncommitted changes), the machine, the software."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def git_commit(*paths: str) -> str:
+    """Short HEAD, flagged when any of ``paths`` (the measured code) has uncommitted changes."""
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=ROOT, capture_output=True, text=True, check=False
+        ).stdout.strip()
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = git("status", "--porcelain", "--", *paths) if paths else ""
+    return f"{commit} (with uncommitted changes in {', '.join(paths)})" if dirty else commit
+
+
+def machine() -> str:
+    import numpy
+    import torch
+
+    return (
+        f"{platform.node()}, {cpu_model()}, nproc={os.cpu_count()}, Python "
+        f"{platform.python_version()}, numpy {numpy.__version__}, torch {torch.__version__}"
+    )
