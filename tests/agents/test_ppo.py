@@ -127,12 +127,17 @@ def test_learns_continuous_target():
 def test_actions_are_rescaled_onto_finite_bounds():
     # u ∈ [-1, 1] ↦ low + (u + 1)·(high − low)/2; outside [-1, 1] it is clipped first
     agent = PPOAgent(Box(-1, 1, (1,)), Box(0.001, 1.0, (2,)), 1, PPOConfig(hidden_sizes=[4]), 0)
-    np.testing.assert_allclose(agent._env_actions(np.array([[0.0, 1.0], [-3.0, 0.5]])),
-                               [[0.5005, 1.0], [0.001, 0.75025]], rtol=1e-6)
-    np.testing.assert_allclose(agent.act(np.zeros((1, 1), np.float32), deterministic=True),
-                               [[0.5005, 0.5005]], rtol=1e-6)
-    unbounded = PPOAgent(Box(-1, 1, (1,)), Box(-np.inf, np.inf, (1,)), 1,
-                         PPOConfig(hidden_sizes=[4]), 0)
+    np.testing.assert_allclose(
+        agent._env_actions(np.array([[0.0, 1.0], [-3.0, 0.5]])),
+        [[0.5005, 1.0], [0.001, 0.75025]],
+        rtol=1e-6,
+    )
+    np.testing.assert_allclose(
+        agent.act(np.zeros((1, 1), np.float32), deterministic=True), [[0.5005, 0.5005]], rtol=1e-6
+    )
+    unbounded = PPOAgent(
+        Box(-1, 1, (1,)), Box(-np.inf, np.inf, (1,)), 1, PPOConfig(hidden_sizes=[4]), 0
+    )
     assert unbounded._env_actions(np.array([[5.0]])).tolist() == [[5.0]]  # no finite bounds
 
 
