@@ -13,7 +13,6 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from metricwrap.metrics import Metric
 
 from bench.compare import ROOT, Method, header, run_matrix, table
 from metricwrap.check import info_keys
@@ -26,6 +25,7 @@ from metricwrap.envs.iroko import (
     UniformController,
 )
 from metricwrap.loader import load_spec
+from metricwrap.metrics import Metric
 from metricwrap.plot import plot_runs
 from metricwrap.runner import EnvRunner, StepCounter
 from metricwrap.train.evaluate import evaluate

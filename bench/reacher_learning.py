@@ -12,12 +12,12 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from metricwrap.metrics import Metric
 
 from bench.compare import ROOT, Method, header, run_matrix, table
 from metricwrap.check import info_keys
 from metricwrap.envs import make_vector_env
 from metricwrap.loader import load_spec
+from metricwrap.metrics import Metric
 from metricwrap.plot import plot_runs
 from metricwrap.runner import EnvRunner, StepCounter
 from metricwrap.train.evaluate import RandomPolicy, evaluate

@@ -7,8 +7,8 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from metricwrap.metrics import CATALOG, Metric, certify
 
+from metricwrap.metrics import CATALOG, Metric, certify
 from metricwrap.spec import MetricSpec
 
 

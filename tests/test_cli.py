@@ -108,3 +108,19 @@ def test_plot_aggregates_seeds_with_se_and_sd(tmp_path):
     summary = plot_runs([tmp_path / "exp/ppo-s0", tmp_path / "exp/ppo-s1"], out)
     assert out.stat().st_size > 1000
     assert summary == {"exp/ppo": {"mean": 3.0, "n": 2, "se": pytest.approx(1.0)}}
+
+
+def test_eval_reports_the_saved_policy_on_the_true_metric(tmp_path):
+    from metricwrap.loader import load_spec_text
+    from metricwrap.train import train
+
+    spec = load_spec_text(
+        SPEC.format(extra="sum(reward)") + "train:\n  method: ppo\n  total_steps: 600\n"
+        "  eval_every: 600\n  eval_sets: 1\nagent:\n  params: {num_steps: 200}\n"
+    )
+    run = train(spec, seed=0, run_dir=tmp_path / "run", progress=False).run_dir
+    proc = run_cli("eval", str(run), "--sets", "2")
+    assert proc.returncode == 0, proc.stderr
+    out = " ".join(proc.stdout.split())
+    assert "metric ρ =" in out and "s.e. over 2 sets" in out and "mean ret =" in out
+    assert run_cli("eval", str(tmp_path)).returncode == 2  # not a run directory: one line, exit 2

@@ -4,8 +4,8 @@ sampling's selection, the target network's soft update."""
 import numpy as np
 import pytest
 import torch
-from metricwrap.metrics import Metric
 
+from metricwrap.metrics import Metric
 from metricwrap.replay import TrajectoryBuffer
 from metricwrap.reward import RewardLearner, diversity, optimistic_sets, soft_update
 from metricwrap.spec import MetricSpec, RewardSpec

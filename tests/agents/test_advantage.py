@@ -6,6 +6,7 @@ import doctest
 
 import pytest
 import torch
+
 from metricwrap.agents import advantage as advantage_module
 from metricwrap.agents import normalizer as normalizer_module
 from metricwrap.agents.advantage import chain_rule_advantage, estimate_j_hat, gae, paper_advantage

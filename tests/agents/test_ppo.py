@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.spaces import Box, Discrete
+
 from metricwrap.agents import PPOAgent, PPOConfig, Rollout
 
 

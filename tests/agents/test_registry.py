@@ -7,10 +7,11 @@ import importlib.metadata
 import sys
 import types
 
-import metricwrap.agents
 import pydantic
 import pytest
 from gymnasium.spaces import Box
+
+import metricwrap.agents
 from metricwrap.agents import (
     AgentBackend,
     Backend,

@@ -15,9 +15,9 @@ import pytest
 import torch
 from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
 from metricwrap.agents import registry
 from metricwrap.agents.rsl_rl import BACKEND, MissingExtraError, RslRlAgent, RslRlConfig
-
 from metricwrap.errors import UserError
 from metricwrap.runner import EnvRunner, StepCounter
 
