@@ -13,7 +13,6 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -26,6 +25,7 @@ from .advantage import chain_rule_advantage, estimate_j_hat, gae, paper_advantag
 from .networks import MLP, Actor, NumpyActor
 from .normalizer import RunningNormalizer
 from .protocol import Backend
+from .rollout import Rollout
 
 
 class PPOConfig(pydantic.BaseModel, extra="forbid"):
@@ -62,46 +62,6 @@ class PPOConfig(pydantic.BaseModel, extra="forbid"):
         description="map the Gaussian's [-1, 1] onto finite Box bounds [low, high] (the "
         "identity for MuJoCo's [-1, 1]); False clips samples to the bounds instead",
     )
-
-
-@dataclass
-class Rollout:
-    """One rollout, time-major: T steps of N envs. Observations are raw (un-normalised).
-
-    Attributes:
-        obs: ``(T, N, obs_dim)`` float32, s_t.
-        actions: ``(T, N, act_dim)`` float32 unclipped samples (Discrete: ``(T, N)`` int64).
-        env_actions: ``(T, N, act_dim)`` float32 actions the env received, clipped to the bounds
-            (Discrete: one-hot ``(T, N, n)``) — the reward network's input.
-        logprobs: ``(T, N)`` log π(a_t | s_t) of the behaviour policy.
-        values: ``(T, N, D)`` critic outputs V(s_t).
-        terminated: ``(T, N)`` bool.
-        truncated: ``(T, N)`` bool.
-        bootstrap_values: ``(T, N, D)`` V(final_obs_t) where truncated, else 0.
-        next_value: ``(N, D)`` V of the observation after the last step.
-        env_reward: ``(T, N)`` float32, the env's own reward.
-        episode_start: ``(T, N)`` bool, obs_t is the first observation of an episode.
-    """
-
-    obs: torch.Tensor
-    actions: torch.Tensor
-    env_actions: torch.Tensor
-    logprobs: torch.Tensor
-    values: torch.Tensor
-    terminated: torch.Tensor
-    truncated: torch.Tensor
-    bootstrap_values: torch.Tensor
-    next_value: torch.Tensor
-    env_reward: torch.Tensor
-    episode_start: torch.Tensor
-
-    @property
-    def num_steps(self) -> int:
-        return self.logprobs.shape[0]
-
-    @property
-    def num_envs(self) -> int:
-        return self.logprobs.shape[1]
 
 
 class PPOAgent:

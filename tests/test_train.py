@@ -16,7 +16,6 @@ import torch
 from metricwrap.errors import RunError
 from metricwrap.loader import load_spec_text
 from metricwrap.train import checkpoint, train
-from metricwrap.train.loop import window
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -227,10 +226,10 @@ def test_rollout_window_bootstraps_at_its_end():
         env_reward=torch.zeros(T, N),
         episode_start=torch.zeros(T, N, dtype=torch.bool),
     )
-    w = window(ro, 1, 3)
+    w = ro.window(1, 3)
     assert w.num_steps == 3 and w.values[:, 0, 0].tolist() == [1.0, 2.0, 3.0]
     assert w.next_value.item() == 4.0
-    assert window(ro, 3, 3).next_value.item() == 99.0
+    assert ro.window(3, 3).next_value.item() == 99.0
 
 
 @pytest.mark.slow

@@ -49,14 +49,6 @@ def derive_seed(seed: int, *keys: int) -> int:
 _RESET, _EVAL, _SELECT, _RANDOM = 1, 2, 3, 4
 
 
-def window(rollout: Any, start: int, length: int) -> Any:
-    """Rows ``[start, start + length)`` of a rollout, bootstrapped at the window's end."""
-    end = start + length
-    fields = {k: v[start:end] for k, v in vars(rollout).items() if k != "next_value"}
-    next_value = rollout.values[end] if end < rollout.num_steps else rollout.next_value
-    return type(rollout)(**fields, next_value=next_value)
-
-
 class Trainer:
     """Holds every piece of training state; :meth:`state_dict` is the whole checkpoint."""
 
@@ -198,7 +190,7 @@ class Trainer:
             )
         half = max(1, last.num_steps // 2)
         start = int(self.rng.integers(0, last.num_steps - half + 1))
-        part = window(last, start, half)
+        part = last.window(start, half)
         t0 = time.perf_counter()
         _checked(
             cand.update(part, self.reward.rewards(part.obs, part.env_actions), rho_hat),
