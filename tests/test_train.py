@@ -266,3 +266,12 @@ def test_lr4gpm_on_a_discrete_action_env(tmp_path):
     )
     result = train(spec, seed=0, run_dir=tmp_path / "cartpole", progress=False)
     assert result.env_steps >= 3000 and np.isfinite(result.final_metric)
+
+
+def test_single_reward_with_a_known_form_spec_learns_a_polynomial(tmp_path):
+    spec = load_spec_text(
+        TINY.replace("  updates: 4\n", "  updates: 4\n  aggregator: {family: known_form}\n")
+        + "  method: single_reward\n"
+    )
+    result = train(spec, seed=0, run_dir=tmp_path / "single", progress=False)
+    assert np.isfinite(result.final_metric)

@@ -14,8 +14,8 @@ engine can call it. One outer iteration of ``lr4gpm`` (and ``single_reward``, D'
 ``ppo`` trains on the env's own (or an engineered) reward; ``reinforce`` follows the exact
 gradient of ρ(E[ν]) with whole-episode weights ∇ρ(ν̄)·(ν(η) − ν̄).
 
-Every sub-env is reset with a seed derived from (seed, iteration) at each checkpoint boundary,
-so a run resumed from a checkpoint continues exactly as the uninterrupted run would have.
+Every sub-env is reset with a seed derived from (seed, iteration) at the start of every outer
+iteration, so a run resumed from a checkpoint continues exactly as the uninterrupted run would.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from ..metrics import Metric
 from ..replay import TrajectoryBuffer
 from ..reward import RewardLearner
 from ..runner import EnvRunner, StepCounter
-from ..spec import Spec
+from ..spec import PolynomialAggregator, Spec
 from .evaluate import RandomPolicy, attach_nu, collect_episodes, evaluate
 
 
@@ -80,11 +80,15 @@ class Trainer:
         self.gamma = float(getattr(self.agent.config, "gamma", 0.99))
         self.reward: RewardLearner | None = None
         if self.method in ("lr4gpm", "single_reward"):
+            reward_spec = spec.reward
+            if self.reward_dim != self.metric.dim and reward_spec.aggregator.family == "known_form":
+                # one scalar reward cannot feed the declared ρ of D > 1 components: learn ρ̂
+                reward_spec = reward_spec.model_copy(update={"aggregator": PolynomialAggregator()})
             self.reward = RewardLearner(
                 self.obs_dim,
                 self.act_dim,
                 self.metric,
-                spec.reward,
+                reward_spec,
                 self.gamma,
                 dim=self.reward_dim,
                 seed=derive_seed(seed, 5),
@@ -97,9 +101,7 @@ class Trainer:
         self.last_eval: dict[str, float] = {}
 
     def _reward_dim(self) -> int:
-        if self.method in ("ppo", "reinforce"):
-            return 1
-        if self.method == "single_reward":
+        if self.method in ("ppo", "reinforce", "single_reward"):
             return 1
         return self.spec.reward.dim or self.metric.dim
 
