@@ -161,10 +161,12 @@ def test_sweep_two_configurations_two_seeds(ray_address, tmp_path):
     assert (out / "curves.png").stat().st_size > 0
 
 
-def test_failing_configuration_is_reported(ray_address, tmp_path):
+def test_failing_configuration_is_reported(ray_address, tmp_path, monkeypatch):
     out = tmp_path / "sweep"
-    _cli("sweep", str(TINY), "--seeds", "1", "--set", f"{LR}=0.001,-1", "--out", str(out))
+    monkeypatch.chdir(tmp_path)  # a relative --out: Ray runs trials in their own working dirs
+    _cli("sweep", str(TINY), "--seeds", "1", "--set", f"{LR}=0.001,-1", "--out", "sweep")
     good, bad = _summary(out)["configurations"]
+    assert (out / good["label"] / "seed0" / "metrics.csv").exists()
     assert good["n"] == 1 and good["failed"] == 0 and math.isfinite(good["mean"])
     assert bad["n"] == 0 and bad["failed"] == 1 and bad["mean"] is None
     assert "tiny.yaml" in bad["errors"][0] and "learning_rate" in bad["errors"][0]

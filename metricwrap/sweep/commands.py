@@ -92,7 +92,8 @@ def sweep(
     from .summary import FAILED, INTERRUPTED, TrialOutcome
 
     text = _read(spec)
-    out = out or Path("sweeps") / spec.stem
+    # absolute: Ray Tune runs each trial in its own working directory
+    out = (out or Path("sweeps") / spec.stem).resolve()
     grid = _grid(set)
     trials = expand_grid(grid, range(seeds), out)
     if not resume and any((Path(t.run_dir) / "metrics.csv").exists() for t in trials):
@@ -174,7 +175,7 @@ def tune(
     from .tune import run_search
 
     text = _read(spec)
-    out = out or Path("tune") / spec.stem
+    out = (out or Path("tune") / spec.stem).resolve()
     fixed = dict(parse_override(s) for s in set or [])
     threads = load_spec_text(text, str(spec), fixed).train.torch_threads
     search_space = load_space(space)
