@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -11,10 +10,10 @@ from gymnasium.vector import AutoresetMode
 
 from ..spec import Spec
 from ..trajectory import EpisodeRecorder
-from .online import OnlineReward
+from .online import OnlineReward, OnlineState
 
 
-class MetricReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Replaces the env's reward with the reward learned from ``spec``'s metric.
 
     ``step`` returns, for the action a_t taken in s_t (the observation of the previous
@@ -105,16 +104,3 @@ class MetricReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The info fields ν reads, shaped as a one-env vector info."""
         keys = info if self.online.info_keys is None else self.online.info_keys & set(info)
         return {k: [info[k]] for k in keys}
-
-    def state_dict(self) -> dict:
-        """The online reward learning state (see :meth:`OnlineReward.state_dict`)."""
-        return self.online.state_dict()
-
-    def load_state_dict(self, state: dict) -> None:
-        self.online.load_state_dict(state)
-
-    def save(self, path: str | Path) -> None:
-        self.online.save(path)
-
-    def load(self, path: str | Path) -> None:
-        self.online.load(path)

@@ -262,3 +262,23 @@ class OnlineReward:
     def load(self, path: str | Path) -> None:
         """Restore what :meth:`save` wrote (``weights_only=True``: no code runs)."""
         self.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+
+
+class OnlineState:
+    """What both wrappers expose of their :class:`OnlineReward` (``self.online``): its state,
+    to save and load with the learner's own checkpoints."""
+
+    online: OnlineReward
+
+    def state_dict(self) -> dict:
+        """The online reward learning state (see :meth:`OnlineReward.state_dict`)."""
+        return self.online.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        self.online.load_state_dict(state)
+
+    def save(self, path: str | Path) -> None:
+        self.online.save(path)
+
+    def load(self, path: str | Path) -> None:
+        self.online.load(path)

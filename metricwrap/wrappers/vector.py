@@ -15,7 +15,6 @@ Autoreset (``env.metadata["autoreset_mode"]``):
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -24,10 +23,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from ..spec import Spec
 from ..trajectory import EpisodeRecorder, autoreset_mode
-from .online import OnlineReward
+from .online import OnlineReward, OnlineState
 
 
-class MetricRewardVector(gym.vector.VectorWrapper):
+class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
     """Replaces a vector env's rewards with the rewards learned from ``spec``'s metric.
 
     ``step`` returns ``(N,)`` float64 rewards w · r(s_t, a_t) (``vector=False``) or the
@@ -111,16 +110,3 @@ class MetricRewardVector(gym.vector.VectorWrapper):
         out["_env_reward"] = np.ones(self.num_envs, dtype=bool)
         reward = vec if self.vector else self.online.scalarize(vec).astype(np.float64)
         return obs, reward, terminated, truncated, out
-
-    def state_dict(self) -> dict:
-        """The online reward learning state (see :meth:`OnlineReward.state_dict`)."""
-        return self.online.state_dict()
-
-    def load_state_dict(self, state: dict) -> None:
-        self.online.load_state_dict(state)
-
-    def save(self, path: str | Path) -> None:
-        self.online.save(path)
-
-    def load(self, path: str | Path) -> None:
-        self.online.load(path)
