@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import keyword
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,6 +73,20 @@ class SpecSource:
             line, col = node.lc.key(last)
             return line + 1, col + 1
         return self.locate(path[:-1])
+
+    def unknown_field(
+        self, path: Sequence[str | int], allowed: Iterable[str] | None, what: str = "field"
+    ) -> SpecError:
+        """An ``extra="forbid"`` error at the offending key, listing what is expected."""
+        line, col = self.key_position(path)
+        expected = f" (expected one of: {', '.join(allowed)})" if allowed is not None else ""
+        return SpecError(
+            f"unknown {what} '{path[-1]}'{expected}",
+            file=self.file,
+            line=line,
+            col=col,
+            path=".".join(map(str, path)),
+        )
 
     def error(
         self, path: Sequence[str | int], message: str, col_in_value: int | None = None
@@ -192,20 +206,12 @@ def load_spec_text(
     try:
         spec = Spec.model_validate(plain(doc))
     except ValidationError as exc:
-        errors = exc.errors()
-        first = errors[0]
+        # an unknown field first: a misspelt key also makes its intended field "missing"
+        first = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
         loc = list(first["loc"])
         if first["type"] == "extra_forbidden":
             model = _model_at(Spec, loc[:-1])
-            allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
-            line, col = source.key_position(loc)
-            raise SpecError(
-                f"unknown field '{loc[-1]}'{allowed}",
-                file=file,
-                line=line,
-                col=col,
-                path=".".join(map(str, loc)),
-            ) from None
+            raise source.unknown_field(loc, model.model_fields if model else None) from None
         raise source.error(loc, format_validation(first)) from None
     spec._source = source
     resolve(spec)
@@ -278,15 +284,8 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> None:
         first = exc.errors()[0]
         loc = ["agent", "params", *first["loc"]]
         if first["type"] == "extra_forbidden":
-            line, col = src.key_position(loc)
-            allowed = ", ".join(backend.config_model.model_fields)
-            raise SpecError(
-                f"unknown parameter '{loc[-1]}' of backend '{backend.name}' "
-                f"(expected one of: {allowed})",
-                file=src.file,
-                line=line,
-                col=col,
-                path=".".join(map(str, loc)),
+            raise src.unknown_field(
+                loc, backend.config_model.model_fields, f"parameter of backend '{backend.name}':"
             ) from None
         raise src.error(loc, format_validation(first)) from None
     lr_r = spec.reward.learning_rate

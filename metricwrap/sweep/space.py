@@ -146,15 +146,7 @@ def load_space_text(text: str, file: str = "<space>") -> SearchSpace:
                 if len(loc) == 3 and loc[0] == "params"
                 else SearchSpace
             )
-            allowed = f" (expected one of: {', '.join(model.model_fields)})" if model else ""
-            line, col = source.key_position(loc)
-            raise SpecError(
-                f"unknown field '{loc[-1]}'{allowed}",
-                file=file,
-                line=line,
-                col=col,
-                path=".".join(map(str, loc)),
-            ) from None
+            raise source.unknown_field(loc, model.model_fields if model else None) from None
         message = (
             str(first["ctx"]["error"])
             if first["type"] == "value_error"
