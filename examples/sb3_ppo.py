@@ -13,14 +13,11 @@ from __future__ import annotations
 import argparse
 
 import gymnasium as gym
-import numpy as np
 import torch
 from stable_baselines3 import PPO
 
 import metricwrap
-from metricwrap.check import info_keys
 from metricwrap.loader import load_spec_text
-from metricwrap.trajectory import EpisodeRecorder
 
 SPIN = """
 env: {id: Pendulum-v1}
@@ -34,35 +31,9 @@ agent: {params: {gamma: 0.99}}    # γ of the learned returns: match the learner
 """
 
 
-def true_metric(act, env_id: str, metric: metricwrap.Metric, episodes: int, seed: int) -> float:
-    """ρ(mean ν) over fresh episodes of ``act(obs) -> action``."""
-    env = gym.make(env_id)
-    env.action_space.seed(seed)
-    rec = EpisodeRecorder(1, info_keys(metric), gym.vector.AutoresetMode.NEXT_STEP)
-    nus = []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        rec.start(obs[None])
-        done = []
-        while not done:
-            a = act(obs)
-            obs, r, term, trunc, info = env.step(a)
-            done = rec.add(
-                np.asarray(a)[None],
-                obs[None],
-                [r],
-                [term],
-                [trunc],
-                {key: [value] for key, value in info.items()},
-            )
-        nus.append(metric.nu(done[0].fields))
-    return metric.score(np.stack(nus))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spec", help="a YAML spec (default: the spin metric)")
-    parser.add_argument("--env", default="Pendulum-v1")
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="sb3_metric", help="prefix of the saved files")
@@ -70,18 +41,17 @@ def main() -> None:
     torch.set_num_threads(1)  # small networks: more threads only contend (10x slower here)
 
     spec = metricwrap.load_spec(args.spec) if args.spec else load_spec_text(SPIN, "spin.yaml")
-    metric = metricwrap.Metric(spec.metric)
-    env = metricwrap.wrap(gym.make(args.env), spec, refit_every=5, seed=args.seed)
+    env = metricwrap.wrap(gym.make(spec.env.id), spec, refit_every=5, seed=args.seed)
     model = PPO("MlpPolicy", env, n_steps=1024, batch_size=64, gamma=0.99, seed=args.seed)
 
-    space = gym.make(args.env).action_space
+    space = gym.make(spec.env.id).action_space
     space.seed(args.seed)
-    before = true_metric(lambda o: space.sample(), args.env, metric, 10, 1000)
+    before = metricwrap.score_policy(spec, lambda o: space.sample())
     print(f"random policy:  metric = {before:.3f}")
     model.learn(args.steps)
     policy = lambda o: model.predict(o, deterministic=True)[0]  # noqa: E731
     print(
-        f"trained policy: metric = {true_metric(policy, args.env, metric, 10, 1000):.3f} "
+        f"trained policy: metric = {metricwrap.score_policy(spec, policy):.3f} "
         f"({env.online.refits} reward refits, w = {env.online.weights.round(3)})"
     )
 

@@ -5,6 +5,7 @@ The public API; everything else is an implementation detail.
 
 from . import envs as _envs  # noqa: F401  (registers metricwrap/Iroko-v0, metricwrap/DrivingLoop-v0)
 from .errors import ExprError, RunError, SpecError, UserError
+from .evaluation import score_policy
 from .loader import load_spec
 from .metrics import Metric, certify
 from .spec import Spec
@@ -21,5 +22,6 @@ __all__ = [
     "UserError",
     "certify",
     "load_spec",
+    "score_policy",
     "wrap",
 ]

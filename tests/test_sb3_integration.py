@@ -8,14 +8,11 @@ policy (torque ≈ 0) ≈ 2.6; pumping energy in (torque along θ̇) reaches the
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 import pytest
 import torch
 
-from metricwrap import Metric, wrap
-from metricwrap.check import info_keys
+from metricwrap import score_policy, wrap
 from metricwrap.loader import load_spec_text
-from metricwrap.trajectory import EpisodeRecorder
 
 SPEC = """
 env: {id: Pendulum-v1}
@@ -31,24 +28,6 @@ BUDGET = 20_000  # env steps of PPO on the learned reward (about 20 s on 2 share
 EPISODES = 10  # fresh evaluation episodes, seeds 1000 ... 1009
 
 
-def true_metric(act, metric: Metric, seed: int = 1000) -> float:
-    """ρ(mean ν) over fresh episodes of ``act(obs) -> action``, recorded by metricwrap itself."""
-    env = gym.make("Pendulum-v1")
-    env.action_space.seed(seed)
-    rec = EpisodeRecorder(1, info_keys(metric), gym.vector.AutoresetMode.NEXT_STEP)
-    nus = []
-    for k in range(EPISODES):
-        obs, _ = env.reset(seed=seed + k)
-        rec.start(obs[None])
-        done = []
-        while not done:
-            a = act(obs)
-            obs, r, term, trunc, info = env.step(a)
-            done = rec.add(a[None], obs[None], [r], [term], [trunc], {})
-        nus.append(metric.nu(done[0].fields))
-    return metric.score(np.stack(nus))
-
-
 def train_and_score(seed: int) -> tuple[float, float, float, int]:
     """(random, untrained, trained) true metric and the number of refits, for one seed."""
     from stable_baselines3 import PPO
@@ -57,15 +36,18 @@ def train_and_score(seed: int) -> tuple[float, float, float, int]:
     torch.set_num_threads(1)
     try:
         spec = load_spec_text(SPEC, "spin.yaml")
-        metric = Metric(spec.metric)
         env = wrap(gym.make("Pendulum-v1"), spec, refit_every=5, seed=seed)
         model = PPO("MlpPolicy", env, n_steps=1024, batch_size=64, gamma=0.99, seed=seed)
         space = gym.make("Pendulum-v1").action_space
         space.seed(seed)
-        random_score = true_metric(lambda obs: space.sample(), metric)
-        untrained = true_metric(lambda obs: model.predict(obs, deterministic=True)[0], metric)
+        random_score = score_policy(spec, lambda obs: space.sample(), EPISODES)
+        untrained = score_policy(
+            spec, lambda obs: model.predict(obs, deterministic=True)[0], EPISODES
+        )
         model.learn(BUDGET)
-        trained = true_metric(lambda obs: model.predict(obs, deterministic=True)[0], metric)
+        trained = score_policy(
+            spec, lambda obs: model.predict(obs, deterministic=True)[0], EPISODES
+        )
     finally:
         torch.set_num_threads(threads)
     return random_score, untrained, trained, env.online.refits
