@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from bench.compare import ROOT, Method, header, run_matrix, table
-from metricwrap.check import info_keys
 from metricwrap.envs import make_vector_env
 from metricwrap.envs.iroko import (
     AIMDController,
@@ -57,7 +56,7 @@ def reference_scores(seed: int = 777) -> dict[str, tuple[float, float]]:
         ("AIMD (TCP-like)", AIMDController()),
         ("uniform full rate", UniformController()),
     ]:
-        runner = EnvRunner(make_vector_env(spec.env), StepCounter(), info_keys(metric))
+        runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
         ev = evaluate(
             ControllerPolicy(ctrl, runner), runner, metric, spec.train.eval_sets, "eval", seed
         )

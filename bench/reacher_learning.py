@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from bench.compare import ROOT, Method, header, run_matrix, table
-from metricwrap.check import info_keys
 from metricwrap.envs import make_vector_env
 from metricwrap.loader import load_spec
 from metricwrap.metrics import Metric
@@ -39,7 +38,7 @@ PPO_SETS = (
 def random_score(seed: int = 999) -> tuple[float, float]:
     spec = load_spec(ROOT / SPEC)
     metric = Metric(spec.metric)
-    runner = EnvRunner(make_vector_env(spec.env), StepCounter(), info_keys(metric))
+    runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
     ev = evaluate(RandomPolicy(runner), runner, metric, 20, "eval", seed)
     runner.envs.close()
     return ev.score, ev.stderr

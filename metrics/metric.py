@@ -119,6 +119,14 @@ class Metric:
             out |= c.fields
         return out
 
+    @property
+    def info_keys(self) -> set[str] | None:
+        """The env's info keys the components read (None: all, when user code may read any)."""
+        fields = self.fields
+        if "*" in fields:
+            return None
+        return {f.split(".", 1)[1] for f in fields if f.startswith("info.")}
+
     def nu(self, trajectory: Mapping[str, np.ndarray]) -> np.ndarray:
         """ν(η) of one recorded trajectory, shape ``(D,)``; raises ComponentError on NaN/inf."""
         out = np.empty(self.dim)

@@ -12,8 +12,10 @@ import numpy as np
 
 from .envs import make_vector_env
 from .metrics import Certificate, Metric
+from .runner import EnvRunner, StepCounter
 from .spec import Spec
-from .trajectory import EpisodeRecorder, Trajectory, autoreset_mode
+from .train.evaluate import RandomPolicy, collect_episodes
+from .trajectory import Trajectory
 
 
 @dataclass
@@ -29,34 +31,15 @@ class CheckReport:
         return sum(t.length for t in self.trajectories)
 
 
-def info_keys(metric: Metric) -> set[str] | None:
-    """The info keys a metric reads (None: all, when user code may read any)."""
-    fields = metric.fields
-    if "*" in fields:
-        return None
-    return {f.split(".", 1)[1] for f in fields if f.startswith("info.")}
-
-
 def random_episodes(
     spec: Spec, metric: Metric, episodes: int, seed: int, max_steps: int = 100_000
 ) -> list[Trajectory]:
     """``episodes`` whole episodes of a uniformly random policy in one env."""
-    envs = make_vector_env(spec.env, num_envs=1)
+    runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), metric.info_keys)
     try:
-        rec = EpisodeRecorder(1, info_keys(metric), autoreset_mode(envs))
-        obs, _ = envs.reset(seed=seed)
-        envs.action_space.seed(seed)
-        rec.start(obs)
-        done: list[Trajectory] = []
-        for _ in range(max_steps):
-            act = envs.action_space.sample()
-            nxt, r, term, trunc, info = envs.step(act)
-            done += rec.add(act, nxt, r, term, trunc, info)
-            if len(done) >= episodes:
-                break
-        return done
+        return collect_episodes(RandomPolicy(runner), runner, episodes, "random", seed, max_steps)
     finally:
-        envs.close()
+        runner.envs.close()
 
 
 def run_check(spec: Spec, episodes: int = 3, seed: int | None = None) -> CheckReport:

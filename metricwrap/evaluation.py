@@ -10,7 +10,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .check import info_keys
 from .errors import UserError
 from .loader import load_spec
 from .metrics import Metric
@@ -36,7 +35,7 @@ def score_policy(
     metric = Metric(spec.metric)
     env = gym.make(spec.env.id, **spec.env.kwargs)
     env.action_space.seed(seed)
-    rec = EpisodeRecorder(1, info_keys(metric), gym.vector.AutoresetMode.NEXT_STEP)
+    rec = EpisodeRecorder(1, metric.info_keys, gym.vector.AutoresetMode.NEXT_STEP)
     nus = []
     try:
         for k in range(episodes):

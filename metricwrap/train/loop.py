@@ -29,7 +29,6 @@ import numpy as np
 import torch
 
 from ..agents import registry
-from ..check import info_keys
 from ..envs import make_vector_env
 from ..errors import RunError
 from ..expr import StepExpr
@@ -57,7 +56,7 @@ class Trainer:
         self.method = spec.train.method
         self.metric = Metric(spec.metric)
         self.counter = StepCounter()
-        keys = info_keys(self.metric)
+        keys = self.metric.info_keys
         engineered = None
         if self.method == "ppo" and spec.train.engineered_reward:
             engineered = StepExpr(spec.train.engineered_reward, self.metric.params)
@@ -161,8 +160,8 @@ class Trainer:
                     self.agent.learn(self.runner, self.reward.rewards, rho_hat), "policy update"
                 )
             )
-        from_rollouts = self.runner.pop_finished() if o.rollout_trajectories else []
-        self.runner.pop_finished()
+        finished = self.runner.pop_finished()
+        from_rollouts = finished if o.rollout_trajectories else []
         t0 = time.perf_counter()
         new, cand_stats = self._optimistic_update(rho_hat)
         timing["time/candidates"] = time.perf_counter() - t0

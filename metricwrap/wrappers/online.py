@@ -29,7 +29,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..check import info_keys
 from ..errors import RunError
 from ..metrics import ComponentError, Metric
 from ..replay import TrajectoryBuffer
@@ -101,7 +100,7 @@ class OnlineReward:
             )
         self.spec = spec
         self.metric = Metric(spec.metric)
-        self.info_keys = info_keys(self.metric)
+        self.info_keys = self.metric.info_keys
         self.action_space = action_space
         self.obs_dim, self.act_dim = _obs_dim(observation_space), _action_dim(action_space)
         self.gamma = float(spec.agent.params.get("gamma", 0.99))
