@@ -17,6 +17,7 @@ import argparse
 import json
 import subprocess
 from dataclasses import dataclass
+from pathlib import Path
 
 from bench.compare import ROOT
 
@@ -78,6 +79,21 @@ class Sweep:
     spec: str
     sets: tuple[str, ...] = ()
 
+    def out(self, steps: int) -> Path:
+        """``bench/runs/reproduce/<name>-<budget>``: two budgets never share a folder, and
+        two suites asking for the same runs (the driving ablation's full LR4GPM is the
+        estimator study's chain-rule arm) share one."""
+        return OUT / f"{self.name}-{budget(steps)}"
+
+
+def budget(steps: int) -> str:
+    """1000000 → '1M', 60000 → '60k'."""
+    if steps % 1_000_000 == 0:
+        return f"{steps // 1_000_000}M"
+    if steps % 1000 == 0:
+        return f"{steps // 1000}k"
+    return str(steps)
+
 
 def ppo_sets(env: str) -> tuple[str, ...]:
     params = dict(PPO_TABLE[env])
@@ -85,6 +101,9 @@ def ppo_sets(env: str) -> tuple[str, ...]:
     return ("train.method=ppo",) + tuple(
         f"agent.params.{k}={json.dumps(v)}" for k, v in params.items()
     )
+
+
+ESTIMATOR_SPECS = ("reacher", "iroko", "driving")
 
 
 def suite(name: str, envs: list[str]) -> list[Sweep]:
@@ -98,18 +117,27 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             )
         ]
     if name == "ablation":
-        return [Sweep(f"driving-{k}", "specs/driving.yaml", v) for k, v in ABLATIONS.items()]
-    if name == "estimators":
         return [
-            Sweep(f"{spec}-{est}", f"specs/{spec}.yaml", (f"agent.params.advantage={est}",))
-            for spec in ("reacher", "iroko", "driving")
-            for est in ("paper", "chain_rule")
+            Sweep("driving-lr4gpm" if k == "full" else f"driving-{k}", "specs/driving.yaml", v)
+            for k, v in ABLATIONS.items()
+        ]
+    if name == "estimators":
+        # chain_rule is the default advantage: its arm is the plain LR4GPM sweep
+        return [
+            s
+            for spec in envs
+            for s in (
+                Sweep(f"{spec}-lr4gpm", f"specs/{spec}.yaml"),
+                Sweep(
+                    f"{spec}-lr4gpm-paper", f"specs/{spec}.yaml", ("agent.params.advantage=paper",)
+                ),
+            )
         ]
     raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, estimators)")
 
 
 def run(sweep: Sweep, seeds: int, steps: int, concurrent: int) -> None:
-    out = OUT / sweep.name
+    out = sweep.out(steps)
     cmd = [
         str(ROOT / ".venv/bin/metricwrap"),
         "sweep",
@@ -126,17 +154,17 @@ def run(sweep: Sweep, seeds: int, steps: int, concurrent: int) -> None:
     for s in sweep.sets:
         cmd += ["--set", s]
     if out.exists():
-        cmd.append("--resume")
+        cmd.append("--resume")  # refused if its finished trials had other --set values
     subprocess.run(cmd, cwd=ROOT, check=True)
 
 
-def aggregate(sweeps: list[Sweep]) -> list[str]:
+def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
     lines = [
         "| sweep | final metric (mean ± s.e.) | seeds | env steps (mean) |",
         "|---|---:|---:|---:|",
     ]
     for sw in sweeps:
-        summary = OUT / sw.name / "summary.json"
+        summary = sw.out(steps) / "summary.json"
         if not summary.exists():
             lines.append(f"| {sw.name} | not run | 0 | |")
             continue
@@ -144,12 +172,12 @@ def aggregate(sweeps: list[Sweep]) -> list[str]:
         for c in data["configurations"]:
             se = "" if c.get("se") is None else f" ± {c['se']:.3f}"
             mean = "failed" if c.get("mean") is None else f"{c['mean']:.3f}{se}"
-            steps = [
+            reached = [
                 t["env_steps"]
                 for t in data["trials"]
                 if t["label"] == c["label"] and t.get("env_steps")
             ]
-            shown = f"{sum(steps) // len(steps):,}" if steps else ""
+            shown = f"{sum(reached) // len(reached):,}" if reached else ""
             lines.append(f"| {sw.name} | {mean} | {c['n']} | {shown} |")
     return lines
 
@@ -157,17 +185,22 @@ def aggregate(sweeps: list[Sweep]) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--suite", required=True)
-    ap.add_argument("--envs", default="hopper,reacher,halfcheetah,walker2d")
+    ap.add_argument(
+        "--envs",
+        default=None,
+        help="mujoco: hopper,reacher,halfcheetah,walker2d; estimators: reacher,iroko,driving",
+    )
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--max-concurrent", type=int, default=2)
     ap.add_argument("--aggregate", action="store_true", help="only tabulate what exists")
     args = ap.parse_args()
-    sweeps = suite(args.suite, args.envs.split(","))
+    default = ",".join(PPO_TABLE if args.suite == "mujoco" else ESTIMATOR_SPECS)
+    sweeps = suite(args.suite, (args.envs or default).split(","))
     if not args.aggregate:
         for sw in sweeps:
             run(sw, args.seeds, args.steps, args.max_concurrent)
-    print("\n".join(aggregate(sweeps)))
+    print("\n".join(aggregate(sweeps, args.steps)))
 
 
 if __name__ == "__main__":

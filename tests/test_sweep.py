@@ -143,6 +143,34 @@ def test_missing_extra_is_one_line(monkeypatch, capsys):
         assert "pip install 'metricwrap[sweep]'" in capsys.readouterr().err
 
 
+def test_resume_refuses_trials_run_with_other_overrides(tmp_path, capsys):
+    from metricwrap.sweep.summary import DONE, TrialOutcome
+
+    out = tmp_path / "sweep"
+    run = out / "base" / "seed0"
+    run.mkdir(parents=True)
+    TrialOutcome("base", 0, str(run), DONE, {"train.total_steps": 100}, final=1.0).save()
+    with pytest.raises(SystemExit) as ex:
+        main(
+            [
+                "sweep",
+                str(TINY),
+                "--seeds",
+                "1",
+                "--out",
+                str(out),
+                "--resume",
+                "--set",
+                "train.total_steps=200",
+            ]
+        )
+    assert ex.value.code == 2
+    err = capsys.readouterr().err
+    assert "train.total_steps=100" in err and "train.total_steps=200" in err
+    assert "another --out" in err
+    assert TrialOutcome.load(run).final == 1.0  # the finished trial is untouched
+
+
 # ---- on Ray --------------------------------------------------------------------------------
 
 

@@ -101,6 +101,8 @@ def sweep(
             f"{out} already holds trials of a sweep: pass --resume to continue it, "
             f"or choose another --out"
         )
+    if resume:
+        _check_same_trials(trials)
     # the driver validates every configuration once: a value the spec rejects is reported in
     # the summary and never scheduled
     rejected: dict[str, str] = {}
@@ -146,6 +148,32 @@ def sweep(
             highlight=False,
         )
         sys.exit(130)  # as an interrupted command
+
+
+def _check_same_trials(trials: list[Any]) -> None:
+    """Refuse to resume into trials that finished under other overrides (another
+    ``--set train.total_steps=...``, say): keeping them would mix two experiments in one
+    summary."""
+    import json
+
+    from .summary import TrialOutcome
+
+    for t in trials:
+        previous = TrialOutcome.load(t.run_dir)
+        if previous is None:
+            continue
+        before = json.dumps(previous.overrides, sort_keys=True, default=str)
+        now = json.dumps(t.overrides, sort_keys=True, default=str)
+        if before != now:
+            raise UserError(
+                f"{t.run_dir} was run with --set {_show_overrides(previous.overrides)}; this "
+                f"sweep asks for {_show_overrides(t.overrides)}: resume with the same --set "
+                f"values, or choose another --out"
+            )
+
+
+def _show_overrides(overrides: dict[str, Any]) -> str:
+    return " ".join(f"{k}={v}" for k, v in overrides.items()) or "(none)"
 
 
 def tune(
