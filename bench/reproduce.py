@@ -14,14 +14,22 @@ reached, every env step counted.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import subprocess
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.compare import ROOT
+import numpy as np
+
+from bench.compare import ROOT, header
 
 OUT = ROOT / "bench/runs/reproduce"
+RESULTS = ROOT / "bench/results/reproduce"
+PROVENANCE = "provenance.jsonl"
+MEASURED = ("agents", "metrics", "metricwrap", "specs", "bench/*.py")
 
 # PPO on the true reward: the paper's standard-PPO table, per env
 PPO_TABLE = {
@@ -78,6 +86,8 @@ class Sweep:
     name: str
     spec: str
     sets: tuple[str, ...] = ()
+    group: str = ""  # the sweeps drawn in one figure and one table
+    label: str = ""  # the curve's name there
 
     def out(self, steps: int) -> Path:
         """``bench/runs/reproduce/<name>-<budget>``: two budgets never share a folder, and
@@ -112,13 +122,19 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             s
             for env in envs
             for s in (
-                Sweep(f"{env}-lr4gpm", f"specs/{env}.yaml"),
-                Sweep(f"{env}-ppo", f"specs/{env}.yaml", ppo_sets(env)),
+                Sweep(f"{env}-lr4gpm", f"specs/{env}.yaml", (), env, "lr4gpm"),
+                Sweep(f"{env}-ppo", f"specs/{env}.yaml", ppo_sets(env), env, "ppo (true reward)"),
             )
         ]
     if name == "ablation":
         return [
-            Sweep("driving-lr4gpm" if k == "full" else f"driving-{k}", "specs/driving.yaml", v)
+            Sweep(
+                "driving-lr4gpm" if k == "full" else f"driving-{k}",
+                "specs/driving.yaml",
+                v,
+                "driving-ablation",
+                k,
+            )
             for k, v in ABLATIONS.items()
         ]
     if name == "estimators":
@@ -127,9 +143,15 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             s
             for spec in envs
             for s in (
-                Sweep(f"{spec}-lr4gpm", f"specs/{spec}.yaml"),
                 Sweep(
-                    f"{spec}-lr4gpm-paper", f"specs/{spec}.yaml", ("agent.params.advantage=paper",)
+                    f"{spec}-lr4gpm", f"specs/{spec}.yaml", (), f"{spec}-estimators", "chain_rule"
+                ),
+                Sweep(
+                    f"{spec}-lr4gpm-paper",
+                    f"specs/{spec}.yaml",
+                    ("agent.params.advantage=paper",),
+                    f"{spec}-estimators",
+                    "paper",
                 ),
             )
         ]
@@ -155,31 +177,97 @@ def run(sweep: Sweep, seeds: int, steps: int, concurrent: int) -> None:
         cmd += ["--set", s]
     if out.exists():
         cmd.append("--resume")  # refused if its finished trials had other --set values
+    if len(seed_runs(sweep, steps)) < seeds:
+        record_start(out, cmd)
     subprocess.run(cmd, cwd=ROOT, check=True)
 
 
+def record_start(out: Path, cmd: list[str]) -> None:
+    """Append (commit, date, machine, command) to the sweep's ``provenance.jsonl``: the code
+    its runs were made with, whatever commit later aggregates them."""
+    from bench.provenance import git_commit, machine
+
+    out.mkdir(parents=True, exist_ok=True)
+    entry = {
+        "commit": git_commit(*MEASURED),
+        "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+        "machine": machine(),
+        "command": " ".join(c.replace(str(ROOT) + "/", "") for c in cmd),
+    }
+    with open(out / PROVENANCE, "a") as fh:
+        fh.write(json.dumps(entry) + "\n")
+
+
+def provenance(sweep: Sweep, steps: int) -> list[dict]:
+    path = sweep.out(steps) / PROVENANCE
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def seed_runs(sweep: Sweep, steps: int) -> list[Path]:
+    """The sweep's finished seeds (those with an outcome), in seed order."""
+    done = sweep.out(steps).glob("base/seed*/outcome.json")
+    return sorted((p.parent for p in done), key=lambda p: int(p.name[4:]))
+
+
+def mean_se(values: list[float]) -> str:
+    v = np.asarray(values, dtype=float)
+    se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
+    return f"{v.mean():.3f} ± {se:.3f}"
+
+
 def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
-    lines = [
-        "| sweep | final metric (mean ± s.e.) | seeds | env steps (mean) |",
-        "|---|---:|---:|---:|",
-    ]
+    """One table per group (final evaluation and mean of the last 3, mean ± s.e. over seeds;
+    env steps and wall time per run) and one learning-curve PNG per group, under
+    ``bench/results/reproduce/``; returns the markdown."""
+    from bench.compare import env_steps, final_metrics
+    from metricwrap.plot import plot_runs
+
+    lines: list[str] = []
+    groups: dict[str, list[Sweep]] = {}
     for sw in sweeps:
-        summary = sw.out(steps) / "summary.json"
-        if not summary.exists():
-            lines.append(f"| {sw.name} | not run | 0 | |")
-            continue
-        data = json.loads(summary.read_text())
-        for c in data["configurations"]:
-            se = "" if c.get("se") is None else f" ± {c['se']:.3f}"
-            mean = "failed" if c.get("mean") is None else f"{c['mean']:.3f}{se}"
-            reached = [
-                t["env_steps"]
-                for t in data["trials"]
-                if t["label"] == c["label"] and t.get("env_steps")
-            ]
-            shown = f"{sum(reached) // len(reached):,}" if reached else ""
-            lines.append(f"| {sw.name} | {mean} | {c['n']} | {shown} |")
+        groups.setdefault(sw.group, []).append(sw)
+    for group, members in groups.items():
+        name = f"{group}-{budget(steps)}"
+        lines += [
+            f"### {name}",
+            "",
+            "| sweep | label | final (mean ± s.e.) | last 3 (mean ± s.e.) | seeds "
+            "| per seed (final) "
+            "| env steps (mean) | wall s (mean) |",
+            "|---|---|---:|---:|---:|---|---:|---:|",
+        ]
+        runs: dict[Path, str] = {}
+        for sw in members:
+            done = seed_runs(sw, steps)
+            if not done:
+                lines.append(f"| {sw.name} | {sw.label} | not run | | 0 | | | |")
+                continue
+            runs.update({r: sw.label for r in done})
+            finals = [final_metrics(r) for r in done]
+            last3 = [final_metrics(r, last=3) for r in done]
+            walls = [wall_time(r) for r in done]
+            lines.append(
+                f"| {sw.out(steps).name} | {sw.label} | {mean_se(finals)} | {mean_se(last3)} "
+                f"| {len(done)} | {', '.join(f'{v:.3f}' for v in finals)} "
+                f"| {int(np.mean([env_steps(r) for r in done])):,} | {np.mean(walls):.0f} |"
+            )
+        starts = {(e["commit"], e["date"][:10]) for sw in members for e in provenance(sw, steps)}
+        if starts:
+            made = "; ".join(f"{c} on {d}" for c, d in sorted(starts, key=lambda x: x[1]))
+            lines += ["", f"Runs started at commit {made} (`{PROVENANCE}` in each sweep folder)."]
+        if runs:
+            png = RESULTS / f"{name}.png"
+            plot_runs(list(runs), png, title=f"{name} (mean, ± s.e., ± s.d.)", labels=runs)
+            lines += ["", f"![{name}]({png.name})"]
+        lines.append("")
     return lines
+
+
+def wall_time(run: Path) -> float:
+    with open(run / "metrics.csv") as fh:
+        return float(list(csv.DictReader(fh))[-1]["wall_time"])
 
 
 def main() -> None:
@@ -200,7 +288,14 @@ def main() -> None:
     if not args.aggregate:
         for sw in sweeps:
             run(sw, args.seeds, args.steps, args.max_concurrent)
-    print("\n".join(aggregate(sweeps, args.steps)))
+    lines = aggregate(sweeps, args.steps)
+    command = " ".join(["python -m bench.reproduce", *sys.argv[1:]])
+    report = RESULTS / f"{args.suite}-{args.envs or 'all'}-{budget(args.steps)}.md".replace(
+        ",", "+"
+    )
+    report.write_text("\n".join(header(f"reproduce: {args.suite} suite", command) + lines))
+    print("\n".join(lines))
+    print(f"→ {report.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

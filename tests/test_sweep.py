@@ -143,32 +143,43 @@ def test_missing_extra_is_one_line(monkeypatch, capsys):
         assert "pip install 'metricwrap[sweep]'" in capsys.readouterr().err
 
 
-def test_resume_refuses_trials_run_with_other_overrides(tmp_path, capsys):
+def _finished_trial(run: Path, overrides: dict) -> None:
     from metricwrap.sweep.summary import DONE, TrialOutcome
+    from metricwrap.train.rundir import RunDir
+
+    RunDir(run).write_spec(load_spec(TINY, overrides), seed=0)
+    TrialOutcome("base", 0, str(run), DONE, overrides, final=1.0).save()
+
+
+def test_resume_refuses_trials_run_with_other_overrides(tmp_path, capsys):
+    from metricwrap.sweep.summary import TrialOutcome
 
     out = tmp_path / "sweep"
     run = out / "base" / "seed0"
-    run.mkdir(parents=True)
-    TrialOutcome("base", 0, str(run), DONE, {"train.total_steps": 100}, final=1.0).save()
+    _finished_trial(run, {"train.total_steps": 100})
     with pytest.raises(SystemExit) as ex:
-        main(
-            [
-                "sweep",
-                str(TINY),
-                "--seeds",
-                "1",
-                "--out",
-                str(out),
-                "--resume",
-                "--set",
-                "train.total_steps=200",
-            ]
-        )
+        main(["sweep", str(TINY), "--seeds", "1", "--out", str(out), "--resume",
+              "--set", "train.total_steps=200"])  # fmt: skip
     assert ex.value.code == 2
-    err = capsys.readouterr().err
+    err = " ".join(capsys.readouterr().err.split())
     assert "train.total_steps=100" in err and "train.total_steps=200" in err
-    assert "another --out" in err
+    assert "(train.total_steps differ)" in err and "another --out" in err
     assert TrialOutcome.load(run).final == 1.0  # the finished trial is untouched
+
+
+def test_resume_accepts_an_explicit_default(tmp_path):
+    """--set of the value the trial already ran with (here the spec's own) is the same trial."""
+    from metricwrap.sweep.commands import _check_same_trials
+    from metricwrap.sweep.grid import expand_grid
+
+    out = tmp_path / "sweep"
+    steps = load_spec(TINY).train.total_steps
+    _finished_trial(out / "base" / "seed0", {})
+    same = expand_grid({"train.total_steps": [steps]}, range(1), out)
+    _check_same_trials(same, TINY.read_text(), str(TINY))  # no error
+    other = expand_grid({"train.total_steps": [steps + 1]}, range(1), out)
+    with pytest.raises(Exception, match="train.total_steps differ"):
+        _check_same_trials(other, TINY.read_text(), str(TINY))
 
 
 # ---- on Ray --------------------------------------------------------------------------------

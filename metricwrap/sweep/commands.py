@@ -102,7 +102,7 @@ def sweep(
             f"or choose another --out"
         )
     if resume:
-        _check_same_trials(trials)
+        _check_same_trials(trials, text, str(spec))
     # the driver validates every configuration once: a value the spec rejects is reported in
     # the summary and never scheduled
     rejected: dict[str, str] = {}
@@ -150,25 +150,44 @@ def sweep(
         sys.exit(130)  # as an interrupted command
 
 
-def _check_same_trials(trials: list[Any]) -> None:
-    """Refuse to resume into trials that finished under other overrides (another
+def _check_same_trials(trials: list[Any], text: str, spec_file: str) -> None:
+    """Refuse to resume into trials that finished under other settings (another
     ``--set train.total_steps=...``, say): keeping them would mix two experiments in one
-    summary."""
+    summary. Every key either sweep sets is compared between the finished run's resolved
+    ``spec.yaml`` and the spec this sweep resolves, so an explicit default matches its
+    omission."""
     import json
 
+    from ruamel.yaml import YAML
+
+    from ..loader import load_spec_text
     from .summary import TrialOutcome
 
+    def at(doc: Any, key: str) -> str:
+        for part in key.split("."):
+            doc = doc.get(part) if isinstance(doc, dict) else None
+        return json.dumps(doc, sort_keys=True, default=str)
+
+    resolved: dict[str, Any] = {}
     for t in trials:
         previous = TrialOutcome.load(t.run_dir)
-        if previous is None:
+        ran = Path(t.run_dir) / "spec.yaml"
+        if previous is None or not ran.exists():
             continue
-        before = json.dumps(previous.overrides, sort_keys=True, default=str)
-        now = json.dumps(t.overrides, sort_keys=True, default=str)
-        if before != now:
+        if t.label not in resolved:
+            try:
+                spec = load_spec_text(text, spec_file, t.overrides)
+            except SpecError:
+                continue  # reported with the rejected configurations
+            resolved[t.label] = json.loads(spec.model_dump_json())
+        before = YAML(typ="safe").load(ran.read_text())
+        keys = sorted({*previous.overrides, *t.overrides} - {"train.seed"})
+        changed = [k for k in keys if at(before, k) != at(resolved[t.label], k)]
+        if changed:
             raise UserError(
                 f"{t.run_dir} was run with --set {_show_overrides(previous.overrides)}; this "
-                f"sweep asks for {_show_overrides(t.overrides)}: resume with the same --set "
-                f"values, or choose another --out"
+                f"sweep asks for {_show_overrides(t.overrides)} ({', '.join(changed)} "
+                f"differ): resume with the same --set values, or choose another --out"
             )
 
 
