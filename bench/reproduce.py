@@ -114,6 +114,12 @@ def ppo_sets(env: str) -> tuple[str, ...]:
 
 
 ESTIMATOR_SPECS = ("reacher", "iroko", "driving")
+PAPER = "agent.params.advantage=paper"
+# specs/reacher.yaml learns an affine ρ̂ (known_form; ρ is the identity), for which the two
+# estimators are the same function: the study runs Reacher with the paper's quadratic ρ̂
+ESTIMATOR_BASE = {
+    "reacher": ("reacher-polynomial-lr4gpm", ("reward.aggregator.family=polynomial",)),
+}
 
 
 def suite(name: str, envs: list[str]) -> list[Sweep]:
@@ -139,22 +145,15 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
         ]
     if name == "estimators":
         # chain_rule is the default advantage: its arm is the plain LR4GPM sweep
-        return [
-            s
-            for spec in envs
-            for s in (
-                Sweep(
-                    f"{spec}-lr4gpm", f"specs/{spec}.yaml", (), f"{spec}-estimators", "chain_rule"
-                ),
-                Sweep(
-                    f"{spec}-lr4gpm-paper",
-                    f"specs/{spec}.yaml",
-                    ("agent.params.advantage=paper",),
-                    f"{spec}-estimators",
-                    "paper",
-                ),
-            )
-        ]
+        sweeps = []
+        for spec in envs:
+            base, sets = ESTIMATOR_BASE.get(spec, (f"{spec}-lr4gpm", ()))
+            group = f"{spec}-estimators"
+            sweeps += [
+                Sweep(base, f"specs/{spec}.yaml", sets, group, "chain_rule"),
+                Sweep(f"{base}-paper", f"specs/{spec}.yaml", (*sets, PAPER), group, "paper"),
+            ]
+        return sweeps
     raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, estimators)")
 
 
@@ -242,7 +241,7 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
         for sw in members:
             done = seed_runs(sw, steps)
             if not done:
-                lines.append(f"| {sw.name} | {sw.label} | not run | | 0 | | | |")
+                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | 0 | | | |")
                 continue
             runs.update({r: sw.label for r in done})
             finals = [final_metrics(r) for r in done]
