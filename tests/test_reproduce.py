@@ -1,0 +1,60 @@
+"""The reproduction suites (bench/reproduce.py): every sweep they issue is a valid spec that
+switches exactly what its name says, and budgets name their folders."""
+
+from __future__ import annotations
+
+import pytest
+
+from bench.reproduce import ESTIMATOR_SPECS, PPO_TABLE, budget, suite
+from metricwrap.loader import load_spec
+from metricwrap.sweep.commands import _grid
+from metricwrap.sweep.grid import configurations
+
+
+def _resolved(sweep, steps=1000):
+    (config,) = configurations(_grid([f"train.total_steps={steps}", *sweep.sets]))
+    return load_spec(sweep.spec, config.overrides)
+
+
+def test_budget_names():
+    assert [budget(n) for n in (1_000_000, 60_000, 2_000_000, 1500)] == ["1M", "60k", "2M", "1500"]
+
+
+@pytest.mark.parametrize(
+    "name,envs",
+    [("mujoco", list(PPO_TABLE)), ("ablation", []), ("estimators", list(ESTIMATOR_SPECS))],
+)
+def test_every_sweep_resolves(name, envs):
+    sweeps = suite(name, envs)
+    assert len({s.out(1000) for s in sweeps}) == len(sweeps)
+    for s in sweeps:
+        assert _resolved(s).train.total_steps == 1000
+
+
+def test_switches_do_what_they_say():
+    ab = {s.label: _resolved(s) for s in suite("ablation", [])}
+    full = ab["full"]
+    assert full.outer.candidates > 0 and full.outer.extra_sets > 0
+    assert full.reward.diversity.weight > 0 and full.reward.use_target
+    assert ab["no-optimistic-update"].outer.candidates == 0
+    assert ab["no-optimistic-sampling"].outer.extra_sets == 0
+    assert ab["no-reward-diversity"].reward.diversity.weight == 0
+    assert not ab["no-target-network"].reward.use_target
+    for d in ("wasserstein", "kl", "js"):
+        assert ab[f"diversity-{d}"].reward.diversity.distance == d
+    mujoco = {s.name: _resolved(s) for s in suite("mujoco", ["hopper"])}
+    assert mujoco["hopper-lr4gpm"].train.method == "lr4gpm"
+    assert mujoco["hopper-ppo"].train.method == "ppo"
+
+
+def test_estimator_arms_differ_only_in_the_advantage():
+    sweeps = suite("estimators", list(ESTIMATOR_SPECS))
+    for chain, paper in zip(sweeps[::2], sweeps[1::2]):
+        a, b = _resolved(chain).model_dump(), _resolved(paper).model_dump()
+        assert a["agent"]["params"].get("advantage", "chain_rule") == "chain_rule"
+        assert b["agent"]["params"]["advantage"] == "paper"
+        b["agent"]["params"].pop("advantage")
+        a["agent"]["params"].pop("advantage", None)
+        assert a == b
+        # a non-affine ρ̂: where the two estimators are one function the study says nothing
+        assert a["reward"]["aggregator"]["family"] == "polynomial"
