@@ -1,14 +1,18 @@
 """Reproduce the paper's claims through `metricwrap sweep` (resumable), then aggregate.
 
     .venv/bin/python -m bench.reproduce --suite mujoco --envs hopper --seeds 3 --steps 1000000
-    .venv/bin/python -m bench.reproduce --suite ablation --seeds 3 --steps 100000
-    .venv/bin/python -m bench.reproduce --suite estimators --seeds 3 --steps 200000
-    .venv/bin/python -m bench.reproduce --suite mujoco --aggregate     # tables from what exists
+    .venv/bin/python -m bench.reproduce --suite ablation --seeds 3 --steps 60000
+    .venv/bin/python -m bench.reproduce --suite estimators --envs iroko --seeds 3 --steps 100000
+    .venv/bin/python -m bench.reproduce --suite mujoco --envs walker2d --only walker2d-ppo ...
+    .venv/bin/python -m bench.reproduce --suite ablation --steps 60000 --aggregate
 
 Every suite is a list of sweeps (a spec, fixed `--set` values, seeds); each sweep's folder is
-`bench/runs/reproduce/<name>`; re-running a suite resumes it (finished trials are kept). The
-aggregate prints, per sweep, the final metric (mean ± s.e. over seeds) at the env steps the runs
-reached, every env step counted.
+`bench/runs/reproduce/<name>-<budget>`; re-running a suite resumes it (finished trials are
+kept; `metricwrap sweep` refuses a folder whose runs had other settings). Two invocations may
+run different sweeps at once (`--only`). Each invocation then aggregates its suite: per group,
+a table (final evaluation and mean of the last 3, mean ± s.e. over seeds, at the env steps the
+runs reached, every env step counted) and a learning-curve PNG under
+`bench/results/reproduce/`, with the commit each sweep was started at.
 """
 
 from __future__ import annotations
@@ -280,12 +284,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--max-concurrent", type=int, default=2)
+    ap.add_argument("--only", default=None, help="run only these sweeps (names, comma-separated)")
     ap.add_argument("--aggregate", action="store_true", help="only tabulate what exists")
     args = ap.parse_args()
     default = ",".join(PPO_TABLE if args.suite == "mujoco" else ESTIMATOR_SPECS)
     sweeps = suite(args.suite, (args.envs or default).split(","))
+    only = set(args.only.split(",")) if args.only else {sw.name for sw in sweeps}
+    if unknown := only - {sw.name for sw in sweeps}:
+        raise SystemExit(f"--only: no sweep {sorted(unknown)} in this suite")
     if not args.aggregate:
-        for sw in sweeps:
+        for sw in (sw for sw in sweeps if sw.name in only):
             run(sw, args.seeds, args.steps, args.max_concurrent)
     lines = aggregate(sweeps, args.steps)
     command = " ".join(["python -m bench.reproduce", *sys.argv[1:]])
