@@ -84,6 +84,15 @@ ABLATIONS = {
     "diversity-js": ("reward.diversity.distance=js",),
 }
 
+# the ablation figure's panels, as in the paper (full LR4GPM, L2 diversity, in each)
+PANELS = {
+    "driving-ablation": {
+        "optimistic": ["full", "no-optimistic-update", "no-optimistic-sampling"],
+        "diversity-target": ["full", "no-reward-diversity", "no-target-network"],
+        "distances": ["full", "diversity-wasserstein", "diversity-kl", "diversity-js"],
+    }
+}
+
 
 @dataclass(frozen=True)
 class Sweep:
@@ -214,16 +223,21 @@ def seed_runs(sweep: Sweep, steps: int) -> list[Path]:
     return sorted((p.parent for p in done), key=lambda p: int(p.name[4:]))
 
 
-def mean_se(values: list[float]) -> str:
+def mean_se(values: list[float]) -> tuple[float, float]:
     v = np.asarray(values, dtype=float)
-    se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
-    return f"{v.mean():.3f} ± {se:.3f}"
+    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
+def show(m: tuple[float, float]) -> str:
+    return f"{m[0]:.3f} ± {m[1]:.3f}"
 
 
 def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
     """One table per group (final evaluation and mean of the last 3, mean ± s.e. over seeds;
-    env steps and wall time per run) and one learning-curve PNG per group, under
-    ``bench/results/reproduce/``; returns the markdown."""
+    the difference of the last-3 means from the group's first sweep, ± the s.e. of a
+    difference, √(s.e.₁² + s.e.₂²); env steps and wall time per run) and learning-curve PNGs
+    (one per panel of :data:`PANELS`, else one per group) under ``bench/results/reproduce/``;
+    returns the markdown."""
     from bench.compare import env_steps, final_metrics
     from metricwrap.plot import plot_runs
 
@@ -236,34 +250,44 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
         lines += [
             f"### {name}",
             "",
-            "| sweep | label | final (mean ± s.e.) | last 3 (mean ± s.e.) | seeds "
-            "| per seed (final) "
-            "| env steps (mean) | wall s (mean) |",
-            "|---|---|---:|---:|---:|---|---:|---:|",
+            "| sweep | label | final (mean ± s.e.) | last 3 (mean ± s.e.) | Δ last 3 vs "
+            f"{members[0].label} | seeds | per seed (final) | env steps (mean) | wall s (mean) |",
+            "|---|---|---:|---:|---:|---:|---|---:|---:|",
         ]
-        runs: dict[Path, str] = {}
+        runs: dict[str, list[Path]] = {}
+        reference: tuple[float, float] | None = None
         for sw in members:
             done = seed_runs(sw, steps)
             if not done:
-                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | 0 | | | |")
+                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | | 0 | | | |")
                 continue
-            runs.update({r: sw.label for r in done})
+            runs[sw.label] = done
             finals = [final_metrics(r) for r in done]
-            last3 = [final_metrics(r, last=3) for r in done]
-            walls = [wall_time(r) for r in done]
+            last3 = mean_se([final_metrics(r, last=3) for r in done])
+            if sw is members[0]:
+                reference, delta = last3, ""
+            elif reference is None:
+                delta = ""
+            else:
+                delta = show((last3[0] - reference[0], float(np.hypot(last3[1], reference[1]))))
             lines.append(
-                f"| {sw.out(steps).name} | {sw.label} | {mean_se(finals)} | {mean_se(last3)} "
-                f"| {len(done)} | {', '.join(f'{v:.3f}' for v in finals)} "
-                f"| {int(np.mean([env_steps(r) for r in done])):,} | {np.mean(walls):.0f} |"
+                f"| {sw.out(steps).name} | {sw.label} | {show(mean_se(finals))} | {show(last3)} "
+                f"| {delta} | {len(done)} | {', '.join(f'{v:.3f}' for v in finals)} "
+                f"| {int(np.mean([env_steps(r) for r in done])):,} "
+                f"| {np.mean([wall_time(r) for r in done]):.0f} |"
             )
         starts = {(e["commit"], e["date"][:10]) for sw in members for e in provenance(sw, steps)}
         if starts:
             made = "; ".join(f"{c} on {d}" for c, d in sorted(starts, key=lambda x: x[1]))
             lines += ["", f"Runs started at commit {made} (`{PROVENANCE}` in each sweep folder)."]
-        if runs:
-            png = RESULTS / f"{name}.png"
-            plot_runs(list(runs), png, title=f"{name} (mean, ± s.e., ± s.d.)", labels=runs)
-            lines += ["", f"![{name}]({png.name})"]
+        for panel, labels in PANELS.get(group, {"": list(runs)}).items():
+            shown = {r: label for label in labels for r in runs.get(label, [])}
+            if not shown:
+                continue
+            png = RESULTS / f"{name}{'-' + panel if panel else ''}.png"
+            title = f"{name} {panel} (mean, ± s.e., ± s.d.)".replace("  ", " ")
+            plot_runs(list(shown), png, title=title, labels=shown)
+            lines += ["", f"![{png.stem}]({png.name})"]
         lines.append("")
     return lines
 
