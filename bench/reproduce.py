@@ -126,13 +126,23 @@ def ppo_sets(env: str) -> tuple[str, ...]:
     )
 
 
-ESTIMATOR_SPECS = ("reacher", "iroko", "driving")
 PAPER = "agent.params.advantage=paper"
-# specs/reacher.yaml learns an affine ρ̂ (known_form; ρ is the identity), for which the two
-# estimators are the same function: the study runs Reacher with the paper's quadratic ρ̂
-ESTIMATOR_BASE = {
-    "reacher": ("reacher-polynomial-lr4gpm", ("reward.aggregator.family=polynomial",)),
+# study → (spec, the chain-rule arm's sweep, its fixed --set values). specs/reacher.yaml learns
+# an affine ρ̂ (known_form; ρ is the identity), for which the two estimators are the same
+# function: the study runs Reacher with the paper's quadratic ρ̂. At the paper's Iroko settings
+# no policy moves in 100k steps; iroko-lr3e-4 (actor lr 3e-4, initial σ 0.2) is a regime where
+# it does.
+ESTIMATOR_STUDIES = {
+    "reacher": ("reacher", "reacher-polynomial-lr4gpm", ("reward.aggregator.family=polynomial",)),
+    "iroko": ("iroko", "iroko-lr4gpm", ()),
+    "iroko-lr3e-4": (
+        "iroko",
+        "iroko-lr3e-4-lr4gpm",
+        ("agent.params.learning_rate=0.0003", "agent.params.init_log_std=-1.6"),
+    ),
+    "driving": ("driving", "driving-lr4gpm", ()),
 }
+ESTIMATOR_SPECS = tuple(ESTIMATOR_STUDIES)
 
 
 def suite(name: str, envs: list[str]) -> list[Sweep]:
@@ -159,12 +169,16 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
     if name == "estimators":
         # chain_rule is the default advantage: its arm is the plain LR4GPM sweep
         sweeps = []
-        for spec in envs:
-            base, sets = ESTIMATOR_BASE.get(spec, (f"{spec}-lr4gpm", ()))
-            group = f"{spec}-estimators"
+        for study in envs:
+            if study not in ESTIMATOR_STUDIES:
+                raise SystemExit(
+                    f"--envs: no estimator study {study!r} ({', '.join(ESTIMATOR_STUDIES)})"
+                )
+            spec, base, sets = ESTIMATOR_STUDIES[study]
+            group, path = f"{study}-estimators", f"specs/{spec}.yaml"
             sweeps += [
-                Sweep(base, f"specs/{spec}.yaml", sets, group, "chain_rule"),
-                Sweep(f"{base}-paper", f"specs/{spec}.yaml", (*sets, PAPER), group, "paper"),
+                Sweep(base, path, sets, group, "chain_rule"),
+                Sweep(f"{base}-paper", path, (*sets, PAPER), group, "paper"),
             ]
         return sweeps
     raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, estimators)")
@@ -320,11 +334,16 @@ def main() -> None:
         for sw in (sw for sw in sweeps if sw.name in only):
             run(sw, args.seeds, args.steps, args.max_concurrent)
     lines = aggregate(sweeps, args.steps)
-    command = " ".join(["python -m bench.reproduce", *sys.argv[1:]])
-    report = RESULTS / f"{args.suite}-{args.envs or 'all'}-{budget(args.steps)}.md".replace(
-        ",", "+"
-    )
-    report.write_text("\n".join(header(f"reproduce: {args.suite} suite", command) + lines))
+    argv = [a for a in sys.argv[1:] if a != "--aggregate"]
+    command = " ".join([".venv/bin/python -m bench.reproduce", *argv])
+    envs = (args.envs or "all").replace(",", "+")
+    report = RESULTS / f"{args.suite}-{envs}-{budget(args.steps)}.md"
+    note = [
+        "The commit above is this page's (the same command with `--aggregate` rebuilds it from",
+        "the committed runs); each group names the commit its runs were started at.",
+        "",
+    ]
+    report.write_text("\n".join(header(f"reproduce: {args.suite} suite", command) + note + lines))
     print("\n".join(lines))
     print(f"→ {report.relative_to(ROOT)}")
 
