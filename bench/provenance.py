@@ -30,8 +30,15 @@ def git_commit(*paths: str) -> str:
         ).stdout.strip()
 
     commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = git("status", "--porcelain", "--", *paths) if paths else ""
-    return f"{commit} (with uncommitted changes in {', '.join(paths)})" if dirty else commit
+    changed = (
+        git("diff", "--name-only", "HEAD", "--", *paths)
+        + "\n"
+        + git("ls-files", "--others", "--exclude-standard", "--", *paths)
+        if paths
+        else ""
+    )
+    dirty = sorted({line for line in changed.splitlines() if line.strip()})
+    return f"{commit} (with uncommitted changes in {', '.join(dirty)})" if dirty else commit
 
 
 def machine() -> str:
