@@ -177,6 +177,9 @@ class RslRlAgent:
                     self.env, self._train_cfg(), log_dir=None, device="cpu"
                 )
             self._rng = torch.get_rng_state()
+        # iterations done: rsl-rl 5 starts the counter at 0, rsl-rl 6 at None (none yet)
+        if self.runner.current_learning_iteration is None:
+            self.runner.current_learning_iteration = 0
         self.alg = self.runner.alg
         self.j_hat: torch.Tensor | None = None  # Ĵ for the next learn call, (D',)
         self.weights: torch.Tensor | None = None  # w = ∇ρ̂(Ĵ) of the last learn call, (D',)
@@ -324,6 +327,8 @@ class RslRlAgent:
             t1 = time.perf_counter()
             alg.compute_returns(obs)
         losses = alg.update()
+        if isinstance(losses, tuple):  # rsl-rl 6: (losses, statistics)
+            losses = losses[0]
         t2 = time.perf_counter()
         self.runner.current_learning_iteration += 1
         storage = alg.storage
