@@ -175,11 +175,14 @@ def test_resume_accepts_an_explicit_default(tmp_path):
     out = tmp_path / "sweep"
     steps = load_spec(TINY).train.total_steps
     _finished_trial(out / "base" / "seed0", {})
-    same = expand_grid({"train.total_steps": [steps]}, range(1), out)
-    _check_same_trials(same, TINY.read_text(), str(TINY))  # no error
-    other = expand_grid({"train.total_steps": [steps + 1]}, range(1), out)
+
+    def trials_and_specs(n):
+        trials = expand_grid({"train.total_steps": [n]}, range(1), out)
+        return trials, {"base": load_spec(TINY, {"train.total_steps": n})}
+
+    _check_same_trials(*trials_and_specs(steps))  # no error
     with pytest.raises(Exception, match="train.total_steps differ"):
-        _check_same_trials(other, TINY.read_text(), str(TINY))
+        _check_same_trials(*trials_and_specs(steps + 1))
 
 
 # ---- on Ray --------------------------------------------------------------------------------

@@ -101,19 +101,22 @@ def sweep(
             f"{out} already holds trials of a sweep: pass --resume to continue it, "
             f"or choose another --out"
         )
-    if resume:
-        _check_same_trials(trials, text, str(spec))
     # the driver validates every configuration once: a value the spec rejects is reported in
     # the summary and never scheduled
     rejected: dict[str, str] = {}
+    resolved: dict[str, Any] = {}
     threads = 1
     for config in configurations(grid):
         try:
-            threads = load_spec_text(text, str(spec), config.overrides).train.torch_threads
+            resolved[config.label] = load_spec_text(text, str(spec), config.overrides)
         except SpecError as err:
             rejected[config.label] = str(err)
+        else:
+            threads = resolved[config.label].train.torch_threads
     if rejected and len(rejected) == len(configurations(grid)):
         raise UserError(next(iter(rejected.values())))
+    if resume:
+        _check_same_trials(trials, resolved)
     runnable = [t for t in trials if t.label not in rejected]
     console.print(
         f"sweep: {len(trials)} trials ({len(trials) // seeds} configurations × "
@@ -150,17 +153,16 @@ def sweep(
         sys.exit(130)  # as an interrupted command
 
 
-def _check_same_trials(trials: list[Any], text: str, spec_file: str) -> None:
+def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
     """Refuse to resume into trials that finished under other settings (another
     ``--set train.total_steps=...``, say): keeping them would mix two experiments in one
     summary. Every key either sweep sets is compared between the finished run's resolved
-    ``spec.yaml`` and the spec this sweep resolves, so an explicit default matches its
-    omission."""
+    ``spec.yaml`` and this sweep's resolved spec of its configuration (``resolved``, by label;
+    rejected configurations are absent), so an explicit default matches its omission."""
     import json
 
     from ruamel.yaml import YAML
 
-    from ..loader import load_spec_text
     from .summary import TrialOutcome
 
     def at(doc: Any, key: str) -> str:
@@ -168,21 +170,15 @@ def _check_same_trials(trials: list[Any], text: str, spec_file: str) -> None:
             doc = doc.get(part) if isinstance(doc, dict) else None
         return json.dumps(doc, sort_keys=True, default=str)
 
-    resolved: dict[str, Any] = {}
+    docs = {label: json.loads(spec.model_dump_json()) for label, spec in resolved.items()}
     for t in trials:
         previous = TrialOutcome.load(t.run_dir)
         ran = Path(t.run_dir) / "spec.yaml"
-        if previous is None or not ran.exists():
+        if previous is None or not ran.exists() or t.label not in docs:
             continue
-        if t.label not in resolved:
-            try:
-                spec = load_spec_text(text, spec_file, t.overrides)
-            except SpecError:
-                continue  # reported with the rejected configurations
-            resolved[t.label] = json.loads(spec.model_dump_json())
         before = YAML(typ="safe").load(ran.read_text())
         keys = sorted({*previous.overrides, *t.overrides} - {"train.seed"})
-        changed = [k for k in keys if at(before, k) != at(resolved[t.label], k)]
+        changed = [k for k in keys if at(before, k) != at(docs[t.label], k)]
         if changed:
             raise UserError(
                 f"{t.run_dir} was run with --set {_show_overrides(previous.overrides)}; this "
