@@ -11,7 +11,7 @@ Example:
 from . import registry
 from .ppo import BACKEND as _PPO_BACKEND
 from .ppo import PPOAgent, PPOConfig, Rollout
-from .protocol import AgentBackend, Backend
+from .protocol import AgentBackend, Backend, Learned, RolloutAgent
 from .registry import UnknownBackendError
 
 registry.register(_PPO_BACKEND, replace=True)
@@ -20,9 +20,11 @@ registry.register_lazy("rsl_rl", "metricwrap.agents.rsl_rl:BACKEND")
 __all__ = [
     "AgentBackend",
     "Backend",
+    "Learned",
     "PPOAgent",
     "PPOConfig",
     "Rollout",
+    "RolloutAgent",
     "UnknownBackendError",
     "registry",
 ]

@@ -5,7 +5,8 @@ time-major tensors. The metric-aware estimators turn vector quantities into the 
 advantage that the clipped surrogate (eq. ePPO of the paper) multiplies:
 
 - `paper_advantage`: Â_t = ρ̂(G_t) − ρ̂(V_φ(s_t))  (eq. adv);
-- `chain_rule_advantage`: Â_t = ∇ρ̂(Ĵ) · A_t^GAE, the exact policy gradient of ρ̂(J(π)).
+- `chain_rule_advantage`: Â_t = ∇ρ̂(Ĵ) · A_t^GAE, the exact policy gradient of ρ̂(J(π)), with
+  Ĵ and ∇ρ̂ from :mod:`metricwrap.reward.chain_rule`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+
+from ..reward.chain_rule import apply_rho, rho_gradient
 
 RhoHat = Callable[[torch.Tensor], torch.Tensor]
 
@@ -107,7 +110,7 @@ def paper_advantage(returns: torch.Tensor, values: torch.Tensor, rho_hat: RhoHat
     """
     _check_shape("values", values, returns.shape)
     with torch.no_grad():
-        return _apply_rho(rho_hat, returns) - _apply_rho(rho_hat, values)
+        return apply_rho(rho_hat, returns) - apply_rho(rho_hat, values)
 
 
 def chain_rule_advantage(
@@ -131,57 +134,6 @@ def chain_rule_advantage(
     _check_shape("j_hat", j_hat, (D,))
     weights = rho_gradient(rho_hat, j_hat)
     return advantages.detach() @ weights
-
-
-def rho_gradient(rho_hat: RhoHat, point: torch.Tensor) -> torch.Tensor:
-    """∇ρ̂ at `point` ``(D,)``, detached, by autograd; raises if it is not finite."""
-    x = point.detach().clone().requires_grad_(True)
-    with torch.enable_grad():
-        y = _apply_rho(rho_hat, x)
-        if y.ndim != 0:
-            raise ValueError(
-                f"rho_hat must map a (D,) vector to a scalar; got shape {tuple(y.shape)}"
-            )
-        (grad,) = torch.autograd.grad(y, x, allow_unused=True)
-    if grad is None:
-        grad = torch.zeros_like(x)
-    if not torch.isfinite(grad).all():
-        raise ValueError(
-            f"the gradient of rho_hat at J_hat={point.tolist()} is {grad.tolist()}: not finite "
-            "(is rho_hat defined there, e.g. log of a non-positive return?)"
-        )
-    return grad.detach()
-
-
-def estimate_j_hat(values: torch.Tensor, episode_start: torch.Tensor) -> torch.Tensor:
-    """Ĵ: the mean critic value over the rollout's episode-start states.
-
-    V_φ(s_0) estimates the expected return from a start state, i.e. J(π). When the rollout holds
-    no episode start (episodes longer than the rollout), the mean over all states stands in.
-
-    Args:
-        values: ``(T, N, D)``.
-        episode_start: ``(T, N)`` bool, True where obs_t is an episode's first observation.
-
-    Returns:
-        ``(D,)``, without gradient.
-    """
-    T, N, D = values.shape
-    _check_shape("episode_start", episode_start, (T, N))
-    values = values.detach()
-    if episode_start.any():
-        return values[episode_start].mean(dim=0)
-    return values.reshape(-1, D).mean(dim=0)
-
-
-def _apply_rho(rho_hat: RhoHat, x: torch.Tensor) -> torch.Tensor:
-    y = rho_hat(x)
-    if not isinstance(y, torch.Tensor) or y.shape != x.shape[:-1]:
-        got = tuple(y.shape) if isinstance(y, torch.Tensor) else type(y).__name__
-        raise ValueError(
-            f"rho_hat must map shape (..., D)={tuple(x.shape)} to {tuple(x.shape[:-1])}; got {got}"
-        )
-    return y
 
 
 def _check_shape(name: str, tensor: torch.Tensor, shape: tuple[int, ...] | torch.Size) -> None:

@@ -21,10 +21,12 @@ import pydantic
 import torch
 from torch import nn
 
-from .advantage import chain_rule_advantage, estimate_j_hat, gae, paper_advantage
+from ..data.actions import ActionEncoder
+from ..reward.chain_rule import critic_j_hat
+from .advantage import chain_rule_advantage, gae, paper_advantage
 from .networks import MLP, Actor, NumpyActor
 from .normalizer import RunningNormalizer
-from .protocol import Backend
+from .protocol import Backend, Learned
 from .rollout import Rollout
 
 
@@ -136,10 +138,7 @@ class PPOAgent:
         )
         self.obs_normalizer = RunningNormalizer((self.obs_dim,))
         self._snapshot: NumpyActor | None = None
-        # Per runner (by id; a train and an eval runner may alternate): which of its envs start
-        # an episode at their next observation.
-        self._episode_starts: dict[int, np.ndarray] = {}
-        self.last_rollout: Rollout | None = None  # the rollout of the last learn() call
+        self._encoder = ActionEncoder(action_space)
 
     # ---- acting ---------------------------------------------------------------------------
 
@@ -198,7 +197,9 @@ class PPOAgent:
 
         Per step only the actor runs, in numpy on weights copied once; the random draws for the
         whole rollout come from one call. Critic values, bootstrap values and log-probabilities
-        are computed after the rollout in batched torch passes.
+        are computed after the rollout in batched torch passes. The runner says which envs
+        begin an episode (``runner.episode_start``); the rollout keeps the per-step info fields
+        the runner returns and the episodes that finished in it.
         """
         T = self.config.num_steps if num_steps is None else int(num_steps)
         N = int(runner.num_envs)
@@ -217,14 +218,10 @@ class PPOAgent:
         env_action_buf = action_buf if self.discrete else np.empty_like(action_buf)
         reward_buf = np.empty((T, N), np.float32)
         term_buf, trunc_buf, start_buf = (np.empty((T, N), bool) for _ in range(3))
+        info_buf: dict[str, np.ndarray] = {}
+        episodes: list = []
 
-        # A runner may say itself which envs begin an episode (it just reset them); otherwise
-        # the agent tracks it from the done flags it saw last time on this runner.
-        start = getattr(runner, "episode_start", None)
-        if start is None:
-            start = self._episode_starts.get(id(runner))
-        if start is None or np.shape(start) != (N,):
-            start = np.ones(N, dtype=bool)  # a runner not seen before has just reset
+        start = np.array(runner.episode_start, dtype=bool)
         for t in range(T):
             obs_buf[t] = obs
             start_buf[t] = start
@@ -232,6 +229,9 @@ class PPOAgent:
             if not self.discrete:
                 self._env_actions(action_buf[t], out=env_action_buf[t])
             step = runner.step(env_action_buf[t], phase)
+            episodes += step.episodes
+            for key, value in step.info.items():
+                info_buf.setdefault(key, np.zeros((T, N)))[t] = value
             reward_buf[t] = step.reward
             term_buf[t] = step.terminated
             trunc_buf[t] = step.truncated
@@ -239,11 +239,10 @@ class PPOAgent:
                 final_buf[t][trunc_buf[t]] = step.final_obs[trunc_buf[t]]
             start = term_buf[t] | trunc_buf[t]
             obs = np.asarray(step.next_obs, dtype=np.float32)
-        self._episode_starts[id(runner)] = np.array(start, copy=True)
 
         obs_t, actions, truncated = map(torch.from_numpy, (obs_buf, action_buf, trunc_buf))
         if self.discrete:
-            env_actions = nn.functional.one_hot(actions, self.act_dim).float()
+            env_actions = torch.from_numpy(self._encoder.encode(action_buf))
         else:
             env_actions = torch.from_numpy(env_action_buf)
         # no_grad, not inference_mode: these tensors feed the update's autograd graph, which
@@ -270,23 +269,22 @@ class PPOAgent:
             next_value=values[T],
             env_reward=torch.from_numpy(reward_buf),
             episode_start=torch.from_numpy(start_buf),
+            info={key: torch.from_numpy(value) for key, value in info_buf.items()},
+            episodes=episodes,
         )
 
     def learn(
         self,
         runner: Any,
-        reward_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None,
+        reward: Any,
         rho_hat: Callable[[torch.Tensor], torch.Tensor],
         phase: str = "train",
-    ) -> dict[str, float]:
-        """collect → rewards for the whole rollout in one batched pass → update."""
+    ) -> Learned:
+        """collect → ``reward.rollout`` for the whole rollout in one batched pass → update."""
         t0 = time.perf_counter()
         rollout = self.collect(runner, phase=phase)
         t1 = time.perf_counter()
-        if reward_fn is None:
-            rewards = rollout.env_reward.unsqueeze(-1)
-        else:
-            rewards = reward_fn(rollout.obs, rollout.env_actions)
+        rewards = reward.rollout(rollout)
         t2 = time.perf_counter()
         stats = self.update(rollout, rewards, rho_hat)
         t3 = time.perf_counter()
@@ -298,8 +296,7 @@ class PPOAgent:
                 "reward/learned_mean": float(rewards.mean()),
             }
         )
-        self.last_rollout = rollout
-        return stats
+        return Learned(stats, rollout.episodes, rollout)
 
     # ---- updating -------------------------------------------------------------------------
 
@@ -338,7 +335,7 @@ class PPOAgent:
                 cfg.gamma,
                 cfg.gae_lambda,
             )
-            j_hat = estimate_j_hat(rollout.values, rollout.episode_start)
+            j_hat = critic_j_hat(rollout.values, rollout.episode_start)
             if cfg.advantage == "paper":
                 advantages = paper_advantage(returns, rollout.values, rho_hat)
             else:
@@ -431,12 +428,13 @@ class PPOAgent:
     # ---- copying and checkpoints ----------------------------------------------------------
 
     def clone(self, seed: int | None = None) -> PPOAgent:
-        """An independent deep copy: networks, optimiser moments, normaliser, RNG.
+        """An independent deep copy (of the same class): networks, optimiser moments,
+        normaliser, RNG.
 
         With `seed`, the copy's generator is reseeded (so that candidates cloned from one agent
         draw different noise); without, it continues the original's stream exactly.
         """
-        other = PPOAgent(
+        other = type(self)(
             self.observation_space,
             self.action_space,
             self.reward_dim,
@@ -448,7 +446,6 @@ class PPOAgent:
         other.load_state_dict(copy.deepcopy(self.state_dict()))
         if seed is not None:
             other.generator.manual_seed(seed)
-        other._episode_starts = {key: start.copy() for key, start in self._episode_starts.items()}
         return other
 
     def state_dict(self) -> dict:
@@ -465,7 +462,7 @@ class PPOAgent:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore `state_dict`'s output; the episode bookkeeping restarts (fresh runner)."""
+        """Restore `state_dict`'s output."""
         if state["reward_dim"] != self.reward_dim:
             raise ValueError(
                 f"checkpoint has reward_dim={state['reward_dim']}; this agent {self.reward_dim}"
@@ -477,7 +474,6 @@ class PPOAgent:
         self.obs_normalizer.load_state_dict(state["obs_normalizer"])
         self.generator.set_state(state["rng"])
         self._snapshot = None
-        self._episode_starts = {}
 
 
 BACKEND = Backend(
@@ -486,4 +482,6 @@ BACKEND = Backend(
     factory=PPOAgent,
     supports_vector_critic=True,
     description="PPO with a D-output critic and a metric-aware advantage (built in)",
+    rollouts=True,
+    discount=lambda config: config.gamma,
 )

@@ -1,59 +1,69 @@
-"""The protocol every agent backend implements, and the record that describes a backend.
+"""The protocols agent backends implement, and the record that describes a backend.
 
-The trainer only talks to `AgentBackend`: it collects a rollout from an env runner, computes
-learned rewards for it in one batched pass, and hands both back with the aggregator ρ̂.
+What the trainer and the methods really call:
+
+- every backend (:class:`AgentBackend`): ``act``; ``learn`` — one policy iteration on fresh
+  data from an env runner, with rewards from a :class:`~metricwrap.reward.source.RewardSource`
+  and the aggregator ρ̂, returning a :class:`Learned` (its diagnostics and the episodes that
+  finished, and the rollout where the backend keeps it); ``clone``; ``state_dict`` /
+  ``load_state_dict``;
+- backends whose rollouts the method may hold (:class:`RolloutAgent`, ``Backend.rollouts``):
+  also ``collect`` (a rollout, without updating), ``update`` (on a given rollout with given
+  rewards) and ``policy_gradient_update`` (one weighted REINFORCE step). The candidates'
+  ``outer.candidate_data: rollout`` and ``train.method: reinforce`` need them; the plan refuses
+  them for other backends, naming the field.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
 import pydantic
 import torch
 
+if TYPE_CHECKING:
+    from ..data.runner import EnvRunner
+    from ..data.trajectory import Trajectory
+    from ..reward.source import RewardSource
+
+RhoHat = Callable[[torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class Learned:
+    """What one ``learn`` call gives back.
+
+    Attributes:
+        stats: scalar diagnostics; every key reaches metrics.csv and TensorBoard
+            (``time/...`` keys say where the time went).
+        episodes: the episodes that finished while the backend stepped the runner.
+        rollout: the rollout the update used, where the backend keeps one (else None).
+    """
+
+    stats: dict[str, float]
+    episodes: list[Trajectory] = field(default_factory=list)
+    rollout: Any = None
+
 
 @runtime_checkable
 class AgentBackend(Protocol):
-    """What the trainer needs from a learning agent.
-
-    Shapes: T rollout steps, N envs, D reward components.
-    """
+    """What the trainer needs from a learning agent. Shapes: N envs, D reward components."""
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """Env-ready actions ``(N, ...)`` for observations ``(N, obs_dim)``."""
         ...
 
     def learn(
-        self,
-        runner: Any,
-        reward_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None,
-        rho_hat: Callable[[torch.Tensor], torch.Tensor],
-        phase: str = "train",
-    ) -> dict[str, float]:
-        """One policy iteration on fresh data from `runner`: the inner loop's unit of work.
-
-        `reward_fn(obs (T, N, obs_dim), env_actions (T, N, act_dim)) -> (T, N, D)` gives the
-        learned rewards of a whole rollout in one batched pass; ``None`` means the env's own
-        (or engineered) reward, D = 1. Returns scalar diagnostics (``time/...`` keys for where
-        the time went)."""
-        ...
-
-    def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Any:
-        """Step `runner` for `num_steps` steps and return the rollout (time-major tensors)."""
-        ...
-
-    def update(
-        self,
-        rollout: Any,
-        rewards: torch.Tensor,
-        rho_hat: Callable[[torch.Tensor], torch.Tensor],
-    ) -> dict[str, float]:
-        """Improve the policy on `rollout` with vector `rewards` ``(T, N, D)`` aggregated by
-        `rho_hat` ``(..., D) -> (...)``; return scalar diagnostics."""
+        self, runner: EnvRunner, reward: RewardSource, rho_hat: RhoHat, phase: str = "train"
+    ) -> Learned:
+        """One policy iteration on fresh data from `runner`, every step counted under
+        `phase`: the inner loop's unit of work. `reward` gives the D-vector rewards (one
+        batched call per rollout, or per vector step for backends that run their own loop);
+        `rho_hat` ``(..., D) -> (...)`` aggregates them."""
         ...
 
     def clone(self, seed: int | None = None) -> AgentBackend:
@@ -70,6 +80,27 @@ class AgentBackend(Protocol):
         ...
 
 
+@runtime_checkable
+class RolloutAgent(AgentBackend, Protocol):
+    """A backend whose rollouts the method can hold, re-use and update on."""
+
+    def collect(self, runner: EnvRunner, num_steps: int | None = None, phase: str = "train"):
+        """Step `runner` for `num_steps` steps; the rollout (time-major tensors) with the
+        episodes that finished in it."""
+        ...
+
+    def update(self, rollout: Any, rewards: torch.Tensor, rho_hat: RhoHat) -> dict[str, float]:
+        """Improve the policy on `rollout` with vector `rewards` ``(T, N, D)`` aggregated by
+        `rho_hat`; return scalar diagnostics."""
+        ...
+
+    def policy_gradient_update(
+        self, obs: torch.Tensor, actions: torch.Tensor, weights: torch.Tensor
+    ) -> dict[str, float]:
+        """One REINFORCE step: loss = −mean(w · log π(a | s)) over ``(B, ...)`` samples."""
+        ...
+
+
 Factory = Callable[[gym.Space, gym.Space, int, pydantic.BaseModel, int], AgentBackend]
 
 
@@ -82,8 +113,14 @@ class Backend:
         config_model: the Pydantic model that validates the spec's ``agent.params``.
         factory: ``factory(observation_space, action_space, reward_dim, config, seed)``, with
             `config` an instance of `config_model`.
-        supports_vector_critic: whether the backend learns from D > 1 reward components.
+        supports_vector_critic: the critic has one output per reward component (D > 1 rewards
+            are aggregated by ρ̂ in the advantage).
         description: one line for listings.
+        scalarizes_rewards: the backend takes D > 1 reward components and scalarises them
+            itself by the chain rule (a scalar critic on w · r, w = ∇ρ̂(Ĵ)).
+        rollouts: its agents are `RolloutAgent`s (collect / update / policy_gradient_update).
+        discount: the agent's γ from its config, the default γ of the learned returns (None:
+            0.99).
     """
 
     name: str
@@ -91,6 +128,14 @@ class Backend:
     factory: Factory
     supports_vector_critic: bool
     description: str = ""
+    scalarizes_rewards: bool = False
+    rollouts: bool = False
+    discount: Callable[[Any], float] | None = None
+
+    @property
+    def vector_rewards(self) -> bool:
+        """Whether the backend learns from D > 1 reward components."""
+        return self.supports_vector_critic or self.scalarizes_rewards
 
     def create(
         self,
@@ -100,17 +145,18 @@ class Backend:
         params: Mapping[str, Any] | pydantic.BaseModel | None = None,
         seed: int = 0,
     ) -> AgentBackend:
-        """Validate `params` with `config_model` and build the agent.
+        """Validate `params` with `config_model` (unless already an instance) and build the
+        agent.
 
         Raises:
             pydantic.ValidationError: `params` do not fit `config_model`.
-            ValueError: ``reward_dim > 1`` for a backend without a vector critic.
+            ValueError: ``reward_dim > 1`` for a backend that learns from one component.
         """
-        if reward_dim > 1 and not self.supports_vector_critic:
+        if reward_dim > 1 and not self.vector_rewards:
             raise ValueError(
                 f"agent backend {self.name!r} learns from one reward component only; "
                 f"got reward_dim={reward_dim} (use a scalar learned reward or a "
-                "vector-critic backend)"
+                "vector-reward backend)"
             )
         if isinstance(params, self.config_model):
             config = params

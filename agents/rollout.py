@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import torch
 
@@ -24,6 +25,9 @@ class Rollout:
         next_value: ``(N, D)`` V of the observation after the last step.
         env_reward: ``(T, N)`` float32, the env's own reward.
         episode_start: ``(T, N)`` bool, obs_t is the first observation of an episode.
+        info: per-step info fields a reward reads, each ``(T, N)`` float64.
+        episodes: the episodes (:class:`~metricwrap.data.Trajectory`) that finished in the
+            rollout (a window keeps none).
     """
 
     obs: torch.Tensor
@@ -37,6 +41,8 @@ class Rollout:
     next_value: torch.Tensor
     env_reward: torch.Tensor
     episode_start: torch.Tensor
+    info: dict[str, torch.Tensor] = field(default_factory=dict)
+    episodes: list[Any] = field(default_factory=list)
 
     @property
     def num_steps(self) -> int:
@@ -61,7 +67,10 @@ class Rollout:
         """
         end = start + length
         rows = {
-            f.name: getattr(self, f.name)[start:end] for f in fields(self) if f.name != "next_value"
+            f.name: getattr(self, f.name)[start:end]
+            for f in fields(self)
+            if f.name not in ("next_value", "info", "episodes")
         }
         next_value = self.values[end] if end < self.num_steps else self.next_value
-        return Rollout(**rows, next_value=next_value)
+        info = {key: value[start:end] for key, value in self.info.items()}
+        return Rollout(**rows, next_value=next_value, info=info)

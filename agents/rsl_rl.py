@@ -7,10 +7,12 @@ rollout, the policy gradient of Σ_t γ^t w·r_ψ is w · ∇_θ J(π) = ∇_θ 
 ``chain_rule`` estimator of the built-in PPO, with the scalarisation moved before the critic.
 
 Ĵ = E_η[R_ψ(η)], R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t), is estimated from the previous `learn` call's
-rollout: the mean R_ψ(η) of its episodes seen from their first step to their end (an episode
-running across consecutive calls on the same runner counts once it ends); when no episode
-ended, mean_t r_ψ / (1 − γ). The first call, with no rollout yet, uses the mean learned reward
-of the current observations under the deterministic policy, times 1/(1 − γ).
+rollout: the mean R_ψ(η) of the episodes that finished in it (the runner records each episode
+whole from its first step), computed in one batched pass; when no episode ended,
+mean_t r_ψ / (1 − γ). The first call, with no rollout yet, uses the mean learned reward of the
+current observations under the deterministic policy, times 1/(1 − γ). γ is the learned
+reward's (``reward.gamma``, default the agent's). The maths lives in
+:mod:`metricwrap.reward.chain_rule`.
 
 rsl-rl is an optional extra (``pip install 'metricwrap[rsl-rl]'``): importing this module costs
 nothing; building an agent imports rsl-rl.
@@ -40,10 +42,10 @@ import pydantic
 import torch
 
 from ..errors import UserError
-from .advantage import rho_gradient
-from .protocol import Backend
+from ..reward import chain_rule
+from ..reward.source import RewardSource
+from .protocol import Backend, Learned
 
-RewardFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 RhoHat = Callable[[torch.Tensor], torch.Tensor]
 
 Activation = Literal[
@@ -168,7 +170,7 @@ class RslRlAgent:
         self.reward_dim, self.config, self.seed = reward_dim, config, seed
         self._low = action_space.low.astype(np.float32)
         self._high = action_space.high.astype(np.float32)
-        self.env = self.lib.RunnerVecEnv(observation_space, action_space, reward_dim, config.gamma)
+        self.env = self.lib.RunnerVecEnv(observation_space, action_space, reward_dim)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             # rsl-rl prints the models and the resolved observation sets as it builds them.
@@ -253,47 +255,63 @@ class RslRlAgent:
     # ---- learning -------------------------------------------------------------------------
 
     def learn(
-        self, runner: Any, reward_fn: RewardFn | None, rho_hat: RhoHat, phase: str = "train"
-    ) -> dict[str, float]:
+        self, runner: Any, reward: RewardSource, rho_hat: RhoHat, phase: str = "train"
+    ) -> Learned:
         """One rsl-rl iteration: `num_steps_per_env` steps of `runner` under `phase`, then PPO.
 
-        `reward_fn=None` trains on the env's own reward. Otherwise the rewards are
-        w · reward_fn(s_t, a_t) with w = ∇ρ̂(Ĵ), and Ĵ is re-estimated from this rollout.
+        A reward the env's step defines (``reward.flat is None``: the env's own or an
+        engineered one, D = 1) is fed as it is. A learned reward is scalarised by the chain
+        rule, r_t = w · r_ψ(s_t, a_t) with w = ∇ρ̂(Ĵ), and Ĵ is re-estimated from the episodes
+        this rollout finished (:mod:`metricwrap.reward.chain_rule`).
         """
         stats: dict[str, float] = {}
         weights = None
-        if reward_fn is not None:
-            j_hat = self.j_hat if self.j_hat is not None else self._first_j_hat(runner, reward_fn)
-            weights = rho_gradient(rho_hat, j_hat)  # w = ∇ρ̂(Ĵ), detached
+        if reward.flat is not None:
+            j_hat = self.j_hat if self.j_hat is not None else self._first_j_hat(runner, reward)
+            weights = chain_rule.rho_gradient(rho_hat, j_hat)  # w = ∇ρ̂(Ĵ), detached
             with torch.no_grad():
                 stats["rho_hat_of_j_hat"] = float(rho_hat(j_hat))
         self.weights = weights
-        self._bind(runner, reward_fn, weights, phase)
+        self._bind(runner, reward, weights, phase)
         try:
             with self._own_rng():
                 stats.update(self._iteration())
-            if reward_fn is not None:
-                j_hat = self.env.j_hat()
-                self.j_hat = self.j_hat if j_hat is None else j_hat
+            episodes = self.env.episodes
+            if reward.flat is not None:
+                self.j_hat = self._j_hat(reward, episodes)
         finally:
             self.env.unbind()
-        return stats
+        return Learned(stats, episodes)
 
-    def _first_j_hat(self, runner: Any, reward_fn: RewardFn) -> torch.Tensor:
+    def _first_j_hat(self, runner: Any, reward: RewardSource) -> torch.Tensor:
         """Ĵ₀ = mean_i r_ψ(s_i, μ(s_i)) / (1 − γ) over the runner's current observations."""
         obs = np.asarray(runner.obs, dtype=np.float32)
         actions = self.act(obs, deterministic=True)
         with torch.no_grad():
-            r = reward_fn(torch.from_numpy(obs)[None], torch.from_numpy(actions)[None])
+            r = reward.flat(torch.from_numpy(obs)[None], torch.from_numpy(actions)[None])
         if tuple(r.shape) != (1, obs.shape[0], self.reward_dim):
             raise ValueError(
-                f"reward_fn must return shape (T, N, {self.reward_dim}); "
+                f"the reward must have shape (T, N, {self.reward_dim}); "
                 f"got {tuple(r.shape)} for T=1, N={obs.shape[0]}"
             )
-        return r[0].float().mean(0) / (1.0 - self.config.gamma)
+        return r[0].float().mean(0) / (1.0 - reward.gamma)
+
+    def _j_hat(self, reward: RewardSource, episodes: list) -> torch.Tensor:
+        """Ĵ = mean R_ψ(η) over the episodes the rollout finished, in one batched pass; without
+        one, mean_t r_ψ / (1 − γ) over the rollout's steps."""
+        if episodes:
+            returns = chain_rule.episode_returns(
+                reward.flat,
+                [torch.as_tensor(t.obs) for t in episodes],
+                [torch.as_tensor(t.action).reshape(t.length, -1) for t in episodes],
+                reward.gamma,
+                self.reward_dim,
+            )
+            return chain_rule.returns_j_hat(returns)
+        return chain_rule.stationary_j_hat(self.env.reward_sum, self.env.reward_count, reward.gamma)
 
     def _bind(
-        self, runner: Any, reward_fn: RewardFn | None, weights: torch.Tensor | None, phase: str
+        self, runner: Any, reward: RewardSource, weights: torch.Tensor | None, phase: str
     ) -> None:
         n, steps = int(runner.num_envs), self.config.num_steps_per_env
         if n * steps < self.config.num_mini_batches:
@@ -302,7 +320,7 @@ class RslRlAgent:
                 f"more than the {n * steps} samples of a rollout ({n} envs × "
                 f"num_steps_per_env={steps}): lower it or raise num_steps_per_env"
             )
-        self.env.bind(runner, reward_fn, weights, phase)
+        self.env.bind(runner, reward, weights, phase)
         if self.alg.storage.num_envs != n:  # built for one env before any runner was seen
             self.alg.storage = self.lib.RolloutStorage(
                 "rl", n, steps, self.env.get_observations(), [self.env.num_actions], "cpu"
@@ -347,14 +365,6 @@ class RslRlAgent:
             "time/ppo_update": t2 - t1,
         }
 
-    def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Any:
-        raise UserError(_NO_ROLLOUTS)
-
-    def policy_gradient_update(
-        self, obs: torch.Tensor, actions: torch.Tensor, weights: torch.Tensor
-    ) -> dict[str, float]:
-        raise UserError(_NO_ROLLOUTS)
-
     # ---- copying and checkpoints ----------------------------------------------------------
 
     def clone(self, seed: int | None = None) -> RslRlAgent:
@@ -369,7 +379,6 @@ class RslRlAgent:
         )
         # deepcopy: Optimizer.load_state_dict keeps same-device tensors, sharing Adam's moments.
         other.load_state_dict(copy.deepcopy(self.state_dict()))
-        other.env.load_carry_state(self.env.carry_state())
         if seed is not None:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
@@ -399,18 +408,13 @@ class RslRlAgent:
         self._rng = state["rng"].clone()
 
 
-_NO_ROLLOUTS = (
-    "agent.backend: rsl_rl runs its rollouts inside learn() and keeps none, so it "
-    "supports train.method lr4gpm, single_reward and ppo with "
-    "outer.candidate_data: fresh; for train.method: reinforce (or candidate_data: "
-    "rollout) use agent.backend: ppo"
-)
-
 BACKEND = Backend(
     name="rsl_rl",
     config_model=RslRlConfig,
     factory=RslRlAgent,
-    supports_vector_critic=True,
+    supports_vector_critic=False,  # rsl-rl's critic is scalar: it learns w · r
+    scalarizes_rewards=True,
+    discount=lambda config: config.gamma,
     description="rsl-rl's PPO on the chain-rule scalarised learned reward (pip install "
     "'metricwrap[rsl-rl]')",
 )

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.compare import ROOT, Method, header, run_matrix, table
+from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.envs.iroko import (
     AIMDController,
@@ -23,11 +24,10 @@ from metricwrap.envs.iroko import (
     ProportionalFairController,
     UniformController,
 )
+from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec
-from metricwrap.metrics import Metric
+from metricwrap.plan import Plan
 from metricwrap.plot import plot_runs
-from metricwrap.runner import EnvRunner, StepCounter
-from metricwrap.train.evaluate import evaluate
 
 SPEC = "specs/iroko.yaml"
 
@@ -47,7 +47,7 @@ class ControllerPolicy:
 
 def reference_scores(seed: int = 777) -> dict[str, tuple[float, float]]:
     spec = load_spec(ROOT / SPEC, {"env.num_envs": 1})
-    metric = Metric(spec.metric)
+    metric = Plan.of(spec).metric
     out = {}
     for name, ctrl in [
         ("oracle (max metric, knows flows)", OracleController(delta=1.0)),

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from bench.compare import ROOT, Method, header, run_matrix, table
+from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
+from metricwrap.evaluation import RandomPolicy, evaluate
 from metricwrap.loader import load_spec
-from metricwrap.metrics import Metric
+from metricwrap.plan import Plan
 from metricwrap.plot import plot_runs
-from metricwrap.runner import EnvRunner, StepCounter
-from metricwrap.train.evaluate import RandomPolicy, evaluate
 
 SPEC = "specs/reacher.yaml"
 # PPO on the true reward with the paper's standard-PPO table (Reacher column)
@@ -37,7 +37,7 @@ PPO_SETS = (
 
 def random_score(seed: int = 999) -> tuple[float, float]:
     spec = load_spec(ROOT / SPEC)
-    metric = Metric(spec.metric)
+    metric = Plan.of(spec).metric
     runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
     ev = evaluate(RandomPolicy(runner), runner, metric, 20, "eval", seed)
     runner.envs.close()

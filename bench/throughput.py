@@ -57,13 +57,14 @@ def run_sb3(steps: int, seed: int) -> dict:
 
 def run_ours(method: str, steps: int, seed: int) -> dict:
     from metricwrap.loader import load_spec
+    from metricwrap.plan import Plan
     from metricwrap.train.loop import Trainer
 
     spec = load_spec(ROOT / "specs/hopper.yaml", {**COMMON, "train.method": method})
-    trainer = Trainer(spec, seed)
+    trainer = Trainer(Plan.of(spec), seed)
     parts: dict[str, float] = defaultdict(float)
     t0 = time.perf_counter()
-    trainer.fill_buffer()
+    trainer.start()
     parts["time/random_fill"] += time.perf_counter() - t0
     while trainer.counter.method < steps:
         stats = trainer.iterate()

@@ -25,9 +25,8 @@ metric:
   components: {spin: "mean(abs(obs[2]))"}
   aggregator: "spin"
   set_size: 2
-reward: {updates: 16}
+reward: {updates: 16, gamma: 0.99}   # γ of the learned returns: match the learner's
 outer: {batch_sets: 8, extra_sets: 4, replay_capacity: 64}
-agent: {params: {gamma: 0.99}}    # γ of the learned returns: match the learner's
 """
 
 

@@ -10,12 +10,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .data.runner import EnvRunner, StepCounter
+from .data.trajectory import Trajectory
 from .envs import make_vector_env
+from .evaluation import RandomPolicy, collect_episodes
 from .metrics import Certificate, Metric
-from .runner import EnvRunner, StepCounter
+from .plan import Plan
 from .spec import Spec
-from .train.evaluate import RandomPolicy, collect_episodes
-from .trajectory import Trajectory
 
 
 @dataclass
@@ -43,7 +44,7 @@ def random_episodes(
 
 
 def run_check(spec: Spec, episodes: int = 3, seed: int | None = None) -> CheckReport:
-    metric = Metric(spec.metric)
+    metric = Plan.of(spec).metric
     cert = metric.certificate()
     trajs = random_episodes(spec, metric, episodes, spec.train.seed if seed is None else seed)
     nus = np.stack([metric.nu(t.fields) for t in trajs])

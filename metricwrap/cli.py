@@ -126,13 +126,13 @@ def eval_(
     """Evaluate RUN's saved policy on the true metric."""
     from .evaluation import evaluate_run
 
-    trainer, ev = evaluate_run(run, sets, seed)
+    plan, ev = evaluate_run(run, sets, seed)
     console.print(
         f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
-        f"{trainer.metric.set_size} trajectories)",
+        f"{plan.metric.set_size} trajectories)",
         highlight=False,
     )
-    for name, value in zip(trainer.metric.names, ev.nu_mean):
+    for name, value in zip(plan.metric.names, ev.nu_mean):
         console.print(f"  mean {name} = {value:.6g}", highlight=False)
 
 

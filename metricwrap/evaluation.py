@@ -1,30 +1,116 @@
-"""Scoring a policy on the true metric: ``metricwrap eval RUN`` for our runs, and
-:func:`score_policy` for a policy trained anywhere else (SB3, a CleanRL-style loop)."""
+"""Scoring policies on the true metric, the one module for it: fresh episodes, ν once per
+episode, ρ over sets.
+
+The paper's protocol: the performance of π is the mean over ``sets`` sets of n_η fresh
+trajectories of ρ(mean_{η ∈ set} ν(η)). With N parallel envs every env contributes its first
+⌈n / N⌉ episodes (taking whichever episodes finish first would favour short ones).
+
+- :func:`collect_episodes` and :func:`evaluate`: the trainer's evaluations, the candidates'
+  selection and ``check``'s random episodes;
+- :func:`score_policy`: a policy trained anywhere else (SB3, a CleanRL-style loop);
+- :func:`evaluate_run`: ``metricwrap eval RUN`` — the saved policy of one of our runs.
+
+Envs are always made by :func:`metricwrap.envs.make_vector_env` from the spec, as in training,
+so one spec scores the same episodes everywhere (``env.max_episode_steps`` included).
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from .errors import UserError
-from .loader import load_spec
-from .metrics import Metric
-from .spec import Spec
-from .train import checkpoint
-from .train.evaluate import Evaluation, evaluate
-from .train.loop import Trainer
-from .trajectory import EpisodeRecorder
+from .data.runner import EnvRunner, StepCounter
+from .data.trajectory import Trajectory
+from .envs import make_vector_env
+from .errors import RunError, UserError
+from .metrics import ComponentError, Metric
+
+
+@dataclass
+class Evaluation:
+    score: float  # mean over sets of ρ(mean ν)
+    stderr: float  # standard error over sets
+    nu_mean: np.ndarray  # (D,) mean ν over all trajectories
+    trajectories: list[Trajectory]
+
+
+def attach_nu(metric: Metric, trajectories: list[Trajectory]) -> list[Trajectory]:
+    """Evaluate ν(η) once per finished episode (in place); a NaN component stops the run."""
+    for t in trajectories:
+        if t.nu is None:
+            try:
+                t.nu = metric.nu(t.fields)
+            except ComponentError as err:
+                raise RunError(str(err)) from None
+    return trajectories
+
+
+def collect_episodes(
+    policy: Any, runner: EnvRunner, count: int, phase: str, seed: int, max_steps: int = 10_000_000
+) -> list[Trajectory]:
+    """``count`` whole episodes of ``policy`` (an object with ``act(obs)``) from a fresh reset."""
+    if count <= 0:
+        return []
+    runner.reset(seed)
+    quota = math.ceil(count / runner.num_envs)
+    per_env: list[list[Trajectory]] = [[] for _ in range(runner.num_envs)]
+    for _ in range(max_steps):
+        for t in runner.step(policy.act(runner.obs), phase).episodes:
+            per_env[t.env].append(t)
+        if all(len(e) >= quota for e in per_env):
+            break
+    # round-robin over envs, each in the order its episodes finished
+    ordered = [e[k] for k in range(quota) for e in per_env if k < len(e)]
+    return ordered[:count]
+
+
+def evaluate(
+    policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str, seed: int
+) -> Evaluation:
+    """ρ(mean ν) over ``sets`` sets of n_η fresh episodes of ``policy``, their mean and s.e."""
+    trajs = attach_nu(metric, collect_episodes(policy, runner, sets * metric.set_size, phase, seed))
+    nus = np.stack([t.nu for t in trajs]).reshape(sets, metric.set_size, -1)
+    scores = metric.rho(nus.mean(axis=1))
+    if not np.isfinite(scores).all():
+        raise RunError(
+            f"the metric ρ gave {scores.tolist()} on fresh trajectories "
+            f"(mean ν = {nus.mean(axis=(0, 1)).tolist()})"
+        )
+    stderr = float(scores.std(ddof=1) / math.sqrt(sets)) if sets > 1 else 0.0
+    return Evaluation(float(scores.mean()), stderr, nus.reshape(-1, nus.shape[-1]).mean(0), trajs)
+
+
+class RandomPolicy:
+    """Uniformly random actions from the runner's action space (seeded by the runner's reset)."""
+
+    def __init__(self, runner: EnvRunner):
+        self.space = runner.envs.action_space
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.space.sample()
+
+
+class _SingleObsPolicy:
+    """``act(obs) -> action`` of one env as a policy of a one-env vector runner."""
+
+    def __init__(self, act: Callable[[np.ndarray], Any]):
+        self._act = act
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(self._act(obs[0]))[None]
 
 
 def score_policy(
-    spec: Spec, act: Callable[[np.ndarray], Any], episodes: int = 10, seed: int = 1000
+    spec: Any, act: Callable[[np.ndarray], Any], episodes: int = 10, seed: int = 1000
 ) -> float:
     """ρ(mean ν) of ``act(obs) -> action`` over ``episodes`` fresh episodes of the spec's env
-    (one env; episode k is reset with ``seed + k``), recorded and scored as metricwrap does.
+    (one env, made as training makes it; episode k is reset with ``seed + k``), recorded and
+    scored as metricwrap does.
 
     Example:
         >>> from metricwrap.loader import load_spec_text
@@ -32,48 +118,46 @@ def score_policy(
         >>> score_policy(spec, lambda obs: 0, episodes=2, seed=0) > 0
         True
     """
-    metric = Metric(spec.metric)
-    env = gym.make(spec.env.id, **spec.env.kwargs)
-    env.action_space.seed(seed)
-    rec = EpisodeRecorder(1, metric.info_keys, gym.vector.AutoresetMode.NEXT_STEP)
-    nus = []
+    from .plan import Plan
+
+    metric = Plan.of(spec).metric
+    runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), metric.info_keys)
+    policy = _SingleObsPolicy(act)
     try:
-        for k in range(episodes):
-            obs, _ = env.reset(seed=seed + k)
-            rec.start(obs[None])
-            done: list = []
-            while not done:
-                a = act(obs)
-                obs, r, term, trunc, info = env.step(a)
-                done = rec.add(
-                    np.asarray(a)[None],
-                    obs[None],
-                    [r],
-                    [term],
-                    [trunc],
-                    {key: [value] for key, value in info.items()},
-                )
-            nus.append(metric.nu(done[0].fields))
+        trajs = [collect_episodes(policy, runner, 1, "eval", seed + k)[0] for k in range(episodes)]
     finally:
-        env.close()
-    return metric.score(np.stack(nus))
+        runner.envs.close()
+    return metric.score(np.stack([t.nu for t in attach_nu(metric, trajs)]))
 
 
-def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Trainer, Evaluation]:
-    """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes."""
+def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Any, Evaluation]:
+    """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes.
+
+    Returns the plan of the run's spec and the evaluation.
+    """
+    from .loader import load_spec
+    from .plan import Plan
+    from .seeding import AGENT, derive_seed
+    from .train import checkpoint
+
     run = Path(run)
     spec_file = run / "spec.yaml"
     if not spec_file.exists():
         raise UserError(f"{run}: not a run directory (no spec.yaml)")
-    spec = load_spec(spec_file)
+    plan = Plan.of(load_spec(spec_file))
     source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
     if not source.exists():
         raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
-    trainer = Trainer(spec, spec.train.seed)
+    runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), plan.metric.info_keys)
     try:
-        trainer.agent.load_state_dict(checkpoint.load(source)["agent"])
-        return trainer, evaluate(
-            trainer.agent, trainer.eval_runner, trainer.metric, sets, "eval", seed
+        agent = plan.backend.create(
+            runner.single_observation_space,
+            runner.single_action_space,
+            plan.reward_dim,
+            plan.agent_config,
+            derive_seed(plan.spec.train.seed, AGENT),
         )
+        agent.load_state_dict(checkpoint.load(source)["agent"])
+        return plan, evaluate(agent, runner, plan.metric, sets, "eval", seed)
     finally:
-        trainer.close()
+        runner.envs.close()

@@ -24,6 +24,7 @@ from ruamel.yaml.error import MarkedYAMLError
 from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
 from .errors import ExprError, SpecError
+from .plan import Plan, build_plan
 from .spec import Spec
 
 
@@ -218,8 +219,9 @@ def load_spec_text(
     return spec
 
 
-def resolve(spec: Spec) -> None:
-    """Semantic checks beyond the models; raises a located SpecError."""
+def resolve(spec: Spec) -> Plan:
+    """Semantic checks beyond the models, then the :class:`~metricwrap.plan.Plan` (kept on the
+    spec: ``Plan.of(spec)``); raises a located SpecError."""
     from .metrics import Metric, certify
 
     src: SpecSource = spec.source or SpecSource("<spec>", CommentedMap())
@@ -261,17 +263,26 @@ def resolve(spec: Spec) -> None:
             f"the known_form aggregator needs reward.dim == "
             f"{metric.dim} (the metric's D), got {r.dim}",
         )
+    engineered = None
     if spec.train.engineered_reward is not None:
         from .expr import StepExpr
 
         try:
-            StepExpr(spec.train.engineered_reward, metric.params)
+            engineered = StepExpr(spec.train.engineered_reward, metric.params)
         except ExprError as err:
             raise src.error(["train", "engineered_reward"], err.message, err.col) from None
-    _resolve_agent(spec, src)
+    backend, config = _resolve_agent(spec, src)
+    from .methods import MethodError
+
+    try:
+        spec._plan = build_plan(spec, metric, backend, config, engineered)
+    except MethodError as err:
+        raise src.error(err.path, err.message) from None
+    _warn_learning_rates(spec._plan, src)
+    return spec._plan
 
 
-def _resolve_agent(spec: Spec, src: SpecSource) -> None:
+def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Any, BaseModel]:
     from .agents import registry
 
     try:
@@ -288,17 +299,20 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> None:
                 loc, backend.config_model.model_fields, f"parameter of backend '{backend.name}':"
             ) from None
         raise src.error(loc, format_validation(first)) from None
-    lr_r = spec.reward.learning_rate
-    lr_c = getattr(config, "critic_learning_rate", None)
-    lr_a = getattr(config, "learning_rate", None)
-    if (
-        spec.train.method == "lr4gpm"
-        and lr_c is not None
-        and lr_a is not None
-        and not lr_r >= lr_c >= lr_a
-    ):
+    return backend, config
+
+
+def _warn_learning_rates(plan: Plan, src: SpecSource) -> None:
+    """The paper's two-timescale condition, reward ≥ critic ≥ actor, for methods that learn
+    the reward while the policy learns (a warning: it is a sufficient condition)."""
+    if not plan.method.two_timescale:
+        return
+    lr_r = plan.reward.learning_rate
+    lr_c = getattr(plan.agent_config, "critic_learning_rate", None)  # backends name them
+    lr_a = getattr(plan.agent_config, "learning_rate", None)  # their own way, if at all
+    if lr_c is not None and lr_a is not None and not lr_r >= lr_c >= lr_a:
         warnings.warn(
             f"{src.file}: learning rates should satisfy reward ({lr_r}) ≥ critic "
             f"({lr_c}) ≥ actor ({lr_a}) (the paper's two-timescale condition)",
-            stacklevel=3,
+            stacklevel=4,
         )

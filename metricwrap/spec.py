@@ -100,6 +100,13 @@ class RewardSpec(Strict):
     hidden_sizes: list[int] = Field(default_factory=lambda: [64, 64], description="NET_r")
     activation: Literal["tanh", "relu"] = "relu"
     learning_rate: float = Field(0.008, gt=0, description="l_r")
+    gamma: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="γ of the learned returns R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t); default: the "
+        "agent backend's gamma, else 0.99",
+    )
     updates: int = Field(32, ge=1, description="H: reward gradient steps per outer iteration")
     aggregator: AggregatorSpec = Field(default_factory=PolynomialAggregator)
     use_target: bool = Field(True, description="train the agent on a target-smoothed reward")
@@ -181,6 +188,7 @@ class Spec(Strict):
     train: TrainSpec = Field(default_factory=TrainSpec)
 
     _source: Any = PrivateAttr(default=None)
+    _plan: Any = PrivateAttr(default=None)  # the metricwrap.plan.Plan that loading resolved
 
     @property
     def source(self) -> Any:

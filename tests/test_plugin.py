@@ -95,6 +95,8 @@ def test_installed_plugin_backend_trains_by_name(site, tmp_path):
     assert int(rows[-1]["env_steps"]) >= 256
     assert float(rows[-1]["metric"]) > 0  # CartPole's discounted return is positive
     assert "backend: toy_ppo" in (run / "spec.yaml").read_text()  # the run used the plugin
+    # the plugin's own stat reaches metrics.csv as a column of its own, one value per iteration
+    assert [r["toy/learn_calls"] for r in rows] == [""] + [f"{k}.0" for k in range(1, len(rows))]
 
 
 def test_unknown_backend_is_one_line_listing_the_known_ones(site, tmp_path):

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import torch
 
+from metricwrap.data.replay import TrajectoryBuffer
+from metricwrap.data.trajectory import Trajectory
 from metricwrap.metrics import Metric
-from metricwrap.replay import TrajectoryBuffer
 from metricwrap.reward import RewardLearner, diversity, optimistic_sets, soft_update
 from metricwrap.spec import MetricSpec, RewardSpec
-from metricwrap.trajectory import Trajectory
 
 
 def traj(obs_rows, nu):

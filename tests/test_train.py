@@ -1,7 +1,9 @@
 """Training end to end: determinism, a real kill -9 and resume, clear stops on bad data."""
 
 import csv
+import json
 import os
+import platform
 import signal
 import subprocess
 import sys
@@ -256,6 +258,28 @@ def test_cli_train_reacher_20000_steps(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "final metric" in proc.stdout
     assert int(rows(out)[-1]["env_steps"]) >= 20000
+    # Behaviour is pinned across refactors: the same metric column, step counts and stats as
+    # the run recorded before the restructure of the trainer (tests/fixtures), bit for bit,
+    # where the CPU model and library builds are those it was recorded with.
+    fixture = ROOT / "tests/fixtures/reacher_20k_seed0_metrics.csv"
+    with open(fixture) as fh:
+        before = list(csv.DictReader(fh))
+    after = rows(out)
+    assert [r["env_steps"] for r in after] == [r["env_steps"] for r in before]
+    recorded = json.loads((ROOT / "tests/fixtures/reacher_20k_seed0.json").read_text())
+    here = {"cpu": _cpu_model(), "torch": torch.__version__, "numpy": np.__version__}
+    if any(recorded[k] != v for k, v in here.items()):
+        pytest.skip(f"bit-exact comparison needs {recorded}; this machine has {here}")
+    for column in ("metric", "metric_se", "nu/ret", "policy_loss", "reward/loss"):
+        assert [r[column] for r in after] == [r[column] for r in before], column
+
+
+def _cpu_model() -> str:
+    info = Path("/proc/cpuinfo")
+    for line in info.read_text().splitlines() if info.exists() else []:
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor()
 
 
 def test_lr4gpm_on_a_discrete_action_env(tmp_path):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from metricwrap.trajectory import EpisodeRecorder, autoreset_mode
+from metricwrap.data.trajectory import EpisodeRecorder, autoreset_mode
 
 
 class Counter(gym.Env):

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..data.replay import TrajectoryBuffer
 from ..errors import RunError
 from ..metrics import Metric
-from ..replay import TrajectoryBuffer
 from ..spec import RewardSpec
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity

@@ -1,6 +1,7 @@
-"""Training: the outer loop, the run directory, checkpoints and resume."""
+"""Training: the trainer, the run directory, checkpoints and resume."""
 
-from .loop import Trainer, derive_seed
+from ..seeding import derive_seed
+from .loop import Trainer
 from .run import RunResult, train
 
 __all__ = ["RunResult", "Trainer", "derive_seed", "train"]

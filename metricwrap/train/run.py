@@ -14,13 +14,16 @@ from typing import Any
 
 import torch
 
+from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
-from ..runner import METHOD_PHASES
+from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
 from .loop import Trainer
 from .rundir import MetricsLog, RunDir
 
+#: the columns every run has, first; after them each ν component, then every key the method and
+#: backend return (new keys add columns as they appear: see MetricsLog)
 BASE_COLUMNS = [
     "iteration",
     "env_steps",
@@ -31,36 +34,6 @@ BASE_COLUMNS = [
     "metric",
     "metric_se",
 ] + [f"steps/{p}" for p in METHOD_PHASES]
-STAT_COLUMNS = [
-    "reward/loss",
-    "reward/fit",
-    "reward/diversity",
-    "reward/kept_score",
-    "reward/all_score",
-    "reward/learned_mean",
-    "policy_loss",
-    "value_loss",
-    "entropy",
-    "approx_kl",
-    "clip_fraction",
-    "explained_variance",
-    "rho_hat_of_j_hat",
-    "action_std",
-    "candidates/best",
-    "candidates/mean",
-    "buffer/added",
-    "reinforce/episodes",
-    "time/reward_fit",
-    "time/rollout",
-    "time/reward_inference",
-    "time/ppo_update",
-    "time/candidates",
-    "time/candidate_rollout",
-    "time/candidate_reward_inference",
-    "time/candidate_ppo_update",
-    "time/candidate_evaluation",
-    "time/eval",
-]
 
 
 @dataclass
@@ -72,7 +45,7 @@ class RunResult:
 
 
 def columns(trainer: Trainer) -> list[str]:
-    return BASE_COLUMNS + [f"nu/{n}" for n in trainer.metric.names] + STAT_COLUMNS
+    return BASE_COLUMNS + [f"nu/{n}" for n in trainer.metric.names]
 
 
 def train(
@@ -100,7 +73,7 @@ def train(
     state = checkpoint.load(rd.checkpoint_file) if resume and rd.checkpoint_file.exists() else None
     if state is not None:
         seed = state["seed"]  # a resumed run keeps its own seed whatever the caller passes
-    trainer = Trainer(spec, seed)
+    trainer = Trainer(Plan.of(spec), seed)
     log = MetricsLog(rd.metrics_file, columns(trainer))
     if state is not None:
         trainer.load_state_dict(state)
@@ -136,7 +109,7 @@ def train(
         {
             "agent": trainer.agent.state_dict(),
             "spec": spec.model_dump_json(),
-            **({"reward": trainer.reward.state_dict()} if trainer.reward else {}),
+            **{k: v for k, v in trainer.method.state_dict().items() if k == "reward"},
         },
         rd.policy_file,
     )
@@ -184,7 +157,7 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
             fps="-",
         )
         if trainer.iteration == 0:
-            trainer.fill_buffer()
+            trainer.start()
             _evaluate_and_log(trainer, log, tb, {}, 0.0)
             trainer.next_eval = spec.train.eval_every
             _save(trainer, rd)

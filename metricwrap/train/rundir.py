@@ -22,19 +22,46 @@ from ..spec import Spec
 
 
 class MetricsLog:
-    """Append-only CSV with fixed columns; each row is one ``write`` of a whole line, fsynced."""
+    """Append-only CSV; each row is one ``write`` of a whole line, fsynced.
+
+    Columns are the given ones, then every new key a row brings, in order of first appearance:
+    a key no earlier row had extends the header (the file is rewritten atomically, earlier rows
+    padded with empty cells), so every stat a method or backend returns reaches the file. A
+    resumed run reads its columns back from the file's header.
+    """
 
     def __init__(self, path: Path, columns: list[str]):
-        self.path, self.columns = path, columns
+        self.path, self.columns = path, list(columns)
         if not path.exists() or path.stat().st_size == 0:
-            self._write_raw(",".join(columns) + "\n", mode="w")
+            self._write_raw(",".join(self.columns) + "\n", mode="w")
+            return
+        header = path.read_text().split("\n", 1)[0]
+        existing = next(csv.reader([header])) if header else []
+        missing = [c for c in self.columns if c not in existing]
+        self.columns = existing
+        if missing:
+            self._extend(missing)
 
     def append(self, row: dict[str, Any]) -> None:
+        new = [k for k in row if k not in self.columns]
+        if new:
+            self._extend(new)
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(
             ["" if row.get(c) is None else _fmt(row[c]) for c in self.columns]
         )
         self._write_raw(buf.getvalue())
+
+    def _extend(self, new: list[str]) -> None:
+        """Add columns: rewrite the header, pad the complete rows (a torn last line is
+        dropped)."""
+        lines = self.path.read_text().split("\n")[:-1]
+        self.columns = self.columns + new
+        pad = "," * len(new)
+        rows = [line + pad for line in lines[1:] if line]
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        tmp.write_text("\n".join([",".join(self.columns), *rows]) + "\n")
+        os.replace(tmp, self.path)
 
     def _write_raw(self, text: str, mode: str = "a") -> None:
         with open(self.path, mode) as fh:

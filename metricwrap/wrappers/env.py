@@ -8,8 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from ..data.trajectory import EpisodeRecorder
 from ..spec import Spec
-from ..trajectory import EpisodeRecorder
 from .online import OnlineReward, OnlineState
 
 

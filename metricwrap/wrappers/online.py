@@ -1,19 +1,21 @@
 """Online reward learning: the state both wrappers share.
 
 An agent trained by someone else's code (SB3, a CleanRL loop) steps the env; the wrapper sees
-every transition and learns the reward from the declared metric as episodes finish:
+every transition and learns the reward from the declared metric as episodes finish, through
+the same :class:`~metricwrap.reward.loop.RewardLoop` as the trainer:
 
-1. each finished episode η is recorded whole (the fields ν reads), ν(η) is computed once and
-   (η, ν(η)) enters the replay buffer 𝔅 (capacity ``outer.replay_capacity``);
+1. each finished episode η is recorded whole (the fields ν reads) and enters the loop: ν(η)
+   is computed once and (η, ν(η)) enters the replay buffer 𝔅 (capacity
+   ``outer.replay_capacity``);
 2. every k finished episodes (a *refit point*) the reward network's input statistics take in the
-   new episodes and, once 𝔅 holds at least n_η trajectories, r_ψ and ρ̂_ξ are refitted with
-   :meth:`RewardLearner.fit` (optimistic sampling, diversity, target soft update);
-3. after each refit the chain-rule weights are recomputed,
+   new episodes and, once 𝔅 holds at least n_η trajectories, r_ψ and ρ̂_ξ are refitted;
+3. after each refit the chain-rule weights are recomputed (:mod:`metricwrap.reward.chain_rule`),
 
        w = ∇ρ̂(Ĵ),   Ĵ = mean of R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t) over the n_η·k latest trajectories
 
    so that the scalar reward w · r_ψ(s, a) has, to first order around Ĵ, the policy gradient of
-   ρ̂(J(π)): ∇_θ ρ̂(J) = ∇ρ̂(J) · ∇_θ J.
+   ρ̂(J(π)): ∇_θ ρ̂(J) = ∇ρ̂(J) · ∇_θ J. γ is the spec's ``reward.gamma`` (default: the agent's
+   ``agent.params.gamma``, else 0.99).
 
 Before the first refit the rewards are those of the *untrained* network (small, near zero, not
 informative) and w = (1/D', …, 1/D'), the gradient of the untrained polynomial ρ̂. The
@@ -29,40 +31,21 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from ..data.trajectory import Trajectory
 from ..errors import RunError
-from ..metrics import ComponentError, Metric
-from ..replay import TrajectoryBuffer
-from ..reward import FitStats, RewardLearner
+from ..plan import Plan
+from ..reward import FitStats
+from ..reward.chain_rule import rho_gradient
+from ..reward.loop import RewardLoop
 from ..spec import Spec
-from ..trajectory import Trajectory
-
-
-def _action_dim(space: gym.Space) -> int:
-    if isinstance(space, gym.spaces.Discrete):
-        return int(space.n)
-    if isinstance(space, gym.spaces.Box):
-        return int(np.prod(space.shape))
-    raise TypeError(
-        f"env.action_space: a {type(space).__name__} is not supported; metricwrap "
-        "learns rewards for Box or Discrete actions (flatten others with a wrapper)"
-    )
-
-
-def _obs_dim(space: gym.Space) -> int:
-    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
-        raise TypeError(
-            f"env.observation_space: {space} is not supported; the reward network "
-            "takes a 1-D Box (wrap the env in gymnasium.wrappers.FlattenObservation)"
-        )
-    return int(space.shape[0])
 
 
 class OnlineReward:
-    """r_ψ, ρ̂_ξ, the replay buffer and the refit schedule, fed with finished episodes.
+    """The wrappers' reward loop and refit schedule, fed with finished episodes.
 
     Args:
-        spec: the metric, ``reward``, ``outer`` (replay capacity, n_B, K) and
-            ``agent.params.gamma`` (γ of R_ψ, default 0.99) are used; ``env`` is not.
+        spec: the metric, ``reward``, ``outer`` (replay capacity, n_B, K) and the learned
+            returns' γ (``reward.gamma``) are used; ``env`` is not.
         observation_space: one env's 1-D Box.
         action_space: one env's Box or Discrete (Discrete actions enter r_ψ one-hot).
         refit_every: k, finished episodes between refits (default ``outer.new_trajectories``,
@@ -98,19 +81,16 @@ class OnlineReward:
                 f"refit_every: expected a positive int (finished episodes between "
                 f"refits); got {refit_every!r}"
             )
-        self.spec = spec
-        self.metric = Metric(spec.metric)
+        plan = Plan.of(spec)
+        self.spec, self.metric = spec, plan.metric
         self.info_keys = self.metric.info_keys
-        self.action_space = action_space
-        self.obs_dim, self.act_dim = _obs_dim(observation_space), _action_dim(action_space)
-        self.gamma = float(spec.agent.params.get("gamma", 0.99))
-        self.refit_every = refit_every or spec.outer.new_trajectories
-        self.learner = RewardLearner(
-            self.obs_dim, self.act_dim, self.metric, spec.reward, self.gamma, seed=seed
+        self.loop = RewardLoop(
+            _wrapper_plan(plan), observation_space, action_space, learner_seed=seed, rng_seed=seed
         )
-        self.dim = self.learner.dim
-        self.buffer = TrajectoryBuffer(spec.outer.replay_capacity)
-        self.rng = np.random.default_rng(seed)
+        self.learner, self.buffer, self.dim = self.loop.learner, self.loop.buffer, self.loop.dim
+        self.obs_dim, self.act_dim = self.loop.obs_dim, self.loop.encoder.dim
+        self.gamma = plan.gamma
+        self.refit_every = refit_every or spec.outer.new_trajectories
         self.episodes = 0  # finished episodes received
         self.pending = 0  # of which since the last refit point
         self.refits = 0  # refits done
@@ -120,22 +100,11 @@ class OnlineReward:
 
     # ---- per step ------------------------------------------------------------------------
 
-    def encode_actions(self, actions: Any) -> np.ndarray:
-        """Actions as r_ψ's input ``(B, act_dim)`` float32: Box clipped to its bounds (what the
-        env applies), Discrete one-hot."""
-        if isinstance(self.action_space, gym.spaces.Discrete):
-            idx = np.asarray(actions, dtype=np.int64).reshape(-1) - int(self.action_space.start)
-            return np.eye(self.act_dim, dtype=np.float32)[idx]
-        a = np.asarray(actions, dtype=np.float32).reshape(-1, self.act_dim)
-        low = self.action_space.low.reshape(-1)
-        high = self.action_space.high.reshape(-1)
-        return np.clip(a, low, high).astype(np.float32)
-
     def vector_rewards(self, obs: np.ndarray, actions: Any) -> np.ndarray:
         """r(s_t, a_t) for a batch in one pass: ``(B, obs_dim)``, ``(B, ...)`` → ``(B, D')``
         float32; the target-smoothed mix mix·r_ψ + (1 − mix)·r_ψ⁻ the agent is trained on."""
         obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-        act_t = torch.from_numpy(self.encode_actions(actions))
+        act_t = torch.from_numpy(self.loop.encoder.encode(actions).reshape(len(obs_t), -1))
         return self.learner.rewards(obs_t, act_t).numpy()
 
     def scalarize(self, vector_rewards: np.ndarray) -> np.ndarray:
@@ -151,30 +120,13 @@ class OnlineReward:
     def add_episodes(self, trajectories: list[Trajectory]) -> bool:
         """Store finished episodes with their ν; refit at every k-th. Returns whether the
         reward changed (a refit point was reached)."""
-        for traj in trajectories:
-            try:
-                nu = self.metric.nu(traj.fields)
-            except ComponentError as err:
-                raise RunError(str(err)) from None
-            fields = dict(traj.fields, action=self.encode_actions(traj.action))
-            self.buffer.add(
-                Trajectory(fields, traj.final_obs, nu=nu, env=traj.env, end_step=traj.end_step)
-            )
-            self.episodes += 1
-            self.pending += 1
+        self.loop.add(trajectories, observe=False)
+        self.episodes += len(trajectories)
+        self.pending += len(trajectories)
         if self.pending < self.refit_every:
             return False
         self._refit_point()
         return True
-
-    def _recent(self, count: int) -> np.ndarray:
-        """Buffer positions of the ``count`` most recently added trajectories (the a-th ever
-        added sits at a mod capacity)."""
-        count = min(count, len(self.buffer))
-        return np.array(
-            [(self.buffer.added - 1 - j) % self.buffer.capacity for j in range(count)],
-            dtype=np.int64,
-        )
 
     def recent_nus(self, count: int) -> np.ndarray:
         """ν of the ``count`` most recently finished episodes still in the buffer, newest
@@ -182,19 +134,14 @@ class OnlineReward:
         ``metric.score(recent_nus(n))``."""
         if len(self.buffer) == 0:
             return np.zeros((0, self.metric.dim))
-        return self.buffer.nus[self._recent(count)]
+        return self.buffer.nus[self.loop.recent(count)]
 
     def _refit_point(self) -> None:
-        new = self._recent(self.pending)
-        self.learner.observe(
-            torch.cat([self.buffer.obs[i] for i in new]),
-            torch.cat([self.buffer.action[i] for i in new]),
-        )
+        self.loop.observe()
         self.pending = 0
         if len(self.buffer) < self.metric.set_size:
             return
-        o = self.spec.outer
-        self.last_fit = self.learner.fit(self.buffer, self.rng, o.batch_sets, o.extra_sets)
+        self.last_fit = self.loop.fit()
         self.refits += 1
         self.update_weights()
 
@@ -203,21 +150,11 @@ class OnlineReward:
         (by autograd); called after each refit."""
         if len(self.buffer) == 0:
             raise RuntimeError("update_weights() needs finished episodes in the buffer")
-        recent = self._recent(self.metric.set_size * self.refit_every)
-        batch = self.buffer.gather(recent[None, :], self.gamma)
-        rows = self.learner.rewards(batch.obs, batch.action) * batch.discount[:, None]
-        returns = rows.new_zeros(len(recent), self.dim).index_add_(0, batch.row_traj, rows)
-        j_hat = returns.mean(0)
-        point = j_hat.detach().clone().requires_grad_(True)
-        with torch.enable_grad():
-            (grad,) = torch.autograd.grad(self.learner.rho_hat(point), point, allow_unused=True)
-        grad = torch.zeros_like(point) if grad is None else grad
-        if not torch.isfinite(grad).all():
-            raise RunError(
-                f"the gradient of ρ̂ at Ĵ={j_hat.tolist()} is {grad.tolist()}: not "
-                "finite (reward.aggregator.family known_form with a ρ undefined at "
-                "the learned returns? use family: polynomial)"
-            )
+        j_hat = self.loop.j_hat(self.metric.set_size * self.refit_every)
+        try:
+            grad = rho_gradient(self.learner.rho_hat, j_hat)
+        except ValueError as err:
+            raise RunError(str(err)) from None
         self.j_hat = j_hat.numpy().astype(np.float32)
         self.weights = grad.numpy().astype(np.float32)
 
@@ -225,11 +162,12 @@ class OnlineReward:
 
     def state_dict(self) -> dict:
         """Everything but the episode in progress; loads with ``torch.load(weights_only=True)``."""
+        loop = self.loop.state_dict()
         return {
             "dims": [self.obs_dim, self.act_dim, self.dim],
-            "learner": self.learner.state_dict(),
-            "buffer": self.buffer.state_dict(),
-            "rng": self.rng.bit_generator.state,
+            "learner": loop["reward"],
+            "buffer": loop["buffer"],
+            "rng": loop["rng"],
             "episodes": self.episodes,
             "pending": self.pending,
             "refits": self.refits,
@@ -245,9 +183,14 @@ class OnlineReward:
                 f"this wrapper has {tuple(dims)}; load it into a wrapper of the "
                 "same env and spec"
             )
-        self.learner.load_state_dict(state["learner"])
-        self.buffer.load_state_dict(state["buffer"])
-        self.rng.bit_generator.state = state["rng"]
+        self.loop.load_state_dict(
+            {
+                "reward": state["learner"],
+                "buffer": state["buffer"],
+                "rng": state["rng"],
+                "unobserved": state["pending"],  # added since the last refit point
+            }
+        )
         self.episodes, self.pending, self.refits = (
             int(state[k]) for k in ("episodes", "pending", "refits")
         )
@@ -261,6 +204,15 @@ class OnlineReward:
     def load(self, path: str | Path) -> None:
         """Restore what :meth:`save` wrote (``weights_only=True``: no code runs)."""
         self.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+
+
+def _wrapper_plan(plan: Plan) -> Plan:
+    """The wrappers learn the spec's own D′ (``reward.dim``, default D) whatever
+    ``train.method`` says: the method belongs to the user's code."""
+    from dataclasses import replace
+
+    dim = plan.spec.reward.dim or plan.metric.dim
+    return replace(plan, reward_dim=dim, reward=plan.spec.reward)
 
 
 class OnlineState:

@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from ..data.trajectory import EpisodeRecorder, autoreset_mode
 from ..spec import Spec
-from ..trajectory import EpisodeRecorder, autoreset_mode
 from .online import OnlineReward, OnlineState
 
 

@@ -9,7 +9,8 @@ import torch
 
 from metricwrap.agents import advantage as advantage_module
 from metricwrap.agents import normalizer as normalizer_module
-from metricwrap.agents.advantage import chain_rule_advantage, estimate_j_hat, gae, paper_advantage
+from metricwrap.agents.advantage import chain_rule_advantage, gae, paper_advantage
+from metricwrap.reward.chain_rule import critic_j_hat
 
 GAMMA, LAM = 0.5, 0.5  # γλ = 0.25: every number below is exact in binary floating point
 
@@ -131,20 +132,20 @@ def test_identity_metric_reduces_both_estimators_to_gae():
         return x[..., 0]
 
     assert torch.equal(paper_advantage(returns, values, identity), advantages[..., 0])
-    j_hat = estimate_j_hat(values, torch.ones(3, 2, dtype=torch.bool))
+    j_hat = critic_j_hat(values, torch.ones(3, 2, dtype=torch.bool))
     assert torch.equal(chain_rule_advantage(advantages, j_hat, identity), advantages[..., 0])
 
 
 def test_j_hat_is_mean_value_at_episode_starts():
     starts = torch.tensor([[True, False], [False, False], [True, True]])
     # V at (0,0) = [1, 1], (2,0) = [4, 0], (2,1) = [2, 2] → [7/3, 1]
-    assert torch.allclose(estimate_j_hat(VALUES, starts), t([7 / 3, 1]))
+    assert torch.allclose(critic_j_hat(VALUES, starts), t([7 / 3, 1]))
 
 
 def test_j_hat_falls_back_to_all_states():
     none = torch.zeros(3, 2, dtype=torch.bool)
     # comp 0: (1+0+2+1+4+2)/6, comp 1: (1+2+2+1+0+2)/6
-    assert torch.allclose(estimate_j_hat(VALUES, none), t([10 / 6, 8 / 6]))
+    assert torch.allclose(critic_j_hat(VALUES, none), t([10 / 6, 8 / 6]))
 
 
 @pytest.mark.parametrize("module", [advantage_module, normalizer_module])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -11,22 +10,15 @@ import torch
 from gymnasium.spaces import Box, Discrete
 
 from metricwrap.agents import PPOAgent, PPOConfig, Rollout
-
-
-@dataclass
-class StepResult:
-    next_obs: np.ndarray
-    final_obs: np.ndarray
-    reward: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
+from metricwrap.data.runner import StepResult
 
 
 class TargetRunner:
     """N envs; obs = a target in [-1, 1]; reward = −|a − target|; episodes truncated at `horizon`.
 
     Same-step autoreset like metricwrap's EnvRunner: a finished env's next_obs is already the
-    new episode's first observation, and final_obs holds the true last one.
+    new episode's first observation, final_obs holds the true last one, and episode_start says
+    which envs begin an episode at their current observation.
     """
 
     def __init__(
@@ -40,6 +32,7 @@ class TargetRunner:
         self.rng = np.random.default_rng(seed)
         self.t = np.zeros(num_envs, dtype=int)
         self.obs = self._draw(num_envs)
+        self.episode_start = np.ones(num_envs, dtype=bool)
         self.received: list[np.ndarray] = []
 
     def _draw(self, n: int) -> np.ndarray:
@@ -57,6 +50,7 @@ class TargetRunner:
             next_obs[truncated] = 10.0 + self.t[truncated, None]
         self.t[truncated] = 0
         self.obs = next_obs
+        self.episode_start = terminated | truncated
         return StepResult(next_obs, final_obs, reward, terminated, truncated)
 
 
@@ -68,6 +62,7 @@ class BanditRunner:
         self.single_observation_space = Box(-1.0, 1.0, (2,), np.float32)
         self.single_action_space = Discrete(3)
         self.obs = np.ones((num_envs, 2), dtype=np.float32)
+        self.episode_start = np.ones(num_envs, dtype=bool)
 
     def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
         reward = (actions == 2).astype(np.float32)
@@ -158,6 +153,7 @@ class ConstantRunner:
     single_observation_space = Box(-1.0, 1.0, (1,), np.float32)
     single_action_space = Box(-2.0, 2.0, (1,), np.float32)
     obs = np.zeros((16, 1), dtype=np.float32)
+    episode_start = np.ones(16, dtype=bool)
 
     def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
         done = np.ones(self.num_envs, dtype=bool)
@@ -236,11 +232,11 @@ def test_episode_start_and_bootstrap_bookkeeping():
     with torch.no_grad():
         v_last = agent.critic(agent._normalize(torch.from_numpy(runner.obs)))
     assert torch.allclose(rollout.next_value, v_last)
-    # The next rollout continues the bookkeeping: env 1 truncated on the last step.
+    # The next rollout continues from the runner's bookkeeping: env 1 truncated on the last step.
     again = agent.collect(runner, num_steps=1)
     assert again.episode_start.tolist() == [[False, True]]
-    # Another runner in between (an evaluation) has its own bookkeeping; env 0 truncated at
-    # step 5 (its third).
+    # Another runner in between (an evaluation) has its own; env 0 truncated at step 5 (its
+    # third).
     assert agent.collect(TargetRunner(num_envs=2), num_steps=1).episode_start.all()
     assert agent.collect(runner, num_steps=1).episode_start.tolist() == [[True, False]]
 

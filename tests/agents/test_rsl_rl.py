@@ -16,10 +16,11 @@ import torch
 from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from metricwrap.agents import registry
+from metricwrap.agents import AgentBackend, RolloutAgent, registry
 from metricwrap.agents.rsl_rl import BACKEND, MissingExtraError, RslRlAgent, RslRlConfig
+from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.errors import UserError
-from metricwrap.runner import EnvRunner, StepCounter
+from metricwrap.reward.source import EnvReward
 
 pytest.importorskip("rsl_rl")
 from metricwrap.agents.rsl_rl_env import (  # needs rsl-rl: after the skip
@@ -67,18 +68,30 @@ def toy_runner() -> EnvRunner:
     return runner
 
 
-def constant_reward(value: list[float]):
-    """r_ψ(s, a) = `value` for every step: ``(T, N, obs), (T, N, act) -> (T, N, D)``."""
+class FlatReward:
+    """A learned-style reward source from a flat function r(s, a): ``(..., obs), (..., act) ->
+    (..., D)``, with the learned returns' γ."""
 
-    def reward_fn(obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return torch.tensor(value).expand(*obs.shape[:2], len(value))
+    info_keys = frozenset()
+    gamma = GAMMA
 
-    return reward_fn
+    def __init__(self, fn, dim: int) -> None:
+        self.flat, self.dim = fn, dim
+
+    def rollout(self, rollout):
+        return self.flat(rollout.obs, rollout.env_actions)
+
+    def step(self, obs, actions, result):
+        return self.flat(torch.from_numpy(obs), torch.from_numpy(actions)).numpy()
 
 
-def obs_reward(obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-    """r_ψ(s, a) = (t, a): D' = 2, known per step."""
-    return torch.stack([obs[..., 0], action[..., 0]], dim=-1)
+def constant_reward(value: list[float]) -> FlatReward:
+    """r_ψ(s, a) = `value` for every step."""
+    return FlatReward(lambda obs, a: torch.tensor(value).expand(*obs.shape[:-1], len(value)), 2)
+
+
+#: r_ψ(s, a) = (t, a): D' = 2, known per step
+obs_reward = FlatReward(lambda obs, a: torch.stack([obs[..., 0], a[..., 0]], dim=-1), 2)
 
 
 def log_plus_twice(x: torch.Tensor) -> torch.Tensor:
@@ -110,8 +123,8 @@ def agent(reward_dim: int = 2, seed: int = 0, **params) -> RslRlAgent:
 
 def test_adapter_step_gives_obs_rewards_dones_and_time_outs():
     runner = toy_runner()
-    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 1, GAMMA)
-    env.bind(runner, None, None, "candidate")
+    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 1)
+    env.bind(runner, EnvReward(), None, "candidate")
     assert env.num_envs == 2 and env.num_actions == 1
     assert env.get_observations()["policy"].tolist() == [[0, 0], [0, 10]]
     actions = torch.tensor([[5.0], [-0.5]])  # env 0's is clipped to the bound 1
@@ -139,14 +152,14 @@ def test_max_episode_length_comes_from_the_env_spec():
     runner = EnvRunner(
         make_vector_env(EnvSpec(id="Pendulum-v1", max_episode_steps=40)), StepCounter(), None
     )
-    env = RunnerVecEnv(Box(-8, 8, (3,)), Box(-2, 2, (1,)), 1, GAMMA)
-    env.bind(runner, None, None, "train")
+    env = RunnerVecEnv(Box(-8, 8, (3,)), Box(-2, 2, (1,)), 1)
+    env.bind(runner, EnvReward(), None, "train")
     assert env.max_episode_length == 40
     assert _max_episode_length(toy_runner()) == UNLIMITED_EPISODE_LENGTH  # no spec to read
 
 
 def test_adapter_feeds_weighted_learned_reward_of_the_clipped_action():
-    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2, GAMMA)
+    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2)
     env.bind(toy_runner(), obs_reward, torch.tensor([0.25, 2.0]), "train")
     env.step(torch.tensor([[0.5], [3.0]]))  # s_0: t = 0
     _, rewards, _, _ = env.step(torch.tensor([[0.5], [3.0]]))  # s_1: t = 1
@@ -154,21 +167,21 @@ def test_adapter_feeds_weighted_learned_reward_of_the_clipped_action():
     assert rewards.tolist() == [1.25, 2.25]
 
 
-def test_j_hat_is_the_mean_discounted_learned_return_of_whole_episodes():
-    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2, GAMMA)
+def test_adapter_keeps_the_episodes_the_runner_finished():
+    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2)
     env.bind(toy_runner(), constant_reward([1.0, 2.0]), torch.ones(2), "train")
     for _ in range(6):
         env.step(torch.zeros(2, 1))
-    # env 0: 3 episodes of length 2, R = 1 + γ = 1.5; env 1: 2 of length 3, R = 1.75 (× (1, 2))
-    expected = (3 * 1.5 + 2 * 1.75) / 5
-    assert env.j_hat().tolist() == pytest.approx([expected, 2 * expected])
+    # env 0 terminates every 2 steps, env 1 is truncated every 3: 3 + 2 whole episodes
+    assert sorted((t.env, t.length) for t in env.episodes) == [(0, 2)] * 3 + [(1, 3)] * 2
+    assert env.reward_count == 12 and env.reward_sum.tolist() == [12.0, 24.0]
 
 
 def test_j_hat_without_a_finished_episode_is_the_stationary_approximation():
-    env = RunnerVecEnv(CountEnv.observation_space, CountEnv.action_space, 2, GAMMA)
-    env.bind(toy_runner(), constant_reward([1.0, 2.0]), torch.ones(2), "train")
-    env.step(torch.zeros(2, 1))
-    assert env.j_hat().tolist() == [2.0, 4.0]  # r / (1 − γ)
+    a = agent(num_steps_per_env=1, num_mini_batches=1)
+    a.j_hat = torch.tensor([4.0, 1.0])
+    a.learn(toy_runner(), constant_reward([1.0, 2.0]), log_plus_twice)  # 1 step: none ends
+    assert a.j_hat.tolist() == [2.0, 4.0]  # r / (1 − γ)
 
 
 # ---- the agent ------------------------------------------------------------------------------
@@ -193,17 +206,21 @@ def test_config_defaults_match_the_builtin_ppo_and_errors_name_the_field():
     with pytest.raises(Exception, match="num_steps"):
         RslRlConfig(num_steps=10)
     with pytest.raises(UserError, match="num_mini_batches=20 is more than the 12 samples"):
-        agent(num_mini_batches=20).learn(toy_runner(), None, log_plus_twice)
+        agent(num_mini_batches=20).learn(toy_runner(), EnvReward(), log_plus_twice)
 
 
 def test_chain_rule_weights_at_a_known_j_hat():
     a = agent()
     a.j_hat = torch.tensor([4.0, 1.0])
-    stats = a.learn(toy_runner(), constant_reward([1.0, 2.0]), log_plus_twice)
+    learned = a.learn(toy_runner(), constant_reward([1.0, 2.0]), log_plus_twice)
+    stats = learned.stats
+    assert len(learned.episodes) == 5 and learned.rollout is None
     assert a.weights.tolist() == [0.25, 2.0]  # ∇(log x0 + 2 x1) at (4, 1) = (1/4, 2)
     assert stats["rho_hat_of_j_hat"] == pytest.approx(np.log(4.0) + 2.0)
     assert stats["reward/learned_mean"] == pytest.approx(0.25 * 1 + 2 * 2)
-    expected = (3 * 1.5 + 2 * 1.75) / 5  # re-estimated from this rollout, as above
+    # Ĵ re-estimated from this rollout's whole episodes: env 0's 3 of length 2,
+    # R = 1 + γ = 1.5, env 1's 2 of length 3, R = 1.75 (× (1, 2))
+    expected = (3 * 1.5 + 2 * 1.75) / 5
     assert a.j_hat.tolist() == pytest.approx([expected, 2 * expected])
 
 
@@ -215,7 +232,7 @@ def test_first_call_j_hat_is_mean_reward_over_one_minus_gamma():
 
 def test_learn_counts_steps_and_reports_losses_and_times():
     runner = toy_runner()
-    stats = agent(reward_dim=1).learn(runner, None, lambda v: v[..., 0], phase="candidate")
+    stats = agent(reward_dim=1).learn(runner, EnvReward(), lambda v: v[..., 0], "candidate").stats
     assert runner.counter["candidate"] == 12
     for key in (
         "policy_loss",
@@ -269,9 +286,27 @@ def test_same_seed_same_training():
     assert np.array_equal(*results)
 
 
-def test_rollout_free_methods_raise_a_clear_error():
-    with pytest.raises(UserError, match="train.method: reinforce"):
-        agent().collect(toy_runner())
+def test_protocol_and_capability_flags_tell_the_truth():
+    a = agent()
+    assert isinstance(a, AgentBackend) and not isinstance(a, RolloutAgent)
+    assert not BACKEND.rollouts and not BACKEND.supports_vector_critic
+    assert BACKEND.scalarizes_rewards and BACKEND.vector_rewards
+
+
+@pytest.mark.parametrize(
+    ("override", "where"),
+    [
+        ({"train.method": "reinforce"}, "train.method"),
+        ({"outer.candidate_data": "rollout"}, "outer.candidate_data"),
+    ],
+)
+def test_methods_needing_rollouts_are_refused_at_the_field(override, where):
+    from metricwrap.errors import SpecError
+    from metricwrap.loader import load_spec_text
+
+    with pytest.raises(SpecError, match=where) as err:
+        load_spec_text(TINY, "tiny.yaml", override)
+    assert err.value.line is not None
 
 
 def test_discrete_actions_are_refused_with_the_fix():

@@ -29,8 +29,30 @@ class FlatBatch:
     action: torch.Tensor
     discount: torch.Tensor
     row_traj: torch.Tensor
-    sets: torch.Tensor
-    nu: np.ndarray
+    sets: torch.Tensor | None = None
+    nu: np.ndarray | None = None
+
+
+def flat_batch(obs: list[torch.Tensor], action: list[torch.Tensor], gamma: float) -> FlatBatch:
+    """U trajectories' ``(T_u, obs_dim)`` / ``(T_u, act_dim)`` tensors as one flat batch with
+    discounts γ^t and each row's trajectory index (``sets``/``nu`` left unset).
+
+    Example:
+        >>> import torch
+        >>> b = flat_batch([torch.zeros(2, 1), torch.zeros(1, 1)], [torch.zeros(2, 1)] * 2, 0.5)
+        >>> b.discount.tolist(), b.row_traj.tolist()
+        ([1.0, 0.5, 1.0], [0, 0, 1])
+    """
+    lengths = torch.tensor([len(o) for o in obs])
+    row_traj = torch.repeat_interleave(torch.arange(len(obs)), lengths)
+    starts = torch.cumsum(lengths, 0) - lengths
+    t = torch.arange(int(lengths.sum())) - torch.repeat_interleave(starts, lengths)
+    return FlatBatch(
+        obs=torch.cat(obs),
+        action=torch.cat(action),
+        discount=torch.pow(torch.tensor(gamma, dtype=torch.float32), t.float()),
+        row_traj=row_traj,
+    )
 
 
 class TrajectoryBuffer:
@@ -38,7 +60,7 @@ class TrajectoryBuffer:
 
     Example:
         >>> import numpy as np
-        >>> from metricwrap.trajectory import Trajectory
+        >>> from metricwrap.data.trajectory import Trajectory
         >>> buf = TrajectoryBuffer(capacity=2)
         >>> for k in range(3):
         ...     f = {"obs": np.zeros((k + 1, 3), np.float32),
@@ -93,19 +115,10 @@ class TrajectoryBuffer:
     def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:
         """Flatten the union of the trajectories in ``sets`` for one batched reward pass."""
         unique, inverse = np.unique(sets, return_inverse=True)
-        obs = [self.obs[i] for i in unique]
-        lengths = torch.tensor([len(o) for o in obs])
-        row_traj = torch.repeat_interleave(torch.arange(len(unique)), lengths)
-        starts = torch.cumsum(lengths, 0) - lengths
-        t = torch.arange(int(lengths.sum())) - torch.repeat_interleave(starts, lengths)
-        return FlatBatch(
-            obs=torch.cat(obs),
-            action=torch.cat([self.action[i] for i in unique]),
-            discount=torch.pow(torch.tensor(gamma, dtype=torch.float32), t.float()),
-            row_traj=row_traj,
-            sets=torch.as_tensor(inverse.reshape(sets.shape)),
-            nu=self.nus[sets],
-        )
+        batch = flat_batch([self.obs[i] for i in unique], [self.action[i] for i in unique], gamma)
+        batch.sets = torch.as_tensor(inverse.reshape(sets.shape))
+        batch.nu = self.nus[sets]
+        return batch
 
     def state_dict(self) -> dict:
         lengths = [len(o) for o in self.obs]

@@ -1,0 +1,61 @@
+"""``train.method: reinforce`` — the exact gradient of ρ(E[ν]) with whole-episode weights.
+
+    ∇_θ ρ(E[ν]) = ∇ρ(J) · E[ν(η) ∇_θ log π(η)],   J ≈ ν̄ = mean ν over the rollout's episodes,
+
+so each step of episode η is weighted by w_η = ∇ρ(ν̄) · (ν(η) − ν̄) (ν̄ as a baseline lowers
+the variance), standardised over the episodes, and the backend takes one REINFORCE step
+(``policy_gradient_update``). Needs a backend whose rollouts the method holds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..evaluation import attach_nu
+from .base import MethodBase, MethodError, checked
+
+
+class Reinforce(MethodBase):
+    name = "reinforce"
+
+    @classmethod
+    def reward_dim(cls, spec: Any, metric: Any) -> int:
+        return 1
+
+    @classmethod
+    def check(cls, spec: Any, backend: Any) -> None:
+        if not backend.rollouts:
+            raise MethodError(
+                ["train", "method"],
+                f"train.method: reinforce needs a backend whose rollouts it can hold "
+                f"(the built-in ppo); agent.backend {backend.name!r} runs its own loop",
+            )
+
+    def iterate(self) -> dict[str, float]:
+        t = self.trainer
+        start = t.runner.steps
+        rollout = t.agent.collect(t.runner, phase="train")
+        trajs = attach_nu(t.metric, rollout.episodes)
+        if len(trajs) < 2:
+            return {"reinforce/episodes": float(len(trajs))}
+        nus = np.stack([tr.nu for tr in trajs])
+        nu_bar = torch.tensor(nus.mean(0), requires_grad=True)
+        t.metric.rho_torch(nu_bar).backward()
+        # w_η = ∇ρ(ν̄) · (ν(η) − ν̄), standardised
+        w_episode = (torch.as_tensor(nus) - nu_bar.detach()) @ nu_bar.grad
+        w_episode = w_episode / (w_episode.std() + 1e-8)
+        weights = torch.zeros(rollout.num_steps, rollout.num_envs)
+        for tr, w in zip(trajs, w_episode.tolist()):
+            end = tr.end_step - start
+            weights[end - tr.length + 1 : end + 1, tr.env] = w
+        flat = rollout.num_steps * rollout.num_envs
+        stats = t.agent.policy_gradient_update(
+            rollout.obs.reshape(flat, -1),
+            rollout.actions.reshape(flat, *rollout.actions.shape[2:]),
+            weights.reshape(flat),
+        )
+        stats["reinforce/episodes"] = float(len(trajs))
+        return checked(stats, "REINFORCE update")

@@ -1,0 +1,150 @@
+"""The online reward loop — episodes → ν → 𝔅 → refit — shared by the trainer and the wrappers.
+
+Both LR4GPM's outer loop and :func:`metricwrap.wrap` feed finished episodes here:
+
+1. :meth:`RewardLoop.add`: ν(η) is computed once per episode (a NaN component stops the run
+   with a message), the action is encoded as r_ψ sees it (:class:`~metricwrap.data.ActionEncoder`)
+   and (η, ν(η)) enters the replay buffer 𝔅;
+2. :meth:`RewardLoop.observe`: the episodes added since the last call are folded into the
+   reward network's input statistics (the trainer observes as it adds; the wrappers at each
+   refit point, so the reward stays fixed between refits);
+3. :meth:`RewardLoop.fit`: r_ψ and ρ̂_ξ are refitted on 𝔅 (optimistic sampling, diversity,
+   target soft update — :class:`~.learner.RewardLearner`).
+
+The loop owns the learner, the buffer and the random generator of set sampling; its
+:meth:`state_dict` is theirs.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ..data.actions import ActionEncoder
+from ..data.replay import TrajectoryBuffer
+from ..data.trajectory import Trajectory
+from ..evaluation import attach_nu
+from ..plan import Plan
+from . import chain_rule
+from .learner import FitStats, RewardLearner
+from .source import LearnedReward
+
+
+def obs_dim_of(space: gym.Space) -> int:
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        raise TypeError(
+            f"env.observation_space: {space} is not supported; the reward network "
+            "takes a 1-D Box (wrap the env in gymnasium.wrappers.FlattenObservation)"
+        )
+    return int(space.shape[0])
+
+
+class RewardLoop:
+    """r_ψ, ρ̂_ξ and 𝔅, fed with finished episodes.
+
+    Args:
+        plan: the resolved spec (metric, reward settings, γ, D′, ``outer`` sizes).
+        observation_space, action_space: one env's spaces.
+        learner_seed: seeds r_ψ's initial weights; rng_seed: the sampling of sets.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from metricwrap.loader import load_spec_text
+        >>> from metricwrap.plan import Plan
+        >>> spec = load_spec_text("env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}")
+        >>> env = gym.make("CartPole-v1")
+        >>> loop = RewardLoop(Plan.of(spec), env.observation_space, env.action_space)
+        >>> loop.learner.dim, loop.encoder.dim, len(loop.buffer)
+        (1, 2, 0)
+    """
+
+    def __init__(
+        self,
+        plan: Plan,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        *,
+        learner_seed: int = 0,
+        rng_seed: int = 0,
+    ):
+        self.plan, self.metric = plan, plan.metric
+        self.encoder = ActionEncoder(action_space)
+        self.obs_dim = obs_dim_of(observation_space)
+        self.learner = RewardLearner(
+            self.obs_dim,
+            self.encoder.dim,
+            self.metric,
+            plan.reward,
+            plan.gamma,
+            dim=plan.reward_dim,
+            seed=learner_seed,
+        )
+        self.dim = self.learner.dim
+        self.buffer = TrajectoryBuffer(plan.spec.outer.replay_capacity)
+        self.rng = np.random.default_rng(rng_seed)
+        self.reward = LearnedReward(self.learner, self.encoder)
+        self._unobserved: list[tuple[torch.Tensor, torch.Tensor]] = []
+
+    def add(self, trajectories: list[Trajectory], observe: bool = True) -> list[Trajectory]:
+        """Store finished episodes with their ν (computed here if not yet); returns them."""
+        attach_nu(self.metric, trajectories)
+        for t in trajectories:
+            fields = dict(t.fields, action=self.encoder.encode(t.action))
+            stored = Trajectory(fields, t.final_obs, nu=t.nu, env=t.env, end_step=t.end_step)
+            self.buffer.add(stored)
+            self._unobserved.append(
+                (torch.as_tensor(stored.obs), torch.as_tensor(fields["action"]))
+            )
+        if observe:
+            self.observe()
+        return trajectories
+
+    def observe(self) -> None:
+        """Fold the episodes added since the last call into r_ψ's input statistics."""
+        if self._unobserved:
+            obs, act = zip(*self._unobserved)
+            self.learner.observe(torch.cat(obs), torch.cat(act))
+            self._unobserved = []
+
+    def fit(self) -> FitStats:
+        """Refit r_ψ and ρ̂_ξ on 𝔅 (``outer.batch_sets`` n_B, ``outer.extra_sets`` K)."""
+        o = self.plan.spec.outer
+        return self.learner.fit(self.buffer, self.rng, o.batch_sets, o.extra_sets)
+
+    def recent(self, count: int) -> np.ndarray:
+        """Buffer positions of the ``count`` most recently added trajectories, newest first."""
+        count = min(count, len(self.buffer))
+        b = self.buffer
+        return np.array([(b.added - 1 - j) % b.capacity for j in range(count)], dtype=np.int64)
+
+    def j_hat(self, count: int) -> torch.Tensor:
+        """Ĵ = mean R(η) over the ``count`` most recent trajectories of 𝔅, under the
+        target-smoothed reward the agent sees (:mod:`.chain_rule`)."""
+        idx = np.sort(self.recent(count))
+        if len(idx) == 0:
+            raise RuntimeError("j_hat() needs finished episodes in the buffer")
+        returns = chain_rule.episode_returns(
+            self.learner.rewards,
+            [self.buffer.obs[i] for i in idx],
+            [self.buffer.action[i] for i in idx],
+            self.plan.gamma,
+            self.dim,
+        )
+        return chain_rule.returns_j_hat(returns)
+
+    def state_dict(self) -> dict:
+        return {
+            "reward": self.learner.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "unobserved": len(self._unobserved),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.learner.load_state_dict(state["reward"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.rng.bit_generator.state = state["rng"]
+        # the episodes added but not yet observed are the most recent of 𝔅, oldest first
+        idx = self.recent(int(state.get("unobserved", 0)))[::-1]
+        self._unobserved = [(self.buffer.obs[i], self.buffer.action[i]) for i in idx]
