@@ -73,6 +73,7 @@ W2, B2 = [[-1.0, 0.0, 1.0], [2.0, 1.0, -2.0]], [0.0, 1.0]
 def known(online):
     set_linear(online.learner.net, W1, B1)
     set_linear(online.learner.target, W2, B2)
+    online.refresh()  # the per-step path reads numpy copies of the nets
 
 
 def expected_vector(obs, act):
@@ -242,6 +243,7 @@ def test_discrete_actions_enter_the_reward_one_hot():
     w = np.arange(12, dtype=np.float32).reshape(2, 6) / 10
     set_linear(env.online.learner.net, w, [0.0, 0.0])
     set_linear(env.online.learner.target, w, [0.0, 0.0])
+    env.online.refresh()
     obs, _ = env.reset(seed=0)
     _, r, _, _, info = env.step(1)
     np.testing.assert_allclose(
@@ -279,3 +281,78 @@ def test_wrap_is_public_and_checks_its_arguments(tmp_path):
         wrap(Line(), spec(), refit_every=0)
     with pytest.raises(TypeError, match="env.observation_space.*FlattenObservation"):
         wrap(gym.make("Blackjack-v1"), spec())
+
+
+# ---- the per-step numpy path and background refits ------------------------------------------
+
+
+@pytest.mark.parametrize("activation", ["relu", "tanh"])
+@pytest.mark.parametrize("use_target", [True, False])
+def test_numpy_rewards_agree_with_the_torch_nets(activation, use_target):
+    from metricwrap.metrics import Metric
+    from metricwrap.reward import RewardLearner
+    from metricwrap.spec import MetricSpec, RewardSpec
+
+    metric = Metric(MetricSpec(catalog="standard_rl"))
+    reward = RewardSpec(
+        hidden_sizes=[32, 16], activation=activation, use_target=use_target, target_mix=0.3
+    )
+    learner = RewardLearner(5, 2, metric, reward, 0.99, dim=3, seed=1)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(3.0, 5.0, (64, 5)).astype(np.float32)
+    act = rng.normal(0.0, 40.0, (64, 2)).astype(np.float32)  # some inputs beyond the ±10 clamp
+    learner.observe(torch.from_numpy(obs[:32]), torch.from_numpy(act[:32]))
+    with torch.no_grad():  # a target that differs from the net, as after some fits
+        for p in learner.target.parameters():
+            p.add_(torch.randn(p.shape, generator=torch.Generator().manual_seed(2)))
+    learner.target.in_mean.fill_(0.5)
+    fast = learner.numpy_rewards()(obs, act)
+    slow = learner.rewards(torch.from_numpy(obs), torch.from_numpy(act)).numpy()
+    assert fast.dtype == np.float32 and fast.shape == (64, 3)
+    np.testing.assert_allclose(fast, slow, rtol=1e-5, atol=1e-6)  # float32, other sum order
+
+
+def test_background_refit_never_exposes_a_half_updated_net(monkeypatch):
+    import threading
+
+    env = wrap(Line(), spec(), refit_every=2, refit="background")
+    online = env.online
+    inside, release = threading.Event(), threading.Event()
+    real_fit = online.learner.fit
+
+    def slow_fit(*args, **kwargs):
+        stats = real_fit(*args, **kwargs)  # the torch nets are now new...
+        inside.set()
+        release.wait(10)  # ... while the caller keeps stepping
+        return stats
+
+    monkeypatch.setattr(online.learner, "fit", slow_fit)
+    probe = (np.array([[1.0, 7.0]], np.float32), np.array([[0.3]], np.float32))
+    before = online.vector_rewards(*probe).copy()
+    weights = online.weights.copy()
+    env.reset(seed=0)
+    for _ in range(5):  # episodes of 2 and 3 steps: the 2nd ends at step 5, a refit point
+        env.step(np.array([0.5], np.float32))
+    assert inside.wait(10)
+    torch_now = online.learner.rewards(torch.from_numpy(probe[0]), torch.from_numpy(probe[1]))
+    assert not np.allclose(torch_now.numpy(), before)  # the fit has changed the nets
+    for _ in range(4):  # stepping on: the old reward and weights, exactly
+        _, r, _, _, info = env.step(np.array([0.5], np.float32))
+        np.testing.assert_array_equal(online.vector_rewards(*probe), before)
+        np.testing.assert_array_equal(online.weights, weights)
+        assert r == pytest.approx(float(info["vector_reward"] @ weights), rel=1e-6)
+    assert online.refits == 0
+    release.set()
+    online.wait()
+    assert online.refits == 1
+    np.testing.assert_allclose(online.vector_rewards(*probe), torch_now.numpy(), rtol=1e-5)
+
+
+def test_background_refits_train_and_state_waits_for_them(tmp_path):
+    env = wrap(Line(), spec(), refit_every=2, refit="background")
+    for _ in steps(env, [0.5] * 60):
+        pass
+    state = env.state_dict()  # waits for a fit in progress
+    assert env.online.refits >= 1 and state["refits"] == env.online.refits
+    with pytest.raises(ValueError, match="refit: expected 'sync' or 'background'"):
+        wrap(Line(), spec(), refit="later")

@@ -46,5 +46,6 @@ class ActionEncoder:
         if self.discrete:
             return np.eye(self.dim, dtype=np.float32)[a.astype(np.int64) - self._start]
         batch = a.shape[: a.ndim - len(self.space.shape)]
-        a = a.astype(np.float32, copy=False).reshape(*batch, self.dim)
-        return np.clip(a, self._low, self._high)
+        out = a.reshape(*batch, self.dim).astype(np.float32)  # a copy: clipped in place
+        np.maximum(out, self._low, out=out)  # ufuncs: np.clip costs several µs more per call
+        return np.minimum(out, self._high, out=out)

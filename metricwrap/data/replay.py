@@ -93,8 +93,10 @@ class TrajectoryBuffer:
 
     def add(self, traj: Trajectory) -> None:
         assert traj.nu is not None, "evaluate ν before storing a trajectory"
-        obs = torch.as_tensor(traj.obs, dtype=torch.float32)
-        act = torch.as_tensor(traj.action, dtype=torch.float32).reshape(len(obs), -1)
+        # numpy reshapes and casts, then one zero-copy from_numpy each (torch ops cost ~10 µs)
+        obs = torch.from_numpy(np.ascontiguousarray(traj.obs, dtype=np.float32))
+        act = np.ascontiguousarray(traj.action, dtype=np.float32).reshape(len(obs), -1)
+        act = torch.from_numpy(act)
         if len(self.obs) < self.capacity:
             self.obs.append(obs)
             self.action.append(act)
@@ -104,6 +106,14 @@ class TrajectoryBuffer:
             self._nus[self._next] = np.asarray(traj.nu, dtype=np.float64)
             self._next = (self._next + 1) % self.capacity
         self.added += 1
+
+    def copy(self) -> TrajectoryBuffer:
+        """A frozen view of the buffer now (the trajectories' tensors are shared, never
+        written): a background fit reads it while episodes keep entering the original."""
+        other = TrajectoryBuffer(self.capacity)
+        other.obs, other.action, other._nus = list(self.obs), list(self.action), list(self._nus)
+        other._next, other.added = self._next, self.added
+        return other
 
     def sample_sets(self, rng: np.random.Generator, num_sets: int, set_size: int) -> np.ndarray:
         """``(num_sets, set_size)`` indices; within a set without replacement (when possible)."""

@@ -4,6 +4,10 @@ Per step and per sub-env the recorder keeps what ν can reduce: ``obs`` (s_t, th
 the action was taken in), ``action``, ``reward`` (the env's own), ``terminated``,
 ``truncated`` and the ``info.<key>`` fields the metric reads.
 
+The recorder writes each vector step as one row of preallocated ``(rows, N, ...)`` arrays (one
+array write per field, whatever N) and slices an episode out when it ends: no per-env, per-field
+Python work per step.
+
 Autoreset (Gymnasium 1.x, ``env.metadata["autoreset_mode"]``):
 
 - NEXT_STEP (the default): the step *after* an episode ends is a fake transition s_T → s_0
@@ -15,7 +19,7 @@ Autoreset (Gymnasium 1.x, ``env.metadata["autoreset_mode"]``):
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -45,22 +49,6 @@ class Trajectory:
         return self.fields["action"]
 
 
-def _scalarize(value: Any) -> Any:
-    if isinstance(value, (bool, np.bool_)):
-        return float(value)
-    return value
-
-
-@dataclass
-class _Open:
-    obs: list = field(default_factory=list)
-    action: list = field(default_factory=list)
-    reward: list = field(default_factory=list)
-    terminated: list = field(default_factory=list)
-    truncated: list = field(default_factory=list)
-    info: dict[str, list] = field(default_factory=dict)
-
-
 def autoreset_mode(env: Any) -> AutoresetMode:
     """The autoreset mode of a vector env (NEXT_STEP when it does not say)."""
     mode = getattr(env, "metadata", {}).get("autoreset_mode", AutoresetMode.NEXT_STEP)
@@ -70,7 +58,9 @@ def autoreset_mode(env: Any) -> AutoresetMode:
 class EpisodeRecorder:
     """Cuts a vector env's stream of steps into whole :class:`Trajectory` objects.
 
-    ``info_keys``: the info fields to keep (``None``: every numeric one).
+    ``info_keys``: the info fields to keep (``None``: every numeric one). An info field that is
+    absent (or not numeric) at some step of an episode is left out of that episode, so that a
+    component reading it reports it missing.
 
     Example:
         >>> import gymnasium as gym, numpy as np
@@ -90,17 +80,75 @@ class EpisodeRecorder:
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset mode DISABLED is not supported: use NEXT_STEP or SAME_STEP")
         self.num_envs, self.info_keys, self.mode = num_envs, info_keys, mode
-        self._open = [_Open() for _ in range(num_envs)]
-        self._obs: np.ndarray | None = None
-        self._was_done = np.zeros(num_envs, dtype=bool)
+        # where an episode that ends now lets the next one start: the next row (SAME_STEP), or
+        # the one after the fake reset transition (NEXT_STEP)
+        self._restart_offset = 1 if mode == AutoresetMode.SAME_STEP else 2
+        self._rows = 0  # capacity in rows; buffers are allocated at the first step
         self.steps = 0  # vector steps recorded since start()
 
     def start(self, obs: np.ndarray) -> None:
         """Begin recording after ``envs.reset()``; partial episodes are discarded."""
-        self._obs = np.array(obs, copy=True)
-        self._open = [_Open() for _ in range(self.num_envs)]
-        self._was_done[:] = False
+        obs = np.asarray(obs, dtype=np.float32)
+        if self._rows == 0 or self._obs.shape[2:] != obs.shape[1:]:
+            self._obs = np.empty((64, *obs.shape), np.float32)
+            self._rows = 0  # the other buffers follow the first step's shapes
+        self._obs[0] = obs
+        self._row = 0  # the row the next step writes
+        self._begin = np.zeros(self.num_envs, dtype=np.int64)  # each open episode's first row
         self.steps = 0
+
+    def _allocate(self, actions: np.ndarray, keys: list[str]) -> None:
+        rows, n = self._obs.shape[0], self.num_envs
+        self._action = np.empty((rows, *actions.shape), np.float32)
+        self._reward = np.empty((rows, n), np.float64)
+        self._terminated = np.empty((rows, n), np.float64)
+        self._truncated = np.empty((rows, n), np.float64)
+        self._info = {k: np.empty((rows, n), np.float64) for k in keys}
+        self._valid = {k: np.zeros((rows, n), bool) for k in keys}
+        self._rows = rows
+
+    def _make_room(self) -> None:
+        """Before writing row r and s_{t+1} at r + 1: drop the rows no open episode needs,
+        then grow if an episode still fills the buffer."""
+        first = int(self._begin.min())
+        if first > 0:
+            keep = slice(first, self._row + 1)
+            for buf in self._buffers():
+                buf[: self._row + 1 - first] = buf[keep]
+            self._row -= first
+            self._begin -= first
+        if self._row + 1 >= self._obs.shape[0]:
+            for name, buf in self._named_buffers():
+                grown = np.empty((2 * buf.shape[0], *buf.shape[1:]), buf.dtype)
+                grown[: buf.shape[0]] = buf
+                self._set_buffer(name, grown)
+            self._rows = self._obs.shape[0]
+
+    def _named_buffers(self) -> list[tuple[str, np.ndarray]]:
+        out = [("obs", self._obs)]
+        if self._rows:
+            out += [("action", self._action), ("reward", self._reward)]
+            out += [("terminated", self._terminated), ("truncated", self._truncated)]
+            out += [(f"info.{k}", v) for k, v in self._info.items()]
+            out += [(f"valid.{k}", v) for k, v in self._valid.items()]
+        return out
+
+    def _buffers(self) -> list[np.ndarray]:
+        return [buf for _, buf in self._named_buffers()]
+
+    def _set_buffer(self, name: str, buf: np.ndarray) -> None:
+        kind, _, key = name.partition(".")
+        if kind == "info":
+            self._info[key] = buf
+        elif kind == "valid":
+            self._valid[key] = buf
+        else:
+            setattr(self, f"_{name}", buf)
+
+    def _keys(self, infos: Mapping[str, Any]) -> list[str]:
+        if self.info_keys is not None:
+            return sorted(self.info_keys)
+        return [k for k in infos if not k.startswith("_") and k not in ("final_obs", "final_info")]
 
     def add(
         self,
@@ -112,65 +160,78 @@ class EpisodeRecorder:
         infos: Mapping[str, Any],
     ) -> list[Trajectory]:
         """Record one vector step; return the episodes that finished at it."""
-        assert self._obs is not None, "call start(obs) after reset first"
-        finished: list[Trajectory] = []
-        final_obs = infos.get("final_obs") if self.mode == AutoresetMode.SAME_STEP else None
+        actions = np.asarray(actions)
+        if self._rows == 0:
+            self._allocate(actions, self._keys(infos))
+        elif self.info_keys is None:
+            for key in self._keys(infos):
+                if key not in self._info:  # a key seen for the first time: absent before
+                    self._info[key] = np.empty((self._rows, self.num_envs), np.float64)
+                    self._valid[key] = np.zeros((self._rows, self.num_envs), bool)
+        if self._row + 1 >= self._rows:
+            self._make_room()
+        r = self._row
+        self._action[r] = actions
+        self._reward[r] = rewards
+        self._terminated[r] = terminated
+        self._truncated[r] = truncated
+        done = np.logical_or(terminated, truncated) & (self._begin <= r)
         final_info = infos.get("final_info", {}) if self.mode == AutoresetMode.SAME_STEP else {}
-        for i in range(self.num_envs):
-            if self.mode == AutoresetMode.NEXT_STEP and self._was_done[i]:
-                continue  # the fake s_T → s_0 reset transition
-            done = bool(terminated[i] or truncated[i])
-            ep = self._open[i]
-            ep.obs.append(self._obs[i])
-            ep.action.append(np.asarray(actions[i]))
-            ep.reward.append(float(rewards[i]))
-            ep.terminated.append(float(terminated[i]))
-            ep.truncated.append(float(truncated[i]))
-            step_info = final_info if (done and self.mode == AutoresetMode.SAME_STEP) else infos
-            self._record_info(ep, step_info, i)
-            if done:
+        for key, column in self._info.items():
+            self._record_info(key, column, self._valid[key], r, infos, final_info, done)
+        self._obs[r + 1] = next_obs
+        finished: list[Trajectory] = []
+        if done.any():
+            final_obs = infos.get("final_obs") if self.mode == AutoresetMode.SAME_STEP else None
+            for i in np.flatnonzero(done):
                 last = final_obs[i] if final_obs is not None else next_obs[i]
-                traj = self._close(ep, np.asarray(last))
-                traj.env, traj.end_step = i, self.steps
+                traj = self._close(i, int(self._begin[i]), r, np.asarray(last))
+                traj.env, traj.end_step = int(i), self.steps
                 finished.append(traj)
-                self._open[i] = _Open()
+            self._begin[done] = r + self._restart_offset
+        self._row = r + 1
         self.steps += 1
-        self._was_done = np.logical_or(terminated, truncated)
-        self._obs = np.array(next_obs, copy=True)
         return finished
 
-    def _record_info(self, ep: _Open, infos: Mapping[str, Any], i: int) -> None:
-        keys = (
-            self.info_keys
-            if self.info_keys is not None
-            else [
-                k for k in infos if not k.startswith("_") and k not in ("final_obs", "final_info")
-            ]
-        )
-        for key in keys:
-            if key not in infos:
-                ep.info.setdefault(key, []).append(None)
+    def _record_info(
+        self,
+        key: str,
+        column: np.ndarray,
+        valid: np.ndarray,
+        r: int,
+        infos: Mapping[str, Any],
+        final_info: Mapping[str, Any],
+        done: np.ndarray,
+    ) -> None:
+        """Row r of one info field: this step's value where present and numeric; under
+        SAME_STEP the final step of an episode reads ``info["final_info"]``."""
+        valid[r] = False
+        for source, rows in ((infos, ~done if final_info else None), (final_info, done)):
+            if key not in source or (rows is not None and not rows.any()):
                 continue
-            mask = infos.get(f"_{key}")
-            value = infos[key][i] if (mask is None or mask[i]) else None
-            if isinstance(value, dict) or (isinstance(value, np.ndarray) and value.dtype == object):
-                continue
-            ep.info.setdefault(key, []).append(_scalarize(value))
-
-    @staticmethod
-    def _close(ep: _Open, final_obs: np.ndarray) -> Trajectory:
-        fields = {
-            "obs": np.asarray(ep.obs, dtype=np.float32),
-            "action": np.asarray(ep.action, dtype=np.float32),
-            "reward": np.asarray(ep.reward, dtype=np.float64),
-            "terminated": np.asarray(ep.terminated, dtype=np.float64),
-            "truncated": np.asarray(ep.truncated, dtype=np.float64),
-        }
-        for key, values in ep.info.items():
-            if any(v is None for v in values):
-                continue  # absent at some step: a component reading it reports it missing
             try:
-                fields[f"info.{key}"] = np.asarray(values, dtype=np.float64)
+                value = np.asarray(source[key], dtype=np.float64)
             except (TypeError, ValueError):
                 continue  # non-numeric info (strings, objects) cannot be reduced
+            if value.shape != (self.num_envs,):
+                continue  # per-env vectors, dicts: not a scalar field
+            mask = source.get(f"_{key}")
+            present = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
+            if rows is not None:
+                present = present & rows
+            column[r, present] = value[present]
+            valid[r] |= present
+
+    def _close(self, i: int, first: int, last: int, final_obs: np.ndarray) -> Trajectory:
+        span = slice(first, last + 1)
+        fields = {
+            "obs": self._obs[span, i].copy(),
+            "action": self._action[span, i].copy(),
+            "reward": self._reward[span, i].copy(),
+            "terminated": self._terminated[span, i].copy(),
+            "truncated": self._truncated[span, i].copy(),
+        }
+        for key, column in self._info.items():
+            if self._valid[key][span, i].all():  # absent at some step: left out
+                fields[f"info.{key}"] = column[span, i].copy()
         return Trajectory(fields, final_obs.astype(np.float32))

@@ -29,7 +29,7 @@ from ..metrics import Metric
 from ..spec import RewardSpec
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity
-from .network import RewardNet, soft_update
+from .network import NumpyReward, RewardNet, soft_update
 
 
 @dataclass
@@ -83,9 +83,22 @@ class RewardLearner:
             self.rho_hat = KnownFormRhoHat(metric.rho_torch, self.dim)
         params = list(self.net.parameters()) + list(self.rho_hat.parameters())
         self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
+        self._numpy: NumpyReward | None = None  # numpy copy of `rewards`, made on demand
 
     def observe(self, obs: torch.Tensor, action: torch.Tensor) -> None:
         self.net.observe(obs, action)
+        self._numpy = None
+
+    def numpy_rewards(self) -> NumpyReward:
+        """`rewards` as a numpy function ``(B, obs_dim), (B, act_dim) -> (B, D')`` from weights
+        copied once per change (fit, observe, load): the per-step path."""
+        if self._numpy is None:
+            if self.spec.use_target:
+                mix = self.spec.target_mix
+                self._numpy = NumpyReward([self.net, self.target], [mix, 1.0 - mix])
+            else:
+                self._numpy = NumpyReward([self.net], [1.0])
+        return self._numpy
 
     def learned_returns(self, batch, net: RewardNet | None = None) -> torch.Tensor:
         """R_ψ(η) of every trajectory in a flat batch: ``(U, D')``."""
@@ -125,6 +138,7 @@ class RewardLearner:
             soft_update(self.target, self.net, self.spec.target_rate)
         else:
             self.target.load_state_dict(self.net.state_dict())
+        self._numpy = None
         return FitStats(*np.mean(np.array(stats), axis=0).tolist())
 
     @torch.no_grad()
@@ -160,6 +174,7 @@ class RewardLearner:
         self.target.load_state_dict(state["target"])
         self.rho_hat.load_state_dict(state["rho_hat"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self._numpy = None
 
 
 def metric_spread(

@@ -107,27 +107,31 @@ class RewardLoop:
             self.learner.observe(torch.cat(obs), torch.cat(act))
             self._unobserved = []
 
-    def fit(self) -> FitStats:
-        """Refit r_ψ and ρ̂_ξ on 𝔅 (``outer.batch_sets`` n_B, ``outer.extra_sets`` K)."""
+    def fit(self, buffer: TrajectoryBuffer | None = None) -> FitStats:
+        """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it: ``buffer``) with ``outer.batch_sets``
+        n_B and ``outer.extra_sets`` K."""
         o = self.plan.spec.outer
-        return self.learner.fit(self.buffer, self.rng, o.batch_sets, o.extra_sets)
+        return self.learner.fit(
+            self.buffer if buffer is None else buffer, self.rng, o.batch_sets, o.extra_sets
+        )
 
-    def recent(self, count: int) -> np.ndarray:
+    def recent(self, count: int, buffer: TrajectoryBuffer | None = None) -> np.ndarray:
         """Buffer positions of the ``count`` most recently added trajectories, newest first."""
-        count = min(count, len(self.buffer))
-        b = self.buffer
+        b = self.buffer if buffer is None else buffer
+        count = min(count, len(b))
         return np.array([(b.added - 1 - j) % b.capacity for j in range(count)], dtype=np.int64)
 
-    def j_hat(self, count: int) -> torch.Tensor:
-        """Ĵ = mean R(η) over the ``count`` most recent trajectories of 𝔅, under the
-        target-smoothed reward the agent sees (:mod:`.chain_rule`)."""
-        idx = np.sort(self.recent(count))
+    def j_hat(self, count: int, buffer: TrajectoryBuffer | None = None) -> torch.Tensor:
+        """Ĵ = mean R(η) over the ``count`` most recent trajectories of 𝔅 (or ``buffer``),
+        under the target-smoothed reward the agent sees (:mod:`.chain_rule`)."""
+        b = self.buffer if buffer is None else buffer
+        idx = np.sort(self.recent(count, b))
         if len(idx) == 0:
             raise RuntimeError("j_hat() needs finished episodes in the buffer")
         returns = chain_rule.episode_returns(
             self.learner.rewards,
-            [self.buffer.obs[i] for i in idx],
-            [self.buffer.action[i] for i in idx],
+            [b.obs[i] for i in idx],
+            [b.action[i] for i in idx],
             self.plan.gamma,
             self.dim,
         )

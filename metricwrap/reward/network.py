@@ -80,6 +80,87 @@ class RewardNet(nn.Module):
         return copy.deepcopy(self)
 
 
+class NumpyReward:
+    """r = Σ_k c_k · r_k(s, a) of one or more :class:`RewardNet`s, in numpy, from weights copied
+    once: the per-step path of the wrappers and of backends that score one vector step at a
+    time (a torch call costs ~30 µs whatever its size; these few numpy ops a few µs).
+
+    The K nets are fused into one MLP (the input tiled K times, each net's layers on the
+    diagonal of one wider layer, the last layers stacked with their coefficients c_k folded
+    in), so the target-smoothed reward mix·r_ψ + (1 − mix)·r_ψ⁻ costs one pass:
+
+        z_k = clip((x − μ_k) / sqrt(σ²_k + 1e-8), −10, 10),   x = [s, a]
+        h   = act(W_1 [z_1; …; z_K] + b_1) …,   r = Σ_k c_k (W_L,k h_k + b_L,k)
+
+    Agrees with the torch nets to float32 precision (the sums run in another order).
+
+    Example:
+        >>> import torch
+        >>> net = RewardNet(3, 2, dim=2, hidden_sizes=[8])
+        >>> x, a = torch.randn(5, 3), torch.randn(5, 2)
+        >>> fast = NumpyReward([net, net.copy()], [0.25, 0.75])
+        >>> bool(np.allclose(fast(x.numpy(), a.numpy()), net(x, a).detach().numpy(), atol=1e-6))
+        True
+    """
+
+    def __init__(self, nets: list[RewardNet], coefficients: list[float]):
+        with torch.no_grad():
+            self.mean = np.stack([n.in_mean.numpy() for n in nets]).astype(np.float32)
+            self.std = np.stack([torch.sqrt(n.in_var + 1e-8).numpy() for n in nets]).astype(
+                np.float32
+            )  # the torch net's float32 sqrt, bit for bit
+            linears = [[m for m in n.body if isinstance(m, nn.Linear)] for n in nets]
+            self.activation = next(
+                (type(m) for m in nets[0].body if not isinstance(m, nn.Linear)), None
+            )
+            self.layers: list[tuple[np.ndarray, np.ndarray]] = []
+            depth = len(linears[0])
+            for d in range(depth):
+                ws = [lin[d].weight.numpy().T for lin in linears]  # (in, out) each
+                bs = [lin[d].bias.numpy() for lin in linears]
+                if d < depth - 1:
+                    w = _block_diagonal(ws)
+                    b = np.concatenate(bs)
+                else:  # r = Σ_k c_k (W_k h_k + b_k): stacked rows, coefficients folded in
+                    w = np.concatenate([c * wk for c, wk in zip(coefficients, ws)], axis=0)
+                    b = sum(c * bk for c, bk in zip(coefficients, bs))
+                self.layers.append((w.astype(np.float32), np.asarray(b, np.float32)))
+        self.k, self.width = len(nets), self.mean.shape[1]
+        # x = [s, a] tiled K times by one concatenate; the K normalisers flattened to match
+        self._mean = self.mean.reshape(-1)
+        self._std = self.std.reshape(-1)
+        self._relu = self.activation is nn.ReLU
+
+    def __call__(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """``(B, obs_dim)``, ``(B, act_dim)`` → ``(B, D')`` float32."""
+        # ufuncs with out=, not np.clip: a microsecond each matters at batch 1
+        h = np.concatenate((obs, action) * self.k, axis=-1, dtype=np.float32)
+        h -= self._mean
+        h /= self._std
+        np.maximum(h, -10.0, out=h)
+        np.minimum(h, 10.0, out=h)
+        last = len(self.layers) - 1
+        for d, (w, b) in enumerate(self.layers):
+            h = h @ w
+            h += b
+            if d < last:
+                if self._relu:
+                    np.maximum(h, 0.0, out=h)
+                else:
+                    np.tanh(h, out=h)
+        return h
+
+
+def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:
+    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
+    out = np.zeros((rows, cols), np.float32)
+    r = c = 0
+    for b in blocks:
+        out[r : r + b.shape[0], c : c + b.shape[1]] = b
+        r, c = r + b.shape[0], c + b.shape[1]
+    return out
+
+
 @torch.no_grad()
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """ψ⁻ ← τ·ψ + (1 − τ)·ψ⁻ (buffers copied)."""

@@ -135,6 +135,6 @@ class LearnedReward:
         return self.learner.rewards(rollout.obs, rollout.env_actions)
 
     def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
-        o = torch.from_numpy(np.asarray(obs, dtype=np.float32))[None]
-        a = torch.from_numpy(self.encoder.encode(actions))[None]
-        return self.learner.rewards(o, a)[0].numpy()
+        # numpy on weights copied once per fit: no torch call per vector step
+        obs = np.asarray(obs, dtype=np.float32)
+        return self.learner.numpy_rewards()(obs, self.encoder.encode(actions))

@@ -31,6 +31,7 @@ def wrap(
     vector: bool = False,
     refit_every: int | None = None,
     seed: int = 0,
+    refit: str = "sync",
 ) -> MetricReward | MetricRewardVector:
     """Wrap ``env`` so that its reward is learned online from ``spec``'s metric.
 
@@ -45,6 +46,10 @@ def wrap(
         refit_every: k, finished episodes between reward refits (default
             ``spec.outer.new_trajectories``).
         seed: seeds the reward network's initial weights and the sampling of sets.
+        refit: ``"sync"`` (deterministic; the refit runs inside the step that finishes the
+            k-th episode) or ``"background"`` (a thread fits on a frozen copy of the buffer
+            while the caller keeps stepping with the previous reward; see
+            :class:`OnlineReward`).
     """
     if isinstance(spec, (str, Path)):
         if not Path(spec).is_file():
@@ -59,9 +64,13 @@ def wrap(
             f"{type(spec).__name__}"
         )
     if isinstance(env, gym.vector.VectorEnv):
-        return MetricRewardVector(env, spec, vector=vector, refit_every=refit_every, seed=seed)
+        return MetricRewardVector(
+            env, spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+        )
     if isinstance(env, gym.Env):
-        return MetricReward(env, spec, vector=vector, refit_every=refit_every, seed=seed)
+        return MetricReward(
+            env, spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+        )
     raise TypeError(
         f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "
         f"{type(env).__name__} (an SB3 VecEnv? wrap each env before vectorising it)"

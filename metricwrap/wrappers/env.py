@@ -46,6 +46,7 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
         vector: bool = False,
         refit_every: int | None = None,
         seed: int = 0,
+        refit: str = "sync",
     ):
         if not isinstance(env, gym.Env):
             raise TypeError(
@@ -53,12 +54,19 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
                 "vector env use MetricRewardVector)"
             )
         gym.utils.RecordConstructorArgs.__init__(
-            self, spec=spec, vector=vector, refit_every=refit_every, seed=seed
+            self, spec=spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
         )
         gym.Wrapper.__init__(self, env)
         self.online = OnlineReward(
-            spec, env.observation_space, env.action_space, refit_every=refit_every, seed=seed
+            spec,
+            env.observation_space,
+            env.action_space,
+            refit_every=refit_every,
+            seed=seed,
+            refit=refit,
         )
+        keys = self.online.info_keys
+        self._info_keys = None if keys is None else sorted(keys)
         self.vector = vector
         if vector:
             self.reward_space = gym.spaces.Box(-np.inf, np.inf, (self.online.dim,), np.float32)
@@ -82,25 +90,21 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        vec = self.online.vector_rewards(obs_t[None], [action])[0]
+        batch = np.asarray(action)[None]
+        vec, scalar = self.online.rewards(obs_t[None], batch)  # numpy, one consistent reward
         self._obs = np.asarray(obs, dtype=np.float32)
         finished = self.recorder.add(
-            np.asarray([action]),
-            self._obs[None],
-            [env_reward],
-            [terminated],
-            [truncated],
-            self._batched(info),
+            batch, self._obs[None], (env_reward,), (terminated,), (truncated,), self._batched(info)
         )
         if finished:
             self.online.add_episodes(finished)
         out = dict(info)
-        out["vector_reward"] = vec
+        out["vector_reward"] = vec[0]
         out["env_reward"] = env_reward
-        reward = vec if self.vector else float(self.online.scalarize(vec))
+        reward = vec[0] if self.vector else float(scalar[0])
         return obs, reward, terminated, truncated, out
 
-    def _batched(self, info: dict[str, Any]) -> dict[str, list]:
+    def _batched(self, info: dict[str, Any]) -> dict[str, tuple]:
         """The info fields ν reads, shaped as a one-env vector info."""
-        keys = info if self.online.info_keys is None else self.online.info_keys & set(info)
-        return {k: [info[k]] for k in keys}
+        keys = info if self._info_keys is None else self._info_keys
+        return {k: (info[k],) for k in keys if k in info}

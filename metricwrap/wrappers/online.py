@@ -24,8 +24,9 @@ optimistic policy update of Algorithm 1 is not done here: the policy belongs to 
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -37,7 +38,18 @@ from ..plan import Plan
 from ..reward import FitStats
 from ..reward.chain_rule import rho_gradient
 from ..reward.loop import RewardLoop
+from ..reward.network import NumpyReward
 from ..spec import Spec
+
+Refit = Literal["sync", "background"]
+
+
+class _Current(NamedTuple):
+    """What the per-step path reads, replaced as one object (never half-updated)."""
+
+    reward: NumpyReward  # r(s, a) in numpy
+    weights: np.ndarray  # w = ∇ρ̂(Ĵ), (D',)
+    j_hat: np.ndarray  # Ĵ, (D',)
 
 
 class OnlineReward:
@@ -51,6 +63,13 @@ class OnlineReward:
         refit_every: k, finished episodes between refits (default ``outer.new_trajectories``,
             n_E, the trajectories Algorithm 1 adds between two reward fits).
         seed: seeds r_ψ's initial weights and the sampling of sets.
+        refit: ``"sync"`` (default): the refit runs inside the ``step`` that finishes the k-th
+            episode — deterministic given the seed. ``"background"``: it runs in a thread (its
+            torch kernels release the GIL, so on a second core) on a frozen copy of 𝔅 while
+            the caller keeps stepping with the previous reward, which is replaced as one
+            object when the fit is done; a refit point reached while a fit runs waits for the
+            first episode to finish after it. Which step sees the new reward then depends on
+            timing: not deterministic.
 
     Example:
         >>> import gymnasium as gym, numpy as np
@@ -73,7 +92,10 @@ class OnlineReward:
         *,
         refit_every: int | None = None,
         seed: int = 0,
+        refit: Refit = "sync",
     ):
+        if refit not in ("sync", "background"):
+            raise ValueError(f"refit: expected 'sync' or 'background'; got {refit!r}")
         if not isinstance(spec, Spec):
             raise TypeError(f"spec: expected a metricwrap Spec; got {type(spec).__name__}")
         if refit_every is not None and (not isinstance(refit_every, int) or refit_every < 1):
@@ -94,18 +116,43 @@ class OnlineReward:
         self.episodes = 0  # finished episodes received
         self.pending = 0  # of which since the last refit point
         self.refits = 0  # refits done
-        self.weights = np.full(self.dim, 1.0 / self.dim, dtype=np.float32)  # w
-        self.j_hat = np.zeros(self.dim, dtype=np.float32)  # Ĵ
+        self.refit = refit
         self.last_fit: FitStats | None = None
+        self._fit_thread: threading.Thread | None = None
+        self._fit_error: BaseException | None = None
+        self._current = _Current(
+            self.learner.numpy_rewards(),
+            np.full(self.dim, 1.0 / self.dim, dtype=np.float32),
+            np.zeros(self.dim, dtype=np.float32),
+        )
+
+    @property
+    def weights(self) -> np.ndarray:
+        """w = ∇ρ̂(Ĵ), the chain-rule weights of the scalar reward ``(D',)``."""
+        return self._current.weights
+
+    @property
+    def j_hat(self) -> np.ndarray:
+        """Ĵ, the estimate of the expected learned return the weights were taken at."""
+        return self._current.j_hat
 
     # ---- per step ------------------------------------------------------------------------
 
     def vector_rewards(self, obs: np.ndarray, actions: Any) -> np.ndarray:
         """r(s_t, a_t) for a batch in one pass: ``(B, obs_dim)``, ``(B, ...)`` → ``(B, D')``
-        float32; the target-smoothed mix mix·r_ψ + (1 − mix)·r_ψ⁻ the agent is trained on."""
-        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-        act_t = torch.from_numpy(self.loop.encoder.encode(actions).reshape(len(obs_t), -1))
-        return self.learner.rewards(obs_t, act_t).numpy()
+        float32; the target-smoothed mix mix·r_ψ + (1 − mix)·r_ψ⁻ the agent is trained on, in
+        numpy on weights copied after each refit (no torch call per step)."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
+        act = self.loop.encoder.encode(actions).reshape(len(obs), -1)
+        return self._current.reward(obs, act)
+
+    def rewards(self, obs: np.ndarray, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(vector rewards (B, D'), scalar rewards w · r (B,))`` from one consistent reward
+        (the per-step path of the wrappers)."""
+        current = self._current  # read once: a background refit replaces it as a whole
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
+        vec = current.reward(obs, self.loop.encoder.encode(actions).reshape(len(obs), -1))
+        return vec, vec @ current.weights
 
     def scalarize(self, vector_rewards: np.ndarray) -> np.ndarray:
         """w · r: ``(..., D')`` → ``(...)``."""
@@ -137,31 +184,73 @@ class OnlineReward:
         return self.buffer.nus[self.loop.recent(count)]
 
     def _refit_point(self) -> None:
+        if self._fit_thread is not None:
+            if self._fit_thread.is_alive():
+                return  # a background fit still runs: this refit point waits for an episode
+            self.wait()
         self.loop.observe()
         self.pending = 0
         if len(self.buffer) < self.metric.set_size:
             return
-        self.last_fit = self.loop.fit()
+        if self.refit == "sync":
+            self._fit(self.buffer)
+            return
+        frozen = self.buffer.copy()  # the caller keeps adding episodes to the live buffer
+        self._fit_thread = threading.Thread(target=self._background_fit, args=(frozen,))
+        self._fit_thread.daemon = True
+        self._fit_thread.start()
+
+    def _fit(self, buffer: Any) -> None:
+        """Refit, then publish the new reward, Ĵ and w as one object."""
+        self.last_fit = self.loop.fit(buffer)
+        j_hat, weights = self._weights(buffer)
+        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
         self.refits += 1
-        self.update_weights()
+
+    def _background_fit(self, buffer: Any) -> None:
+        try:
+            self._fit(buffer)
+        except BaseException as err:  # re-raised in the caller's thread by wait()
+            self._fit_error = err
+
+    def wait(self) -> None:
+        """Wait for a background refit to finish (and raise its error, if it failed)."""
+        if self._fit_thread is not None:
+            self._fit_thread.join()
+            self._fit_thread = None
+        if self._fit_error is not None:
+            err, self._fit_error = self._fit_error, None
+            raise err
+
+    def refresh(self) -> None:
+        """Copy the reward nets into the per-step numpy path again (after changing
+        ``learner.net`` or ``learner.target`` by hand; refits and loads do it themselves)."""
+        self.wait()
+        self.learner._numpy = None
+        self._current = self._current._replace(reward=self.learner.numpy_rewards())
 
     def update_weights(self) -> None:
         """Recompute Ĵ = mean R(η) over the n_η·k most recent trajectories and w = ∇ρ̂(Ĵ)
-        (by autograd); called after each refit."""
+        (by autograd)."""
         if len(self.buffer) == 0:
             raise RuntimeError("update_weights() needs finished episodes in the buffer")
-        j_hat = self.loop.j_hat(self.metric.set_size * self.refit_every)
+        j_hat, weights = self._weights(self.buffer)
+        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
+
+    def _weights(self, buffer: Any) -> tuple[np.ndarray, np.ndarray]:
+        j_hat = self.loop.j_hat(self.metric.set_size * self.refit_every, buffer)
         try:
             grad = rho_gradient(self.learner.rho_hat, j_hat)
         except ValueError as err:
             raise RunError(str(err)) from None
-        self.j_hat = j_hat.numpy().astype(np.float32)
-        self.weights = grad.numpy().astype(np.float32)
+        return j_hat.numpy().astype(np.float32), grad.numpy().astype(np.float32)
 
     # ---- state ---------------------------------------------------------------------------
 
     def state_dict(self) -> dict:
-        """Everything but the episode in progress; loads with ``torch.load(weights_only=True)``."""
+        """Everything but the episode in progress; loads with ``torch.load(weights_only=True)``.
+        A background refit in progress is waited for."""
+        self.wait()
         loop = self.loop.state_dict()
         return {
             "dims": [self.obs_dim, self.act_dim, self.dim],
@@ -176,6 +265,7 @@ class OnlineReward:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        self.wait()
         dims = [self.obs_dim, self.act_dim, self.dim]
         if list(state["dims"]) != dims:
             raise ValueError(
@@ -194,8 +284,11 @@ class OnlineReward:
         self.episodes, self.pending, self.refits = (
             int(state[k]) for k in ("episodes", "pending", "refits")
         )
-        self.weights = state["weights"].numpy().copy()
-        self.j_hat = state["j_hat"].numpy().copy()
+        self._current = _Current(
+            self.learner.numpy_rewards(),
+            state["weights"].numpy().copy(),
+            state["j_hat"].numpy().copy(),
+        )
 
     def save(self, path: str | Path) -> None:
         """``torch.save(self.state_dict(), path)``."""

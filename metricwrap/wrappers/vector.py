@@ -54,6 +54,7 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
         vector: bool = False,
         refit_every: int | None = None,
         seed: int = 0,
+        refit: str = "sync",
     ):
         if not isinstance(env, VectorEnv):
             raise TypeError(
@@ -67,6 +68,7 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
             env.single_action_space,
             refit_every=refit_every,
             seed=seed,
+            refit=refit,
         )
         self.vector = vector
         if vector:
@@ -93,12 +95,13 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(actions)
-        # r(s_t, a_t) for all N sub-envs in one pass: (N, obs_dim), (N, ...) → (N, D')
-        vec = self.online.vector_rewards(obs_t, actions)
+        # r(s_t, a_t) for all N sub-envs in one numpy pass: (N, obs_dim), (N, ...) → (N, D')
+        vec, scalar = self.online.rewards(obs_t, actions)
         valid = np.ones(self.num_envs, dtype=bool)
         if self.mode == AutoresetMode.NEXT_STEP:
             valid = ~self._was_done  # the fake s_T → s_0 transition earns nothing
             vec[~valid] = 0.0
+            scalar[~valid] = 0.0
         self._obs = np.asarray(obs, dtype=np.float32)
         finished = self.recorder.add(actions, self._obs, env_reward, terminated, truncated, info)
         self._was_done = np.logical_or(terminated, truncated)
@@ -108,5 +111,5 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
         out["vector_reward"], out["_vector_reward"] = vec, valid
         out["env_reward"] = np.asarray(env_reward)
         out["_env_reward"] = np.ones(self.num_envs, dtype=bool)
-        reward = vec if self.vector else self.online.scalarize(vec).astype(np.float64)
+        reward = vec if self.vector else scalar.astype(np.float64)
         return obs, reward, terminated, truncated, out

@@ -1,0 +1,163 @@
+"""What ``metricwrap.wrap`` costs per env step, and what it costs Stable-Baselines3's PPO.
+
+Run from the repository root:
+
+    .venv/bin/python bench/wrapper_overhead.py [--part step|sb3|all] [--repeats 3]
+
+Writes ``bench/results/wrapper_overhead.md``.
+
+- ``step``: µs per env step of the raw env and of the same env wrapped (``MetricReward``, refits
+  off: the per-step path alone), on the same random action sequence, raw and wrapped
+  interleaved in one process, ``--repeats`` rounds; reported as the median of the paired
+  ratios wrapped / raw and the overhead in µs. Envs: MountainCarContinuous-v0 (a 3 µs step),
+  Reacher-v5, Hopper-v5.
+- ``sb3``: wall time of SB3 PPO (default hyperparameters, 1 env) for the same env steps on the
+  raw env and on the wrapped env with the specs' reward settings (specs/reacher.yaml,
+  specs/hopper.yaml: their refit schedule, reward net and updates), with the refits
+  synchronous (deterministic, the default) and in a background thread; paired ratios over
+  ``--repeats`` interleaved repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gymnasium as gym  # noqa: E402 (after the sys.path insert)
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+import metricwrap  # noqa: E402
+from bench.provenance import git_commit, machine  # noqa: E402
+from metricwrap.loader import load_spec, load_spec_text  # noqa: E402
+
+RESULTS = ROOT / "bench" / "results" / "wrapper_overhead.md"
+STEP_ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
+SB3_ENVS = [("Reacher-v5", "specs/reacher.yaml"), ("Hopper-v5", "specs/hopper.yaml")]
+MEASURED = ("metricwrap/wrappers", "metricwrap/reward", "metricwrap/data")
+
+SPEC = """\
+env: {id: %s}
+metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
+"""
+
+
+def time_steps(env: gym.Env, actions: np.ndarray) -> float:
+    """Seconds for ``len(actions)`` steps (resets excluded from nothing: they are part of use)."""
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return time.perf_counter() - t0
+
+
+def step_part(repeats: int) -> list[str]:
+    lines = [
+        "## Per step, refits off",
+        "",
+        "| env | raw µs/step | wrapped µs/step | overhead µs | wrapped / raw (median of "
+        f"{repeats} paired) | target |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for env_id, steps in STEP_ENVS:
+        raw_env = gym.make(env_id)
+        spec = load_spec_text(SPEC % env_id)
+        wrapped = metricwrap.wrap(gym.make(env_id), spec, refit_every=10**9)
+        rng = np.random.default_rng(0)
+        space = raw_env.action_space
+        actions = rng.uniform(space.low, space.high, (steps, *space.shape)).astype(np.float32)
+        time_steps(raw_env, actions[:500]), time_steps(wrapped, actions[:500])  # warm up
+        raw, wrap, ratios = [], [], []
+        for _ in range(repeats):
+            r = time_steps(raw_env, actions) / steps
+            w = time_steps(wrapped, actions) / steps
+            raw.append(r), wrap.append(w), ratios.append(w / r)
+        r_us, w_us = statistics.median(raw) * 1e6, statistics.median(wrap) * 1e6
+        target = "≤ 10 µs overhead" if r_us < 20 else "≤ 1.15×"
+        lines.append(
+            f"| {env_id} | {r_us:.1f} | {w_us:.1f} | {w_us - r_us:.1f} | "
+            f"{statistics.median(ratios):.3f} | {target} |"
+        )
+        print(lines[-1], flush=True)
+    return lines
+
+
+def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> float:
+    from stable_baselines3 import PPO
+
+    env = gym.make(env_id)
+    if spec_path is not None:
+        env = metricwrap.wrap(env, load_spec(ROOT / spec_path), refit=refit)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu")
+    t0 = time.perf_counter()
+    model.learn(steps)
+    return time.perf_counter() - t0
+
+
+def sb3_part(repeats: int, steps: int) -> list[str]:
+    lines = [
+        "## SB3 PPO, wall time for the same env steps",
+        "",
+        f"{steps:,} env steps per run, SB3 PPO defaults (n_steps 2048, 1 env), specs' reward "
+        "settings; ratio = wrapped / raw, median of paired repeats.",
+        "",
+        "| env | raw s | wrapped, sync refits s | ratio | wrapped, background refits s | ratio "
+        "| target |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for env_id, spec_path in SB3_ENVS:
+        raw, sync, bg = [], [], []
+        for _ in range(repeats):
+            raw.append(sb3_run(env_id, None, steps, "sync"))
+            sync.append(sb3_run(env_id, spec_path, steps, "sync"))
+            bg.append(sb3_run(env_id, spec_path, steps, "background"))
+        rs = statistics.median(s / r for s, r in zip(sync, raw))
+        rb = statistics.median(b / r for b, r in zip(bg, raw))
+        lines.append(
+            f"| {env_id} | {statistics.median(raw):.1f} | {statistics.median(sync):.1f} | "
+            f"{rs:.2f} | {statistics.median(bg):.1f} | {rb:.2f} | ≤ 1.3× |"
+        )
+        print(lines[-1], flush=True)
+    return lines
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--part", choices=["step", "sb3", "all"], default="all")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--sb3-steps", type=int, default=20_480)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    parts = []
+    if args.part in ("step", "all"):
+        parts += step_part(args.repeats)
+    if args.part in ("sb3", "all"):
+        parts += [""] + sb3_part(args.repeats, args.sb3_steps)
+    header = [
+        "# metricwrap.wrap: the cost per env step",
+        "",
+        f"- command: `.venv/bin/python bench/wrapper_overhead.py --part {args.part} "
+        f"--repeats {args.repeats}`",
+        f"- commit: {git_commit(*MEASURED)}",
+        f"- date: {started}",
+        f"- machine: {machine()}",
+        "- torch threads: 1 (the background refit runs its torch kernels on the other core)",
+        "",
+    ]
+    out = RESULTS if args.part == "all" else RESULTS.with_name(f"wrapper_overhead_{args.part}.md")
+    out.write_text("\n".join(header + parts) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
