@@ -91,6 +91,49 @@ def step_part(repeats: int) -> list[str]:
     return lines
 
 
+def profile_part() -> list[str]:
+    """Where the wrapper's per-step time goes, on MountainCarContinuous-v0 (µs per call,
+    the best of 5 rounds of 20,000 calls)."""
+    import timeit
+
+    env_id = "MountainCarContinuous-v0"
+    wrapped = metricwrap.wrap(gym.make(env_id), load_spec_text(SPEC % env_id), refit_every=10**9)
+    wrapped.reset(seed=0)
+    online, rec = wrapped.online, wrapped.recorder
+    obs, act = np.zeros((1, 2), np.float32), np.zeros((1, 1), np.float32)
+    a = np.zeros(1, np.float32)
+    x = np.zeros((1, 4), np.float32)
+
+    def best(fn) -> float:
+        return min(timeit.repeat(fn, number=20_000, repeat=5)) / 20_000 * 1e6
+
+    def step():
+        _, _, term, trunc, _ = wrapped.step(a)
+        if term or trunc:
+            wrapped.reset()
+
+    parts = [
+        ("one numpy ufunc call on a (1, 4) array (the unit of cost)", lambda: np.add(x, x)),
+        ("the learned reward, batch 1, with encoding", lambda: online.vector_rewards(obs, act)),
+        ("action encoding (clip to the Box)", lambda: online.loop.encoder.encode(act)),
+        ("`online.rewards`: encoding + reward + w · r", lambda: online.rewards(obs, act)),
+        ("recording the step (`EpisodeRecorder.add`)",
+         lambda: rec.add(act, obs, (0.0,), (False,), (False,), {})),
+        ("the whole wrapped step, env included", step),
+    ]  # fmt: skip
+    lines = [
+        "",
+        "## Where the per-step time goes (MountainCarContinuous-v0, µs per call)",
+        "",
+        "| part | µs |",
+        "|---|---:|",
+    ]
+    for name, fn in parts:
+        lines.append(f"| {name} | {best(fn):.1f} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> float:
     from stable_baselines3 import PPO
 
@@ -140,7 +183,7 @@ def main() -> None:
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     parts = []
     if args.part in ("step", "all"):
-        parts += step_part(args.repeats)
+        parts += step_part(args.repeats) + profile_part()
     if args.part in ("sb3", "all"):
         parts += [""] + sb3_part(args.repeats, args.sb3_steps)
     header = [
