@@ -5,9 +5,7 @@ performance(π) = ρ( E_{η~π}[ ν(η) ] ),   ν: trajectory → R^D,   ρ: R^D
 
 from __future__ import annotations
 
-import importlib
 import math
-import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -17,10 +15,9 @@ import torch
 from ..errors import ExprError, UserError
 from ..expr import NuExpr, RhoExpr
 from ..spec import MetricSpec
+from ..trust import load_spec_function, split_reference
 from . import catalog
 from .curvature import Certificate, certify
-
-_USER_CODE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 class ComponentError(UserError):
@@ -32,16 +29,13 @@ class ComponentError(UserError):
 
 
 class _UserComponent:
-    """A ν component given as "package.module:function" — user code, imported and run."""
+    """A ν component given as "package.module:function" — user code, imported and run.
+
+    Only a function marked ``@metricwrap.spec_function`` is called (see metricwrap.trust).
+    """
 
     def __init__(self, ref: str):
-        module, _, attr = ref.partition(":")
-        try:
-            self.fn: Callable[[Mapping[str, np.ndarray]], float] = getattr(
-                importlib.import_module(module), attr
-            )
-        except (ImportError, AttributeError) as err:
-            raise ExprError(f"cannot import user code '{ref}': {err}") from None
+        self.fn: Callable[[Mapping[str, np.ndarray]], float] = load_spec_function(ref)
         self.source = ref
         self.fields: set[str] = {"*"}  # user code may read any field: record them all
 
@@ -98,7 +92,7 @@ class Metric:
             try:
                 self.components[name] = (
                     _UserComponent(source)
-                    if _USER_CODE.match(source)
+                    if split_reference(source) is not None
                     else NuExpr(source, self.params)
                 )
             except ExprError as err:

@@ -9,6 +9,7 @@ from .evaluation import score_policy
 from .loader import load_spec
 from .metrics import Metric, certify
 from .spec import Spec
+from .trust import spec_function
 from .wrappers import wrap
 
 __version__ = "0.1.0"
@@ -23,5 +24,6 @@ __all__ = [
     "certify",
     "load_spec",
     "score_policy",
+    "spec_function",
     "wrap",
 ]

@@ -50,6 +50,7 @@ def check(
 
     loaded = _load(spec, set)
     _print_resolved(loaded)
+    _print_code(loaded)
     report = run_check(loaded, episodes=episodes, seed=seed)
     m = report.metric
     console.rule("[bold]metric")
@@ -71,6 +72,19 @@ def check(
     table.add_row("mean", "", *[f"{v:.6g}" for v in report.nus.mean(0)], end_section=True)
     console.print(table)
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
+
+
+def _print_code(spec) -> None:
+    """The trust rule's report: every module whose code this spec runs (metricwrap.trust)."""
+    from .trust import report
+
+    lines = report(spec)
+    if not lines:
+        console.print("this spec runs no code of its own (expressions only)", highlight=False)
+        return
+    console.print("this spec runs code from:", highlight=False)
+    for line in lines:
+        console.print(f"  {line}", highlight=False, markup=False)
 
 
 def _print_resolved(spec) -> None:

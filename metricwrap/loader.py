@@ -23,6 +23,7 @@ from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.error import MarkedYAMLError
 from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
+from . import trust
 from .errors import ExprError, SpecError
 from .spec import Spec
 
@@ -128,6 +129,7 @@ def format_validation(err: dict[str, Any]) -> str:
     kind, msg = err["type"], err["msg"]
     if kind == "missing":
         return f"required field '{err['loc'][-1]}' is missing"
+    msg = msg.removeprefix("Value error, ")  # a validator's own message reads as written
     received = err.get("input")
     shown = repr(received) if not isinstance(received, dict) else "a mapping"
     return f"{msg[0].lower() + msg[1:]}; got {shown}"
@@ -214,6 +216,7 @@ def load_spec_text(
             raise source.unknown_field(loc, model.model_fields if model else None) from None
         raise source.error(loc, format_validation(first)) from None
     spec._source = source
+    trust.check_spec(spec, source)  # before resolve imports anything the spec names
     resolve(spec)
     return spec
 

@@ -8,32 +8,105 @@ agent backend's own parameters are validated by that backend's model when resolv
 
 from __future__ import annotations
 
+import os
+import re
+import unicodedata
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
+
+# Bounds on sizes: far above any sensible run, far below what exhausts memory while building
+# it (a 10⁸-dimensional metric or a 10⁶-thread torch pool is a typo, not an experiment).
+MAX_DIM = 1024  # ν components, learned reward components
+MAX_WIDTH = 8192  # one hidden layer
+MAX_ENVS = 1024
+MAX_STEPS = 10**12
+MAX_COUNT = 10**6  # sets, trajectories, gradient steps, ...
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+    # NaN and ±inf are never a valid setting: a learning rate of inf passes ``gt=0``
+    model_config = ConfigDict(extra="forbid", validate_default=True, allow_inf_nan=False)
+
+
+def _printable(text: str) -> str:
+    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp")), None)
+    if bad is not None:
+        raise ValueError(f"must not contain the control character {bad!r}")
+    return text
+
+
+def _env_id(text: str) -> str:
+    _printable(text)
+    if text.count(":") > 1:
+        raise ValueError("an env id has at most one ':' ('package.module:Env-v0')")
+    return text
+
+
+def _run_name(text: str) -> str:
+    _printable(text)
+    if "/" in text or "\\" in text or text in (".", "..") or not text.strip():
+        raise ValueError(
+            "a run name becomes a folder under train.out: no '/' or '\\', not '.' or '..'"
+        )
+    return text
+
+
+def _threads(n: int) -> int:
+    cores = os.cpu_count() or 1
+    if n > cores:
+        raise ValueError(f"this machine has {cores} cores; torch_threads must be ≤ {cores}")
+    return n
+
+
+def _hidden_sizes(sizes: list[int]) -> list[int]:
+    bad = next((n for n in sizes if not 1 <= n <= MAX_WIDTH), None)
+    if bad is not None:
+        raise ValueError(f"a hidden layer has 1 to {MAX_WIDTH} units; got {bad}")
+    return sizes
+
+
+_MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _module(text: str) -> str:
+    if not _MODULE.match(text):
+        raise ValueError(
+            "must be a module name (ASCII dotted identifiers), e.g. my_package.metrics"
+        )
+    return text
 
 
 class EnvSpec(Strict):
     """The environment: a Gymnasium id, its kwargs, and how many run in parallel."""
 
-    id: str = Field(description="Gymnasium environment id, e.g. Hopper-v5 or metricwrap/Iroko-v0")
+    id: str = Field(
+        max_length=256,
+        description="Gymnasium environment id, e.g. Hopper-v5 or metricwrap/Iroko-v0",
+    )
     kwargs: dict[str, Any] = Field(
         default_factory=dict, description="keyword arguments of gym.make"
     )
-    num_envs: int = Field(1, ge=1, description="parallel environments (gymnasium vector env)")
+    num_envs: int = Field(
+        1, ge=1, le=MAX_ENVS, description="parallel environments (gymnasium vector env)"
+    )
     vectorization: Literal["sync", "async"] = Field(
         "sync",
         description="SyncVectorEnv or AsyncVectorEnv (sync was faster in every "
         "measurement on 2 cores)",
     )
-    max_episode_steps: int | None = Field(None, ge=1, description="override the env's time limit")
+    max_episode_steps: int | None = Field(
+        None, ge=1, le=MAX_STEPS, description="override the env's time limit"
+    )
+
+    @field_validator("id")
+    @classmethod
+    def _check_id(cls, v: str) -> str:
+        return _env_id(v)
 
 
-Number = int | float | list[float] | str  # str only for catalog options (e.g. source)
+# str only for catalog options (e.g. source)
+Number = int | float | list[float] | str
 
 
 class MetricSpec(Strict):
@@ -56,13 +129,25 @@ class MetricSpec(Strict):
         default_factory=dict, description="ν: name → expression of reducers, or 'pkg.mod:func'"
     )
     aggregator: str | None = Field(None, description="ρ: expression over the component names")
-    dim: int | None = Field(None, ge=1, description="D, the number of components (checked)")
-    set_size: int = Field(5, ge=1, description="n_η: trajectories per set that ρ scores")
+    dim: int | None = Field(
+        None, ge=1, le=MAX_DIM, description="D, the number of components (checked)"
+    )
+    set_size: int = Field(
+        5, ge=1, le=MAX_COUNT, description="n_η: trajectories per set that ρ scores"
+    )
     concave: Literal["required", "report"] = Field(
         "report",
         description="'required': an aggregator not certified concave by cvxpy's DCP "
         "analysis is an error",
     )
+
+    @field_validator("params")
+    @classmethod
+    def _check_params(cls, v: dict[str, Any]) -> dict[str, Any]:
+        for key, value in v.items():
+            if isinstance(value, list) and len(value) > MAX_DIM:
+                raise ValueError(f"'{key}' has {len(value)} entries; at most {MAX_DIM}")
+        return v
 
 
 class PolynomialAggregator(Strict):
@@ -96,27 +181,46 @@ class DiversitySpec(Strict):
 class RewardSpec(Strict):
     """The learned vector reward r_ψ(s, a) ∈ R^D' and the approximate aggregator ρ̂_ξ."""
 
-    dim: int | None = Field(None, ge=1, description="D', the learned reward dimension (default D)")
-    hidden_sizes: list[int] = Field(default_factory=lambda: [64, 64], description="NET_r")
+    dim: int | None = Field(
+        None, ge=1, le=MAX_DIM, description="D', the learned reward dimension (default D)"
+    )
+    hidden_sizes: list[int] = Field(
+        default_factory=lambda: [64, 64], max_length=16, description="NET_r"
+    )
     activation: Literal["tanh", "relu"] = "relu"
     learning_rate: float = Field(0.008, gt=0, description="l_r")
-    updates: int = Field(32, ge=1, description="H: reward gradient steps per outer iteration")
+    updates: int = Field(
+        32, ge=1, le=MAX_COUNT, description="H: reward gradient steps per outer iteration"
+    )
     aggregator: AggregatorSpec = Field(default_factory=PolynomialAggregator)
     use_target: bool = Field(True, description="train the agent on a target-smoothed reward")
     target_rate: float = Field(0.1, gt=0, le=1, description="τ: ψ⁻ ← τ·ψ + (1−τ)·ψ⁻")
     target_mix: float = Field(0.5, ge=0, le=1, description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
     diversity: DiversitySpec = Field(default_factory=DiversitySpec)
 
+    @field_validator("hidden_sizes")
+    @classmethod
+    def _check_sizes(cls, v: list[int]) -> list[int]:
+        return _hidden_sizes(v)
+
 
 class OuterSpec(Strict):
     """The outer loop of Algorithm 1."""
 
-    batch_sets: int = Field(32, ge=1, description="n_B: sets per reward-learning minibatch")
+    batch_sets: int = Field(
+        32, ge=1, le=MAX_COUNT, description="n_B: sets per reward-learning minibatch"
+    )
     extra_sets: int = Field(
-        10, ge=0, description="K: extra sets drawn for optimistic sampling (0 disables it)"
+        10,
+        ge=0,
+        le=MAX_COUNT,
+        description="K: extra sets drawn for optimistic sampling (0 disables it)",
     )
     candidates: int = Field(
-        8, ge=0, description="m: candidate policies of the optimistic update (0 disables it)"
+        8,
+        ge=0,
+        le=MAX_COUNT,
+        description="m: candidate policies of the optimistic update (0 disables it)",
     )
     candidate_data: Literal["fresh", "rollout"] = Field(
         "fresh",
@@ -124,13 +228,21 @@ class OuterSpec(Strict):
         "each candidate updates on a random half of the last rollout",
     )
     new_trajectories: int = Field(
-        10, ge=1, description="n_E: trajectories of the kept policy added to the replay buffer"
+        10,
+        ge=1,
+        le=MAX_COUNT,
+        description="n_E: trajectories of the kept policy added to the replay buffer",
     )
-    replay_capacity: int = Field(64, ge=2, description="n_𝔅: whole trajectories kept")
+    replay_capacity: int = Field(64, ge=2, le=MAX_COUNT, description="n_𝔅: whole trajectories kept")
     initial_trajectories: int | None = Field(
-        None, ge=1, description="random-policy trajectories to start with (default: capacity)"
+        None,
+        ge=1,
+        le=MAX_COUNT,
+        description="random-policy trajectories to start with (default: capacity)",
     )
-    inner_iterations: int = Field(2, ge=1, description="PPO iterations per outer iteration")
+    inner_iterations: int = Field(
+        2, ge=1, le=MAX_COUNT, description="PPO iterations per outer iteration"
+    )
     rollout_trajectories: bool = Field(
         True,
         description="also add the episodes that finish in the inner loop's training "
@@ -159,20 +271,41 @@ class TrainSpec(Strict):
         description="method ppo: a per-step reward expression over fields, e.g. "
         "'info.progress_delta - 5 * info.crashed'",
     )
-    total_steps: int = Field(1_000_000, ge=1, description="env steps, every step counted")
-    seed: int = 0
-    eval_every: int = Field(20_000, ge=1, description="env steps between evaluations")
-    eval_sets: int = Field(5, ge=1, description="sets of n_η fresh trajectories per evaluation")
-    checkpoint_every: int = Field(1, ge=1, description="outer iterations between checkpoints")
+    total_steps: int = Field(
+        1_000_000, ge=1, le=MAX_STEPS, description="env steps, every step counted"
+    )
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of every random generator")
+    eval_every: int = Field(20_000, ge=1, le=MAX_STEPS, description="env steps between evaluations")
+    eval_sets: int = Field(
+        5, ge=1, le=MAX_COUNT, description="sets of n_η fresh trajectories per evaluation"
+    )
+    checkpoint_every: int = Field(
+        1, ge=1, le=MAX_COUNT, description="outer iterations between checkpoints"
+    )
     out: str = Field("runs", description="folder that receives the run directory")
-    torch_threads: int = Field(1, ge=1, description="torch threads per process")
+    torch_threads: int = Field(
+        1, ge=1, description="torch threads per process (at most the machine's cores)"
+    )
+
+    @field_validator("torch_threads")
+    @classmethod
+    def _check_threads(cls, v: int) -> int:
+        return _threads(v)
 
 
 class Spec(Strict):
     """A metricwrap spec."""
 
-    name: str | None = None
+    name: str | None = Field(
+        None, max_length=200, description="the run's name (a folder under train.out)"
+    )
     description: str | None = None
+    code: list[str] = Field(
+        default_factory=list,
+        max_length=64,
+        description="the modules whose code this spec may run ('pkg.mod:function' components, "
+        "'pkg.mod:Env-v0' ids, 'pkg.mod:BACKEND' backends); never the standard library",
+    )
     env: EnvSpec
     metric: MetricSpec
     reward: RewardSpec = Field(default_factory=RewardSpec)
@@ -186,3 +319,13 @@ class Spec(Strict):
     def source(self) -> Any:
         """Where the spec came from (a :class:`metricwrap.loader.SpecSource`), if loaded."""
         return self._source
+
+    @field_validator("name")
+    @classmethod
+    def _check_name(cls, v: str | None) -> str | None:
+        return v if v is None else _run_name(v)
+
+    @field_validator("code")
+    @classmethod
+    def _check_code(cls, v: list[str]) -> list[str]:
+        return [_module(m) for m in v]

@@ -35,10 +35,12 @@ LR = "agent.params.learning_rate"
 CRASHING_NU = """
 import os
 import numpy as np
+import metricwrap
 
 HERE = os.path.dirname(__file__)
 
 
+@metricwrap.spec_function
 def nu(trajectory):
     count = os.path.join(HERE, "calls")
     n = int(open(count).read()) if os.path.exists(count) else 0
@@ -263,7 +265,7 @@ def test_kill_and_resume(ray_address, tmp_path):
 def test_crashed_trial_is_retried_from_its_checkpoint(ray_address, user_code, tmp_path):
     spec = tmp_path / "crashing.yaml"
     spec.write_text(
-        TINY.read_text()
+        ("code: [crashing_nu]\n" + TINY.read_text())
         .replace(
             "  catalog: standard_rl\n  params: {gamma: 0.99}\n",
             "  components: {ret: 'crashing_nu:nu'}\n  aggregator: ret\n",

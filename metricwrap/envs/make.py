@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import importlib
+
 import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 
 from ..errors import UserError
 from ..spec import EnvSpec
+from ..trust import check_module
 
 
 def make_vector_env(
@@ -27,11 +30,21 @@ def make_vector_env(
     def thunk() -> gym.Env:
         return gym.make(spec.id, **kwargs)
 
-    if ":" not in spec.id:  # "package.module:Env-v0" ids are imported by gym.make itself
+    if ":" in spec.id:  # "package.module:Env-v0": the module registers the env when imported
+        module, _, name = spec.id.partition(":")
+        why = check_module(module, None)  # the spec's declaration was checked when loaded
+        if why is not None:
+            raise UserError(f"env.id: {why}")
         try:
-            gym.spec(spec.id)
-        except gym.error.Error as err:
-            raise UserError(f"env.id: {err}") from None
+            importlib.import_module(module)
+        except ImportError as err:
+            raise UserError(f"env.id: cannot import {module!r}: {err}") from None
+    else:
+        name = spec.id
+    try:
+        gym.spec(name)
+    except gym.error.Error as err:
+        raise UserError(f"env.id: {spec.id}: {err}") from None
     n = num_envs or spec.num_envs
     cls = gym.vector.SyncVectorEnv if spec.vectorization == "sync" else gym.vector.AsyncVectorEnv
     try:
