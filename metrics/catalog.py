@@ -21,7 +21,18 @@ class MetricDef:
     params: dict[str, Any] = field(default_factory=dict)
 
 
+MAX_DIM = 1024  # as metricwrap.spec.MAX_DIM: a 10⁸-objective metric is a typo
+
+
+def _dim(dim: Any) -> int:
+    """A catalog ``dim``: an integer from 1 to MAX_DIM (a float or 10⁸ is refused, not built)."""
+    if isinstance(dim, bool) or not isinstance(dim, int) or not 1 <= dim <= MAX_DIM:
+        raise ValueError(f"dim must be an integer from 1 to {MAX_DIM}; got {dim!r}")
+    return dim
+
+
 def _objectives(source: str, dim: int, gamma_name: str = "gamma") -> dict[str, str]:
+    dim = _dim(dim)
     return {f"return_{i}": f"discounted_sum({source}[{i}], {gamma_name})" for i in range(dim)}
 
 
@@ -44,7 +55,11 @@ def fairness(
 ) -> MetricDef:
     """Fairness (Siddique et al.): ν = vector discounted return, ρ = generalised Gini welfare
     GGF_w with non-increasing weights (default w_i = 2^-i, normalised)."""
-    w = weights or [2.0**-i for i in range(dim)]
+    w = weights or [2.0**-i for i in range(_dim(dim))]
+    if len(w) != dim or any(not 0 <= wi < float("inf") for wi in w) or sum(w) <= 0:
+        raise ValueError(
+            f"weights must be {dim} (dim) non-negative finite numbers, not all 0; got {w!r}"
+        )
     total = sum(w)
     w = [wi / total for wi in w]
     return MetricDef(
@@ -59,6 +74,8 @@ def fairness(
 def risk_sensitive(beta: float = -0.1, gamma: float = 0.99) -> MetricDef:
     """Risk-sensitive (Fei et al.): ν = exp(β·Σ_t γ^t r_t), ρ = (1/β)·log(x), the entropic risk
     (1/β)·log E[exp(β·return)]; β < 0 is risk-averse."""
+    if beta == 0:
+        raise ValueError("beta must not be 0 (ρ divides by β; β → 0 is standard_rl)")
     return MetricDef(
         "risk_sensitive",
         risk_sensitive.__doc__,
@@ -87,7 +104,7 @@ def expected_utility(
 ) -> MetricDef:
     """Expected utility (Roijers et al.): ν = u(vector return) with u = min over objectives,
     ρ = identity."""
-    returns = ", ".join(f"discounted_sum({source}[{i}], gamma)" for i in range(dim))
+    returns = ", ".join(f"discounted_sum({source}[{i}], gamma)" for i in range(_dim(dim)))
     return MetricDef(
         "expected_utility",
         expected_utility.__doc__,

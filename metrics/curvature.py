@@ -51,6 +51,8 @@ def certify(rho: RhoExpr) -> Certificate:
         expr = rho.cvxpy(x)
     except ExprError as err:
         return Certificate("unknown", False, err.message)
+    except (ValueError, TypeError, ArithmeticError) as err:  # cvxpy's own limits
+        return Certificate("unknown", False, f"cvxpy cannot represent ρ: {err}")
     if not isinstance(expr, cp.Expression):
         return Certificate("constant", True)
     if expr.is_constant():

@@ -55,7 +55,10 @@ def resolve_definition(spec: MetricSpec) -> tuple[dict[str, str], str, dict[str,
         import inspect
 
         accepted = set(inspect.signature(fn).parameters)
-        entry = fn(**{k: v for k, v in params.items() if k in accepted})
+        try:
+            entry = fn(**{k: v for k, v in params.items() if k in accepted})
+        except (TypeError, ValueError) as err:  # a parameter out of its range
+            raise ExprError(f"catalog metric '{spec.catalog}': {err}") from None
         params = {
             **entry.params,
             **{k: v for k, v in params.items() if k not in accepted or k in entry.params},

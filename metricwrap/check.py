@@ -6,12 +6,15 @@ component and ρ on them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .envs import make_vector_env
+from .errors import UserError
 from .metrics import Certificate, Metric
+from .metrics.metric import ComponentError
 from .runner import EnvRunner, StepCounter
 from .spec import Spec
 from .train.evaluate import RandomPolicy, collect_episodes
@@ -46,5 +49,25 @@ def run_check(spec: Spec, episodes: int = 3, seed: int | None = None) -> CheckRe
     metric = Metric(spec.metric)
     cert = metric.certificate()
     trajs = random_episodes(spec, metric, episodes, spec.train.seed if seed is None else seed)
-    nus = np.stack([metric.nu(t.fields) for t in trajs])
-    return CheckReport(metric, cert, trajs, nus, metric.score(nus))
+    src = spec.source
+    try:
+        nus = np.stack([metric.nu(t.fields) for t in trajs])
+    except ComponentError as err:
+        if src is None:
+            raise
+        prefix = f"metric.components.{err.component}: "
+        raise src.error(
+            ["metric", "components", err.component], str(err).removeprefix(prefix)
+        ) from None
+    rho = metric.score(nus)
+    if not math.isfinite(rho):
+        means = ", ".join(f"{n} = {v:.6g}" for n, v in zip(metric.names, nus.mean(0)))
+        message = (
+            f"ρ = {rho} on the random policy's mean ν ({means}); a metric must be finite "
+            f"where a policy can go (guard a log, a division or a root)"
+        )
+        if src is None:
+            raise UserError(f"metric.aggregator: {message}")
+        where = ["metric", "aggregator" if spec.metric.aggregator else "catalog"]
+        raise src.error(where, message)
+    return CheckReport(metric, cert, trajs, nus, rho)

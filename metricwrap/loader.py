@@ -23,7 +23,7 @@ from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.error import MarkedYAMLError
 from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
-from . import trust
+from . import document, trust
 from .errors import ExprError, SpecError
 from .spec import Spec
 
@@ -159,7 +159,12 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SpecError(f"override '{text}' must look like key.path=value")
     key, _, raw = text.partition("=")
-    return key.strip(), plain(YAML(typ="safe").load(io.StringIO(raw)))
+    where = f"--set {key.strip()}"
+    document.check_yaml(raw, where, "value")
+    try:
+        return key.strip(), plain(YAML(typ="safe").load(io.StringIO(raw)))
+    except MarkedYAMLError as err:
+        raise document.yaml_error(err, where) from None
 
 
 def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
@@ -170,12 +175,7 @@ def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec
         >>> spec.env.id, spec.train.seed
         ('Hopper-v5', 3)
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise SpecError(f"cannot read spec: {err.strerror}", file=str(path)) from None
-    return load_spec_text(text, str(path), overrides)
+    return load_spec_text(document.read_text(path), str(path), overrides)
 
 
 def read_mapping(text: str, file: str, what: str) -> CommentedMap:
@@ -183,16 +183,11 @@ def read_mapping(text: str, file: str, what: str) -> CommentedMap:
 
     ``what`` completes "a ... must be a YAML mapping" (e.g. "spec with env, metric, ...").
     """
+    document.check_yaml(text, file, what.split(" (")[0])  # bounded before it is composed
     try:
         doc = yaml_rt().load(text)
     except MarkedYAMLError as err:
-        mark = err.problem_mark
-        raise SpecError(
-            f"invalid YAML: {err.problem}",
-            file=file,
-            line=mark.line + 1 if mark else None,
-            col=mark.column + 1 if mark else None,
-        ) from None
+        raise document.yaml_error(err, file) from None
     if not isinstance(doc, CommentedMap):
         raise SpecError(f"a {what} must be a YAML mapping", file=file, line=1, col=1)
     return doc

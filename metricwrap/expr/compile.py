@@ -32,6 +32,13 @@ class MissingFieldError(KeyError):
         super().__init__(f"field '{field}' is not recorded (available: {', '.join(available)})")
 
 
+class FieldShapeError(KeyError):
+    """A subscript ``field[i]`` that the recorded field's per-step shape does not have."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+
+
 class _Numpy:
     name = "numpy"
 
@@ -175,7 +182,10 @@ class _Walker:
         if isinstance(node, ast.Attribute):
             return self.field(f"info.{node.attr}")
         if isinstance(node, ast.Subscript):
-            return b.index(self.ev(node.value), node.slice.value)
+            value = self.ev(node.value)
+            if self.scope.trajectory and self.kind(node.value).level == STEP:
+                _check_step_index(node, value)
+            return b.index(value, node.slice.value)
         if isinstance(node, ast.List):
             return b.const([float(self.ev(e)) for e in node.elts], self.like)
         if isinstance(node, ast.UnaryOp):
@@ -260,6 +270,18 @@ class _Walker:
         if isinstance(v, float):
             return np.float64(v) if self.b.name != "torch" else torch.tensor(v, dtype=torch.float64)
         return v
+
+
+def _check_step_index(node: ast.Subscript, value: Any) -> None:
+    # A recorded field is (T, ...): x[i] picks entry i of each step's vector — never step i of
+    # a scalar field (a Discrete action is one integer per step).
+    shape, i, name = tuple(np.shape(value)), node.slice.value, ast.unparse(node.value)
+    if len(shape) < 2:
+        raise FieldShapeError(f"{name} is one number per step; {name}[{i}] has no meaning")
+    if not -shape[-1] <= i < shape[-1]:
+        raise FieldShapeError(
+            f"{name}[{i}] is out of range: {name} has {shape[-1]} entries per step"
+        )
 
 
 def _fields_used(tree: ast.Expression) -> set[str]:

@@ -16,12 +16,20 @@ from __future__ import annotations
 
 import ast
 import difflib
+import math
 from dataclasses import dataclass, field
 
 from ..errors import ExprError
 from .functions import FIELDS, FUNCTIONS, REDUCERS
 
 CONST, VALUE, STEP = 0, 1, 2
+
+# Bounds that keep parsing and every backend's recursive walk cheap: the longest catalog
+# expression (expected_utility at dim 1024) is ~47,000 characters but only 4 levels deep; a
+# sum of 100 named terms is 100 levels deep.
+MAX_LENGTH = 100_000
+MAX_DEPTH = 200
+MAX_EXPONENT = 1000.0  # |p| in x ** p and power(x, p): cvxpy cannot represent more
 _LEVEL_NAMES = {CONST: "constant", VALUE: "value", STEP: "per-step"}
 
 
@@ -282,16 +290,24 @@ def parse(source: str, scope: Scope) -> tuple[ast.Expression, dict[int, Kind]]:
     if not isinstance(source, str) or not source.strip():
         raise ExprError("empty expression")
     source = source.strip()
+    if len(source) > MAX_LENGTH:
+        raise ExprError(f"the expression is {len(source)} characters long; at most {MAX_LENGTH}", 1)
     try:
         tree = ast.parse(source, mode="eval")
+    except (RecursionError, MemoryError):  # CPython's own parser stack
+        raise ExprError(
+            f"the expression is nested too deeply (at most {MAX_DEPTH} levels)", 1
+        ) from None
     except SyntaxError as err:
         # an offset of 0 means "at the end of the input" (an unfinished expression)
         col = err.offset if err.offset and err.lineno == 1 else len(source) + 1
         raise ExprError(f"syntax error: {err.msg}", min(col, len(source) + 1)) from None
     if "\n" in source:
         raise ExprError("an expression must be on one line", source.index("\n") + 1)
+    _check_depth(tree.body)
     checker = Checker(scope)
     kind = checker.check(tree.body)
+    _check_constants(tree.body, checker.kinds, scope)
     if scope.step_only:
         if kind.vector:
             raise ExprError("a per-step reward must be a scalar", 1)
@@ -306,3 +322,68 @@ def parse(source: str, scope: Scope) -> tuple[ast.Expression, dict[int, Kind]]:
             "the expression gives a vector; reduce it to one number (e.g. sum(...), x[0])", 1
         )
     return tree, checker.kinds
+
+
+def _check_depth(root: ast.AST) -> None:
+    """Refuse trees deeper than MAX_DEPTH (iteratively: the walkers after this recurse)."""
+    stack = [(root, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ExprError(
+                f"the expression is nested more than {MAX_DEPTH} levels deep; "
+                "use sum(x) or a vector parameter instead of long chains",
+                _col(node),
+            )
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
+
+
+def _check_constants(root: ast.AST, kinds: dict[int, Kind], scope: Scope) -> None:
+    """Evaluate every constant sub-expression once, in Python floats: a division by zero, an
+    overflow or a non-finite value is refused here, with its column, instead of becoming a
+    silent inf/NaN (or an exception) while training. Exponents are bounded by MAX_EXPONENT."""
+    for node in ast.walk(root):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            if node.func.id == "power" and len(node.args) == 2:
+                _exponent(node.args[1], _constant(node.args[1], scope))
+        kind = kinds.get(id(node))
+        if kind is None or kind.level != CONST or kind.vector:
+            continue
+        value = _constant(node, scope)
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            _exponent(node.right, _constant(node.right, scope))
+        if not math.isfinite(value):
+            raise ExprError(f"this constant evaluates to {value}", _col(node))
+
+
+def _exponent(node: ast.AST, p: float) -> None:
+    if not abs(p) <= MAX_EXPONENT:
+        raise ExprError(f"the exponent {p:g} is out of range (|p| ≤ {MAX_EXPONENT:g})", _col(node))
+
+
+def _constant(node: ast.AST, scope: Scope) -> float:
+    """The value of a checked scalar constant sub-expression (numbers, params, + - * / **)."""
+    try:
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            value = scope.params[node.id]
+            return float(value) if not isinstance(value, list) else math.nan
+        if isinstance(node, ast.UnaryOp):
+            v = _constant(node.operand, scope)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp):
+            a, b = _constant(node.left, scope), _constant(node.right, scope)
+            if isinstance(node.op, ast.Pow):
+                _exponent(node.right, b)
+            ops = {ast.Add: a.__add__, ast.Sub: a.__sub__, ast.Mult: a.__mul__}
+            if type(node.op) in ops:
+                return ops[type(node.op)](b)
+            if isinstance(node.op, ast.Div):
+                return a / b
+            return float(a**b) if not (a < 0 and b != int(b)) else math.nan
+    except ZeroDivisionError:
+        raise ExprError("division by zero in a constant", _col(node)) from None
+    except OverflowError:
+        raise ExprError("a constant overflows (larger than 1.8e308)", _col(node)) from None
+    return 0.0  # a constant call (log(2), a subscript of a list): left to the backends

@@ -46,10 +46,9 @@ def require_extra(command: str, modules: tuple[str, ...]) -> None:
 
 
 def _read(path: Path, what: str = "spec") -> str:
-    try:
-        return path.read_text()
-    except OSError as err:
-        raise SpecError(f"cannot read {what}: {err.strerror}", file=str(path)) from None
+    from ..document import read_text
+
+    return read_text(path, what)
 
 
 def _grid(sets: list[str] | None) -> dict[str, list[Any]]:

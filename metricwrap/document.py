@@ -1,0 +1,160 @@
+"""Bounded reading of YAML documents (specs, search spaces, overrides).
+
+A spec may come from anyone, so reading one must cost little whatever it holds. Before the
+YAML is composed into a document, the text is checked against bounds that no real spec comes
+near, each refusal a located :class:`~metricwrap.errors.SpecError`:
+
+- at most :data:`MAX_BYTES` bytes, decoded as UTF-8 (a UTF-8 byte-order mark is allowed; a
+  UTF-16/32 file or undecodable bytes are named with their line and column);
+- no control characters other than tab and newline (in the text, or written as escapes in a
+  double-quoted string): they reach terminals and file names;
+- no aliases (``*name``, and so no ``<<: *name`` merges): an alias "bomb" of a few hundred
+  bytes expands to gigabytes once the document is turned into plain values;
+- no tags other than YAML's core ones (``!!str``, ``!!int``, ...): nothing is constructed
+  from a tag;
+- nesting at most :data:`MAX_DEPTH` mappings/sequences deep (the composer recurses).
+
+Example:
+    >>> check_yaml("a: 1\\nb: [1, 2]\\n", "ok.yaml")
+    >>> try:
+    ...     check_yaml("a: &x [1]\\nb: *x\\n", "bomb.yaml")
+    ... except Exception as err:
+    ...     print(err)
+    bomb.yaml:2:4: YAML aliases (*x) are not allowed in a spec: write the value out
+"""
+
+from __future__ import annotations
+
+import codecs
+import io
+import unicodedata
+from pathlib import Path
+
+from ruamel.yaml import YAML
+from ruamel.yaml.error import MarkedYAMLError, YAMLError
+from ruamel.yaml.events import (
+    AliasEvent,
+    CollectionEndEvent,
+    CollectionStartEvent,
+    NodeEvent,
+    ScalarEvent,
+)
+
+from .errors import SpecError
+
+MAX_BYTES = 256 * 1024  # the shipped specs are under 2 KiB
+MAX_DEPTH = 32
+_CORE_TAGS = ("tag:yaml.org,2002:",)
+_ALLOWED_CONTROLS = {"\t", "\n", "\r"}
+
+
+def read_text(path: str | Path, what: str = "spec") -> str:
+    """The UTF-8 text of ``path``, read only if it is at most :data:`MAX_BYTES` bytes."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = f.read(MAX_BYTES + 1)
+    except OSError as err:
+        raise SpecError(f"cannot read {what}: {err.strerror}", file=str(path)) from None
+    return decode(data, str(path), what)
+
+
+def decode(data: bytes, file: str, what: str = "spec") -> str:
+    """UTF-8 ``data`` → text; a file too large, in UTF-16/32 or not UTF-8 is a located error."""
+    if len(data) > MAX_BYTES:
+        raise SpecError(
+            f"the {what} file is larger than {MAX_BYTES // 1024} KiB; a {what} is a short "
+            f"text file (is this the right file?)",
+            file=file,
+        )
+    for bom, name in (
+        (codecs.BOM_UTF32_LE, "UTF-32"),
+        (codecs.BOM_UTF32_BE, "UTF-32"),
+        (codecs.BOM_UTF16_LE, "UTF-16"),
+        (codecs.BOM_UTF16_BE, "UTF-16"),
+    ):
+        if data.startswith(bom):
+            raise SpecError(f"the {what} is encoded as {name}; save it as UTF-8", file=file)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        col = err.start - (data.rfind(b"\n", 0, err.start) + 1) + 1
+        raise SpecError(
+            f"the {what} is not UTF-8 text (byte 0x{data[err.start]:02x}); save it as UTF-8",
+            file=file,
+            line=line,
+            col=col,
+        ) from None
+
+
+def _control(text: str) -> str | None:
+    return next(
+        (c for c in text if c not in _ALLOWED_CONTROLS and unicodedata.category(c) in ("Cc", "Cs")),
+        None,
+    )
+
+
+def check_yaml(text: str, file: str, what: str = "spec") -> None:
+    """Raise a located SpecError if ``text`` breaks a bound (see the module docstring)."""
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_BYTES:
+        raise SpecError(f"the {what} is larger than {MAX_BYTES // 1024} KiB", file=file)
+    bad = _control(text)
+    if bad is not None:
+        at = text.index(bad)
+        line, col = text.count("\n", 0, at) + 1, at - (text.rfind("\n", 0, at) + 1) + 1
+        raise SpecError(
+            f"the {what} contains the control character {bad!r}; remove it",
+            file=file,
+            line=line,
+            col=col,
+        )
+    depth = 0
+    try:
+        for event in YAML(typ="rt").parse(io.StringIO(text)):
+            mark = event.start_mark
+            where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
+            if isinstance(event, AliasEvent):
+                raise SpecError(
+                    f"YAML aliases (*{event.anchor}) are not allowed in a {what}: "
+                    f"write the value out",
+                    **where,
+                )
+            if isinstance(event, NodeEvent) and not isinstance(event, AliasEvent):
+                tag = event.tag
+                if tag is not None and not str(tag).startswith(_CORE_TAGS):
+                    raise SpecError(
+                        f"YAML tag {tag} is not allowed in a {what} (nothing is constructed "
+                        f"from tags); remove it",
+                        **where,
+                    )
+            if isinstance(event, ScalarEvent):
+                bad = _control(event.value)
+                if bad is not None:
+                    raise SpecError(
+                        f"a value contains the control character {bad!r}; remove it", **where
+                    )
+            elif isinstance(event, CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise SpecError(
+                        f"nested more than {MAX_DEPTH} levels deep; a {what} is a shallow document",
+                        **where,
+                    )
+            elif isinstance(event, CollectionEndEvent):
+                depth -= 1
+    except MarkedYAMLError as err:
+        raise yaml_error(err, file) from None
+    except YAMLError as err:  # a reader error carries no mark
+        raise SpecError(f"invalid YAML: {err}", file=file) from None
+
+
+def yaml_error(err: MarkedYAMLError, file: str) -> SpecError:
+    """A ruamel.yaml parse error as a located SpecError."""
+    mark = err.problem_mark or err.context_mark
+    return SpecError(
+        f"invalid YAML: {err.problem or err.context}",
+        file=file,
+        line=mark.line + 1 if mark else None,
+        col=mark.column + 1 if mark else None,
+    )
