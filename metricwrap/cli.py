@@ -6,6 +6,7 @@ status 2, without a traceback; a bug of ours keeps its traceback.
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 import warnings
@@ -185,6 +186,16 @@ from .sweep.commands import register as _register_sweep  # noqa: E402 (imports n
 _register_sweep(app)
 
 
+_DISK_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+
+
+def _is_usage_error(ex: BaseException) -> bool:
+    """A command-line usage error (unknown option, missing argument, ...) of click or of the
+    click that typer vendors: recognised by class name, so that this error path imports
+    nothing an install may lack (typer ≥ 0.16 no longer depends on click)."""
+    return any(c.__name__ == "ClickException" for c in type(ex).__mro__) and hasattr(ex, "show")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app, turning user errors into one line and exit status 2."""
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
@@ -201,13 +212,20 @@ def main(argv: list[str] | None = None) -> None:
     except (typer.Abort, KeyboardInterrupt):
         err_console.print("aborted")
         sys.exit(130)
-    except Exception as ex:  # click usage errors are user errors too
-        import click
-
-        if isinstance(ex, click.ClickException):
-            ex.show()
-            sys.exit(2)
-        raise
+    except OSError as err:
+        if err.errno not in _DISK_ERRORS:
+            raise
+        # the disk, not the spec: one line naming the file (checkpoints are written atomically)
+        where = f"{err.filename}: " if err.filename else ""
+        err_console.print(
+            Text("error: ", style="red") + Text(f"{where}{err.strerror}"), soft_wrap=True
+        )
+        sys.exit(UserError.exit_code)
+    except Exception as ex:
+        if not _is_usage_error(ex):
+            raise  # a bug of ours: keep the traceback
+        ex.show()  # "Usage: ... Error: No such option: --bogus", or the help text
+        sys.exit(UserError.exit_code)
     if isinstance(code, int) and code:
         sys.exit(code)  # typer.Exit(code) is returned, not raised, outside standalone mode
 
