@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -27,8 +27,11 @@ from .normalizer import RunningNormalizer
 from .protocol import Backend
 from .rollout import Rollout
 
+# one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
+Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
 
-class PPOConfig(pydantic.BaseModel, extra="forbid"):
+
+class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
     """PPO hyperparameters. Defaults are the paper's Hopper column (LR4GPM's PPO table)."""
 
     num_steps: int = pydantic.Field(
@@ -38,7 +41,7 @@ class PPOConfig(pydantic.BaseModel, extra="forbid"):
     critic_learning_rate: float = pydantic.Field(
         1e-3, gt=0, description="critic learning rate (l_c)"
     )
-    hidden_sizes: list[int] = pydantic.Field([64, 64], min_length=1)
+    hidden_sizes: list[Width] = pydantic.Field([64, 64], min_length=1, max_length=16)
     activation: Literal["tanh", "relu"] = "tanh"
     update_epochs: int = pydantic.Field(10, gt=0)
     minibatch_size: int = pydantic.Field(128, gt=0)

@@ -32,7 +32,7 @@ import io
 import time
 import types
 from collections.abc import Callable, Iterator
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -62,7 +62,11 @@ Activation = Literal[
 ]
 
 
-class RslRlConfig(pydantic.BaseModel, extra="forbid"):
+# one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
+Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
+
+
+class RslRlConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
     """rsl-rl PPO knobs under rsl-rl's own names; defaults follow the built-in PPO (the
     paper's Hopper column) where the two libraries share a meaning."""
 
@@ -86,8 +90,8 @@ class RslRlConfig(pydantic.BaseModel, extra="forbid"):
     )
     desired_kl: float | None = pydantic.Field(0.01, gt=0)
     normalize_advantage_per_mini_batch: bool = False
-    actor_hidden_dims: list[int] = pydantic.Field([64, 64], min_length=1)
-    critic_hidden_dims: list[int] = pydantic.Field([64, 64], min_length=1)
+    actor_hidden_dims: list[Width] = pydantic.Field([64, 64], min_length=1, max_length=16)
+    critic_hidden_dims: list[Width] = pydantic.Field([64, 64], min_length=1, max_length=16)
     activation: Activation = "tanh"
     obs_normalization: bool = True
     init_noise_std: float = pydantic.Field(1.0, gt=0)

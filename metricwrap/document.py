@@ -10,41 +10,58 @@ near, each refusal a located :class:`~metricwrap.errors.SpecError`:
   double-quoted string): they reach terminals and file names;
 - no aliases (``*name``, and so no ``<<: *name`` merges): an alias "bomb" of a few hundred
   bytes expands to gigabytes once the document is turned into plain values;
-- no tags other than YAML's core ones (``!!str``, ``!!int``, ...): nothing is constructed
-  from a tag;
+- no tags other than YAML's standard ones (``!!str``, ``!!int``, ``!!map``, ...): nothing is
+  constructed from a tag;
 - nesting at most :data:`MAX_DEPTH` mappings/sequences deep (the composer recurses).
 
+The document is composed once and the node graph checked before anything is constructed.
+
 Example:
-    >>> check_yaml("a: 1\\nb: [1, 2]\\n", "ok.yaml")
+    >>> load_yaml("a: 1\\nb: [1, 2]\\n", "ok.yaml")["b"]
+    [1, 2]
     >>> try:
-    ...     check_yaml("a: &x [1]\\nb: *x\\n", "bomb.yaml")
+    ...     load_yaml("a: &x [1]\\nb: *x\\n", "bomb.yaml")
     ... except Exception as err:
     ...     print(err)
-    bomb.yaml:2:4: YAML aliases (*x) are not allowed in a spec: write the value out
+    bomb.yaml:1:4: YAML aliases (*x) are not allowed in a spec: write the value out
 """
 
 from __future__ import annotations
 
 import codecs
-import io
 import unicodedata
 from pathlib import Path
+from typing import Any
 
 from ruamel.yaml import YAML
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
-from ruamel.yaml.events import (
-    AliasEvent,
-    CollectionEndEvent,
-    CollectionStartEvent,
-    NodeEvent,
-    ScalarEvent,
-)
+from ruamel.yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from .errors import SpecError
 
 MAX_BYTES = 256 * 1024  # the shipped specs are under 2 KiB
 MAX_DEPTH = 32
-_CORE_TAGS = ("tag:yaml.org,2002:",)
+# YAML 1.2's core and 1.1's standard types (what an untagged value resolves to); anything
+# else (!!python/object..., !custom) is refused.
+_CORE_TAGS = {
+    f"tag:yaml.org,2002:{t}"
+    for t in (
+        "str",
+        "int",
+        "float",
+        "bool",
+        "null",
+        "map",
+        "seq",
+        "timestamp",
+        "merge",
+        "binary",
+        "set",
+        "omap",
+        "pairs",
+        "value",
+    )
+}
 _ALLOWED_CONTROLS = {"\t", "\n", "\r"}
 
 
@@ -95,8 +112,9 @@ def _control(text: str) -> str | None:
     )
 
 
-def check_yaml(text: str, file: str, what: str = "spec") -> None:
-    """Raise a located SpecError if ``text`` breaks a bound (see the module docstring)."""
+def load_yaml(text: str, file: str, what: str = "spec") -> Any:
+    """Compose ``text`` once, check the node graph against the bounds, then construct it
+    (ruamel.yaml round-trip types, with positions). Raises a located SpecError."""
     if len(text.encode("utf-8", "surrogatepass")) > MAX_BYTES:
         raise SpecError(f"the {what} is larger than {MAX_BYTES // 1024} KiB", file=file)
     bad = _control(text)
@@ -109,44 +127,89 @@ def check_yaml(text: str, file: str, what: str = "spec") -> None:
             line=line,
             col=col,
         )
-    depth = 0
+    _check_flow_depth(text, file, what)
+    y = YAML(typ="rt")
+    y.preserve_quotes = True
     try:
-        for event in YAML(typ="rt").parse(io.StringIO(text)):
-            mark = event.start_mark
-            where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
-            if isinstance(event, AliasEvent):
-                raise SpecError(
-                    f"YAML aliases (*{event.anchor}) are not allowed in a {what}: "
-                    f"write the value out",
-                    **where,
-                )
-            if isinstance(event, NodeEvent) and not isinstance(event, AliasEvent):
-                tag = event.tag
-                if tag is not None and not str(tag).startswith(_CORE_TAGS):
-                    raise SpecError(
-                        f"YAML tag {tag} is not allowed in a {what} (nothing is constructed "
-                        f"from tags); remove it",
-                        **where,
-                    )
-            if isinstance(event, ScalarEvent):
-                bad = _control(event.value)
-                if bad is not None:
-                    raise SpecError(
-                        f"a value contains the control character {bad!r}; remove it", **where
-                    )
-            elif isinstance(event, CollectionStartEvent):
-                depth += 1
-                if depth > MAX_DEPTH:
-                    raise SpecError(
-                        f"nested more than {MAX_DEPTH} levels deep; a {what} is a shallow document",
-                        **where,
-                    )
-            elif isinstance(event, CollectionEndEvent):
-                depth -= 1
+        root = y.compose(text)
     except MarkedYAMLError as err:
         raise yaml_error(err, file) from None
     except YAMLError as err:  # a reader error carries no mark
         raise SpecError(f"invalid YAML: {err}", file=file) from None
+    except RecursionError:  # block nesting: indentation alone can go deep
+        raise SpecError(
+            f"nested more than {MAX_DEPTH} levels deep; a {what} is a shallow document", file=file
+        ) from None
+    if root is None:
+        return None
+    _check_nodes(root, file, what)
+    return y.constructor.construct_document(root)
+
+
+def _check_nodes(root: Node, file: str, what: str) -> None:
+    # Iterative: the graph may be deep or (through aliases) shared; a node met twice is an
+    # alias, refused before construction expands it.
+    seen: set[int] = set()
+    stack: list[tuple[Node, int]] = [(root, 1)]
+    while stack:
+        node, depth = stack.pop()
+        mark = node.start_mark
+        where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
+        if id(node) in seen:
+            raise SpecError(
+                f"YAML aliases (*{node.anchor or '...'}) are not allowed in a {what}: write "
+                f"the value out",
+                **where,
+            )
+        seen.add(id(node))
+        tag = str(getattr(node.tag, "value", node.tag))
+        if tag not in _CORE_TAGS:
+            raise SpecError(
+                f"YAML tag {tag} is not allowed in a {what} (nothing is constructed from "
+                f"tags); remove it",
+                **where,
+            )
+        if isinstance(node, ScalarNode):
+            bad = _control(node.value)
+            if bad is not None:
+                raise SpecError(
+                    f"a value contains the control character {bad!r}; remove it", **where
+                )
+            continue
+        if depth > MAX_DEPTH:
+            raise SpecError(
+                f"nested more than {MAX_DEPTH} levels deep; a {what} is a shallow document",
+                **where,
+            )
+        if isinstance(node, MappingNode):
+            stack.extend((part, depth + 1) for pair in reversed(node.value) for part in pair)
+        elif isinstance(node, SequenceNode):
+            stack.extend((item, depth + 1) for item in reversed(node.value))
+
+
+def _check_flow_depth(text: str, file: str, what: str) -> None:
+    # A linear pre-scan of [ { nesting (comments skipped, quotes not: conservative): the
+    # scanner's cost on thousands of open brackets is paid before the parser sees the depth.
+    depth, line, col, comment = 0, 1, 0, False
+    for c in text:
+        col += 1
+        if c == "\n":
+            line, col, comment = line + 1, 0, False
+        elif comment:
+            continue
+        elif c == "#":
+            comment = True
+        elif c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise SpecError(
+                    f"nested more than {MAX_DEPTH} levels deep; a {what} is a shallow document",
+                    file=file,
+                    line=line,
+                    col=col,
+                )
+        elif c in "]}":
+            depth = max(depth - 1, 0)
 
 
 def yaml_error(err: MarkedYAMLError, file: str) -> SpecError:

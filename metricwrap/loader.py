@@ -9,7 +9,6 @@ backend's own model accepts ``agent.params``, the learning rates are ordered.
 
 from __future__ import annotations
 
-import io
 import keyword
 import warnings
 from collections.abc import Iterable, Sequence
@@ -20,7 +19,6 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
-from ruamel.yaml.error import MarkedYAMLError
 from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
 from . import document, trust
@@ -159,12 +157,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SpecError(f"override '{text}' must look like key.path=value")
     key, _, raw = text.partition("=")
-    where = f"--set {key.strip()}"
-    document.check_yaml(raw, where, "value")
-    try:
-        return key.strip(), plain(YAML(typ="safe").load(io.StringIO(raw)))
-    except MarkedYAMLError as err:
-        raise document.yaml_error(err, where) from None
+    return key.strip(), plain(document.load_yaml(raw, f"--set {key.strip()}", "value"))
 
 
 def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
@@ -183,11 +176,7 @@ def read_mapping(text: str, file: str, what: str) -> CommentedMap:
 
     ``what`` completes "a ... must be a YAML mapping" (e.g. "spec with env, metric, ...").
     """
-    document.check_yaml(text, file, what.split(" (")[0])  # bounded before it is composed
-    try:
-        doc = yaml_rt().load(text)
-    except MarkedYAMLError as err:
-        raise document.yaml_error(err, file) from None
+    doc = document.load_yaml(text, file, what.split(" (")[0])  # bounded, composed once
     if not isinstance(doc, CommentedMap):
         raise SpecError(f"a {what} must be a YAML mapping", file=file, line=1, col=1)
     return doc

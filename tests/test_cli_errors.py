@@ -1,6 +1,7 @@
 """The command line's error path: usage errors and user errors are one message and exit
 status 2, never a traceback, and the path imports nothing an install may lack (click)."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -9,16 +10,35 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Run the CLI with `click` made unimportable, as on an install whose typer vendors it.
-NO_CLICK = (
-    "import sys; sys.modules['click'] = None; from metricwrap.cli import main; main(sys.argv[1:])"
-)
+# Run the CLI with `click` made unimportable, as on an install whose typer vendors it: one
+# process runs every case (an import of torch per case would cost seconds each).
+NO_CLICK = """
+import contextlib, io, json, sys
+sys.modules["click"] = None
+from metricwrap.cli import main
+results = []
+for argv in json.loads(sys.argv[1]):
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            main(argv)
+        except SystemExit as ex:
+            code = ex.code
+    results.append({"code": code, "out": out.getvalue(), "err": err.getvalue()})
+print(json.dumps(results))
+"""
 
 
-def run(*args, cwd=ROOT):
-    return subprocess.run(
-        [sys.executable, "-c", NO_CLICK, *args], capture_output=True, text=True, cwd=cwd
+def run_all(cases):
+    out = subprocess.run(
+        [sys.executable, "-c", NO_CLICK, json.dumps(cases)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
     )
+    assert out.returncode == 0, out.stderr  # no traceback escaped main()
+    return json.loads(out.stdout.splitlines()[-1])
 
 
 def typer_needs_click() -> bool:
@@ -30,42 +50,31 @@ def typer_needs_click() -> bool:
     return out.stdout.strip() == "True"
 
 
-pytestmark = pytest.mark.skipif(
+USAGE = [
+    (["check"], "Missing argument 'SPEC'"),
+    (["check", "--bogus", "specs/hopper.yaml"], "No such option: --bogus"),
+    (["train"], "Missing argument 'SPEC'"),
+    (["bogus"], "No such command 'bogus'"),
+    (["check", "specs/hopper.yaml", "--episodes", "x"], "Invalid value for '--episodes'"),
+    ([], "Usage"),  # no arguments: the help, exit 2
+]
+
+
+@pytest.mark.skipif(
     typer_needs_click(), reason="this typer imports click itself; the no-click path is moot"
 )
-
-
-@pytest.mark.parametrize(
-    "args, message",
-    [
-        (["check"], "Missing argument 'SPEC'"),
-        (["check", "--bogus", "specs/hopper.yaml"], "No such option: --bogus"),
-        (["train"], "Missing argument 'SPEC'"),
-        (["bogus"], "No such command 'bogus'"),
-        (["check", "specs/hopper.yaml", "--episodes", "x"], "Invalid value for '--episodes'"),
-    ],
-)
-def test_usage_errors(args, message):
-    out = run(*args)
-    assert out.returncode == 2, out.stderr
-    assert "Traceback" not in out.stderr and "ModuleNotFoundError" not in out.stderr
-    assert message.lower() in out.stderr.lower()
-
-
-def test_no_arguments_shows_help():
-    out = run()
-    assert out.returncode == 2 and "Traceback" not in out.stderr + out.stdout
-    assert "check" in out.stdout + out.stderr
-
-
-def test_user_error_without_click(tmp_path):
-    (tmp_path / "s.yaml").write_bytes(b"\xff\xfe e\x00n\x00v\x00")
-    out = run("check", str(tmp_path / "s.yaml"))
-    assert out.returncode == 2
-    assert (
-        out.stderr.strip()
-        == f"error: {tmp_path / 's.yaml'}: the spec is encoded as UTF-16; save it as UTF-8"
-    )
+def test_usage_and_user_errors_without_click(tmp_path):
+    utf16 = tmp_path / "s.yaml"
+    utf16.write_bytes("env: {id: CartPole-v1}\n".encode("utf-16"))
+    results = run_all([argv for argv, _ in USAGE] + [["check", str(utf16)]])
+    for (argv, message), r in zip(USAGE, results):
+        text = r["out"] + r["err"]
+        assert r["code"] == 2, (argv, text)
+        assert "Traceback" not in text and "ModuleNotFoundError" not in text, (argv, text)
+        assert message.lower() in text.lower(), (argv, text)
+    last = results[-1]
+    assert last["code"] == 2
+    assert last["err"] == f"error: {utf16}: the spec is encoded as UTF-16; save it as UTF-8\n"
 
 
 def test_read_only_run_directory_is_one_line(tmp_path):
@@ -76,9 +85,9 @@ def test_read_only_run_directory_is_one_line(tmp_path):
     out_dir = tmp_path / "ro"
     out_dir.mkdir()
     out_dir.chmod(0o500)
-    out = run("train", "specs/tiny.yaml", "--out", str(out_dir / "run"), "--no-progress")
-    assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert out.stderr.count("\n") == 1 and "Permission denied" in out.stderr
+    (r,) = run_all([["train", "specs/tiny.yaml", "--out", str(out_dir / "run"), "--no-progress"]])
+    assert r["code"] == 2 and "Traceback" not in r["err"]
+    assert r["err"].count("\n") == 1 and "Permission denied" in r["err"]
 
 
 def test_disk_full_is_one_line(monkeypatch, capsys, tmp_path):

@@ -321,6 +321,12 @@ class RhoExpr:
         vector_name: str = "x",
     ):
         self.source, self.names = source, list(names)
+        clash = next((n for n in self.names if n in (params or {})), None)
+        if clash is not None:  # the walker reads params first: the parameter would win
+            raise ExprError(
+                f"parameter '{clash}' has the name of a ν component; rename one of them",
+                source=f"params.{clash}",
+            )
         self.scope = Scope(
             variables={n: i for i, n in enumerate(names)},
             vector_name=vector_name,
