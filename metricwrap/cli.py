@@ -112,7 +112,7 @@ def train(
 
     extra = {"train.total_steps": steps} if steps else {}
     if resume is not None:
-        loaded = _load(resume / "spec.yaml", set, extra)
+        loaded = _resume_spec(spec, resume, set, extra)
         run_dir = resume
     else:
         loaded = _load(spec, set, extra)
@@ -130,6 +130,24 @@ def train(
         f"(+ {result.eval_steps} evaluation steps)",
         highlight=False,
     )
+
+
+def _resume_spec(spec: Path, run: Path, sets: list[str] | None, extra: dict):
+    """The run's own spec (RUN/spec.yaml, with --set/--steps); the SPEC given must agree
+    with it except for the keys a resume may change (the run keeps its own seed)."""
+    from .train.rundir import check_resumable, resolved
+
+    stored = run / "spec.yaml"
+    if not stored.exists():
+        raise UserError(
+            f"{run} was never started (it has no spec.yaml: the run stopped before its first "
+            f"step); start it again with: metricwrap train {spec} --out {run}"
+        )
+    loaded = _load(stored, sets, extra)
+    given = _load(spec, sets, extra)
+    seed = loaded.train.seed
+    check_resumable(resolved(loaded, seed), resolved(given, seed), spec, "this spec")
+    return loaded
 
 
 @app.command("eval")

@@ -75,10 +75,17 @@ class EnvRunner:
         self.obs: np.ndarray = np.zeros(0)
         self.finished: list[Trajectory] = []
         self.episode_start = np.ones(self.num_envs, dtype=bool)  # obs begins an episode
+        spec = envs.spec  # for messages: which env, at which step, in which episode
+        self.env_id = spec.id if spec is not None else type(envs).__name__
+        self.episodes = np.zeros(self.num_envs, dtype=np.int64)  # finished, per sub-env
+        self.steps = 0  # vector steps taken by this runner
 
     def reset(self, seed: int) -> np.ndarray:
         """Reset every sub-env (partial episodes are discarded) with a derived seed."""
-        obs, _ = self.envs.reset(seed=seed)
+        try:
+            obs, _ = self.envs.reset(seed=seed)
+        except Exception as err:  # noqa: BLE001 - the env's own code: a user error, located
+            raise RunError(f"{self._where()}: reset() raised {type(err).__name__}: {err}") from err
         self.envs.action_space.seed(seed)
         self.obs = self._checked(obs, "reset")
         self.recorder.start(self.obs)
@@ -87,7 +94,11 @@ class EnvRunner:
         return self.obs
 
     def step(self, actions: np.ndarray, phase: str = "train") -> StepResult:
-        next_obs, reward, term, trunc, info = self.envs.step(actions)
+        try:
+            next_obs, reward, term, trunc, info = self.envs.step(actions)
+        except Exception as err:  # noqa: BLE001 - the env's own code: a user error, located
+            raise RunError(f"{self._where()}: step() raised {type(err).__name__}: {err}") from err
+        self.steps += 1
         self.counter[phase] += self.num_envs
         next_obs = self._checked(next_obs, "step")
         done = np.logical_or(term, trunc)
@@ -103,6 +114,7 @@ class EnvRunner:
             self.finished.append(traj)
         self.obs = next_obs
         self.episode_start = done
+        self.episodes += done
         return StepResult(
             next_obs,
             final_obs,
@@ -149,12 +161,22 @@ class EnvRunner:
             fields[name] = value
         return self.engineered.evaluate(fields)
 
-    @staticmethod
-    def _checked(obs: np.ndarray, where: str) -> np.ndarray:
+    def _where(self, sub_env: int | None = None) -> str:
+        """ "env X, step t, episode k" — the step counted per sub-env, the episode 1-based."""
+        if sub_env is None and self.num_envs == 1:
+            sub_env = 0
+        if sub_env is None:
+            episodes = ", ".join(str(e + 1) for e in self.episodes)
+            return f"env {self.env_id}, vector step {self.steps + 1}, episodes {episodes}"
+        where = f"env {self.env_id}" + (f" (sub-env {sub_env})" if self.num_envs > 1 else "")
+        return f"{where}, step {self.steps + 1}, episode {self.episodes[sub_env] + 1}"
+
+    def _checked(self, obs: np.ndarray, where: str) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         if not np.isfinite(obs).all():
+            bad = np.argwhere(~np.isfinite(obs))
             raise RunError(
-                f"the env returned a non-finite observation at {where} "
-                f"(indices {np.argwhere(~np.isfinite(obs))[:3].tolist()})"
+                f"{self._where(int(bad[0][0]) if obs.ndim > 1 else None)}: the env returned a "
+                f"non-finite observation at {where} (indices {bad[:3].tolist()})"
             )
         return obs

@@ -42,12 +42,14 @@ def make_vector_env(
     else:
         name = spec.id
     try:
-        gym.spec(name)
+        env_spec = gym.spec(name)
     except gym.error.Error as err:
         raise UserError(f"env.id: {spec.id}: {err}") from None
     n = num_envs or spec.num_envs
     cls = gym.vector.SyncVectorEnv if spec.vectorization == "sync" else gym.vector.AsyncVectorEnv
     try:
-        return cls([thunk] * n, autoreset_mode=autoreset)
+        envs = cls([thunk] * n, autoreset_mode=autoreset)
     except TypeError as err:
         raise UserError(f"env.kwargs: {spec.id} rejected its kwargs: {err}") from None
+    envs.spec = env_spec  # gymnasium leaves a vector env's spec None; errors name the env by it
+    return envs

@@ -27,7 +27,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from ..errors import RunError, SpecError
+from ..errors import SpecError, UserError
+from ..train import checkpoint
 from .grid import Trial
 from .summary import DONE, FAILED, INTERRUPTED, TrialOutcome, objective_of, read_evaluations
 
@@ -64,10 +65,10 @@ def run_trial(trial: Trial, spec_text: str, spec_file: str, last: int = 3) -> Tr
         except SpecError as err:
             return failed(err)
         torch.set_num_threads(spec.train.torch_threads)  # 1 by default: one core per trial
-        resume = (run_dir / "checkpoint.pt").exists()
+        resume = checkpoint.exists(run_dir / "checkpoint.pt")  # or its .prev copy
         try:
             result = train(spec, seed=trial.seed, run_dir=run_dir, resume=resume, progress=False)
-        except RunError as err:
+        except UserError as err:  # a RunError, or a refused resume / a locked directory
             return failed(err)
         outcome = TrialOutcome(
             trial.label,

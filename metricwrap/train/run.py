@@ -97,20 +97,23 @@ def train(
     seed = spec.train.seed if seed is None else seed
     torch.set_num_threads(spec.train.torch_threads)
     rd = RunDir(run_dir or RunDir.default_path(spec, seed))
-    state = checkpoint.load(rd.checkpoint_file) if resume and rd.checkpoint_file.exists() else None
+    # lock; on resume compare the spec and load the newest good checkpoint; on a fresh
+    # start write spec.yaml and run.json now, before the trainer is built (rundir.py)
+    state = rd.begin(spec, seed, resume)
     if state is not None:
         seed = state["seed"]  # a resumed run keeps its own seed whatever the caller passes
-    trainer = Trainer(spec, seed)
-    log = MetricsLog(rd.metrics_file, columns(trainer))
+    try:
+        trainer = Trainer(spec, seed)
+        log = MetricsLog(rd.metrics_file, columns(trainer))
+    except BaseException:
+        rd.close()  # releases the directory's lock
+        raise
     if state is not None:
         trainer.load_state_dict(state)
         log.truncate_after(trainer.iteration)
         rd.log(f"resumed at iteration {trainer.iteration}, {trainer.counter.method} env steps")
         tb = rd.tensorboard(purge_step=trainer.counter.method)
     else:
-        if resume:
-            rd.log("no checkpoint found: starting from scratch")
-        rd.write_spec(spec, seed)
         rd.log(
             f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}"
         )
@@ -118,14 +121,9 @@ def train(
     try:
         _loop(trainer, spec, rd, log, tb, progress)
     except RunError as err:
-        rd.log(
-            f"stopped: {err} (last good checkpoint: {rd.checkpoint_file}, iteration "
-            f"{_checkpoint_iteration(rd)})"
-        )
-        raise RunError(
-            f"{err} — the run stopped; its last good checkpoint is "
-            f"{rd.checkpoint_file} (resume with --resume {rd.path})"
-        ) from None
+        last = _last_checkpoint(rd)
+        rd.log(f"stopped: {err} ({last})")
+        raise RunError(f"{err} — the run stopped; {last}") from None
     except KeyboardInterrupt:
         rd.log("interrupted; resume with --resume")
         raise
@@ -148,11 +146,16 @@ def train(
     return RunResult(rd.path, final, trainer.counter.method, trainer.counter["eval"])
 
 
-def _checkpoint_iteration(rd: RunDir) -> Any:
+def _last_checkpoint(rd: RunDir) -> str:
+    """Where a stopped run can resume from — only a checkpoint that exists and verifies."""
     try:
-        return checkpoint.load(rd.checkpoint_file)["iteration"]
-    except (OSError, RuntimeError, KeyError):
-        return "none"
+        state, used, _ = checkpoint.load_latest(rd.checkpoint_file)
+    except RunError:
+        return f"no checkpoint was written yet: start again with --out {rd.path}"
+    return (
+        f"its last good checkpoint is {used} (iteration {state['iteration']}; "
+        f"resume with --resume {rd.path})"
+    )
 
 
 def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, show: bool) -> None:

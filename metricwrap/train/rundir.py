@@ -1,11 +1,20 @@
 """The run directory: resolved spec, metrics.csv, TensorBoard events, checkpoints, policy.
 
 RUN/spec.yaml        the resolved spec (every default filled in); --resume reloads it
-RUN/metrics.csv      one row per outer iteration; never a torn row
+RUN/run.json         the manifest: the resolved spec the run started with, its seed, when
+RUN/metrics.csv      one row per outer iteration; never a torn row, never a repeated one
 RUN/tb/              TensorBoard events
-RUN/checkpoint.pt    the last good checkpoint (atomic)
+RUN/checkpoint.pt    the last checkpoint (atomic, with a checksum); checkpoint.pt.prev the one
+                     before it, used when the last is damaged
 RUN/policy.pt        the final policy
 RUN/log.txt          a readable log, including why a run stopped
+RUN/.lock            held (flock) by the one `train` writing the directory
+
+Integrity (see :meth:`RunDir.begin`): spec.yaml and run.json are written before the trainer
+is even built, so a run killed at any moment is either resumable or reported as never
+started; on resume the spec (RUN/spec.yaml as it is now, with any ``--set``) must equal the one
+the run started with except for the keys in :data:`RESUMABLE`; metrics.csv is cut back to the
+checkpoint's iteration; a second `train` on the same directory is refused.
 """
 
 from __future__ import annotations
@@ -18,7 +27,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..errors import RunError, UserError
 from ..spec import Spec
+from . import checkpoint
+
+# The keys a resume may change: how far to go and how to run, never what is learned.
+RESUMABLE = ("train.total_steps", "train.torch_threads", "train.out", "description")
+MANIFEST_FORMAT = 1
 
 
 class MetricsLog:
@@ -28,6 +43,14 @@ class MetricsLog:
         self.path, self.columns = path, columns
         if not path.exists() or path.stat().st_size == 0:
             self._write_raw(",".join(columns) + "\n", mode="w")
+            return
+        with open(path) as fh:
+            header = fh.readline().rstrip("\n")
+        if header != ",".join(columns):
+            raise RunError(
+                f"{path} has other columns than this run writes (the metric changed?); "
+                f"rows would not line up — start a new run directory"
+            )
 
     def append(self, row: dict[str, Any]) -> None:
         buf = io.StringIO()
@@ -69,12 +92,15 @@ class RunDir:
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self._tb = None
+        self._lock: Any = None  # the open lock file while this process holds the directory
 
     spec_file = property(lambda self: self.path / "spec.yaml")
     metrics_file = property(lambda self: self.path / "metrics.csv")
     checkpoint_file = property(lambda self: self.path / "checkpoint.pt")
     policy_file = property(lambda self: self.path / "policy.pt")
     log_file = property(lambda self: self.path / "log.txt")
+    manifest_file = property(lambda self: self.path / "run.json")
+    lock_file = property(lambda self: self.path / ".lock")
 
     @staticmethod
     def default_path(spec: Spec, seed: int) -> Path:
@@ -83,18 +109,98 @@ class RunDir:
         return Path(spec.train.out) / str(name) / f"{spec.train.method}-s{seed}-{stamp}"
 
     def write_spec(self, spec: Spec, seed: int) -> None:
-        """The resolved spec, with the seed this run uses, so that --resume needs nothing else."""
+        """The resolved spec, with the seed this run uses, so that --resume needs nothing else;
+        then the manifest (run.json) holding the same resolved spec, to compare on resume."""
         from ruamel.yaml import YAML
 
         y = YAML()
         y.default_flow_style = False
         buf = io.StringIO()
-        doc = json.loads(spec.model_dump_json())
-        doc["train"]["seed"] = seed
+        doc = resolved(spec, seed)
         y.dump(doc, buf)
-        tmp = self.spec_file.with_name(".spec.yaml.tmp")
-        tmp.write_text(buf.getvalue())
-        os.replace(tmp, self.spec_file)
+        _write_atomic(self.spec_file, buf.getvalue())
+        manifest = {
+            "format": MANIFEST_FORMAT,
+            "seed": seed,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "resolved": doc,
+        }
+        _write_atomic(self.manifest_file, json.dumps(manifest, indent=1) + "\n")
+
+    def read_manifest(self) -> dict[str, Any] | None:
+        try:
+            return json.loads(self.manifest_file.read_text())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as err:
+            raise RunError(f"{self.manifest_file} is unreadable ({err})") from None
+
+    def begin(self, spec: Spec, seed: int, resume: bool) -> dict[str, Any] | None:
+        """Take the directory for this process and return the state to resume (or None).
+
+        - the lock: a second `train` on the directory is refused;
+        - resume: the spec (with the seed the caller asks for) must match the manifest except
+          for :data:`RESUMABLE`; the newest good checkpoint is used (checkpoint.pt, else
+          checkpoint.pt.prev, each verified by its checksum);
+        - a fresh start (no checkpoint): spec.yaml and run.json are written now, before the
+          first env step, and a metrics.csv left by an earlier attempt is cleared (the same
+          seed writes the same rows again: kept, they would be duplicated);
+        - a fresh start over a directory that has a checkpoint is refused (use --resume).
+        """
+        self.lock()
+        if resume:
+            manifest = self.read_manifest()
+            if manifest is not None:
+                check_resumable(manifest["resolved"], resolved(spec, seed), self.path)
+            if checkpoint.exists(self.checkpoint_file):
+                try:
+                    state, used, problems = checkpoint.load_latest(self.checkpoint_file)
+                except checkpoint.DamagedCheckpoint as err:
+                    raise RunError(
+                        f"{err} — the run cannot be resumed; start it again without --resume "
+                        f"(after removing {self.path}) or restore a copy"
+                    ) from None
+                for problem in problems:
+                    self.log(f"skipped a damaged checkpoint: {problem}; resuming from {used}")
+                return state
+            self.log("no checkpoint found: starting from scratch")
+        elif checkpoint.exists(self.checkpoint_file):
+            raise UserError(
+                f"{self.path} already holds a run with a checkpoint; continue it with "
+                f"--resume {self.path}, or choose another --out"
+            )
+        if self.metrics_file.exists():
+            self.metrics_file.unlink()
+        self.write_spec(spec, seed)
+        return None
+
+    def lock(self) -> None:
+        """An exclusive, non-blocking lock on RUN/.lock for the life of this RunDir."""
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock (documented)
+            return
+        fh = open(self.lock_file, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            fh.close()
+            raise UserError(
+                f"{self.path} is in use by another metricwrap train ({holder}); wait for it "
+                f"to finish or choose another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()}\n")
+        fh.flush()
+        self._lock = fh
+
+    def unlock(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the file releases the flock
+            self._lock = None
 
     def log(self, message: str) -> None:
         with open(self.log_file, "a") as fh:
@@ -111,3 +217,52 @@ class RunDir:
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+        self.unlock()
+
+
+def resolved(spec: Spec, seed: int) -> dict[str, Any]:
+    """The resolved spec as plain JSON data, with the seed the run uses."""
+    doc = json.loads(spec.model_dump_json())
+    doc["train"]["seed"] = seed
+    return doc
+
+
+def differences(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """Dotted keys where two resolved specs differ, with both values.
+
+    Example:
+        >>> differences({"train": {"seed": 0, "total_steps": 5}}, {"train": {"seed": 1,
+        ...              "total_steps": 5}})
+        [('train.seed', 0, 1)]
+    """
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[tuple[str, Any, Any]] = []
+        for key in sorted(set(a) | set(b), key=str):
+            out += differences(a.get(key), b.get(key), f"{prefix}{key}.")
+        return out
+    return [] if a == b else [(prefix.rstrip("."), a, b)]
+
+
+def check_resumable(
+    started: dict[str, Any], now: dict[str, Any], where: Path | str, what: str = ""
+) -> None:
+    """Refuse a resume whose spec differs from the one the run started with (UserError)."""
+    changed = [d for d in differences(started, now) if d[0] not in RESUMABLE]
+    if not changed:
+        return
+    shown = ", ".join(f"{k} ({a!r} → {b!r})" for k, a, b in changed[:6])
+    more = f" and {len(changed) - 6} more" if len(changed) > 6 else ""
+    raise UserError(
+        f"{where}: {what or 'the spec'} differs from the one the run started with at "
+        f"{shown}{more}; a resume may change only {', '.join(RESUMABLE)} — start a new run "
+        f"to change the rest"
+    )
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
