@@ -6,6 +6,7 @@ status 2, without a traceback; a bug of ours keeps its traceback.
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 import warnings
@@ -50,6 +51,7 @@ def check(
 
     loaded = _load(spec, set)
     _print_resolved(loaded)
+    _print_code(loaded)
     report = run_check(loaded, episodes=episodes, seed=seed)
     m = report.metric
     console.rule("[bold]metric")
@@ -71,6 +73,19 @@ def check(
     table.add_row("mean", "", *[f"{v:.6g}" for v in report.nus.mean(0)], end_section=True)
     console.print(table)
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
+
+
+def _print_code(spec) -> None:
+    """The trust rule's report: every module whose code this spec runs (metricwrap.trust)."""
+    from .trust import report
+
+    lines = report(spec)
+    if not lines:
+        console.print("this spec runs no code of its own (expressions only)", highlight=False)
+        return
+    console.print("this spec runs code from:", highlight=False)
+    for line in lines:
+        console.print(f"  {line}", highlight=False, markup=False)
 
 
 def _print_resolved(spec) -> None:
@@ -97,7 +112,7 @@ def train(
 
     extra = {"train.total_steps": steps} if steps else {}
     if resume is not None:
-        loaded = _load(resume / "spec.yaml", set, extra)
+        loaded = _resume_spec(spec, resume, set, extra)
         run_dir = resume
     else:
         loaded = _load(spec, set, extra)
@@ -115,6 +130,24 @@ def train(
         f"(+ {result.eval_steps} evaluation steps)",
         highlight=False,
     )
+
+
+def _resume_spec(spec: Path, run: Path, sets: list[str] | None, extra: dict):
+    """The run's own spec (RUN/spec.yaml, with --set/--steps); the SPEC given must agree
+    with it except for the keys a resume may change (the run keeps its own seed)."""
+    from .train.rundir import check_resumable, resolved
+
+    stored = run / "spec.yaml"
+    if not stored.exists():
+        raise UserError(
+            f"{run} was never started (it has no spec.yaml: the run stopped before its first "
+            f"step); start it again with: metricwrap train {spec} --out {run}"
+        )
+    loaded = _load(stored, sets, extra)
+    given = _load(spec, sets, extra)
+    seed = loaded.train.seed
+    check_resumable(resolved(loaded, seed), resolved(given, seed), spec, "this spec")
+    return loaded
 
 
 @app.command("eval")
@@ -171,6 +204,16 @@ from .sweep.commands import register as _register_sweep  # noqa: E402 (imports n
 _register_sweep(app)
 
 
+_DISK_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+
+
+def _is_usage_error(ex: BaseException) -> bool:
+    """A command-line usage error (unknown option, missing argument, ...) of click or of the
+    click that typer vendors: recognised by class name, so that this error path imports
+    nothing an install may lack (typer ≥ 0.16 no longer depends on click)."""
+    return any(c.__name__ == "ClickException" for c in type(ex).__mro__) and hasattr(ex, "show")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app, turning user errors into one line and exit status 2."""
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
@@ -187,13 +230,20 @@ def main(argv: list[str] | None = None) -> None:
     except (typer.Abort, KeyboardInterrupt):
         err_console.print("aborted")
         sys.exit(130)
-    except Exception as ex:  # click usage errors are user errors too
-        import click
-
-        if isinstance(ex, click.ClickException):
-            ex.show()
-            sys.exit(2)
-        raise
+    except OSError as err:
+        if err.errno not in _DISK_ERRORS:
+            raise
+        # the disk, not the spec: one line naming the file (checkpoints are written atomically)
+        where = f"{err.filename}: " if err.filename else ""
+        err_console.print(
+            Text("error: ", style="red") + Text(f"{where}{err.strerror}"), soft_wrap=True
+        )
+        sys.exit(UserError.exit_code)
+    except Exception as ex:
+        if not _is_usage_error(ex):
+            raise  # a bug of ours: keep the traceback
+        ex.show()  # "Usage: ... Error: No such option: --bogus", or the help text
+        sys.exit(UserError.exit_code)
     if isinstance(code, int) and code:
         sys.exit(code)  # typer.Exit(code) is returned, not raised, outside standalone mode
 

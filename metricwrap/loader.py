@@ -9,7 +9,6 @@ backend's own model accepts ``agent.params``, the learning rates are ordered.
 
 from __future__ import annotations
 
-import io
 import keyword
 import warnings
 from collections.abc import Iterable, Sequence
@@ -20,9 +19,9 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
-from ruamel.yaml.error import MarkedYAMLError
 from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
+from . import document, trust
 from .errors import ExprError, SpecError
 from .plan import Plan, build_plan
 from .spec import Spec
@@ -129,6 +128,7 @@ def format_validation(err: dict[str, Any]) -> str:
     kind, msg = err["type"], err["msg"]
     if kind == "missing":
         return f"required field '{err['loc'][-1]}' is missing"
+    msg = msg.removeprefix("Value error, ")  # a validator's own message reads as written
     received = err.get("input")
     shown = repr(received) if not isinstance(received, dict) else "a mapping"
     return f"{msg[0].lower() + msg[1:]}; got {shown}"
@@ -158,7 +158,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise SpecError(f"override '{text}' must look like key.path=value")
     key, _, raw = text.partition("=")
-    return key.strip(), plain(YAML(typ="safe").load(io.StringIO(raw)))
+    return key.strip(), plain(document.load_yaml(raw, f"--set {key.strip()}", "value"))
 
 
 def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
@@ -169,12 +169,7 @@ def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec
         >>> spec.env.id, spec.train.seed
         ('Hopper-v5', 3)
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise SpecError(f"cannot read spec: {err.strerror}", file=str(path)) from None
-    return load_spec_text(text, str(path), overrides)
+    return load_spec_text(document.read_text(path), str(path), overrides)
 
 
 def read_mapping(text: str, file: str, what: str) -> CommentedMap:
@@ -182,16 +177,7 @@ def read_mapping(text: str, file: str, what: str) -> CommentedMap:
 
     ``what`` completes "a ... must be a YAML mapping" (e.g. "spec with env, metric, ...").
     """
-    try:
-        doc = yaml_rt().load(text)
-    except MarkedYAMLError as err:
-        mark = err.problem_mark
-        raise SpecError(
-            f"invalid YAML: {err.problem}",
-            file=file,
-            line=mark.line + 1 if mark else None,
-            col=mark.column + 1 if mark else None,
-        ) from None
+    doc = document.load_yaml(text, file, what.split(" (")[0])  # bounded, composed once
     if not isinstance(doc, CommentedMap):
         raise SpecError(f"a {what} must be a YAML mapping", file=file, line=1, col=1)
     return doc
@@ -215,6 +201,7 @@ def load_spec_text(
             raise source.unknown_field(loc, model.model_fields if model else None) from None
         raise source.error(loc, format_validation(first)) from None
     spec._source = source
+    trust.check_spec(spec, source)  # before resolve imports anything the spec names
     resolve(spec)
     return spec
 
