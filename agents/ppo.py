@@ -487,4 +487,5 @@ BACKEND = Backend(
     description="PPO with a D-output critic and a metric-aware advantage (built in)",
     rollouts=True,
     discount=lambda config: config.gamma,
+    rollout_steps=lambda config: config.num_steps,
 )

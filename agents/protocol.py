@@ -121,6 +121,8 @@ class Backend:
         rollouts: its agents are `RolloutAgent`s (collect / update / policy_gradient_update).
         discount: the agent's γ from its config, the default γ of the learned returns (None:
             0.99).
+        rollout_steps: env steps per env of one ``learn`` call, from the config (None: not
+            declared; budgets then say so).
     """
 
     name: str
@@ -131,6 +133,7 @@ class Backend:
     scalarizes_rewards: bool = False
     rollouts: bool = False
     discount: Callable[[Any], float] | None = None
+    rollout_steps: Callable[[Any], int] | None = None
 
     @property
     def vector_rewards(self) -> bool:

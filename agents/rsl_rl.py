@@ -419,6 +419,7 @@ BACKEND = Backend(
     supports_vector_critic=False,  # rsl-rl's critic is scalar: it learns w · r
     scalarizes_rewards=True,
     discount=lambda config: config.gamma,
+    rollout_steps=lambda config: config.num_steps_per_env,
     description="rsl-rl's PPO on the chain-rule scalarised learned reward (pip install "
     "'metricwrap[rsl-rl]')",
 )

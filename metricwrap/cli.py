@@ -73,6 +73,13 @@ def check(
     table.add_row("mean", "", *[f"{v:.6g}" for v in report.nus.mean(0)], end_section=True)
     console.print(table)
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
+    from .budget import estimate
+    from .plan import Plan
+
+    console.rule("[bold]budget")
+    lengths = [t.length for t in report.trajectories]
+    for line in estimate(Plan.of(loaded), sum(lengths) / len(lengths)).lines():
+        console.print(line, highlight=False, markup=False)
 
 
 def _print_code(spec) -> None:

@@ -257,14 +257,17 @@ def test_cli_train_reacher_20000_steps(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "final metric" in proc.stdout
-    assert int(rows(out)[-1]["env_steps"]) >= 20000
     # Behaviour is pinned across refactors: the same metric column, step counts and stats as
     # the run recorded before the restructure of the trainer (tests/fixtures), bit for bit,
-    # where the CPU model and library builds are those it was recorded with.
+    # where the CPU model and library builds are those it was recorded with — up to the last
+    # iteration, which now shrinks to fit train.total_steps (the fixture's overshot it by
+    # 4,584 steps; metricwrap.budget: never more than one rollout, 1,024 steps here).
     fixture = ROOT / "tests/fixtures/reacher_20k_seed0_metrics.csv"
     with open(fixture) as fh:
-        before = list(csv.DictReader(fh))
+        before = list(csv.DictReader(fh))[:-1]
     after = rows(out)
+    assert 20_000 <= int(after[-1]["env_steps"]) <= 20_000 + 1024
+    after = after[:-1]
     assert [r["env_steps"] for r in after] == [r["env_steps"] for r in before]
     recorded = json.loads((ROOT / "tests/fixtures/reacher_20k_seed0.json").read_text())
     here = {"cpu": _cpu_model(), "torch": torch.__version__, "numpy": np.__version__}

@@ -39,6 +39,12 @@ class Method(Protocol):
         """Raise :class:`MethodError` where ``backend`` lacks what this method needs."""
         ...
 
+    @classmethod
+    def budget(cls, spec: Spec, rollout: int, episode_length: float) -> tuple[int, dict]:
+        """(random-fill steps, one outer iteration's steps by phase) for rollouts of
+        ``rollout`` env steps and episodes of ``episode_length`` (see metricwrap.budget)."""
+        ...
+
     def __init__(self, trainer: Trainer) -> None: ...
 
     def start(self) -> None:
@@ -68,7 +74,16 @@ class MethodBase:
     def check(cls, spec: Spec, backend: Backend) -> None:
         return None
 
+    @classmethod
+    def budget(cls, spec: Spec, rollout: int, episode_length: float) -> tuple[int, dict]:
+        return 0, {"train": rollout}  # one rollout per iteration
+
     def start(self) -> None:
+        return None
+
+    def episode_length(self) -> float | None:
+        """The mean length of the episodes the method has seen so far (None: none), for the
+        budget's episode-counted phases."""
         return None
 
     def state_dict(self) -> dict[str, Any]:

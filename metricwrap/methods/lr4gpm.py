@@ -14,7 +14,9 @@ One outer iteration:
    towards them, so no step is spent twice), with the inner loop's finished episodes when
    ``outer.rollout_trajectories``.
 
-It starts with 𝔅 filled by a uniformly random policy.
+It starts with 𝔅 filled by a uniformly random policy. The last iteration shrinks to fit
+``train.total_steps`` (:mod:`metricwrap.budget`): a policy iteration starts only while steps
+remain, and the optimistic update runs only if its estimated cost fits in what remains.
 """
 
 from __future__ import annotations
@@ -50,6 +52,22 @@ class LR4GPM(MethodBase):
                 f"(the built-in ppo); agent.backend {backend.name!r} does not — use 'fresh'",
             )
 
+    @classmethod
+    def budget(cls, spec: Any, rollout: int, episode_length: float) -> tuple[int, dict]:
+        o = spec.outer
+        fill = round((o.initial_trajectories or o.replay_capacity) * episode_length)
+        fresh = o.candidate_data == "fresh"
+        if o.candidates:
+            episodes = o.candidates * spec.metric.set_size
+            episodes += max(0, o.new_trajectories - spec.metric.set_size)
+        else:
+            episodes = o.new_trajectories
+        return fill, {
+            "train": o.inner_iterations * rollout,
+            "candidate": o.candidates * rollout if fresh else 0,
+            "select": round(episodes * episode_length),
+        }
+
     def __init__(self, trainer: Trainer):
         super().__init__(trainer)
         runner, seed = trainer.runner, trainer.seed
@@ -61,6 +79,7 @@ class LR4GPM(MethodBase):
             rng_seed=derive_seed(seed, REPLAY),
         )
         self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
+        self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
 
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
@@ -70,6 +89,10 @@ class LR4GPM(MethodBase):
         self.loop.add(collect_episodes(RandomPolicy(t.eval_runner), t.eval_runner, count,
                                        "random", seed))  # fmt: skip
 
+    def episode_length(self) -> float | None:
+        lengths = self.loop.buffer.lengths
+        return float(lengths.mean()) if len(lengths) else None
+
     def iterate(self) -> dict[str, float]:
         t, o = self.trainer, self.trainer.spec.outer
         t0 = time.perf_counter()
@@ -78,18 +101,36 @@ class LR4GPM(MethodBase):
         rho_hat = self.loop.learner.rho_hat_fn()
         stats: dict[str, float] = {}
         finished: list = []
+        train_before = t.counter["train"]
         for _ in range(o.inner_iterations):
+            if t.steps_left <= 0:
+                break  # the last iteration shrinks to fit train.total_steps
             learned = t.agent.learn(t.runner, self.loop.reward, rho_hat)
             stats.update(checked(learned.stats, "policy update"))
             finished += learned.episodes
             self.last_rollout = learned.rollout
+            self.last_rollout_steps = t.counter["train"] - train_before
+            train_before = t.counter["train"]
         t0 = time.perf_counter()
-        new, cand_stats = self._optimistic_update(rho_hat)
+        if self._selection_cost() <= t.steps_left:
+            new, cand_stats = self._optimistic_update(rho_hat)
+        else:  # it would overshoot train.total_steps: keep the policy as it is
+            new, cand_stats = [], {"candidates/skipped": 1.0}
         timing["time/candidates"] = time.perf_counter() - t0
         new = (finished if o.rollout_trajectories else []) + new
         cand_stats["buffer/added"] = float(len(new))
         self.loop.add(new)
         return {**fit.as_dict(), **stats, **cand_stats, **timing}
+
+    def _selection_cost(self) -> int:
+        """The optimistic update's estimated env steps: fresh candidate rollouts, plus the
+        evaluation episodes at the longest episode length 𝔅 holds (a conservative L)."""
+        t = self.trainer
+        rollout = self.last_rollout_steps
+        lengths = self.loop.buffer.lengths
+        longest = float(lengths.max()) if len(lengths) else 0.0
+        _, phases = self.budget(t.spec, rollout, longest)
+        return phases["candidate"] + phases["select"]
 
     def _candidate_update(self, cand: Any, rho_hat: Any) -> dict[str, float]:
         """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window

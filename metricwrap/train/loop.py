@@ -41,6 +41,11 @@ class Trainer:
         self.iteration, self.next_eval, self.wall = 0, 0, 0.0
         self.last_eval: dict[str, float] = {}
 
+    @property
+    def steps_left(self) -> int:
+        """Env steps the method may still use: ``train.total_steps`` minus those it used."""
+        return self.spec.train.total_steps - self.counter.method
+
     def start(self) -> None:
         """Before the first iteration: the method's start (LR4GPM's random fill of 𝔅)."""
         self.method.start()

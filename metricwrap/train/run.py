@@ -16,6 +16,7 @@ import torch
 
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
+from ..budget import estimate
 from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
@@ -161,6 +162,10 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
         )
         if trainer.iteration == 0:
             trainer.start()
+            for line in estimate(trainer.plan, trainer.method.episode_length()).lines():
+                rd.log(line)
+                if show:
+                    bar.console.print(line, highlight=False, markup=False)
             _evaluate_and_log(trainer, log, tb, {}, 0.0)
             trainer.next_eval = spec.train.eval_every
             _save(trainer, rd)

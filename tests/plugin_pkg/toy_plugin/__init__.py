@@ -38,4 +38,5 @@ BACKEND = Backend(
     description="the built-in PPO, installed as a plugin (tests)",
     rollouts=True,
     discount=lambda config: config.gamma,
+    rollout_steps=lambda config: config.num_steps,
 )

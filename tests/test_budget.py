@@ -1,0 +1,49 @@
+"""Budgets that hold and show: one outer iteration by phase, the random fill, and a run that
+never exceeds train.total_steps by more than one rollout."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from metricwrap.budget import estimate
+from metricwrap.loader import load_spec_text
+from metricwrap.plan import Plan
+from metricwrap.train import train
+
+SPEC = """\
+env: {id: CartPole-v1, max_episode_steps: 40}
+metric: {catalog: standard_rl, set_size: 2}
+reward: {hidden_sizes: [8], updates: 2}
+outer: {batch_sets: 2, extra_sets: 1, candidates: 3, new_trajectories: 4,
+        replay_capacity: 8, initial_trajectories: 6, inner_iterations: 2}
+agent: {params: {num_steps: 100, hidden_sizes: [8], update_epochs: 1, minibatch_size: 50}}
+train: {total_steps: 1000, eval_every: 100000, eval_sets: 1}
+"""
+
+
+def test_one_iteration_by_phase_and_the_fill():
+    b = estimate(Plan.of(load_spec_text(SPEC)), episode_length=20)
+    # train 2 × 100; candidates 3 fresh rollouts × 100; select 3 × n_η + (n_E − n_η) episodes
+    assert b.iteration == {"train": 200, "candidate": 300, "select": (3 * 2 + 2) * 20}
+    assert b.random_fill == 6 * 20 and b.per_iteration == 660
+    assert any("one outer iteration (~660 steps) is more than 25%" in w for w in b.warnings())
+    assert any("random fill (~120 steps) is more than 10%" in w for w in b.warnings())
+    ppo = estimate(Plan.of(load_spec_text(SPEC, overrides={"train.method": "ppo"})), None)
+    assert ppo.iteration == {"train": 100} and ppo.random_fill == 0 and not ppo.warnings()
+
+
+@pytest.mark.parametrize("total", [1500, 1833])
+def test_a_run_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, total):
+    spec = load_spec_text(SPEC, overrides={"train.total_steps": total})
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    assert total <= result.env_steps <= total + 100  # one rollout: 100 steps × 1 env
+    with open(result.run_dir / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    skipped = [r["candidates/skipped"] == "1.0" for r in rows[1:]]
+    # full iterations first; at the end, the iterations that shrank to fit the budget
+    assert skipped[0] is False and skipped[-1] is True
+    assert skipped == sorted(skipped)
+    log = (result.run_dir / "log.txt").read_text()
+    assert "step budget: train.total_steps" in log and "random fill: ~" in log
