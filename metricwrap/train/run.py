@@ -14,9 +14,9 @@ from typing import Any
 
 import torch
 
+from ..budget import estimate
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
-from ..budget import estimate
 from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
