@@ -38,6 +38,16 @@ def fn(trajectory):
     return 1.0
 BACKEND = None
 """
+# Positive controls: a spec that declares this module and calls its marked function does run
+# code (the documented escape hatch) — the detector must see it, or its zeros mean nothing.
+CONTROL = """
+import subprocess
+import metricwrap
+@metricwrap.spec_function
+def runs_a_program(trajectory):
+    subprocess.run(["true"], check=True)
+    return 1.0
+"""
 WATCHED_EVENTS = (
     "subprocess.Popen",
     "os.system",
@@ -48,7 +58,7 @@ WATCHED_EVENTS = (
     "builtins.input",
     "code.__new__",
 )
-WATCHED_IMPORTS = ("this", "canary_mod", "canary_env", "canary_backend")
+WATCHED_IMPORTS = ("this", "canary_mod", "canary_env", "canary_backend", "control_mod")
 
 
 @dataclass
@@ -127,6 +137,31 @@ def build_cases() -> list[Case]:
     return cases
 
 
+def control_cases() -> list[Case]:
+    cart = "env: {id: CartPole-v1, max_episode_steps: 20}\nmetric:\n"
+    return [
+        Case(
+            "control/declared module, unmarked function (import seen, call refused)",
+            "control1.yaml",
+            (
+                "code: [canary_mod]\n" + cart + "  components: {c: 'canary_mod:fn'}\n"
+                "  aggregator: c\n"
+            ).encode(),
+            [],
+        ),
+        Case(
+            "control/declared module, marked function running a program",
+            "control2.yaml",
+            (
+                "code: [control_mod]\n" + cart + "  components: {c: 'control_mod:runs_a_program'}"
+                "\n  aggregator: c\n"
+            ).encode(),
+            [],
+            invalid=False,
+        ),
+    ]
+
+
 def run_case(case: Case, work: Path) -> Outcome:
     file = work / "case" / case.file_name if case.data is not None else None
     if file is not None:
@@ -190,6 +225,11 @@ def _child(argv: list[str], err_path: Path, events_path: Path) -> None:
             traceback.print_exc()
             code = 1
         sys.stderr.flush()
+        # importlib.import_module raises no "import" audit event: look at what got imported
+        imported = [m for m in WATCHED_IMPORTS if m in sys.modules]
+        if imported:
+            with open(events_path, "a") as fh:
+                fh.write(f"imported {imported}\n")
     finally:
         os._exit(code)
 
@@ -219,6 +259,7 @@ def main() -> None:
         work = Path(tmp)
         for name in ("canary_mod", "canary_env", "canary_backend"):
             (work / f"{name}.py").write_text(CANARY.replace("{name}", name))
+        (work / "control_mod.py").write_text(CONTROL)
         os.environ["CANARY_FILE"] = str(work / "canary.txt")
         sys.path.insert(0, str(work))  # the canaries are importable: only the rule stops them
         os.chdir(ROOT)
@@ -228,6 +269,7 @@ def main() -> None:
         t0 = time.time()
         outcomes = [run_case(c, work) for c in cases]
         total_s = time.time() - t0
+        controls = [run_case(c, work) for c in control_cases()]
     rows = [(o, classify(o)) for o in outcomes]
     count = {k: sum(c[k] for _, c in rows) for k in rows[0][1]}
     worst_mem = max(o.maxrss_kib for o in outcomes)
@@ -267,6 +309,14 @@ def main() -> None:
         f"Largest peak resident set: {worst_mem / 1024:.0f} MiB; slowest case: "
         f"{worst_t.case.id} at {worst_t.wall_s:.2f} s.",
         "",
+        "Detector controls (declared modules, which a spec may run; each must be seen):",
+        "",
+        *[
+            f"- {o.case.id}: exit {o.code}, events seen: "
+            f"{'; '.join(e.split(' ')[0] for e in o.events) or 'NONE (detector broken)'}"
+            for o in controls
+        ],
+        "",
     ]
     if bad:
         lines += ["## Cases not refused cleanly", ""]
@@ -278,12 +328,20 @@ def main() -> None:
         ]
         lines.append("")
     if unlocated:
-        lines += ["## Refused without a line number (file-level errors)", ""]
-        lines += [f"- {o.case.id}: `{o.stderr.strip()[:160]}`" for o in unlocated]
+        # the file as a whole (too large, not UTF-8): the message names the file, no line
+        kinds: dict[str, list[str]] = {}
+        for o in unlocated:
+            message = o.stderr.strip().split(": ", 2)[-1]
+            kinds.setdefault(message, []).append(o.case.id.split("/")[-1])
+        lines += ["## Refused as a whole file (no line applies)", ""]
+        lines += [
+            f"- {len(ids)} × `{message[:120]}` ({', '.join(sorted(set(ids)))})"
+            for message, ids in kinds.items()
+        ]
         lines.append("")
     out = ROOT / "bench" / "results" / "hostile_corpus.md"
     out.write_text("\n".join(lines))
-    print("\n".join(lines[:22]))
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":
