@@ -249,3 +249,16 @@ def test_env_exception_names_env_step_episode_and_no_checkpoint(tmp_path):
     assert "no checkpoint was written yet" in message  # it failed in the random fill
     assert not checkpoint.exists(tmp_path / "run" / "checkpoint.pt")
     assert "stopped: env RaisingCartPole-v0" in (tmp_path / "run" / "log.txt").read_text()
+
+
+def test_metrics_log_refuses_rows_under_another_header(tmp_path):
+    from metricwrap.train.rundir import MetricsLog
+
+    path = tmp_path / "metrics.csv"
+    log = MetricsLog(path, ["iteration", "metric", "nu/a"])
+    log.append({"iteration": 0, "metric": 1.5, "nu/a": 2.0})
+    assert MetricsLog(path, ["iteration", "metric", "nu/a"]).read() == [
+        {"iteration": "0", "metric": "1.5", "nu/a": "2.0"}
+    ]
+    with pytest.raises(RunError, match="other columns than this run writes"):
+        MetricsLog(path, ["iteration", "metric", "nu/a", "nu/b"])
