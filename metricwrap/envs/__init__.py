@@ -1,6 +1,8 @@
 """Environments metricwrap provides, registered with Gymnasium on ``import metricwrap``.
 
 - ``metricwrap/Iroko-v0``: a fluid-level simulation of Iroko's data-centre scenarios.
+- ``metricwrap/IrokoEmu-v0``: the same scenarios on the Linux network stack, in real time
+  (needs root and the optional extra ``metricwrap[emu]``).
 - ``metricwrap/DrivingLoop-v0``: a closed driving loop over highway-env's racetrack
   (needs the optional extra ``metricwrap[driving]``).
 """
@@ -11,6 +13,7 @@ from .make import make_vector_env
 
 for _id, _entry in [
     ("metricwrap/Iroko-v0", "metricwrap.envs.iroko:IrokoEnv"),
+    ("metricwrap/IrokoEmu-v0", "metricwrap.envs.iroko_emu:IrokoEmuEnv"),
     ("metricwrap/DrivingLoop-v0", "metricwrap.envs.driving:DrivingLoopEnv"),
 ]:
     if _id not in gym.registry:

@@ -158,9 +158,10 @@ class IrokoEnv(gym.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": []}
+    config_class: ClassVar[type[IrokoConfig]] = IrokoConfig
 
     def __init__(self, **kwargs: Any):
-        self.config = config = IrokoConfig.build(**kwargs)
+        self.config = config = self.config_class.build(**kwargs)
         self.render_mode = None
         self.topology = topo = make_topology(config.topology)
         self.capacity_Bps = config.link_bw_mbps * 1e6 / 8.0
@@ -193,21 +194,16 @@ class IrokoEnv(gym.Env):
         config, topo = self.config, self.topology
         traffic_seed, ecmp_salt = (int(v) for v in self.np_random.integers(2**31, size=2))
         self.flows = flows = make_flows(config.pattern, topo, traffic_seed)  # (F, 2)
-        self.flow_paths = choose_paths(topo, flows, ecmp_salt)
+        self.flow_paths = self._choose_paths(flows, ecmp_salt)
         self.routing = routing_matrix(self.flow_paths, topo.num_links)  # (F, L)
         per_link_delay = config.prop_delay_ms * 1e-3 + MTU_BYTES / self.capacity_Bps
-        self.sim = FluidNetwork(
-            [[link for link in path if link < topo.num_ports] for path in self.flow_paths],
-            topo.port_level,
-            np.full(topo.num_ports, self.capacity_Bps),
-            np.full(topo.num_ports, self.queue_bytes),
-            base_delay=np.array([len(path) for path in self.flow_paths]) * per_link_delay,
-            track_busy="olimit" in config.state_features,
-        )
         src = flows[:, 0]
         self.host_num_flows = np.bincount(src, minlength=self.num_hosts)  # (H,)
         self._flow_gain = self.capacity_Bps / self.host_num_flows[src]  # (F,) B/s per unit
         self.rates_in_force = np.full(self.num_hosts, self._low)
+        self.sim = self._make_network(
+            base_delay=np.array([len(path) for path in self.flow_paths]) * per_link_delay
+        )
         self.last_result = None
         self.steps = 0
         self._port_obs[:] = 0.0
@@ -220,6 +216,22 @@ class IrokoEnv(gym.Env):
         info = dict.fromkeys(INFO_KEYS, 0.0)
         info["interval_s"] = config.interval_s
         return self._obs.copy(), info
+
+    def _choose_paths(self, flows: np.ndarray, salt: int) -> list[tuple[int, ...]]:
+        """ECMP: one of each flow's equal-cost paths (``topology.choose_paths``)."""
+        return choose_paths(self.topology, flows, salt)
+
+    def _make_network(self, base_delay: np.ndarray) -> FluidNetwork:
+        """The network that carries this episode's flows along ``self.flow_paths``."""
+        topo = self.topology
+        return FluidNetwork(
+            [[link for link in path if link < topo.num_ports] for path in self.flow_paths],
+            topo.port_level,
+            np.full(topo.num_ports, self.capacity_Bps),
+            np.full(topo.num_ports, self.queue_bytes),
+            base_delay=base_delay,
+            track_busy="olimit" in self.config.state_features,
+        )
 
     # Dynamics --------------------------------------------------------------------------
     def step(self, action):
