@@ -9,10 +9,13 @@ created inside the namespace of one end with its peer placed straight into the o
   route everything to their switch. Neighbours are static (no ARP on the links).
 * **Routing.** Each switch has, for each host, a route over every neighbour one hop closer to
   it (the topology's equal-cost shortest paths; a multipath route where there are several).
-  The kernel picks a next hop by hashing the 5-tuple (``fib_multipath_hash_policy = 1``),
-  with a different ``fib_multipath_hash_seed`` in every switch: with one seed everywhere, a
-  flow's choice at the edge and at the aggregation level is the same hash modulo 2 and only
-  half the core is ever used.
+  The kernel picks a next hop by hashing the 5-tuple (``fib_multipath_hash_policy = 3``
+  with the address, protocol and port fields; policy 1 — "layer 4" — uses the hash that
+  the sending socket stamped on the packet when there is one: random per socket, unseeded,
+  and different from what ``ip route get`` computes), with a different
+  ``fib_multipath_hash_seed`` in every switch: with one seed everywhere, a flow's choice at
+  the edge and at the aggregation level is the same hash modulo 2 and only half the core is
+  ever used.
 * **Queues.** Every switch port (a directed link leaving a switch) has a root
   ``tbf rate C burst 2·MTU limit queue_bytes``: a token bucket at the link's capacity in
   front of a byte FIFO of Iroko's queue size (tail drop). Every host uplink has a tbf at the
@@ -153,7 +156,10 @@ class Fabric:
                     write_sysctl(ns, "net.ipv4.ip_forward", 1)
                     write_sysctl(ns, "net.ipv4.conf.all.rp_filter", 0)
                     write_sysctl(ns, "net.ipv4.conf.default.rp_filter", 0)
-                    write_sysctl(ns, "net.ipv4.fib_multipath_hash_policy", 1)
+                    # policy 3, fields 0x37: addresses, protocol and ports. Policy 1 would take
+                    # the packet's socket hash (random per socket, unseeded) when it has one.
+                    write_sysctl(ns, "net.ipv4.fib_multipath_hash_policy", 3)
+                    write_sysctl(ns, "net.ipv4.fib_multipath_hash_fields", 0x37)
                     if hash_seed is not None:
                         seeds.append(hash_seed + u)
                         write_sysctl(ns, "net.ipv4.fib_multipath_hash_seed", hash_seed + u)

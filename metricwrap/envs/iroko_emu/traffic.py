@@ -1,7 +1,8 @@
 """Greedy UDP senders and receivers inside the namespaces, with kernel timestamps.
 
 Each flow is one connected UDP socket in its source host's namespace and one bound socket in
-its destination's, on ports of its own. A sender thread per flow sends MTU-sized datagrams
+its destination's, on ports of its own. A sender thread per flow — all in one forked process
+— sends MTU-sized datagrams
 (1472 bytes of payload: 1514-byte frames) as fast as its socket lets it: the socket blocks
 while its buffer is full, so the host's tbf — the rate the controller set — paces the flow.
 Each datagram carries ``(episode, seq)``.
@@ -28,6 +29,9 @@ interface (``AF_PACKET``): enqueuing it makes the host's tbf look at its bucket 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import os
+import signal
 import socket
 import struct
 import threading
@@ -50,10 +54,24 @@ SOF_SOFTWARE = 1 << 4
 SOF_OPT_ID = 1 << 7
 SOF_OPT_TSONLY = 1 << 11
 IP_RECVERR = 11
+PR_SET_PDEATHSIG = 1
 ETH_P_KICK = 0x88B5  # IEEE local experimental EtherType: no protocol handler takes it
 _HEADER = struct.Struct("<IQ")  # episode, sequence number
 _TIMESPEC = struct.Struct("<qq")
 _EXT_ERR = struct.Struct("<IBBBBII")  # sock_extended_err
+
+
+def _send_loop(sock: socket.socket, episode: int) -> None:
+    """Send numbered MTU-sized datagrams until killed (in the sender process)."""
+    buffer = bytearray(PAYLOAD_BYTES)
+    seq = 0
+    while True:
+        _HEADER.pack_into(buffer, 0, episode, seq)
+        try:
+            sock.send(buffer)
+        except BlockingIOError:  # the send timeout: the buffer is still full
+            continue
+        seq += 1
 
 
 @dataclass
@@ -75,7 +93,6 @@ class _Flow:
         self.rx_seq: list[int] = []  # arrivals not yet counted
         self.rx_ns: list[int] = []
         self.next_seq = 0
-        self.error: BaseException | None = None
 
     def store_tx(self, seq: int, ns: int) -> None:
         if seq >= len(self.tx_ns):
@@ -105,12 +122,11 @@ class Traffic:
         episode: int,
     ):
         self.fabric, self.flows, self.episode = fabric, flows, episode
-        self._stop = threading.Event()
+        self._sender_pid: int | None = None
         self._flows = [_Flow(f) for f in range(len(flows))]
         self._send: list[socket.socket] = []
         self._recv: list[socket.socket] = []
         self._kick: dict[int, socket.socket] = {}
-        self._threads: list[threading.Thread] = []
         try:
             for f, (src, dst) in enumerate(flows.tolist()):
                 self._recv.append(self._receiver(dst, int(dports[f])))
@@ -154,28 +170,32 @@ class Traffic:
 
     # Running ---------------------------------------------------------------------------
     def start(self) -> None:
-        """Start one greedy sender thread per flow."""
-        for f, sock in enumerate(self._send):
-            thread = threading.Thread(
-                target=self._send_loop, args=(f, sock), name=f"iroko-emu-send-{f}", daemon=True
-            )
-            thread.start()
-            self._threads.append(thread)
+        """Fork the sender process: one greedy thread per flow on the inherited sockets.
 
-    def _send_loop(self, f: int, sock: socket.socket) -> None:
-        buffer = bytearray(PAYLOAD_BYTES)
-        seq, episode, stop = 0, self.episode, self._stop
-        try:
-            while not stop.is_set():
-                _HEADER.pack_into(buffer, 0, episode, seq)
-                try:
-                    sock.send(buffer)
-                except BlockingIOError:  # the send timeout: buffer still full
-                    continue
-                seq += 1
-        except OSError as error:
-            if not stop.is_set():
-                self._flows[f].error = error
+        A process of its own, so that the senders' thousands of wake-ups per second never
+        compete with the env (and the agent) for this interpreter's lock. It dies with us
+        (``PR_SET_PDEATHSIG``), and ``stop()`` kills it.
+        """
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns into the caller's code
+            try:
+                ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+                if os.getppid() != parent:
+                    os._exit(0)
+                for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+                    signal.signal(signum, signal.SIG_DFL)
+                threads = [
+                    threading.Thread(target=_send_loop, args=(sock, self.episode), daemon=True)
+                    for sock in self._send
+                ]
+                for thread in threads:
+                    thread.start()
+                for thread in threads:
+                    thread.join()
+            finally:
+                os._exit(0)
+        self._sender_pid = pid
 
     def kick(self, host: int) -> None:
         """Enqueue one throw-away frame on host ``host``'s interface (see module doc)."""
@@ -188,8 +208,6 @@ class Traffic:
         num = len(self._flows)
         counts = FlowCounts(np.zeros(num), np.zeros(num), np.zeros(num), np.zeros(num))
         for flow, send, recv in zip(self._flows, self._send, self._recv):
-            if flow.error is not None:
-                raise RuntimeError(f"sender of flow {flow.index} failed: {flow.error}")
             self._drain_arrivals(flow, recv)
             self._drain_stamps(flow, send)  # after arrivals: every arrival's stamp is in
             end = flow.sent_upto
@@ -248,10 +266,13 @@ class Traffic:
                 flow.store_tx(seq, stamp)
 
     def stop(self) -> None:
-        """Stop the senders (within the 0.2 s send timeout) and close every socket."""
-        self._stop.set()
-        for thread in self._threads:
-            thread.join(timeout=2.0)
+        """Kill the sender process and close every socket."""
+        if self._sender_pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self._sender_pid, signal.SIGKILL)
+            with contextlib.suppress(ChildProcessError):
+                os.waitpid(self._sender_pid, 0)
+            self._sender_pid = None
         for sock in self._send + self._recv + list(self._kick.values()):
             sock.close()
-        self._threads, self._send, self._recv, self._kick = [], [], [], {}
+        self._send, self._recv, self._kick = [], [], {}
