@@ -1,9 +1,10 @@
 """How far the fluid simulation (metricwrap/Iroko-v0) is from the Linux network stack
 (metricwrap/IrokoEmu-v0): the same episodes on both, side by side.
 
-Run from the repository root, as root, with the extra installed (real time: about 4 min):
+Run from the repository root, as root, with the extra installed (real time: about 4 min;
+not under ``nice``: the senders and the kernel's forwarding need the CPU on time):
 
-    nice .venv/bin/python bench/iroko_fidelity.py
+    .venv/bin/python bench/iroko_fidelity.py
 
 Writes ``bench/results/iroko_fidelity.md``. Each case is one episode (seed 0) of
 ``EPISODE_S`` seconds on both envs with the same flows and paths (``ecmp="fluid"``): constant
@@ -83,7 +84,7 @@ def episode(env, controller, seed: int = 0) -> dict:
     obs, _ = env.reset(seed=seed)
     controller.reset(env)
     row = dict.fromkeys(("bytes_sent", "bytes_delivered", "bytes_dropped", "delay_bytes"), 0.0)
-    row["return"], truncated, steps = 0.0, False, 0
+    row["return"], truncated, steps, duration = 0.0, False, 0, 0.0
     start = time.perf_counter()
     while not truncated:
         obs, reward, _, truncated, info = env.step(controller.act(env, obs))
@@ -91,8 +92,9 @@ def episode(env, controller, seed: int = 0) -> dict:
             row[key] += info[key]
         row["return"] += reward
         steps += 1
+        duration += info["interval_s"]  # the emulation's are real: 0.1 s ± a few ms
     row["wall_s"] = time.perf_counter() - start
-    throughput = 8e-6 * row["bytes_delivered"] / (steps * env.unwrapped.config.interval_s)
+    throughput = 8e-6 * row["bytes_delivered"] / duration
     row["delay_ms"] = 1e3 * row["delay_bytes"] / max(row["bytes_delivered"], 1.0)
     row["metric"] = math.log(throughput) - DELTA * math.log(row["delay_ms"])
     row["overruns"] = getattr(env.unwrapped.sim, "overruns", 0)
@@ -142,8 +144,11 @@ def main() -> None:
                 f = episode(fluid, controller)
                 e = episode(emu, controller)
                 rows.append((f"{topology}/{traffic}", name, f, e))
-                print(f"{topology:9s} {name:32s} metric fluid {f['metric']:+.3f} emu "
-                      f"{e['metric']:+.3f}", flush=True)
+                print(
+                    f"{topology:9s} {name:32s} metric fluid {f['metric']:+.3f} emu "
+                    f"{e['metric']:+.3f}",
+                    flush=True,
+                )
         finally:
             emu.close()
     write(rows, notes)
@@ -156,7 +161,7 @@ def write(rows, notes) -> None:
     lines = [
         "# Iroko: fluid simulation against the Linux network stack",
         "",
-        "Command: `nice .venv/bin/python bench/iroko_fidelity.py` (as root)",
+        "Command: `.venv/bin/python bench/iroko_fidelity.py` (as root)",
         f"Commit: `{git_commit('metricwrap/envs', 'bench/iroko_fidelity.py')}`",
         f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
         f"Machine: {machine()} (shared with other jobs)",
@@ -167,23 +172,26 @@ def write(rows, notes) -> None:
         "included in both). Metric: the spec metric of specs/iroko.yaml, log(Mbit/s) − "
         "log(ms). Gap = emulation − fluid.",
         "",
-        "| case | controller | delivered MB fluid / emu | delay ms fluid / emu | "
-        "dropped MB fluid / emu | return fluid / emu | metric fluid / emu | metric gap |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | controller | sent MB fluid / emu | delivered MB fluid / emu | "
+        "delay ms fluid / emu | dropped MB fluid / emu | return fluid / emu | "
+        "metric fluid / emu | metric gap | emu overruns |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case, name, f, e in rows:
         lines.append(
-            f"| {case} | {name} | {mb(f['bytes_delivered'])} / {mb(e['bytes_delivered'])} | "
+            f"| {case} | {name} | {mb(f['bytes_sent'])} / {mb(e['bytes_sent'])} | "
+            f"{mb(f['bytes_delivered'])} / {mb(e['bytes_delivered'])} | "
             f"{f['delay_ms']:.1f} / {e['delay_ms']:.1f} | {mb(f['bytes_dropped'])} / "
             f"{mb(e['bytes_dropped'])} | {f['return']:.2f} / {e['return']:.2f} | "
-            f"{f['metric']:.3f} / {e['metric']:.3f} | {e['metric'] - f['metric']:+.3f} |"
+            f"{f['metric']:.3f} / {e['metric']:.3f} | {e['metric'] - f['metric']:+.3f} | "
+            f"{e['overruns']} |"
         )
-    overruns = sum(e["overruns"] for *_, e in rows)
     lines += [
         "",
         "Notes:",
         *[f"- {n}" for n in notes],
-        f"- emulation intervals overrun (agent + counters slower than 0.1 s): {overruns}",
+        "- emu overruns: intervals the caller came back to after their deadline (the static "
+        "controllers solve their allocation after reset, inside the first interval)",
         "",
     ]
     OUT.write_text("\n".join(lines))

@@ -14,7 +14,8 @@ switch, veth links, tbf queues, greedy UDP senders, kernel counters and timestam
   whatever the kernels choose (read back into ``flow_paths`` and ``routing``).
 * Real time: ``step`` returns at the end of its interval, so an env runs at most
   ``1 / interval_s`` steps per second (10 at Iroko's 0.1 s) whatever the agent's speed; an
-  agent slower than the interval overruns (``sim.overruns``) and its actions apply late.
+  agent slower than the interval overruns (``sim.overruns``) and its actions apply late;
+  ``info["interval_s"]`` is the real length of each interval (0.1 s ± a few ms).
 * Rates in force lag one step, as in ``IrokoEnv``: the action of ``step`` is put in force
   the moment the interval ends, for the next interval.
 * ``close()`` stops the traffic and deletes every namespace; interpreter exit, ``SIGTERM``
@@ -96,9 +97,10 @@ class IrokoEmuEnv(IrokoEnv):
         return network
 
     def step(self, action):
-        result = super().step(action)  # sleeps to the interval's end, reads the kernel
+        obs, reward, terminated, truncated, info = super().step(action)  # sleeps, reads
         self.sim.set_rates(self.rates_in_force[self.flows[:, 0]] * self._flow_gain)
-        return result
+        info["interval_s"] = self.sim.last_interval_s  # the real time the counts cover
+        return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
         if getattr(self, "sim", None) is not None:

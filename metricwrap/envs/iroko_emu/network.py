@@ -70,11 +70,13 @@ class EmulatedNetwork:
         self.counters = PortCounters(fabric)
         self.traffic = Traffic(fabric, flows, sports, dports, episode)
         self._deadline = None
+        self.last_interval_s = 0.0  # the real length of the last interval
 
     def start(self) -> None:
         """Start the senders; the first interval starts now."""
         self._last = self.counters.read()
         self._deadline = time.monotonic()
+        self._boundary = time.time_ns()
         self.traffic.start()
 
     def set_rates(self, flow_rate: np.ndarray) -> None:
@@ -106,6 +108,8 @@ class EmulatedNetwork:
             self.overruns += 1
             self._deadline = time.monotonic()
         boundary = time.time_ns()
+        self.last_interval_s = (boundary - self._boundary) * 1e-9
+        self._boundary = boundary
         now = self.counters.read()
         flows = self.traffic.collect(boundary)
         last, self._last = self._last, now
@@ -127,3 +131,4 @@ class EmulatedNetwork:
     def close(self) -> None:
         """Stop the traffic (the fabric stays; the env closes it)."""
         self.traffic.stop()
+        self.counters.close()
