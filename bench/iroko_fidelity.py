@@ -95,6 +95,8 @@ def episode(env, controller, seed: int = 0) -> dict:
         duration += info["interval_s"]  # the emulation's are real: 0.1 s ± a few ms
     row["wall_s"] = time.perf_counter() - start
     throughput = 8e-6 * row["bytes_delivered"] / duration
+    row["mbps"], row["duration_s"] = throughput, duration
+    row["lost_pct"] = 100 * row["bytes_dropped"] / max(row["bytes_sent"], 1.0)
     row["delay_ms"] = 1e3 * row["delay_bytes"] / max(row["bytes_delivered"], 1.0)
     row["metric"] = math.log(throughput) - DELTA * math.log(row["delay_ms"])
     row["overruns"] = getattr(env.unwrapped.sim, "overruns", 0)
@@ -155,9 +157,6 @@ def main() -> None:
 
 
 def write(rows, notes) -> None:
-    def mb(x):
-        return f"{x / 1e6:.3f}"
-
     lines = [
         "# Iroko: fluid simulation against the Linux network stack",
         "",
@@ -167,24 +166,25 @@ def write(rows, notes) -> None:
         f"Machine: {machine()} (shared with other jobs)",
         "",
         f"One episode each (seed 0, {EPISODE_S:g} s = {round(EPISODE_S / 0.1)} steps of 0.1 s), "
-        "same flows and same paths in both envs. Bytes are Ethernet frame bytes (1514 per "
-        "MTU packet). Delay: mean per-byte delay of the delivered bytes (fixed per-path delay "
-        "included in both). Metric: the spec metric of specs/iroko.yaml, log(Mbit/s) − "
-        "log(ms). Gap = emulation − fluid.",
+        "same flows and same paths in both envs. Throughput: bytes delivered (Ethernet frame "
+        "bytes, 1514 per MTU packet) over the episode's duration (the emulation's measured). "
+        "Delay: mean per-byte delay of the delivered bytes (fixed per-path delay included in "
+        "both). Lost: bytes dropped at switch ports ÷ bytes sent. Return: the native "
+        "(engineered) reward summed. Metric: the spec metric of specs/iroko.yaml, "
+        "log(Mbit/s) − log(ms). Gap = emulation − fluid.",
         "",
-        "| case | controller | sent MB fluid / emu | delivered MB fluid / emu | "
-        "delay ms fluid / emu | dropped MB fluid / emu | return fluid / emu | "
-        "metric fluid / emu | metric gap | emu overruns |",
+        "| case | controller | throughput Mbit/s fluid / emu | delay ms fluid / emu | "
+        "lost % fluid / emu | return fluid / emu | metric fluid / emu | metric gap | "
+        "emu duration s | emu overruns |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case, name, f, e in rows:
         lines.append(
-            f"| {case} | {name} | {mb(f['bytes_sent'])} / {mb(e['bytes_sent'])} | "
-            f"{mb(f['bytes_delivered'])} / {mb(e['bytes_delivered'])} | "
-            f"{f['delay_ms']:.1f} / {e['delay_ms']:.1f} | {mb(f['bytes_dropped'])} / "
-            f"{mb(e['bytes_dropped'])} | {f['return']:.2f} / {e['return']:.2f} | "
+            f"| {case} | {name} | {f['mbps']:.2f} / {e['mbps']:.2f} | "
+            f"{f['delay_ms']:.1f} / {e['delay_ms']:.1f} | {f['lost_pct']:.1f} / "
+            f"{e['lost_pct']:.1f} | {f['return']:.1f} / {e['return']:.1f} | "
             f"{f['metric']:.3f} / {e['metric']:.3f} | {e['metric'] - f['metric']:+.3f} | "
-            f"{e['overruns']} |"
+            f"{e['duration_s']:.2f} | {e['overruns']} |"
         )
     lines += [
         "",

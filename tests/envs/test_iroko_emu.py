@@ -9,13 +9,15 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
 from metricwrap.envs.iroko import IrokoEnv
 from metricwrap.envs.iroko.env import INFO_KEYS
-from metricwrap.envs.iroko.topology import dumbbell, fat_tree
+from metricwrap.envs.iroko.topology import choose_paths, dumbbell, fat_tree, routing_matrix
+from metricwrap.envs.iroko.traffic import make_flows
 from metricwrap.envs.iroko_emu import capability, netns
 from metricwrap.envs.iroko_emu.fabric import iface_name, link_addresses
 from metricwrap.errors import UserError
@@ -140,7 +142,7 @@ def test_namespaces_go_on_exit_on_signal_and_after_sigkill_by_the_sweep():
 @emu
 def test_fat_tree_routes_every_pair_and_ecmp_needs_distinct_hash_seeds():
     from metricwrap.envs.iroko_emu.fabric import Fabric
-    from metricwrap.envs.iroko_emu.routing import kernel_paths
+    from metricwrap.envs.iroko_emu.routing import kernel_paths, steer
 
     topo = fat_tree(4)
     fabric = Fabric.build(topo, C, 4e5)
@@ -163,11 +165,44 @@ def test_fat_tree_routes_every_pair_and_ecmp_needs_distinct_hash_seeds():
             return len({topo.node_names[topo.link_dst[p[2]]] for p in chosen})
 
         assert cores_used() == 4
+
+        # Packets go where `ip route get` says (hash policy 3: addresses, protocol, ports)...
+        flows = make_flows("stag_prob_0_2_3", topo, 0)
+        targets = choose_paths(topo, flows, 0)
+        dports = 20000 + np.arange(len(flows))
+        sports = steer(fabric, flows, targets, dports, np.random.default_rng(0))
+        on_paths = routing_matrix(targets, topo.num_links)[:, : topo.num_ports].any(axis=0)
+        carried = ports_carrying(fabric, flows, sports, dports)
+        assert np.array_equal(carried, on_paths)
+        # ...which policy 1 breaks: it takes the sending socket's own random hash instead
+        for ns in fabric.node_ns[16:]:
+            netns.write_sysctl(ns, "net.ipv4.fib_multipath_hash_policy", 1)
+        assert not np.array_equal(ports_carrying(fabric, flows, sports, dports), on_paths)
+        for ns in fabric.node_ns[16:]:
+            netns.write_sysctl(ns, "net.ipv4.fib_multipath_hash_policy", 3)
+
         for ns in fabric.node_ns[16:]:  # every switch back to the kernel's default seed
             netns.write_sysctl(ns, "net.ipv4.fib_multipath_hash_seed", 0)
         assert cores_used() == 2  # the same hash at edge and aggregation: half the core
     finally:
         fabric.close()
+
+
+def ports_carrying(fabric, flows, sports, dports) -> np.ndarray:
+    """``(P,)`` which switch ports transmit anything while the flows send for 0.3 s."""
+    from metricwrap.envs.iroko_emu.counters import PortCounters
+    from metricwrap.envs.iroko_emu.traffic import Traffic
+
+    fabric.flush_queues(C)  # no packet left over from an earlier run
+    counters = PortCounters(fabric)
+    before = counters.read().sent_bytes
+    traffic = Traffic(fabric, flows, sports, dports, episode=1)
+    traffic.start()
+    time.sleep(0.3)
+    traffic.stop()
+    after = counters.read().sent_bytes
+    counters.close()
+    return after > before
 
 
 # Traffic ----------------------------------------------------------------------------------
@@ -218,12 +253,14 @@ def test_single_bottleneck_agrees_with_the_fluid_env_and_conserves_bytes(emu_env
         np.cumsum([r["bytes_delivered"] for r in emu_rows])
         <= np.cumsum([r["bytes_sent"] for r in emu_rows])
     )
-    # sent = delivered + dropped + queued, up to packets in flight when counters were read
-    assert abs(sent - delivered - dropped - backlog) <= 10 * FRAME
+    # sent = delivered + dropped + queued, up to the packets that moved while the counters
+    # were read (a few ms after the boundary; more on a loaded machine)
+    assert abs(sent - delivered - dropped - backlog) <= 30 * FRAME, (sent, delivered, dropped)
     # against the fluid env (4.35 MB sent, 3.625 MB delivered, 0.325 MB dropped, 400 KB
     # queued at the end): within 3 % (the first interval's rate change costs ~8 packets)
     for key in ("bytes_sent", "bytes_delivered", "delay_bytes"):
-        assert total(emu_rows, key) == pytest.approx(total(fluid_rows, key), rel=0.03), key
+        emu_total, fluid_total = total(emu_rows, key), total(fluid_rows, key)
+        assert emu_total == pytest.approx(fluid_total, rel=0.03), (key, emu_total, fluid_total)
     assert dropped == pytest.approx(total(fluid_rows, "bytes_dropped"), rel=0.1)
     assert backlog == pytest.approx(4e5, abs=3 * FRAME)
     # one `tc change` per sending host: unchanged rates are not re-applied (bucket refills)

@@ -104,9 +104,10 @@ class EmulatedNetwork:
         pause = self._deadline - time.monotonic()
         if pause > 0:
             time.sleep(pause)
-        else:
+        else:  # late: this interval is longer, the next shorter, the grid holds...
             self.overruns += 1
-            self._deadline = time.monotonic()
+            if -pause > interval_s:  # ...unless a whole interval is lost: start again now
+                self._deadline = time.monotonic()
         boundary = time.time_ns()
         self.last_interval_s = (boundary - self._boundary) * 1e-9
         self._boundary = boundary
