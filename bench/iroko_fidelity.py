@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -131,7 +132,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     rows = []
-    notes = []
+    notes = [f"load average at the start: {os.getloadavg()[0]:.1f} (2 cores)"]
     for topology, traffic in TOPOLOGIES:
         kwargs = {"topology": topology, "traffic": traffic, "episode_s": EPISODE_S}
         policy = None
@@ -153,6 +154,7 @@ def main() -> None:
                 )
         finally:
             emu.close()
+    notes.append(f"load average at the end: {os.getloadavg()[0]:.1f}")
     write(rows, notes)
 
 
