@@ -123,6 +123,7 @@ class Fabric:
     queue_bytes: float
     hash_seeds: list[int]
     build_s: float = 0.0
+    _rates: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def build(
@@ -267,7 +268,12 @@ class Fabric:
     # Operation -------------------------------------------------------------------------
     def set_host_rate(self, host: int, rate_Bps: float) -> None:
         """``tc qdisc change`` of host ``host``'s tbf to ``rate_Bps`` (refills its bucket)."""
-        self._add_tbf(self.topo.num_ports + host, rate_Bps, HOST_BURST, HOST_QUEUE_BYTES, "change")
+        from metricwrap.envs.iroko_emu.tbf import TbfRates
+
+        if host not in self._rates:
+            self._rates[host] = TbfRates(self.node_ns[host])
+        link = int(self.ifindex[self.topo.num_ports + host])
+        self._rates[host].change(link, rate_Bps, HOST_BURST, HOST_QUEUE_BYTES)
 
     def flush_queues(self, host_rate_Bps: float) -> None:
         """Empty every queue: delete and re-add each tbf (``replace`` would keep the packets)."""
@@ -278,7 +284,7 @@ class Fabric:
 
     def close(self) -> None:
         """Close the netlink handles and delete every namespace (idempotent)."""
-        for handle in self.ipr:
+        for handle in [*self.ipr, *self._rates.values()]:
             handle.close()
-        self.ipr = []
+        self.ipr, self._rates = [], {}
         self.namespaces.remove()
