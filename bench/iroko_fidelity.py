@@ -131,6 +131,7 @@ def main() -> None:
     from metricwrap.envs.iroko_emu import IrokoEmuEnv
 
     torch.set_num_threads(1)
+    commit = git_commit("metricwrap/envs", "bench/iroko_fidelity.py")  # the code measured
     rows = []
     notes = [f"load average at the start: {os.getloadavg()[0]:.1f} (2 cores)"]
     for topology, traffic in TOPOLOGIES:
@@ -155,15 +156,15 @@ def main() -> None:
         finally:
             emu.close()
     notes.append(f"load average at the end: {os.getloadavg()[0]:.1f}")
-    write(rows, notes)
+    write(rows, notes, commit)
 
 
-def write(rows, notes) -> None:
+def write(rows, notes, commit: str) -> None:
     lines = [
         "# Iroko: fluid simulation against the Linux network stack",
         "",
         "Command: `.venv/bin/python bench/iroko_fidelity.py` (as root)",
-        f"Commit: `{git_commit('metricwrap/envs', 'bench/iroko_fidelity.py')}`",
+        f"Commit: `{commit}` (at the start of the run)",
         f"Date: {datetime.datetime.now().isoformat(timespec='seconds')}",
         f"Machine: {machine()} (shared with other jobs)",
         "",

@@ -36,9 +36,9 @@ def _attr(kind: int, payload: bytes) -> bytes:
 def tbf_change_message(ifindex: int, rate_Bps: int, burst: int, limit: int, seq: int) -> bytes:
     """The ``RTM_NEWQDISC`` request changing root tbf ``1:`` of ``ifindex``.
 
-    Example:
+    Example (16 header + 20 tcmsg + 8 kind + 4 options + 40 parameters + 8 burst bytes):
         >>> len(tbf_change_message(2, 1_250_000, 3028, 400_000, seq=1))
-        88
+        96
     """
     rate = _RATESPEC.pack(0, TC_LINKLAYER_ETHERNET, 0, 0, 0, rate_Bps)
     qopt = rate + bytes(_RATESPEC.size) + struct.pack("=III", limit, 0, 0)  # no peak rate
