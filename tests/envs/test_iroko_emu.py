@@ -102,7 +102,7 @@ print("ready", flush=True)
 """  # and exit without close(): atexit must clean up
 
 
-def fork_fabric() -> tuple[int, int]:
+def fork_fabric() -> int:
     """A child process (forked: no second torch import) that builds a dumbbell and waits."""
     from metricwrap.envs.iroko_emu.fabric import Fabric
 
