@@ -42,7 +42,8 @@ class MetricsLog:
     Columns are the given ones, then every new key a row brings, in order of first appearance:
     a key no earlier row had extends the header (the file is rewritten atomically, earlier rows
     padded with empty cells), so every stat a method or backend returns reaches the file. A
-    resumed run reads its columns back from the file's header.
+    resumed run reads its columns back from the file's header, whose first columns must be
+    the given ones (else the file is another run's: a RunError).
     """
 
     def __init__(self, path: Path, columns: list[str]):
@@ -52,10 +53,14 @@ class MetricsLog:
             return
         header = path.read_text().split("\n", 1)[0]
         existing = next(csv.reader([header])) if header else []
-        missing = [c for c in self.columns if c not in existing]
+        if existing[: len(self.columns)] != self.columns:
+            # the run's own columns (steps, the metric, its ν components) come first; stats
+            # follow in the order they appeared
+            raise RunError(
+                f"{path} has other columns than this run writes (the metric changed?); "
+                f"rows would not line up — start a new run directory"
+            )
         self.columns = existing
-        if missing:
-            self._extend(missing)
 
     def append(self, row: dict[str, Any]) -> None:
         new = [k for k in row if k not in self.columns]
