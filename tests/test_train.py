@@ -75,7 +75,10 @@ def test_same_seed_same_metrics(tmp_path):
     parts = sum(int(last[f"steps/{p}"]) for p in ("random", "train", "candidate", "select"))
     assert int(last["env_steps"]) == parts >= 3000
     assert int(last["total_steps"]) == parts + int(last["eval_steps"])
-    assert int(last["steps/candidate"]) == 2 * int(last["steps/train"])  # m = 2 fresh rollouts
+    # m = 2 fresh 128-step rollouts in every iteration but those that shrank to fit the budget
+    full = sum(r["candidates/skipped"] != "1.0" for r in ra[1:])
+    assert int(last["steps/candidate"]) == 2 * 128 * full
+    assert int(last["steps/train"]) == 128 * (len(ra) - 1)
     c = train(spec, seed=4, run_dir=tmp_path / "c", progress=False)
     assert rows(c.run_dir) != ra
 
