@@ -256,6 +256,13 @@ class OuterSpec(Strict):
         "rollouts to 𝔅 (free data: no extra env steps; Algorithm 1 adds only "
         "the n_E trajectories of the kept policy — set false for the paper's)",
     )
+    candidate_episodes: bool = Field(
+        False,
+        description="also add every candidate's episodes to 𝔅 — the evaluation episodes of "
+        "the candidates not kept, and the episodes their fresh rollouts finish (free data for "
+        "the reward fit, which is regression on (trajectory, ν) pairs whatever policy played "
+        "them; 𝔅 stays first-in first-out, so it holds the most recent policies' episodes)",
+    )
 
 
 class AgentSpec(Strict):

@@ -80,6 +80,8 @@ class LR4GPM(MethodBase):
         )
         self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
         self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
+        # episodes of the candidates not kept and of their rollouts (outer.candidate_episodes)
+        self._candidates_episodes: list = []
 
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
@@ -118,6 +120,9 @@ class LR4GPM(MethodBase):
             new, cand_stats = [], {"candidates/skipped": 1.0}
         timing["time/candidates"] = time.perf_counter() - t0
         new = (finished if o.rollout_trajectories else []) + new
+        if o.candidate_episodes:
+            new += self._candidates_episodes
+        self._candidates_episodes = []
         cand_stats["buffer/added"] = float(len(new))
         self.loop.add(new)
         return {**fit.as_dict(), **stats, **cand_stats, **timing}
@@ -137,10 +142,9 @@ class LR4GPM(MethodBase):
         of the last training rollout (no extra env steps). Returns its timings."""
         t = self.trainer
         if t.spec.outer.candidate_data == "fresh":
-            stats = checked(
-                cand.learn(t.runner, self.loop.reward, rho_hat, "candidate").stats,
-                "candidate update",
-            )
+            learned = cand.learn(t.runner, self.loop.reward, rho_hat, "candidate")
+            stats = checked(learned.stats, "candidate update")
+            self._candidates_episodes += learned.episodes
             return {
                 f"time/candidate_{k.split('/', 1)[1]}": v
                 for k, v in stats.items()
@@ -174,7 +178,11 @@ class LR4GPM(MethodBase):
             )
             scores.append(ev.score)
             if best_eval is None or ev.score > best_eval.score:
+                if best_eval is not None:
+                    self._candidates_episodes += best_eval.trajectories  # the one it beats
                 best, best_eval = cand, ev
+            else:
+                self._candidates_episodes += ev.trajectories
         t.agent = best
         new = list(best_eval.trajectories)
         more = o.new_trajectories - len(new)
