@@ -8,7 +8,7 @@ iteration costs (N envs, T = the backend's rollout steps per env, L = an episode
     select      (m·n_η + max(0, n_E − n_η)) × L  (the candidates' evaluation, then 𝔅's top-up)
 
 and LR4GPM first fills 𝔅 with ``outer.initial_trajectories`` (default the replay capacity)
-random-policy episodes. Episode-counted phases depend on L, which a policy changes: ``check``
+random-policy episodes, or with whole episodes holding ``outer.initial_steps`` steps. Episode-counted phases depend on L, which a policy changes: ``check``
 estimates it from its random episodes, ``train`` from its random fill.
 
 **The rule:** a run never exceeds ``train.total_steps`` by more than one rollout. The last outer
@@ -52,7 +52,8 @@ class Budget:
             out.append(
                 f"the random fill (~{self.random_fill:,} steps) is more than "
                 f"{FILL_SHARE:.0%} of train.total_steps ({self.total:,}): lower "
-                "outer.initial_trajectories or raise train.total_steps"
+                "outer.initial_trajectories (or set outer.initial_steps), or raise "
+                "train.total_steps"
             )
         if self.per_iteration > ITERATION_SHARE * self.total:
             out.append(

@@ -69,6 +69,21 @@ def collect_episodes(
     return ordered[:count]
 
 
+def collect_steps(
+    policy: Any, runner: EnvRunner, steps: int, phase: str, seed: int
+) -> list[Trajectory]:
+    """Whole episodes of ``policy`` from a fresh reset until they hold at least ``steps`` env
+    steps (the episodes in progress then are dropped; their steps are counted all the same)."""
+    runner.reset(seed)
+    episodes: list[Trajectory] = []
+    held = 0
+    while held < steps:
+        for t in runner.step(policy.act(runner.obs), phase).episodes:
+            episodes.append(t)
+            held += t.length
+    return episodes
+
+
 def evaluate(
     policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str, seed: int
 ) -> Evaluation:

@@ -247,6 +247,14 @@ class OuterSpec(Strict):
         le=MAX_COUNT,
         description="random-policy trajectories to start with (default: capacity)",
     )
+    initial_steps: int | None = Field(
+        None,
+        ge=1,
+        le=10**9,
+        description="the random fill in env steps instead: whole random-policy episodes until "
+        "they hold at least this many steps (overrides initial_trajectories; a fill sized in "
+        "steps costs the same share of train.total_steps whatever the episode length)",
+    )
     inner_iterations: int = Field(
         2, ge=1, le=MAX_COUNT, description="PPO iterations per outer iteration"
     )

@@ -44,3 +44,15 @@ def test_every_episode_reaches_the_buffer_when_asked(tmp_path, candidate_episode
     # (3 × n_η + 1) × 20 selection steps per full iteration
     assert int(rows[-1]["steps/candidate"]) == 3 * 40 * len(full)
     assert int(rows[-1]["steps/select"]) == (3 * 2 + 1) * 20 * len(full)
+
+
+def test_the_random_fill_sized_in_env_steps(tmp_path):
+    spec = load_spec_text(SPEC, overrides={"outer.initial_steps": 50, "train.total_steps": 100})
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        first = next(csv.DictReader(fh))
+    assert first["steps/random"] == "60"  # whole 20-step episodes until ≥ 50 steps: 3 of them
+    from metricwrap.budget import estimate
+    from metricwrap.plan import Plan
+
+    assert estimate(Plan.of(spec), 20).random_fill == 50

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..evaluation import RandomPolicy, collect_episodes, evaluate
+from ..evaluation import RandomPolicy, collect_episodes, collect_steps, evaluate
 from ..reward.loop import RewardLoop
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
 from .base import MethodBase, MethodError, checked
@@ -55,7 +55,10 @@ class LR4GPM(MethodBase):
     @classmethod
     def budget(cls, spec: Any, rollout: int, episode_length: float) -> tuple[int, dict]:
         o = spec.outer
-        fill = round((o.initial_trajectories or o.replay_capacity) * episode_length)
+        if o.initial_steps is not None:
+            fill = o.initial_steps
+        else:
+            fill = round((o.initial_trajectories or o.replay_capacity) * episode_length)
         fresh = o.candidate_data == "fresh"
         if o.candidates:
             episodes = o.candidates * spec.metric.set_size
@@ -86,10 +89,13 @@ class LR4GPM(MethodBase):
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
         t, o = self.trainer, self.trainer.spec.outer
-        count = o.initial_trajectories or o.replay_capacity
-        seed = derive_seed(t.seed, 0, RANDOM)
-        self.loop.add(collect_episodes(RandomPolicy(t.eval_runner), t.eval_runner, count,
-                                       "random", seed))  # fmt: skip
+        seed, policy = derive_seed(t.seed, 0, RANDOM), RandomPolicy(t.eval_runner)
+        if o.initial_steps is not None:
+            fill = collect_steps(policy, t.eval_runner, o.initial_steps, "random", seed)
+        else:
+            count = o.initial_trajectories or o.replay_capacity
+            fill = collect_episodes(policy, t.eval_runner, count, "random", seed)
+        self.loop.add(fill)
 
     def episode_length(self) -> float | None:
         lengths = self.loop.buffer.lengths
