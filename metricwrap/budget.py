@@ -8,8 +8,9 @@ iteration costs (N envs, T = the backend's rollout steps per env, L = an episode
     select      (m·n_η + max(0, n_E − n_η)) × L  (the candidates' evaluation, then 𝔅's top-up)
 
 and LR4GPM first fills 𝔅 with ``outer.initial_trajectories`` (default the replay capacity)
-random-policy episodes, or with whole episodes holding ``outer.initial_steps`` steps. Episode-counted phases depend on L, which a policy changes: ``check``
-estimates it from its random episodes, ``train`` from its random fill.
+random-policy episodes, or with whole episodes holding ``outer.initial_steps`` steps.
+Episode-counted phases depend on L, which a policy changes: ``check`` estimates it from its
+random episodes, ``train`` from its random fill.
 
 **The rule:** a run never exceeds ``train.total_steps`` by more than one rollout. The last outer
 iteration shrinks to fit: a policy iteration starts only while steps remain, and the optimistic
