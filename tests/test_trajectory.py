@@ -6,6 +6,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 from metricwrap.data.trajectory import EpisodeRecorder, autoreset_mode
+from metricwrap.errors import ExprError
+from metricwrap.expr import NuExpr, StepExpr
 
 
 class Counter(gym.Env):
@@ -57,6 +59,36 @@ def test_recorded_episodes_are_exact(mode):
         ]  # no fake 0 reward
         assert t.fields["info.tag"].tolist() == [10.0 * k for k in range(1, n + 1)]
         assert t.final_obs.tolist() == [ep, n]  # the true s_T
+        # s_1 .. s_T: the last row is the true final observation, not s_0 of the next episode
+        assert t.fields["next_obs"].tolist() == [[ep, k] for k in range(1, n + 1)]
         assert t.fields["terminated"][-1] == float(ep % 2 == 0)
         assert t.fields["truncated"][-1] == float(ep % 2 == 1)
         assert t.fields["terminated"][:-1].sum() == t.fields["truncated"][:-1].sum() == 0
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_final_state_metric_reads_the_true_final_observation(mode):
+    # "ended at the goal": last(next_obs[1]) is t at the final step, i.e. the episode length;
+    # last(obs[1]) is one short (s_{T-1}) — the silent error the next_obs field removes.
+    envs = gym.vector.SyncVectorEnv([lambda: Counter(0), lambda: Counter(1)], autoreset_mode=mode)
+    rec = EpisodeRecorder(2, set(), autoreset_mode(envs))
+    obs, _ = envs.reset(seed=0)
+    rec.start(obs)
+    finished = []
+    for _ in range(12):
+        act = np.zeros((2, 1), np.float32)
+        finished += rec.add(act, *envs.step(act))
+    reached = NuExpr("last(next_obs[1]) >= 4")
+    final, before = NuExpr("last(next_obs[1])"), NuExpr("last(obs[1])")
+    by_episode = {int(t.obs[0, 0]): t for t in finished}
+    for ep in (0, 1, 2, 3):
+        t = by_episode[ep]
+        assert final.evaluate(t.fields) == ep + 2
+        assert before.evaluate(t.fields) == ep + 1
+        assert reached.evaluate(t.fields) == float(ep + 2 >= 4)
+        assert NuExpr("first(next_obs[1]) - first(obs[1])").evaluate(t.fields) == 1.0
+
+
+def test_next_obs_is_refused_in_a_per_step_reward():
+    with pytest.raises(ExprError, match="next_obs is recorded for ν components only"):
+        StepExpr("next_obs[0]")

@@ -1,8 +1,10 @@
 """Recording whole episodes from a Gymnasium vector env, under every autoreset mode.
 
 Per step and per sub-env the recorder keeps what ν can reduce: ``obs`` (s_t, the observation
-the action was taken in), ``action``, ``reward`` (the env's own), ``terminated``,
-``truncated`` and the ``info.<key>`` fields the metric reads.
+the action was taken in), ``next_obs`` (s_{t+1}, the observation the step returned; its last
+row is the true final observation s_T under either autoreset mode), ``action``, ``reward`` (the
+env's own: ``(T,)``, or ``(T, k)`` for a vector-reward env — see
+:mod:`metricwrap.envs.vector_reward`), ``terminated``, ``truncated`` and the ``info.<key>`` fields the metric reads.
 
 The recorder writes each vector step as one row of preallocated ``(rows, N, ...)`` arrays (one
 array write per field, whatever N) and slices an episode out when it ends: no per-env, per-field
@@ -25,6 +27,8 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from ..envs.vector_reward import VECTOR_REWARD
+
 
 @dataclass
 class Trajectory:
@@ -43,6 +47,10 @@ class Trajectory:
     @property
     def obs(self) -> np.ndarray:
         return self.fields["obs"]
+
+    @property
+    def next_obs(self) -> np.ndarray:
+        return self.fields["next_obs"]
 
     @property
     def action(self) -> np.ndarray:
@@ -97,10 +105,12 @@ class EpisodeRecorder:
         self._begin = np.zeros(self.num_envs, dtype=np.int64)  # each open episode's first row
         self.steps = 0
 
-    def _allocate(self, actions: np.ndarray, keys: list[str]) -> None:
+    def _allocate(self, actions: np.ndarray, keys: list[str], reward_dim: int | None) -> None:
         rows, n = self._obs.shape[0], self.num_envs
         self._action = np.empty((rows, *actions.shape), np.float32)
-        self._reward = np.empty((rows, n), np.float64)
+        # a vector reward (info["vector_reward"], see metricwrap.envs.vector_reward): (rows, N, k)
+        shape = (rows, n) if reward_dim is None else (rows, n, reward_dim)
+        self._reward = np.empty(shape, np.float64)
         self._terminated = np.empty((rows, n), np.float64)
         self._truncated = np.empty((rows, n), np.float64)
         self._info = {k: np.empty((rows, n), np.float64) for k in keys}
@@ -148,7 +158,26 @@ class EpisodeRecorder:
     def _keys(self, infos: Mapping[str, Any]) -> list[str]:
         if self.info_keys is not None:
             return sorted(self.info_keys)
-        return [k for k in infos if not k.startswith("_") and k not in ("final_obs", "final_info")]
+        skip = ("final_obs", "final_info", VECTOR_REWARD, "reward_weights")
+        return [k for k in infos if not k.startswith("_") and k not in skip]
+
+    def _reward_row(self, rewards: np.ndarray, infos: Mapping[str, Any], done: np.ndarray):
+        """The row of the reward field: the env's rewards, or its reward vectors ``(N, k)``
+        from ``info["vector_reward"]`` (under SAME_STEP a final step's from ``final_info``; a
+        sub-env without one — NEXT_STEP's fake reset transition — gets zeros)."""
+        if self._reward.ndim == 2:
+            return rewards
+        row = np.zeros(self._reward.shape[1:], np.float64)
+        final = infos.get("final_info", {}) if self.mode == AutoresetMode.SAME_STEP else {}
+        for source, rows in ((infos, ~done if final else None), (final, done)):
+            if VECTOR_REWARD not in source:
+                continue
+            present = np.asarray(source.get(f"_{VECTOR_REWARD}", np.ones(self.num_envs, bool)))
+            if rows is not None:
+                present = present & rows
+            values = np.asarray(source[VECTOR_REWARD], dtype=np.float64)
+            row[present] = values.reshape(self.num_envs, -1)[present]
+        return row
 
     def add(
         self,
@@ -162,7 +191,9 @@ class EpisodeRecorder:
         """Record one vector step; return the episodes that finished at it."""
         actions = np.asarray(actions)
         if self._rows == 0:
-            self._allocate(actions, self._keys(infos))
+            vector = infos.get(VECTOR_REWARD)
+            dim = None if vector is None else int(np.shape(vector)[-1])
+            self._allocate(actions, self._keys(infos), dim)
         elif self.info_keys is None:
             for key in self._keys(infos):
                 if key not in self._info:  # a key seen for the first time: absent before
@@ -172,10 +203,10 @@ class EpisodeRecorder:
             self._make_room()
         r = self._row
         self._action[r] = actions
-        self._reward[r] = rewards
+        done = np.logical_or(terminated, truncated) & (self._begin <= r)
+        self._reward[r] = self._reward_row(rewards, infos, done)
         self._terminated[r] = terminated
         self._truncated[r] = truncated
-        done = np.logical_or(terminated, truncated) & (self._begin <= r)
         final_info = infos.get("final_info", {}) if self.mode == AutoresetMode.SAME_STEP else {}
         for key, column in self._info.items():
             self._record_info(key, column, self._valid[key], r, infos, final_info, done)
@@ -224,8 +255,13 @@ class EpisodeRecorder:
 
     def _close(self, i: int, first: int, last: int, final_obs: np.ndarray) -> Trajectory:
         span = slice(first, last + 1)
+        # s_{t+1} for t = first..last: the obs rows one further on, whose last one is s_T under
+        # NEXT_STEP but already s_0 of the next episode under SAME_STEP — the true s_T replaces it
+        next_obs = self._obs[first + 1 : last + 2, i].copy()
+        next_obs[-1] = final_obs
         fields = {
             "obs": self._obs[span, i].copy(),
+            "next_obs": next_obs,
             "action": self._action[span, i].copy(),
             "reward": self._reward[span, i].copy(),
             "terminated": self._terminated[span, i].copy(),

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 from ..errors import UserError
 from ..spec import EnvSpec
 from ..trust import check_module
+from .vector_reward import with_vector_reward
 
 
 def make_vector_env(
@@ -28,7 +29,8 @@ def make_vector_env(
         kwargs["max_episode_steps"] = spec.max_episode_steps
 
     def thunk() -> gym.Env:
-        return gym.make(spec.id, **kwargs)
+        # a vector reward (MO-Gymnasium) would fail in SyncVectorEnv's (N,) float64 rewards
+        return with_vector_reward(gym.make(spec.id, **kwargs))
 
     if ":" in spec.id:  # "package.module:Env-v0": the module registers the env when imported
         module, _, name = spec.id.partition(":")

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ..errors import ExprError
-from .functions import FUNCTIONS, REDUCERS
+from .functions import FUNCTIONS, REDUCERS, STEP_FIELDS
 from .parser import CONST, STEP, Kind, Scope, parse
 
 
@@ -176,7 +176,7 @@ class _Walker:
         if isinstance(node, ast.Name):
             if node.id in self.scope.params:
                 return b.const(self.scope.params[node.id], self.like)
-            if node.id in ("reward", "obs", "action", "terminated", "truncated") and self.field:
+            if node.id in STEP_FIELDS and self.field:
                 return self.field(node.id)
             return self.lookup(node.id)
         if isinstance(node, ast.Attribute):
@@ -289,13 +289,7 @@ def _fields_used(tree: ast.Expression) -> set[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Attribute):
             used.add(f"info.{node.attr}")
-        elif isinstance(node, ast.Name) and node.id in (
-            "reward",
-            "obs",
-            "action",
-            "terminated",
-            "truncated",
-        ):
+        elif isinstance(node, ast.Name) and node.id in STEP_FIELDS:
             used.add(node.id)
     return used
 
@@ -402,6 +396,16 @@ class NuExpr:
         with np.errstate(all="ignore"):
             out = _Walker(self.kinds, self.scope, b, lookup, field=field, length=length).ev(
                 self.tree.body
+            )
+        if np.ndim(out.detach().numpy() if backend == "torch" else out) != 0:
+            # a reducer over a field with several entries per step (a vector reward)
+            vector = sorted(
+                f for f in self.fields if f in trajectory and np.ndim(trajectory[f]) > 1
+            )
+            raise FieldShapeError(
+                f"'{self.source}' gives {np.shape(out)} numbers, not one: "
+                f"{', '.join(vector) or 'a field'} has several entries per step — select one, "
+                f"e.g. {(vector or ['reward'])[0]}[0]"
             )
         return float(out)
 

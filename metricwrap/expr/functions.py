@@ -323,10 +323,16 @@ REDUCERS: dict[str, Reducer] = {
 
 #: Per-step fields of a recorded trajectory that a ν component may reduce.
 FIELDS: dict[str, str] = {
-    "reward": "the env's own reward r_t, shape (T,)",
+    "reward": "the env's own reward r_{t+1}, shape (T,); a vector-reward env's (MO-Gymnasium, "
+    "`reward_space`) is (T, k): reward[i] selects component i",
     "obs": "observation s_t, shape (T, obs_dim); index with obs[i]",
+    "next_obs": "observation s_{t+1} the step returned, shape (T, obs_dim); its last row is the "
+    "true final observation s_T",
     "action": "action a_t as sent to the env, shape (T, act_dim); index with action[i]",
     "terminated": "1 at the step where the episode terminated, else 0",
     "truncated": "1 at the step where the episode was truncated, else 0",
     "info.<key>": "the env's info[key] at each step (numbers or bools), shape (T,) or (T, k)",
 }
+
+#: The per-step fields read by a bare name (``info.<key>`` is read by attribute).
+STEP_FIELDS: tuple[str, ...] = tuple(f for f in FIELDS if "." not in f)

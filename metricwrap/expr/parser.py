@@ -161,7 +161,13 @@ class Checker:
         if s.trajectory or s.step_only:
             if name in ("reward", "terminated", "truncated"):
                 return Kind(STEP)
-            if name in ("obs", "action"):
+            if name == "next_obs" and s.step_only:
+                raise self.fail(
+                    node,
+                    "next_obs is recorded for ν components only; a per-step reward reads obs "
+                    "(s_t) — for the final state write a ν component such as last(next_obs[0])",
+                )
+            if name in ("obs", "next_obs", "action"):
                 return Kind(STEP, vector=True)
             if name == "info":
                 raise self.fail(node, "use info.<key> to read a field of the env's info")
@@ -197,6 +203,15 @@ class Checker:
         if not (isinstance(idx, ast.Constant) and type(idx.value) is int):
             raise self.fail(idx, "only constant integer subscripts are allowed, e.g. x[0]")
         if base.level == STEP and isinstance(node.value, ast.Attribute):
+            return Kind(STEP)
+        if isinstance(node.value, ast.Name) and node.value.id == "reward" and base.level == STEP:
+            # a vector-reward env's reward is (T, k); whether it is, is known only at run time
+            if self.scope.step_only:
+                raise self.fail(
+                    node,
+                    "a per-step reward reads the env's scalar reward (a vector reward's sum); "
+                    "reward[i] selects a component in ν components only",
+                )
             return Kind(STEP)
         if not base.vector:
             raise self.fail(node, "subscript of a scalar")
