@@ -4,7 +4,8 @@ Per step and per sub-env the recorder keeps what ν can reduce: ``obs`` (s_t, th
 the action was taken in), ``next_obs`` (s_{t+1}, the observation the step returned; its last
 row is the true final observation s_T under either autoreset mode), ``action``, ``reward`` (the
 env's own: ``(T,)``, or ``(T, k)`` for a vector-reward env — see
-:mod:`metricwrap.envs.vector_reward`), ``terminated``, ``truncated`` and the ``info.<key>`` fields the metric reads.
+:mod:`metricwrap.envs.vector_reward`), ``terminated``, ``truncated`` and the ``info.<key>``
+fields the metric reads.
 
 The recorder writes each vector step as one row of preallocated ``(rows, N, ...)`` arrays (one
 array write per field, whatever N) and slices an episode out when it ends: no per-env, per-field

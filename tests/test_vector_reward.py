@@ -1,0 +1,167 @@
+"""Vector-reward envs (MO-Gymnasium's convention) as first-class input: ``reward`` is (T, k) in a
+ν component and ``reward[i]`` selects a component, from the recorder through ``check`` and
+``train``."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from metricwrap.data.trajectory import EpisodeRecorder, autoreset_mode
+from metricwrap.envs.vector_reward import VectorRewardInfo, with_vector_reward
+from metricwrap.expr import NuExpr
+from metricwrap.metrics import Metric
+from metricwrap.metrics.metric import ComponentError
+from metricwrap.spec import MetricSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Written to a module the spec declares (`code: [two_obj_env]`): an env the project did not
+# write, made through the trust rule's "module:Env-v0" form.
+ENV_MODULE = '''\
+import gymnasium as gym
+import numpy as np
+
+
+class TwoObjective(gym.Env):
+    """reward = [1, a] (a vector, MO-Gymnasium style); obs = [t]; 5 steps an episode."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    reward_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        a = float(np.clip(action[0], -1.0, 1.0))
+        reward = np.array([1.0, a], np.float32)
+        return np.array([self.t], np.float32), reward, self.t >= 5, False, {}
+
+
+gym.register("TwoObjective-v0", entry_point=TwoObjective)
+'''
+
+
+def two_objective(offset=0):
+    namespace = {}
+    exec(
+        ENV_MODULE.replace('gym.register("TwoObjective-v0", entry_point=TwoObjective)', ""),
+        namespace,
+    )
+    return namespace["TwoObjective"]()
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_recorder_stores_the_reward_vector_exactly(mode):
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: with_vector_reward(two_objective())] * 2, autoreset_mode=mode
+    )
+    rec = EpisodeRecorder(2, set(), autoreset_mode(envs))
+    obs, _ = envs.reset(seed=0)
+    rec.start(obs)
+    finished, scalar = [], []
+    for k in range(13):  # two whole episodes per sub-env, the second reset crossed
+        act = np.array([[0.25 * (k % 4)], [-0.5]], np.float32)
+        nxt, r, term, trunc, info = envs.step(act)
+        scalar.append(r)
+        finished += rec.add(act, nxt, r, term, trunc, info)
+    assert len(finished) == 4
+    for t in finished:
+        assert t.fields["reward"].shape == (5, 2)
+        assert t.fields["reward"][:, 0].tolist() == [1.0] * 5
+        # reward[1] is the action the step was taken with: exact, no fake reset row
+        assert t.fields["reward"][:, 1].tolist() == t.fields["action"][:, 0].tolist()
+        assert NuExpr("sum(reward[0])").evaluate(t.fields) == 5.0
+        assert NuExpr("sum(reward[1]) - sum(action[0])").evaluate(t.fields) == 0.0
+    # what SyncVectorEnv (and a method on the env's own reward) sees is the sum 1 + a
+    assert np.allclose(scalar[0], [1.0, 0.5])
+
+
+def test_a_vector_reward_env_fails_in_syncvectorenv_without_the_wrapper():
+    # the user's traceback of issue 18: SyncVectorEnv's rewards are a float64 (N,) array
+    envs = gym.vector.SyncVectorEnv([two_objective])
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="sequence"):
+        envs.step(np.zeros((1, 1), np.float32))
+
+
+def test_a_reduced_vector_must_select_a_component():
+    metric = Metric(MetricSpec(components={"both": "sum(reward)"}, aggregator="both"))
+    fields = {"reward": np.ones((4, 3)), "obs": np.zeros((4, 1))}
+    with pytest.raises(ComponentError, match=r"reward has several entries per step.*reward\[0\]"):
+        metric.nu(fields)
+
+
+def test_reward_index_on_a_scalar_reward_says_so():
+    metric = Metric(MetricSpec(components={"c": "sum(reward[1])"}, aggregator="c"))
+    with pytest.raises(ComponentError, match=r"reward is one number per step; reward\[1\]"):
+        metric.nu({"reward": np.ones(4)})
+
+
+def test_wrapper_checks_the_declared_reward_space():
+    class Liar(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (1,))
+        action_space = gym.spaces.Discrete(2)
+        reward_space = gym.spaces.Box(-1, 1, (3,))
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(1, np.float32), np.zeros(2), False, False, {}
+
+    env = VectorRewardInfo(Liar())
+    env.reset()
+    with pytest.raises(ValueError, match=r"reward_space of shape \(3,\).*shape \(2,\)"):
+        env.step(0)
+
+
+SPEC = """\
+code: [two_obj_env]
+env:
+  id: "two_obj_env:TwoObjective-v0"
+metric:
+  components:
+    steps: "sum(reward[0])"
+    push: "mean(reward[1])"
+  aggregator: "steps + push"
+  set_size: 2
+reward: {hidden_sizes: [8], updates: 2}
+outer: {batch_sets: 2, extra_sets: 1, candidates: 2, new_trajectories: 2, replay_capacity: 8,
+        initial_trajectories: 4, inner_iterations: 1}
+agent:
+  params: {num_steps: 64, minibatch_size: 32, update_epochs: 1, hidden_sizes: [8]}
+train: {total_steps: 600, eval_every: 300, eval_sets: 1, torch_threads: 1}
+"""
+
+
+def run_cli(args, tmp_path, extra_path=None):
+    env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    return subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+        env=env,
+    )
+
+
+def test_vector_reward_env_checks_and_trains_end_to_end(tmp_path):
+    (tmp_path / "two_obj_env.py").write_text(ENV_MODULE)
+    (tmp_path / "spec.yaml").write_text(SPEC)
+    proc = run_cli(["check", "spec.yaml", "--episodes", "2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "two_obj_env" in proc.stdout  # the declared module, listed
+    assert "steps" in proc.stdout and "5" in proc.stdout
+    proc = run_cli(["train", "spec.yaml", "--out", "run"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") >= 2
