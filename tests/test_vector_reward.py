@@ -2,6 +2,8 @@
 ν component and ``reward[i]`` selects a component, from the recorder through ``check`` and
 ``train``."""
 
+import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -143,7 +145,12 @@ train: {total_steps: 600, eval_every: 300, eval_sets: 1, torch_threads: 1}
 """
 
 
-def run_cli(args, tmp_path, extra_path=None):
+def evaluated(run: Path, column: str) -> list[float]:
+    with open(run / "metrics.csv") as fh:
+        return [float(row[column]) for row in csv.DictReader(fh) if row[column]]
+
+
+def run_cli(args, tmp_path):
     env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
     return subprocess.run(
         [sys.executable, "-m", "metricwrap.cli", *args],
@@ -164,4 +171,48 @@ def test_vector_reward_env_checks_and_trains_end_to_end(tmp_path):
     assert "steps" in proc.stdout and "5" in proc.stdout
     proc = run_cli(["train", "spec.yaml", "--out", "run"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") >= 2
+    # ν_steps = sum(reward[0]) = 5 on every evaluation: the reward vector reached the metric
+    assert evaluated(tmp_path / "run", "nu/steps") == [5.0] * 3  # at steps 0, 300, 600
+
+
+def test_mo_gymnasium_worked_example_checks(tmp_path):
+    pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    import re
+
+    from metricwrap.check import run_check
+    from metricwrap.loader import load_spec_text
+    from metricwrap.reference import DOC
+
+    text = re.search(r"```yaml\n(name: mo_hopper.*?)```", DOC.read_text(), re.S).group(1)
+    report = run_check(load_spec_text(text, "mo_hopper.yaml"), episodes=2)
+    assert report.nus.shape == (2, 3)
+    assert (report.nus[:, 1] > 0).all() and (report.nus[:, 2] <= 0).all()  # height, −cost
+
+
+MO_SPEC = """\
+code: [mo_gymnasium]
+env:
+  id: "mo_gymnasium:mo-mountaincar-v0"
+  max_episode_steps: 20
+metric:
+  components:
+    time: "sum(reward[0])"
+    reverse: "sum(reward[1])"
+  aggregator: "time + reverse"
+  set_size: 2
+agent:
+  params: {num_steps: 64, minibatch_size: 32, update_epochs: 1, hidden_sizes: [8]}
+train: {method: ppo, total_steps: 256, eval_every: 128, eval_sets: 1, torch_threads: 1}
+"""
+
+
+def test_mo_gymnasium_env_checks_and_trains_from_the_cli(tmp_path):
+    pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    (tmp_path / "spec.yaml").write_text(MO_SPEC)
+    proc = run_cli(["check", "spec.yaml", "--episodes", "2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    # mo-mountaincar's time penalty is −1 a step: 20 steps, ν_time = −20 exactly
+    assert re.search(r"mean\s*│\s*│\s*-20\b", proc.stdout), proc.stdout
+    proc = run_cli(["train", "spec.yaml", "--out", "run"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert evaluated(tmp_path / "run", "nu/time") == [-20.0] * 3  # at steps 0, 128, 256
