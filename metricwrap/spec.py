@@ -8,6 +8,7 @@ agent backend's own parameters are validated by that backend's model when resolv
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 import unicodedata
@@ -77,6 +78,46 @@ def _module(text: str) -> str:
     return text
 
 
+MAX_WRAPPERS = 32
+
+
+class WrapperSpec(Strict):
+    """One Gymnasium wrapper applied to each sub-env (a bare string is a wrapper without
+    kwargs)."""
+
+    name: str = Field(
+        max_length=256,
+        description="a Gymnasium wrapper (FlattenObservation, TimeLimit, ClipAction, ...) or "
+        "'package.module:Class' from a module listed in code:",
+    )
+    kwargs: dict[str, Any] = Field(
+        default_factory=dict, description="keyword arguments of the wrapper's constructor"
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _check_name(cls, v: str) -> str:
+        from .trust import GYMNASIUM_WRAPPERS, split_reference
+
+        _printable(v)
+        if split_reference(v) is None and v not in GYMNASIUM_WRAPPERS:
+            close = difflib.get_close_matches(v, GYMNASIUM_WRAPPERS, n=1)
+            hint = f"did you mean '{close[0]}'? " if close else ""
+            raise ValueError(
+                f"unknown wrapper '{v}': {hint}a spec may name the Gymnasium wrappers "
+                f"{', '.join(GYMNASIUM_WRAPPERS)}, or 'package.module:Class' from a module "
+                "listed in code:"
+            )
+        return v
+
+
+def _wrapper_items(v: Any) -> Any:
+    # a bare string in the list is a wrapper without kwargs
+    if isinstance(v, list):
+        return [{"name": w} if isinstance(w, str) else w for w in v]
+    return v
+
+
 class EnvSpec(Strict):
     """The environment: a Gymnasium id, its kwargs, and how many run in parallel."""
 
@@ -98,6 +139,17 @@ class EnvSpec(Strict):
     max_episode_steps: int | None = Field(
         None, ge=1, le=MAX_STEPS, description="override the env's time limit"
     )
+    wrappers: list[WrapperSpec] = Field(
+        default_factory=list,
+        max_length=MAX_WRAPPERS,
+        description="Gymnasium wrappers applied to each sub-env, innermost first, in "
+        "training, evaluation, check and score_policy alike",
+    )
+
+    @field_validator("wrappers", mode="before")
+    @classmethod
+    def _bare_wrappers(cls, v: Any) -> Any:
+        return _wrapper_items(v)
 
     @field_validator("id")
     @classmethod

@@ -5,7 +5,8 @@ and never evaluated by Python, except three kinds of reference to Python code:
 
 - a ν component ``"package.module:function"`` (the function is called with each trajectory),
 - an env id ``"package.module:Env-v0"`` (Gymnasium imports the module, which registers the env),
-- an agent backend ``"package.module:ATTR"`` (the module is imported, ATTR must be a Backend).
+- an agent backend ``"package.module:ATTR"`` (the module is imported, ATTR must be a Backend),
+- an env wrapper ``"package.module:Class"`` in ``env.wrappers`` (the class wraps each sub-env).
 
 The rule for all three:
 
@@ -18,7 +19,15 @@ The rule for all three:
 3. **Written for a spec.** A component's function must be marked with
    :func:`spec_function` by its own package; an importable callable that is not marked is
    refused. A backend must be a ``Backend`` record (checked by the registry); an env module
-   must register the id (checked by Gymnasium).
+   must register the id (checked by Gymnasium); a wrapper class must subclass
+   ``gymnasium.Wrapper``.
+
+Gymnasium's own wrappers are named bare (``FlattenObservation``) and need no ``code:`` entry,
+but only those in :data:`GYMNASIUM_WRAPPERS`: wrappers that transform observations, actions,
+rewards or time limits of the env in memory. Left out are those that write files or open
+windows (``RecordVideo``, ``HumanRendering``), take a callable (``TransformObservation``,
+``TransformAction``, ``TransformReward``: a spec holds no code) or need another framework
+(``AtariPreprocessing``, ``JaxToNumpy``, ``NumpyToTorch``, ...).
 
 Backends installed through the ``metricwrap.agents`` entry-point group are registered by the
 package that was installed — the same "written for metricwrap" mark — and are named by
@@ -55,6 +64,29 @@ F = TypeVar("F", bound=Callable[..., Any])
 MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 # what a ν component that is a reference looks like (no call, no subscript: not an expression)
 REFERENCE = re.compile(r"^(?P<module>[^:\s()\[\]]+):(?P<attr>[^:\s()\[\]]+)$")
+
+#: Gymnasium wrappers (``gymnasium.wrappers``) a spec may name bare in ``env.wrappers``
+GYMNASIUM_WRAPPERS: tuple[str, ...] = (
+    "ClipAction",
+    "ClipReward",
+    "DelayObservation",
+    "DiscretizeAction",
+    "DiscretizeObservation",
+    "DtypeObservation",
+    "FilterObservation",
+    "FlattenObservation",
+    "FrameStackObservation",
+    "MaxAndSkipObservation",
+    "NormalizeObservation",
+    "NormalizeReward",
+    "RepeatAction",
+    "RescaleAction",
+    "RescaleObservation",
+    "ReshapeObservation",
+    "StickyAction",
+    "TimeAwareObservation",
+    "TimeLimit",
+)
 
 # Keyed by identity, holding the object: a marker attribute could be faked by any object
 # whose __getattr__ answers everything.
@@ -155,6 +187,10 @@ def references(spec: Any) -> list[CodeReference]:
     if ":" in spec.env.id:
         module = spec.env.id.split(":", 1)[0]
         found.append(CodeReference(("env", "id"), module, spec.env.id))
+    for i, wrapper in enumerate(spec.env.wrappers):
+        parts = split_reference(wrapper.name)
+        if parts is not None:
+            found.append(CodeReference(("env", "wrappers", i, "name"), parts[0], wrapper.name))
     if ":" in spec.agent.backend:
         module = spec.agent.backend.split(":", 1)[0]
         found.append(CodeReference(("agent", "backend"), module, spec.agent.backend))

@@ -10,13 +10,15 @@ from gymnasium.vector import AutoresetMode
 from ..errors import UserError
 from ..spec import EnvSpec
 from ..trust import check_module
+from .env_wrappers import apply_wrappers, wrapper_class
 from .vector_reward import with_vector_reward
 
 
 def make_vector_env(
     spec: EnvSpec, autoreset: AutoresetMode = AutoresetMode.SAME_STEP, num_envs: int | None = None
 ) -> gym.vector.VectorEnv:
-    """A Sync/AsyncVectorEnv of ``spec.num_envs`` copies of ``spec.id``.
+    """A Sync/AsyncVectorEnv of ``spec.num_envs`` copies of ``spec.id``, each wrapped in
+    ``spec.wrappers`` (see :mod:`metricwrap.envs.env_wrappers`).
 
     Example:
         >>> from metricwrap.spec import EnvSpec
@@ -30,7 +32,8 @@ def make_vector_env(
 
     def thunk() -> gym.Env:
         # a vector reward (MO-Gymnasium) would fail in SyncVectorEnv's (N,) float64 rewards
-        return with_vector_reward(gym.make(spec.id, **kwargs))
+        env = with_vector_reward(gym.make(spec.id, **kwargs))
+        return apply_wrappers(env, spec.wrappers)
 
     if ":" in spec.id:  # "package.module:Env-v0": the module registers the env when imported
         module, _, name = spec.id.partition(":")
@@ -47,6 +50,8 @@ def make_vector_env(
         env_spec = gym.spec(name)
     except gym.error.Error as err:
         raise UserError(f"env.id: {spec.id}: {err}") from None
+    for i, wrapper in enumerate(spec.wrappers):  # imported (and refused) here, not in a worker
+        wrapper_class(wrapper, f"env.wrappers[{i}] ({wrapper.name})")
     n = num_envs or spec.num_envs
     cls = gym.vector.SyncVectorEnv if spec.vectorization == "sync" else gym.vector.AsyncVectorEnv
     try:
