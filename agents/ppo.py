@@ -43,25 +43,31 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
     critic_learning_rate: float = pydantic.Field(
         1e-3, gt=0, description="critic learning rate (l_c)"
     )
-    hidden_sizes: list[Width] = pydantic.Field([64, 64], min_length=1, max_length=16)
-    activation: Literal["tanh", "relu"] = "tanh"
-    update_epochs: int = pydantic.Field(10, gt=0)
-    minibatch_size: int = pydantic.Field(128, gt=0)
-    gamma: float = pydantic.Field(0.99, gt=0, le=1)
-    gae_lambda: float = pydantic.Field(0.95, ge=0, le=1)
-    clip_coef: float = pydantic.Field(0.2, gt=0)
-    ent_coef: float = pydantic.Field(0.001, ge=0)
+    hidden_sizes: list[Width] = pydantic.Field(
+        [64, 64], min_length=1, max_length=16, description="hidden layers of actor and critic"
+    )
+    activation: Literal["tanh", "relu"] = pydantic.Field("tanh", description="hidden activation")
+    update_epochs: int = pydantic.Field(10, gt=0, description="passes over each rollout")
+    minibatch_size: int = pydantic.Field(128, gt=0, description="samples per gradient step")
+    gamma: float = pydantic.Field(0.99, gt=0, le=1, description="discount γ of the critic")
+    gae_lambda: float = pydantic.Field(0.95, ge=0, le=1, description="GAE λ")
+    clip_coef: float = pydantic.Field(0.2, gt=0, description="surrogate clip range ε")
+    ent_coef: float = pydantic.Field(0.001, ge=0, description="entropy bonus coefficient")
     vf_coef: float = pydantic.Field(
         0.5,
         gt=0,
         description="scales the critic loss; with separate Adam optimisers it only "
         "matters through gradient clipping",
     )
-    max_grad_norm: float = pydantic.Field(0.5, gt=0)
-    norm_obs: bool = True
-    norm_adv: bool = True
-    advantage: Literal["paper", "chain_rule"] = "chain_rule"
-    init_log_std: float = 0.0
+    max_grad_norm: float = pydantic.Field(0.5, gt=0, description="gradient-norm clip")
+    norm_obs: bool = pydantic.Field(True, description="running mean/std observation normaliser")
+    norm_adv: bool = pydantic.Field(True, description="normalise advantages per minibatch")
+    advantage: Literal["paper", "chain_rule"] = pydantic.Field(
+        "chain_rule",
+        description="paper: Â = ρ̂(G_t) − ρ̂(V(s_t)); chain_rule: Â = ∇ρ̂(Ĵ) · A^GAE (see "
+        "agents/advantage.py)",
+    )
+    init_log_std: float = pydantic.Field(0.0, description="initial log σ of the Gaussian policy")
     rescale_actions: bool = pydantic.Field(
         True,
         description="map the Gaussian's [-1, 1] onto finite Box bounds [low, high] (the "

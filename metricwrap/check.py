@@ -35,6 +35,27 @@ class CheckReport:
         return sum(t.length for t in self.trajectories)
 
 
+def resolved_config(spec: Spec) -> dict:
+    """The spec as ``check`` prints it: every field with its default, and a catalog metric's
+    components, aggregator and parameters as the catalog defines them (what is compiled).
+
+    Example:
+        >>> from metricwrap.loader import load_spec_text
+        >>> spec = load_spec_text('env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}')
+        >>> resolved_config(spec)["metric"]["components"]
+        {'ret': 'discounted_sum(reward, gamma)'}
+    """
+    import json
+
+    from .metrics.metric import resolve_definition
+
+    data = json.loads(spec.model_dump_json())
+    if spec.metric.catalog is not None:
+        components, aggregator, params = resolve_definition(spec.metric)
+        data["metric"].update(components=components, aggregator=aggregator, params=params)
+    return data
+
+
 def random_episodes(
     spec: Spec, metric: Metric, episodes: int, seed: int, max_steps: int = 100_000
 ) -> list[Trajectory]:

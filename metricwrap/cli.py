@@ -94,7 +94,9 @@ def _print_resolved(spec) -> None:
     y = YAML()
     y.default_flow_style = None
     console.rule(f"[bold]{spec.source.file if spec.source else 'spec'}[/] (resolved)")
-    y.dump(json.loads(spec.model_dump_json()), sys.stdout)
+    from .check import resolved_config
+
+    y.dump(resolved_config(spec), sys.stdout)
 
 
 @app.command()

@@ -1,5 +1,6 @@
 """The generated reference of ``docs/authoring-specs.md``: every reducer, function, field of a
-trajectory, catalog metric and spec field, from the registries and the Pydantic models.
+trajectory, catalog metric, spec field and built-in backend's ``agent.params``, from the
+registries and the Pydantic models.
 
 ``python -m metricwrap.reference`` rewrites the section between the markers; a test fails when
 the committed file is stale.
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import inspect
 import sys
+import types
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +27,25 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "authoring-specs.md"
 
 
 def _type_name(ann: Any) -> str:
-    text = getattr(ann, "__name__", None) if isinstance(ann, type) else None
-    text = text or str(ann).replace("typing.", "")
-    return text.replace("|", "\\|")
+    return _type_text(ann).replace("|", "\\|")
+
+
+def _type_text(ann: Any) -> str:
+    """A readable type: ``list[int]``, not the ``Annotated[...]`` constraints pydantic keeps."""
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if ann is type(None):
+        return "None"
+    if origin is typing.Annotated:
+        return _type_text(args[0])
+    if origin is typing.Literal:
+        return f"Literal[{', '.join(map(repr, args))}]"
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join(_type_text(a) for a in args)
+    if origin is not None:
+        return f"{getattr(origin, '__name__', str(origin))}[{', '.join(map(_type_text, args))}]"
+    if isinstance(ann, type):
+        return ann.__name__
+    return str(ann).replace("typing.", "")
 
 
 def _models(model: type[BaseModel], prefix: str, out: list[str]) -> None:
@@ -44,6 +63,9 @@ def _models(model: type[BaseModel], prefix: str, out: list[str]) -> None:
             continue
         desc = (field.description or "").replace("|", "\\|")
         out.append(f"| `{path}` | `{_type_name(ann)}` | `{default}` | {desc} |")
+        item = typing.get_args(ann)[0] if typing.get_origin(ann) is list else None
+        if isinstance(item, type) and issubclass(item, BaseModel):  # a list of sections
+            _models(item, path + "[].", out)
 
 
 def generate() -> str:
@@ -90,7 +112,29 @@ def generate() -> str:
         "|---|---|---|---|",
     ]
     _models(Spec, "", lines)
+    lines += ["", "### Agent backends (`agent.backend`, `agent.params`)", ""]
+    for backend in _builtin_backends():
+        lines += [
+            f"#### `{backend.name}`",
+            "",
+            f"{backend.description}. `agent.params`:",
+            "",
+            "| field | type | default | meaning |",
+            "|---|---|---|---|",
+        ]
+        _models(backend.config_model, "agent.params.", lines)
+        lines.append("")
+    lines.pop()
     return "\n".join(lines) + "\n"
+
+
+def _builtin_backends() -> list[Any]:
+    """The backends metricwrap ships (not installed plugins: the reference must not depend on
+    what else is installed); their modules import their libraries lazily."""
+    from .agents.ppo import BACKEND as PPO
+    from .agents.rsl_rl import BACKEND as RSL_RL
+
+    return [PPO, RSL_RL]
 
 
 def render(text: str) -> str:

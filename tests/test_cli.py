@@ -124,3 +124,10 @@ def test_eval_reports_the_saved_policy_on_the_true_metric(tmp_path):
     out = " ".join(proc.stdout.split())
     assert "metric ρ =" in out and "s.e. over 2 sets" in out and "mean ret =" in out
     assert run_cli("eval", str(tmp_path)).returncode == 2  # not a run directory: one line, exit 2
+
+
+def test_check_prints_a_catalog_metric_expressions():
+    proc = run_cli("check", "specs/tiny.yaml", "--episodes", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "components: {ret: 'discounted_sum(reward, gamma)'}" in proc.stdout
+    assert "components: {}" not in proc.stdout
