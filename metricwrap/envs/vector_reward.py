@@ -14,6 +14,7 @@ An env already wrapped in ``LinearReward`` needs nothing more: it puts the same 
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -64,7 +65,11 @@ class VectorRewardInfo(gym.Wrapper):
         self.reward_dim = int(space.shape[0]) if space is not None else None
 
     def step(self, action: Any):
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        with warnings.catch_warnings():
+            # gym.make's passive checker warns once that the reward is not a float: the
+            # vector is what this wrapper exists for, the warning would only confuse
+            warnings.filterwarnings("ignore", message=r".*reward returned by `step\(\)` must be")
+            obs, reward, terminated, truncated, info = self.env.step(action)
         vector = np.asarray(reward, dtype=np.float64).reshape(-1)
         if self.reward_dim is not None and vector.shape != (self.reward_dim,):
             raise ValueError(
