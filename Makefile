@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 SPEC   ?= specs/iroko.yaml
-EXTRAS ?= test,driving,rsl-rl,sweep,emu
+EXTRAS ?= test,driving,rsl-rl,sweep,emu,mo
 
 .PHONY: setup run test check clean
 
