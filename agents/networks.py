@@ -93,16 +93,43 @@ def numpy_forward(
     return x
 
 
+Distribution = Literal["gaussian", "squashed", "beta"]
+
+# Beta samples are kept this far inside (0, 1): float32 rounds draws near the ends onto 0 or 1,
+# where log x or log(1 − x) is infinite.
+_BETA_EPS = 1e-6
+
+
 class Actor(nn.Module):
-    """The policy: a Gaussian with a state-independent learned log-std, or a categorical.
+    """The policy: categorical, or one of three distributions over a Box.
+
+    * ``gaussian`` — u ~ N(μ(s), σ), σ a state-independent learned vector. The agent clips u
+      (or rescales [-1, 1]) onto the bounds; the log-probability is that of u.
+    * ``squashed`` — u ~ N(μ(s), σ), a = low + (tanh u + 1)·(high − low)/2 (SAC's squashing,
+      mapped onto the bounds). Every a lies inside the bounds and the log-probability is that
+      of a, with the change of variables:
+      log π(a) = log N(u; μ, σ) − Σ_i log(1 − tanh² u_i) − Σ_i log((high_i − low_i)/2).
+    * ``beta`` — x ~ Beta(α(s), β(s)) per dimension, α, β = 1 + softplus(·) ≥ 1 (unimodal, as
+      in Chou, Maturana & Scherer 2017), a = low + x·(high − low);
+      log π(a) = Σ_i log Beta(x_i; α_i, β_i) − Σ_i log(high_i − low_i).
+
+    The rollout stores the distribution's own sample (u, or x) — what `log_prob_entropy`
+    takes — so no arctanh of a rounded tanh is ever needed.
+
+    Entropy (the PPO bonus): the Gaussian's and the Beta's are exact (the Beta's plus the
+    constant log-scale of the bounds mapping); the squashed Gaussian has no closed form and
+    reports the entropy of its base N(μ, σ), which differs from the true one by
+    E[log |∂a/∂u|] — the bonus still acts on σ, as it does for the Gaussian.
 
     Args:
         obs_dim: input features (normalised observations).
         act_dim: action dimensions (Box) or number of actions (Discrete).
-        discrete: categorical over `act_dim` actions instead of a Gaussian.
-        hidden_sizes, activation: of the MLP giving the Gaussian mean or the logits.
-        init_log_std: the initial log σ (Gaussian only).
+        discrete: categorical over `act_dim` actions instead of a Box distribution.
+        hidden_sizes, activation: of the MLP giving the mean, the logits or (α, β).
+        init_log_std: the initial log σ (``gaussian`` and ``squashed``).
         generator: the source of the initial weights.
+        distribution: over a Box, see above.
+        low, high: ``(act_dim,)`` finite bounds, needed by ``squashed`` and ``beta``.
     """
 
     def __init__(
@@ -114,34 +141,75 @@ class Actor(nn.Module):
         activation: Activation,
         init_log_std: float,
         generator: torch.Generator,
+        distribution: Distribution = "gaussian",
+        low: np.ndarray | None = None,
+        high: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         self.discrete = discrete
-        self.net = MLP(obs_dim, hidden_sizes, act_dim, activation, 0.01, generator)
-        self.log_std = None if discrete else nn.Parameter(torch.full((act_dim,), init_log_std))
+        self.distribution = None if discrete else distribution
+        bounded = self.distribution in ("squashed", "beta")
+        if bounded and (
+            low is None or high is None or not (np.isfinite(low).all() and np.isfinite(high).all())
+        ):
+            raise ValueError(
+                f"distribution={distribution!r} needs finite action bounds; got low={low!r}, "
+                f"high={high!r} (use distribution='gaussian' for an unbounded Box)"
+            )
+        out_dim = 2 * act_dim if self.distribution == "beta" else act_dim
+        self.net = MLP(obs_dim, hidden_sizes, out_dim, activation, 0.01, generator)
+        with_std = self.distribution in ("gaussian", "squashed")
+        self.log_std = nn.Parameter(torch.full((act_dim,), init_log_std)) if with_std else None
+        if bounded:
+            width = np.asarray(high, np.float64) - np.asarray(low, np.float64)
+            scale = width / 2.0 if self.distribution == "squashed" else width
+            # Σ_i log(scale_i): the bounds mapping's log-Jacobian, a constant
+            self.log_scale = float(np.log(scale).sum())
+        else:
+            self.log_scale = 0.0
 
     def log_prob_entropy(
         self, obs: torch.Tensor, actions: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """log π(a | s) ``(B,)`` and the entropy (``(B,)`` categorical, ``()`` Gaussian).
+        """log π(a | s) ``(B,)`` and the entropy (``(B,)`` categorical and beta, ``()`` else).
 
-        `actions`: ``(B, act_dim)`` float (Gaussian) or ``(B,)`` int64 (categorical).
+        `actions`: the stored samples, ``(B, act_dim)`` float — u for ``gaussian`` and
+        ``squashed``, x ∈ (0, 1) for ``beta`` — or ``(B,)`` int64 (categorical).
         """
         out = self.net(obs)
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             entropy = -(log_p.exp() * log_p).sum(-1)
             return log_p.gather(-1, actions.unsqueeze(-1)).squeeze(-1), entropy
-        # log N(a; μ, σ) = −½((a − μ)/σ)² − log σ − ½ log 2π, summed over action dimensions
+        if self.distribution == "beta":
+            alpha, beta = beta_concentrations(out)
+            # log Beta(x; α, β) = (α−1) log x + (β−1) log(1−x) − log B(α, β)
+            log_norm = torch.lgamma(alpha) + torch.lgamma(beta) - torch.lgamma(alpha + beta)
+            log_density = (
+                (alpha - 1) * torch.log(actions) + (beta - 1) * torch.log1p(-actions) - log_norm
+            )
+            entropy = torch.distributions.Beta(alpha, beta).entropy().sum(-1) + self.log_scale
+            return log_density.sum(-1) - self.log_scale, entropy
+        # log N(u; μ, σ) = −½((u − μ)/σ)² − log σ − ½ log 2π, summed over action dimensions
         z = (actions - out) * torch.exp(-self.log_std)
         log_prob = (-0.5 * z.square() - self.log_std - _LOG_SQRT_2PI).sum(-1)
         entropy = (self.log_std + 0.5 + _LOG_SQRT_2PI).sum()
+        if self.distribution == "squashed":
+            # log(1 − tanh² u) = 2·(log 2 − u − softplus(−2u)), stable for large |u|
+            log_det = 2.0 * (math.log(2.0) - actions - nn.functional.softplus(-2.0 * actions))
+            log_prob = log_prob - log_det.sum(-1) - self.log_scale
         return log_prob, entropy
 
     def snapshot(self) -> NumpyActor:
         """A numpy copy of the current policy for per-step acting."""
         std = None if self.log_std is None else self.log_std.detach().exp().numpy().copy()
-        return NumpyActor(self.net.numpy_params(), std, self.net.activation)
+        return NumpyActor(self.net.numpy_params(), std, self.net.activation, self.distribution)
+
+
+def beta_concentrations(out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(α, β) = 1 + softplus of the two halves of the actor's output ``(B, 2·act_dim)``."""
+    alpha, beta = out.chunk(2, dim=-1)
+    return 1.0 + nn.functional.softplus(alpha), 1.0 + nn.functional.softplus(beta)
 
 
 class NumpyActor:
@@ -152,18 +220,36 @@ class NumpyActor:
         params: list[tuple[np.ndarray, np.ndarray]],
         std: np.ndarray | None,
         activation: Activation,
+        distribution: Distribution | None = "gaussian",
     ) -> None:
         self.params, self.std, self.activation = params, std, activation
+        self.distribution = distribution
+
+    def _concentrations(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        half = out.shape[1] // 2
+        # softplus(y) = log(1 + e^y) = logaddexp(0, y)
+        return 1.0 + np.logaddexp(0.0, out[:, :half]), 1.0 + np.logaddexp(0.0, out[:, half:])
 
     def mode(self, obs: np.ndarray) -> np.ndarray:
-        """The Gaussian mean ``(N, act_dim)`` or the most likely action ``(N,)`` int64."""
+        """The deterministic action's sample: the Gaussian mean μ ``(N, act_dim)`` (u of the
+        squashed one), the Beta mean α/(α + β), or the most likely action ``(N,)`` int64."""
         out = numpy_forward(self.params, obs, self.activation)
-        return out if self.std is not None else out.argmax(axis=1)
+        if self.distribution is None:
+            return out.argmax(axis=1)
+        if self.distribution == "beta":
+            alpha, beta = self._concentrations(out)
+            return (alpha / (alpha + beta)).astype(np.float32)
+        return out
 
-    def sample(self, obs: np.ndarray, draws: np.ndarray) -> np.ndarray:
-        """A sample per row: μ + σ·ε for standard normal `draws` ε ``(N, act_dim)``, or the
+    def sample(self, obs: np.ndarray, draws: np.ndarray | np.random.Generator) -> np.ndarray:
+        """A sample per row: μ + σ·ε for standard normal `draws` ε ``(N, act_dim)``; for a
+        Beta, x ~ Beta(α, β) from the numpy Generator `draws`, kept in [1e-6, 1 − 1e-6]; the
         inverse-CDF draw ``(N,)`` int64 of the categorical for uniform `draws` ``(N,)``."""
         out = numpy_forward(self.params, obs, self.activation)
+        if self.distribution == "beta":
+            alpha, beta = self._concentrations(out)
+            x = draws.beta(alpha, beta)
+            return np.clip(x, _BETA_EPS, 1.0 - _BETA_EPS).astype(np.float32)
         if self.std is not None:
             out += self.std * draws
             return out

@@ -24,10 +24,33 @@ from torch import nn
 from ..data.actions import ActionEncoder
 from ..reward.chain_rule import critic_j_hat
 from .advantage import chain_rule_advantage, gae, paper_advantage
-from .networks import MLP, Actor, NumpyActor
+from .networks import MLP, Actor, Distribution, NumpyActor
 from .normalizer import RunningNormalizer
 from .protocol import Backend, Learned
 from .rollout import Rollout
+
+
+# The policy for finite, asymmetric Box bounds (e.g. Iroko's rates in [0.001, 1]) under
+# ``distribution: auto``; measured in bench/results/bounded_policies.md.
+FINITE_ASYMMETRIC_DEFAULT: Distribution = "gaussian"
+
+
+def resolve_distribution(choice: str, low: np.ndarray, high: np.ndarray) -> Distribution:
+    """``auto`` → ``gaussian`` for infinite or symmetric bounds (MuJoCo's [-1, 1]),
+    `FINITE_ASYMMETRIC_DEFAULT` otherwise; any other choice is kept.
+
+    Example:
+        >>> resolve_distribution("auto", np.full(2, -1.0), np.full(2, 1.0))
+        'gaussian'
+        >>> resolve_distribution("beta", np.full(2, -np.inf), np.full(2, np.inf))
+        'beta'
+    """
+    if choice != "auto":
+        return choice  # type: ignore[return-value]  # the config's Literal has checked it
+    finite = bool(np.isfinite(low).all() and np.isfinite(high).all())
+    if not finite or np.array_equal(low, -high):
+        return "gaussian"
+    return FINITE_ASYMMETRIC_DEFAULT
 
 
 class PPOConfig(pydantic.BaseModel, extra="forbid"):
@@ -59,6 +82,13 @@ class PPOConfig(pydantic.BaseModel, extra="forbid"):
     norm_adv: bool = True
     advantage: Literal["paper", "chain_rule"] = "chain_rule"
     init_log_std: float = 0.0
+    distribution: Literal["auto", "gaussian", "squashed", "beta"] = pydantic.Field(
+        "auto",
+        description="the policy over a Box (agents/networks.py: Actor): gaussian (clipped or "
+        "rescaled onto the bounds), squashed (tanh onto the bounds, exact log-prob) or beta "
+        "(Chou et al. 2017); auto: gaussian for infinite or symmetric bounds, "
+        f"{FINITE_ASYMMETRIC_DEFAULT} for finite asymmetric ones (chosen by measurement)",
+    )
     rescale_actions: bool = pydantic.Field(
         True,
         description="map the Gaussian's [-1, 1] onto finite Box bounds [low, high] (the "
@@ -109,6 +139,12 @@ class PPOAgent:
                 and np.isfinite(self._low).all()
                 and np.isfinite(self._high).all()
             )
+            self.distribution = resolve_distribution(config.distribution, self._low, self._high)
+            if self.distribution != "gaussian" and not np.isfinite([self._low, self._high]).all():
+                raise ValueError(
+                    f"agent.params.distribution: {self.distribution!r} needs finite action "
+                    f"bounds; the action space is {action_space} — use 'gaussian' (or 'auto')"
+                )
         else:
             raise ValueError(
                 f"PPOAgent needs a 1-D Box or a Discrete action space; got {action_space}"
@@ -123,9 +159,12 @@ class PPOAgent:
         self.generator = torch.Generator().manual_seed(seed)
 
         hidden, activation = list(config.hidden_sizes), config.activation
+        box = {} if self.discrete else {
+            "distribution": self.distribution, "low": self._low, "high": self._high
+        }
         self.actor = Actor(
             self.obs_dim, self.act_dim, self.discrete, hidden, activation,
-            float(config.init_log_std), self.generator,
+            float(config.init_log_std), self.generator, **box,
         )  # fmt: skip
         self.critic = MLP(self.obs_dim, hidden, reward_dim, activation, 1.0, self.generator)
         # Two optimisers for the paper's two learning rates (l_a, l_c); fused Adam takes about
@@ -156,14 +195,29 @@ class PPOAgent:
         if deterministic:
             actions = policy.mode(x)
         else:
-            actions = policy.sample(x, self._draws((batch.shape[0],)).numpy())
+            actions = policy.sample(x, self._draws((batch.shape[0],)))
         if not self.discrete:
             actions = self._env_actions(actions)
         return actions[0] if obs.ndim == 1 else actions
 
     def _env_actions(self, actions: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """What the env receives: a = low + (clip(u, -1, 1) + 1)·(high − low)/2 when rescaling,
-        else clip(u, low, high). The log-probability stays that of the unclipped sample u."""
+        """What the env receives from the distribution's samples.
+
+        ``gaussian``: a = low + (clip(u, -1, 1) + 1)·(high − low)/2 when rescaling, else
+        clip(u, low, high); the log-probability stays that of the unclipped sample u.
+        ``squashed``: a = low + (tanh u + 1)·(high − low)/2. ``beta``: a = low + x·(high − low).
+        The last two land inside the bounds and their log-probabilities are those of a.
+        """
+        if self.distribution == "squashed":
+            u = np.tanh(actions, out=out)
+            u += 1.0
+            u *= 0.5 * (self._high - self._low)
+            u += self._low
+            return u
+        if self.distribution == "beta":
+            x = np.multiply(actions, self._high - self._low, out=out)
+            x += self._low
+            return x
         if not self._rescale:
             return np.clip(actions, self._low, self._high, out=out)
         u = np.clip(actions, -1.0, 1.0, out=out)
@@ -178,11 +232,16 @@ class PPOAgent:
             self._snapshot = self.actor.snapshot()
         return self._snapshot
 
-    def _draws(self, shape: tuple[int, ...]) -> torch.Tensor:
-        """Random draws for `NumpyActor.sample`: uniforms (categorical) or normals (Gaussian)."""
+    def _draws(self, shape: tuple[int, ...]) -> np.ndarray | np.random.Generator:
+        """Random draws for `NumpyActor.sample`: uniforms (categorical), normals (Gaussian) or,
+        for a Beta (no fixed number of draws per sample), a numpy Generator seeded from the
+        agent's torch generator."""
         if self.discrete:
-            return torch.rand(shape, generator=self.generator)
-        return torch.randn((*shape, self.act_dim), generator=self.generator)
+            return torch.rand(shape, generator=self.generator).numpy()
+        if self.distribution == "beta":
+            seed = torch.randint(2**62, (1,), generator=self.generator).item()
+            return np.random.default_rng(seed)
+        return torch.randn((*shape, self.act_dim), generator=self.generator).numpy()
 
     def _normalize_numpy(self, obs: np.ndarray) -> np.ndarray:
         return self.obs_normalizer.normalize_numpy(obs) if self.config.norm_obs else obs
@@ -211,10 +270,12 @@ class PPOAgent:
                 f"runner.obs has shape {obs.shape}; the agent expects ({N}, {self.obs_dim})"
             )
         policy = self._numpy_actor()
-        draws = self._draws((T, N)).numpy()
+        draws = self._draws((T, N))
+        per_step = isinstance(draws, np.ndarray)  # a Beta's Generator serves every step
         obs_buf = np.empty((T, N, self.obs_dim), np.float32)
         final_buf = np.zeros((T, N, self.obs_dim), np.float32)
-        action_buf = np.empty(draws.shape, np.int64 if self.discrete else np.float32)
+        shape = (T, N) if self.discrete else (T, N, self.act_dim)
+        action_buf = np.empty(shape, np.int64 if self.discrete else np.float32)
         env_action_buf = action_buf if self.discrete else np.empty_like(action_buf)
         reward_buf = np.empty((T, N), np.float32)
         term_buf, trunc_buf, start_buf = (np.empty((T, N), bool) for _ in range(3))
@@ -225,7 +286,8 @@ class PPOAgent:
         for t in range(T):
             obs_buf[t] = obs
             start_buf[t] = start
-            action_buf[t] = policy.sample(self._normalize_numpy(obs), draws[t])
+            noise = draws[t] if per_step else draws
+            action_buf[t] = policy.sample(self._normalize_numpy(obs), noise)
             if not self.discrete:
                 self._env_actions(action_buf[t], out=env_action_buf[t])
             step = runner.step(env_action_buf[t], phase)

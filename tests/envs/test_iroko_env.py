@@ -176,3 +176,54 @@ def test_bad_actions():
         env.step(np.ones(5))
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.array([1.0, np.nan, 1.0, 1.0]))
+
+
+def test_log_action_mode_sets_rates_on_a_log_scale():
+    env = dumbbell(action_mode="log", omega=0.0)
+    assert env.action_space.low.tolist() == [-1.0] * 4 and env.action_space.high.tolist() == [1.0] * 4
+    env.reset(seed=0)
+    _, reward, _, _, _ = env.step(np.array([-1.0, 0.0, 1.0, 5.0], np.float32))
+    low = env._low
+    # y = −1 → low, 0 → √low, 1 and beyond → full rate
+    np.testing.assert_allclose(env.rates_in_force, [low, np.sqrt(low), 1.0, 1.0], rtol=1e-9)
+    assert reward == pytest.approx(2 * 0.001 - np.std(env.rates_in_force))  # std of the rates
+    _, _, _, _, info = env.step(np.zeros(4, np.float32))
+    # hosts 0 and 1 send; the previous step's rates are in force for this interval
+    assert info["bytes_sent"] == pytest.approx((low + np.sqrt(low)) * 1.25e6 * 0.1)
+
+
+def test_multiplicative_action_mode_scales_the_current_rate():
+    env = dumbbell(action_mode="multiplicative", max_change=2.0)
+    env.reset(seed=0)
+    rates = [env.rates_in_force.copy()]
+    for y in ([1.0, 1.0, 0.0, -1.0], [1.0, 0.5, 0.0, 1.0], [-1.0, -3.0, 1.0, 1.0]):
+        env.step(np.array(y, np.float32))
+        rates.append(env.rates_in_force.copy())
+    low = env._low
+    np.testing.assert_allclose(rates[1], [2 * low, 2 * low, low, low])  # low/2 is clipped up
+    np.testing.assert_allclose(rates[2], [4 * low, 2 * np.sqrt(2) * low, low, 2 * low])
+    np.testing.assert_allclose(rates[3], [2 * low, np.sqrt(2) * low, 2 * low, 4 * low])
+    for _ in range(20):  # doubling from 0.001 reaches full rate in 10 steps and stays there
+        env.step(np.ones(4, np.float32))
+    np.testing.assert_array_equal(env.rates_in_force, 1.0)
+
+
+@pytest.mark.parametrize("mode", ["absolute", "log", "multiplicative"])
+def test_bytes_are_conserved_under_every_action_mode(mode):
+    """Over a fat-tree episode with random actions: sent = delivered + dropped + backlog."""
+    env = IrokoEnv(traffic="stag_prob_0_2_3", episode_s=3.0, action_mode=mode)
+    env.reset(seed=4)
+    env.action_space.seed(5)
+    sent = delivered = dropped = 0.0
+    for _ in range(30):
+        _, _, _, truncated, info = env.step(env.action_space.sample())
+        sent += info["bytes_sent"]
+        delivered += info["bytes_delivered"]
+        dropped += info["bytes_dropped"]
+        rates = env.rates_in_force
+        assert (rates >= env._low).all() and (rates <= 1.0).all()
+    in_network = env.sim.flow_backlog().sum()
+    assert sent > 1e5  # the episode carried traffic
+    assert sent == pytest.approx(delivered + dropped + in_network, rel=1e-9)
+    assert info["backlog_bytes"] == pytest.approx(in_network, rel=1e-9)
+    assert truncated

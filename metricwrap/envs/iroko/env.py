@@ -23,6 +23,18 @@ then, with ``flow_matrix``, ``2H`` zeros and ones: host ``h`` is the source (fir
 destination (next ``H``) of a flow crossing the port (Iroko's flow collector); last the ``H``
 rates in force ``r_t``.
 
+Actions (``action_mode``): what the controller's action says about the next interval's rates.
+Every mode ends in the same per-host rates r ∈ [low, 1] (low = 10 kbit/s ÷ capacity), so the
+simulation, the observation and the reward do not depend on the mode:
+
+* ``absolute`` (Iroko's, the default): Box(low, 1) per host, r_{t+1} = clip(a_t, low, 1).
+* ``log``: Box(-1, 1), the rate on a log scale, r_{t+1} = low^((1 − y)/2) with
+  y = clip(a_t, -1, 1): y = -1 is the lowest rate, 0 is √low (0.032), 1 is full rate. Equal
+  steps in y are equal *ratios* of rate, as congestion controllers reason.
+* ``multiplicative``: Box(-1, 1), a per-interval change of each host's current rate,
+  r_{t+1} = clip(r_t · m^y, low, 1) with m = ``max_change`` (2: y = -1 halves, 1 doubles,
+  0 keeps) — the AIMD family's move, learnt per host from the observation (which shows r_t).
+
 Native reward (Iroko's at the time of the paper; the paper writes it
 Σ_i bw_i/bw_max − ω·(q_i/q_max)² − std):
 
@@ -31,7 +43,8 @@ Native reward (Iroko's at the time of the paper; the paper writes it
 ``rx_h``: bytes/s the switch port facing host ``h`` receives from it (with greedy senders,
 ``r_t[h]`` for a host with flows, 0 otherwise); ``q_p``: backlog at the end of the interval;
 ``P/H`` is Iroko's port weight; ``std`` over all hosts of the (clipped) action just received,
-as Iroko computes it, in fractions of capacity.
+as Iroko computes it, in fractions of capacity (under ``log`` and ``multiplicative``, of the
+rates that action sets).
 """
 
 from __future__ import annotations
@@ -90,6 +103,10 @@ class IrokoConfig(BaseModel):
     )
     flow_matrix: bool = False
     omega: float = Field(1.0, ge=0)
+    action_mode: Literal["absolute", "log", "multiplicative"] = "absolute"
+    max_change: float = Field(
+        2.0, gt=1, le=100, description="multiplicative: the rate's factor per interval at |a| = 1"
+    )
     prop_delay_ms: float = Field(0.05, ge=0)
     render_mode: None = None
 
@@ -170,9 +187,12 @@ class IrokoEnv(gym.Env):
             else float(config.queue_bytes)
         )
         self.num_hosts, self.num_ports = topo.num_hosts, topo.num_ports
-        low = MIN_RATE_BPS / (self.capacity_Bps * 8.0)
-        self.action_space = gym.spaces.Box(low, 1.0, (self.num_hosts,), np.float32)
-        self._low = float(self.action_space.low[0])
+        low = float(np.float32(MIN_RATE_BPS / (self.capacity_Bps * 8.0)))
+        self._low = low
+        if config.action_mode == "absolute":
+            self.action_space = gym.spaces.Box(low, 1.0, (self.num_hosts,), np.float32)
+        else:
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (self.num_hosts,), np.float32)
 
         width = len(config.state_features) + (2 * self.num_hosts if config.flow_matrix else 0)
         self._width = width
@@ -221,6 +241,20 @@ class IrokoEnv(gym.Env):
         info["interval_s"] = config.interval_s
         return self._obs.copy(), info
 
+    def _rates_from_action(self, a: np.ndarray) -> np.ndarray:
+        """The rates ``(H,)`` in force for the next interval, per ``action_mode``."""
+        mode = self.config.action_mode
+        if mode == "absolute":
+            return np.minimum(np.maximum(a, self._low), 1.0)
+        y = np.minimum(np.maximum(a, -1.0), 1.0)
+        if mode == "log":
+            # log r = (1 − y)/2 · log low: linear in y from log low (y = −1) to 0 (y = 1)
+            rates = np.exp(0.5 * (1.0 - y) * np.log(self._low))
+            return np.minimum(np.maximum(rates, self._low), 1.0)  # exp(log low) may round under
+        # multiplicative: r_{t+1} = clip(r_t · m^y, low, 1)
+        rates = self.rates_in_force * np.power(self.config.max_change, y)
+        return np.minimum(np.maximum(rates, self._low), 1.0)
+
     # Dynamics --------------------------------------------------------------------------
     def step(self, action):
         if self.sim is None:
@@ -232,8 +266,8 @@ class IrokoEnv(gym.Env):
             )
         if not np.isfinite(a).all():
             raise ValueError(f"action={a!r} has a NaN or infinite entry; rates must be finite")
-        a = np.minimum(np.maximum(a, self._low), 1.0)
         config, topo = self.config, self.topology
+        a = self._rates_from_action(a)
         interval, rates = config.interval_s, self.rates_in_force
         res = self.sim.step(rates[self.flows[:, 0]] * self._flow_gain, interval, config.substeps)
         self.last_result = res
