@@ -29,7 +29,7 @@ from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
 from metricwrap.plot import plot_runs
 
-SPEC = "specs/iroko.yaml"
+SPEC = "specs/iroko_paper.yaml"
 
 
 class ControllerPolicy:

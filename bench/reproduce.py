@@ -131,12 +131,12 @@ PAPER = "agent.params.advantage=paper"
 # an affine ρ̂ (known_form; ρ is the identity), for which the two estimators are the same
 # function: the study runs Reacher with the paper's quadratic ρ̂. At the paper's Iroko settings
 # no policy moves in 100k steps; iroko-lr3e-4 (actor lr 3e-4, initial σ 0.2) is a regime where
-# it does.
+# it does. (Both on specs/iroko_paper.yaml, the spec these studies ran as specs/iroko.yaml.)
 ESTIMATOR_STUDIES = {
     "reacher": ("reacher", "reacher-polynomial-lr4gpm", ("reward.aggregator.family=polynomial",)),
-    "iroko": ("iroko", "iroko-lr4gpm", ()),
+    "iroko": ("iroko_paper", "iroko-lr4gpm", ()),
     "iroko-lr3e-4": (
-        "iroko",
+        "iroko_paper",
         "iroko-lr3e-4-lr4gpm",
         ("agent.params.learning_rate=0.0003", "agent.params.init_log_std=-1.6"),
     ),

@@ -1,0 +1,120 @@
+"""Iroko (fat-tree) at the tuned settings: which policy over bounded actions, which action
+mode, and LR4GPM against PPO on Iroko's engineered reward — each a list of `metricwrap train`
+runs at equal total env steps (resumable: finished runs are kept).
+
+    .venv/bin/python -m bench.iroko_tuned --study distributions --seeds 3 --steps 60000
+    .venv/bin/python -m bench.iroko_tuned --study main --seeds 3
+
+``distributions``: PPO on the engineered reward in Iroko's own action mode (absolute rates in
+[0.001, 1], finite asymmetric bounds) with each policy of ``agent.params.distribution`` —
+the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
+``main``: ``specs/iroko.yaml`` (what ``make run`` trains) for LR4GPM and for PPO on the
+engineered reward, the constant-rate policies scored with the same protocol beside them.
+Results: ``bench/results/iroko_tuned_<study>.md``; runs under ``bench/runs/iroko_tuned/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from bench.compare import ROOT, Method, header, run_matrix, table
+from metricwrap.envs.iroko import Controller
+from metricwrap.evaluation import evaluate
+from metricwrap.loader import load_spec
+from metricwrap.plan import Plan
+from metricwrap.plot import plot_runs
+
+SPEC = "specs/iroko.yaml"
+PAPER_SPEC = "specs/iroko_paper.yaml"
+# the distribution study: the paper's spec with the actor's learning rate of the tuned one
+DIST_BASE = ("train.method=ppo", "agent.params.learning_rate=0.0003")
+
+
+class ConstantRate(Controller):
+    """Every host at one rate (a state-independent policy)."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+
+    def act(self, env) -> np.ndarray:
+        return np.full(env.num_hosts, self.rate, np.float32)
+
+
+def constant_rate_scores(rates=(0.2, 0.25), seed: int = 777) -> dict[str, tuple[float, float]]:
+    """The paper spec's metric and evaluation protocol, applied to constant rates."""
+    from bench.iroko_compare import ControllerPolicy
+    from metricwrap.data.runner import EnvRunner, StepCounter
+    from metricwrap.envs import make_vector_env
+
+    spec = load_spec(ROOT / PAPER_SPEC, {"env.num_envs": 1})
+    metric = Plan.of(spec).metric
+    out = {}
+    for rate in rates:
+        runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
+        policy = ControllerPolicy(ConstantRate(rate), runner)
+        ev = evaluate(policy, runner, metric, spec.train.eval_sets, "eval", seed)
+        out[f"constant rate {rate}"] = (ev.score, ev.stderr)
+        runner.envs.close()
+    return out
+
+
+def studies() -> dict[str, list[Method]]:
+    return {
+        "distributions": [
+            Method(f"ppo, {d}", PAPER_SPEC, (*DIST_BASE, f"agent.params.distribution={d}"))
+            for d in ("gaussian", "squashed", "beta")
+        ],
+        "main": [
+            Method("lr4gpm", SPEC),
+            Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
+        ],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--study", choices=sorted(studies()), required=True)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=None, help="default: the spec's total_steps")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--last", type=int, default=1, help="mean of the last N evaluations")
+    args = ap.parse_args()
+    methods = studies()[args.study]
+    steps = args.steps or load_spec(ROOT / methods[0].spec).train.total_steps
+    out = ROOT / f"bench/runs/iroko_tuned/{args.study}-{steps // 1000}k"
+    grouped = run_matrix(methods, list(range(args.seeds)), steps, out, args.workers)
+    refs = constant_rate_scores()
+    plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        plot,
+        f"Iroko fat-tree ({args.study}): log(throughput) − log(delay)",
+        labels={r: label for label, runs in grouped.items() for r in runs},
+        references={k: v for k, (v, _) in refs.items()},
+    )
+    command = f".venv/bin/python -m bench.iroko_tuned --study {args.study} --seeds {args.seeds}"
+    command += f" --steps {steps}" if args.steps else ""
+    command += f" --last {args.last}" if args.last != 1 else ""
+    lines = header(f"Iroko fat-tree, tuned settings: the {args.study} study", command)
+    lines += [
+        f"Runs: `{out.relative_to(ROOT)}`. Metric log(Mbit/s) − log(ms), evaluated as the mean "
+        "over 5 sets of n_η = 10 fresh episodes; every env step the method used is counted. "
+        + ("Final = the last evaluation." if args.last == 1 else
+           f"Final = the mean of each run's last {args.last} evaluations."),
+        "",
+        *(f"- `{m.label}`: `{m.spec}` with {', '.join(f'`{s}`' for s in m.sets) or 'no overrides'}"
+          for m in methods),
+        "",
+    ]
+    lines += table(grouped, args.last)
+    lines += ["", "| state-independent policy (same protocol) | metric (± s.e.) |", "|---|---:|"]
+    lines += [f"| {k} | {v:.4f} ± {se:.4f} |" for k, (v, se) in refs.items()]
+    lines += ["", f"![curves]({plot.name})", ""]
+    (ROOT / f"bench/results/iroko_tuned_{args.study}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
