@@ -227,3 +227,12 @@ def test_bytes_are_conserved_under_every_action_mode(mode):
     assert sent == pytest.approx(delivered + dropped + in_network, rel=1e-9)
     assert info["backlog_bytes"] == pytest.approx(in_network, rel=1e-9)
     assert truncated
+
+
+def test_initial_rate_is_where_multiplicative_changes_start():
+    env = dumbbell(action_mode="multiplicative", initial_rate=0.2)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs[-4:], 0.2)
+    _, _, _, _, info = env.step(np.array([-1.0, 1.0, 0.0, 0.0], np.float32))
+    assert info["bytes_sent"] == pytest.approx(2 * 0.2 * 1.25e6 * 0.1)  # r_0 was in force
+    np.testing.assert_allclose(env.rates_in_force, [0.1, 0.4, 0.2, 0.2])

@@ -34,6 +34,7 @@ simulation, the observation and the reward do not depend on the mode:
 * ``multiplicative``: Box(-1, 1), a per-interval change of each host's current rate,
   r_{t+1} = clip(r_t · m^y, low, 1) with m = ``max_change`` (2: y = -1 halves, 1 doubles,
   0 keeps) — the AIMD family's move, learnt per host from the observation (which shows r_t).
+  ``initial_rate`` (default: the lowest rate, as Iroko) sets r_0, where the changes start.
 
 Native reward (Iroko's at the time of the paper; the paper writes it
 Σ_i bw_i/bw_max − ω·(q_i/q_max)² − std):
@@ -106,6 +107,9 @@ class IrokoConfig(BaseModel):
     action_mode: Literal["absolute", "log", "multiplicative"] = "absolute"
     max_change: float = Field(
         2.0, gt=1, le=100, description="multiplicative: the rate's factor per interval at |a| = 1"
+    )
+    initial_rate: float | None = Field(
+        None, gt=0, le=1, description="every host's rate before the first action (None: lowest)"
     )
     prop_delay_ms: float = Field(0.05, ge=0)
     render_mode: None = None
@@ -227,7 +231,8 @@ class IrokoEnv(gym.Env):
         src = flows[:, 0]
         self.host_num_flows = np.bincount(src, minlength=self.num_hosts)  # (H,)
         self._flow_gain = self.capacity_Bps / self.host_num_flows[src]  # (F,) B/s per unit
-        self.rates_in_force = np.full(self.num_hosts, self._low)
+        start = self._low if config.initial_rate is None else max(config.initial_rate, self._low)
+        self.rates_in_force = np.full(self.num_hosts, start)
         self.last_result = None
         self.steps = 0
         self._port_obs[:] = 0.0
