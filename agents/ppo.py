@@ -31,7 +31,9 @@ from .rollout import Rollout
 
 
 # The policy for finite, asymmetric Box bounds (e.g. Iroko's rates in [0.001, 1]) under
-# ``distribution: auto``; measured in bench/results/bounded_policies.md.
+# ``distribution: auto``, by measurement (bench/results/iroko_tuned_distributions.md): on
+# Iroko's absolute rates, PPO with the clipped Gaussian starts and stays ahead of the squashed
+# Gaussian and the Beta, which both start at mid-range rates (0.5 of capacity) that queue.
 FINITE_ASYMMETRIC_DEFAULT: Distribution = "gaussian"
 
 

@@ -8,8 +8,9 @@ runs at equal total env steps (resumable: finished runs are kept).
 ``distributions``: PPO on the engineered reward in Iroko's own action mode (absolute rates in
 [0.001, 1], finite asymmetric bounds) with each policy of ``agent.params.distribution`` —
 the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
-``main``: ``specs/iroko.yaml`` (what ``make run`` trains) for LR4GPM and for PPO on the
-engineered reward, the constant-rate policies scored with the same protocol beside them.
+``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
+engineered reward (ω = 1; ``omega``: ω = 0.25 and 4), the constant-rate policies scored with
+the same protocol beside them.
 Results: ``bench/results/iroko_tuned_<study>.md``; runs under ``bench/runs/iroko_tuned/``.
 """
 
@@ -26,7 +27,7 @@ from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
 from metricwrap.plot import plot_runs
 
-SPEC = "specs/iroko.yaml"
+SPEC = "specs/iroko_log.yaml"
 PAPER_SPEC = "specs/iroko_paper.yaml"
 # the distribution study: the paper's spec with the actor's learning rate of the tuned one
 DIST_BASE = ("train.method=ppo", "agent.params.learning_rate=0.0003")
@@ -69,6 +70,12 @@ def studies() -> dict[str, list[Method]]:
         "main": [
             Method("lr4gpm", SPEC),
             Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
+        ],
+        # the paper takes PPO's best over the engineered reward's queue weight ω
+        "omega": [
+            Method(f"ppo (Iroko's engineered reward, ω={w})", SPEC,
+                   ("train.method=ppo", f"env.kwargs.omega={w}"))  # fmt: skip
+            for w in (0.25, 4.0)
         ],
     }
 

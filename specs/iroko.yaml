@@ -2,10 +2,10 @@
 # metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
 # The metric is the paper's log(throughput) − δ·log(delay), δ = 1 (throughput in Mbit/s over
 # the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
-# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted — the noted
-# changes (the action on a log scale of rate, a small initial σ, a larger actor step) are the
-# tuned settings `make run` trains, found by the probes and runs of bench/results/
-# iroko_tuned_main.md. The paper's column, with Iroko's absolute rates: specs/iroko_paper.yaml.
+# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted: the actor's
+# learning rate and initial σ are the measured ones of `make run` (docs/RESULTS.md, Iroko at
+# the tuned settings). The paper's column itself: specs/iroko_paper.yaml; the same method on
+# log-scale rates: specs/iroko_log.yaml.
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -15,9 +15,6 @@ env:
     interval_s: 0.1
     episode_s: 10.0          # 100 control steps (Iroko plays 60 s; shorter episodes let the
                              # optimistic update evaluate candidates on whole episodes cheaply)
-    action_mode: log         # each host's rate on a log scale, [-1, 1] -> [0.001, 1] (Iroko:
-                             # absolute rates; equal steps are equal ratios, as congestion
-                             # control reasons); every method in a comparison uses this mode
   num_envs: 1
 metric:
   catalog: networking
@@ -40,8 +37,8 @@ outer:
 agent:
   backend: ppo
   params:
-    learning_rate: 0.001         # l_a (the paper: 8e-5, at which no policy moves in 200k steps)
-    critic_learning_rate: 0.003  # l_c (the paper: 8e-4; kept ≤ l_r and ≥ l_a)
+    learning_rate: 0.0003        # l_a (the paper: 8e-5, at which no policy moves in 200k steps)
+    critic_learning_rate: 0.0008 # l_c
     hidden_sizes: [128, 128]
     num_steps: 1024              # n_H
     update_epochs: 5
@@ -50,8 +47,10 @@ agent:
     gae_lambda: 0.98
     clip_coef: 0.2
     ent_coef: 0.0001
-    init_log_std: -1.6           # σ = 0.2 on the log-rate scale (a ×2 spread of rates); at σ = 1
-                                 # hosts' rates spread ×30 and the queues they build dominate
+    init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
+    distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
+    rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
+                                 # metric) rather than at half capacity (−1.1), see bench/results
 train:
-  total_steps: 120000         # make run: 120k env steps (see README for its wall time)
-  eval_every: 20000
+  total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
+  eval_every: 10000

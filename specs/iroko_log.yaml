@@ -1,0 +1,58 @@
+# The data-centre network (a fluid-level simulation of Iroko's fat-tree scenario, see
+# metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
+# The metric is the paper's log(throughput) − δ·log(delay), δ = 1 (throughput in Mbit/s over
+# the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
+# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted — the action
+# on a log scale of rate, a small initial σ, a larger actor step: the best of the log-mode
+# probes listed in docs/RESULTS.md (Iroko at the tuned settings), measured with 3 seeds in
+# bench/results/iroko_tuned_main.md. It learns faster than specs/iroko.yaml early and is less
+# stable. The paper's column, with Iroko's absolute rates: specs/iroko_paper.yaml.
+name: iroko_log
+env:
+  id: metricwrap/Iroko-v0
+  kwargs:
+    topology: fat_tree
+    traffic: stag_prob_0_2_3
+    interval_s: 0.1
+    episode_s: 10.0          # 100 control steps (Iroko plays 60 s; shorter episodes let the
+                             # optimistic update evaluate candidates on whole episodes cheaply)
+    action_mode: log         # each host's rate on a log scale, [-1, 1] -> [0.001, 1] (Iroko:
+                             # absolute rates; equal steps are equal ratios, as congestion
+                             # control reasons); every method in a comparison uses this mode
+  num_envs: 1
+metric:
+  catalog: networking
+  params: {delta: 1.0}
+  set_size: 10               # n_η
+reward:
+  hidden_sizes: [64, 64]     # NET_r
+  learning_rate: 0.003       # l_r
+  updates: 32                # H
+  diversity: {weight: 0.2, distance: l2}   # λ_RD
+outer:
+  batch_sets: 32             # n_B
+  extra_sets: 10             # K
+  candidates: 4              # m (the paper: 16; every candidate evaluation costs n_η episodes)
+  candidate_data: rollout
+  new_trajectories: 10       # n_E
+  replay_capacity: 1024      # n_𝔅
+  initial_trajectories: 64
+  inner_iterations: 4
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.001         # l_a (the paper: 8e-5, at which no policy moves in 200k steps)
+    critic_learning_rate: 0.003  # l_c (the paper: 8e-4; kept ≤ l_r and ≥ l_a)
+    hidden_sizes: [128, 128]
+    num_steps: 1024              # n_H
+    update_epochs: 5
+    minibatch_size: 64
+    gamma: 0.999
+    gae_lambda: 0.98
+    clip_coef: 0.2
+    ent_coef: 0.0001
+    init_log_std: -1.6           # σ = 0.2 on the log-rate scale (a ×2 spread of rates); at σ = 1
+                                 # hosts' rates spread ×30 and the queues they build dominate
+train:
+  total_steps: 120000
+  eval_every: 20000
