@@ -29,7 +29,6 @@ from .normalizer import RunningNormalizer
 from .protocol import Backend, Learned
 from .rollout import Rollout
 
-
 # The policy for finite, asymmetric Box bounds (e.g. Iroko's rates in [0.001, 1]) under
 # ``distribution: auto``, by measurement (bench/results/iroko_tuned_distributions.md): on
 # Iroko's absolute rates, PPO with the clipped Gaussian starts and stays ahead of the squashed
@@ -132,6 +131,7 @@ class PPOAgent:
             raise ValueError(f"PPOAgent needs a 1-D Box observation space; got {observation_space}")
         if isinstance(action_space, gym.spaces.Discrete):
             self.discrete, self.act_dim = True, int(action_space.n)
+            self.distribution = None  # a categorical
         elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
             self.discrete, self.act_dim = False, action_space.shape[0]
             self._low = action_space.low.astype(np.float32)
@@ -161,9 +161,11 @@ class PPOAgent:
         self.generator = torch.Generator().manual_seed(seed)
 
         hidden, activation = list(config.hidden_sizes), config.activation
-        box = {} if self.discrete else {
-            "distribution": self.distribution, "low": self._low, "high": self._high
-        }
+        box = (
+            {}
+            if self.discrete
+            else {"distribution": self.distribution, "low": self._low, "high": self._high}
+        )
         self.actor = Actor(
             self.obs_dim, self.act_dim, self.discrete, hidden, activation,
             float(config.init_log_std), self.generator, **box,

@@ -9,7 +9,7 @@ runs at equal total env steps (resumable: finished runs are kept).
 [0.001, 1], finite asymmetric bounds) with each policy of ``agent.params.distribution`` —
 the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
-engineered reward (ω = 1; ``omega``: ω = 0.25 and 4), the constant-rate policies scored with
+engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
 Results: ``bench/results/iroko_tuned_<study>.md``; runs under ``bench/runs/iroko_tuned/``.
 """
@@ -20,7 +20,7 @@ import argparse
 
 import numpy as np
 
-from bench.compare import ROOT, Method, header, run_matrix, table
+from bench.compare import ROOT, Method, env_steps, final_metrics, header, run_matrix, table
 from metricwrap.envs.iroko import Controller
 from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec
@@ -71,11 +71,15 @@ def studies() -> dict[str, list[Method]]:
             Method("lr4gpm", SPEC),
             Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
         ],
-        # the paper takes PPO's best over the engineered reward's queue weight ω
+        # the paper takes PPO's best over the engineered reward's queue weight ω; ω = 4 (a
+        # heavier queue penalty) is the next value to run
         "omega": [
-            Method(f"ppo (Iroko's engineered reward, ω={w})", SPEC,
-                   ("train.method=ppo", f"env.kwargs.omega={w}"))  # fmt: skip
-            for w in (0.25, 4.0)
+            Method(
+                f"ppo (Iroko's engineered reward, ω={w})",
+                SPEC,
+                ("train.method=ppo", f"env.kwargs.omega={w}"),
+            )  # fmt: skip
+            for w in (0.25,)
         ],
     }
 
@@ -87,11 +91,26 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=None, help="default: the spec's total_steps")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--last", type=int, default=1, help="mean of the last N evaluations")
+    ap.add_argument("--aggregate", action="store_true", help="only tabulate the runs there")
     args = ap.parse_args()
     methods = studies()[args.study]
     steps = args.steps or load_spec(ROOT / methods[0].spec).train.total_steps
     out = ROOT / f"bench/runs/iroko_tuned/{args.study}-{steps // 1000}k"
-    grouped = run_matrix(methods, list(range(args.seeds)), steps, out, args.workers)
+    seeds = list(range(args.seeds))
+    unfinished: list[str] = []
+    if args.aggregate:  # tabulate the finished runs there; list the unfinished ones apart
+        grouped = {}
+        for m in methods:
+            runs = [out / m.label / f"seed{s}" for s in seeds]
+            grouped[m.label] = [r for r in runs if (r / "policy.pt").exists()]
+            unfinished += [
+                f"- unfinished, not in the table: `{m.label}` {r.name}, last evaluation "
+                f"{final_metrics(r):.4f}, {env_steps(r):,} env steps done"
+                for r in runs
+                if (r / "metrics.csv").exists() and not (r / "policy.pt").exists()
+            ]
+    else:
+        grouped = run_matrix(methods, seeds, steps, out, args.workers)
     refs = constant_rate_scores()
     plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
     plot_runs(
@@ -104,18 +123,26 @@ def main() -> None:
     command = f".venv/bin/python -m bench.iroko_tuned --study {args.study} --seeds {args.seeds}"
     command += f" --steps {steps}" if args.steps else ""
     command += f" --last {args.last}" if args.last != 1 else ""
+    command += " --aggregate" if args.aggregate else ""
     lines = header(f"Iroko fat-tree, tuned settings: the {args.study} study", command)
     lines += [
         f"Runs: `{out.relative_to(ROOT)}`. Metric log(Mbit/s) − log(ms), evaluated as the mean "
         "over 5 sets of n_η = 10 fresh episodes; every env step the method used is counted. "
-        + ("Final = the last evaluation." if args.last == 1 else
-           f"Final = the mean of each run's last {args.last} evaluations."),
+        + (
+            "Final = the last evaluation."
+            if args.last == 1
+            else f"Final = the mean of each run's last {args.last} evaluations."
+        ),
         "",
-        *(f"- `{m.label}`: `{m.spec}` with {', '.join(f'`{s}`' for s in m.sets) or 'no overrides'}"
-          for m in methods),
+        *(
+            f"- `{m.label}`: `{m.spec}` with "
+            + (", ".join(f"`{s}`" for s in m.sets) or "no overrides")
+            for m in methods
+        ),
         "",
     ]
     lines += table(grouped, args.last)
+    lines += ["", *unfinished] if unfinished else []
     lines += ["", "| state-independent policy (same protocol) | metric (± s.e.) |", "|---|---:|"]
     lines += [f"| {k} | {v:.4f} ± {se:.4f} |" for k, (v, se) in refs.items()]
     lines += ["", f"![curves]({plot.name})", ""]

@@ -180,7 +180,8 @@ def test_bad_actions():
 
 def test_log_action_mode_sets_rates_on_a_log_scale():
     env = dumbbell(action_mode="log", omega=0.0)
-    assert env.action_space.low.tolist() == [-1.0] * 4 and env.action_space.high.tolist() == [1.0] * 4
+    assert env.action_space.low.tolist() == [-1.0] * 4
+    assert env.action_space.high.tolist() == [1.0] * 4
     env.reset(seed=0)
     _, reward, _, _, _ = env.step(np.array([-1.0, 0.0, 1.0, 5.0], np.float32))
     low = env._low
