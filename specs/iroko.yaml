@@ -2,7 +2,10 @@
 # metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
 # The metric is the paper's log(throughput) − δ·log(delay), δ = 1 (throughput in Mbit/s over
 # the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
-# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted.
+# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted: the actor's
+# learning rate and initial σ are the measured ones of `make run` (docs/RESULTS.md, Iroko at
+# the tuned settings). The paper's column itself: specs/iroko_paper.yaml; the same method on
+# log-scale rates: specs/iroko_log.yaml.
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -34,7 +37,7 @@ outer:
 agent:
   backend: ppo
   params:
-    learning_rate: 0.00008       # l_a
+    learning_rate: 0.0003        # l_a (the paper: 8e-5, at which no policy moves in 200k steps)
     critic_learning_rate: 0.0008 # l_c
     hidden_sizes: [128, 128]
     num_steps: 1024              # n_H
@@ -44,8 +47,10 @@ agent:
     gae_lambda: 0.98
     clip_coef: 0.2
     ent_coef: 0.0001
+    init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
+    distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
     rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
                                  # metric) rather than at half capacity (−1.1), see bench/results
 train:
-  total_steps: 200000
+  total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
   eval_every: 10000
