@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 SPEC   ?= specs/iroko.yaml
-EXTRAS ?= test,driving,rsl-rl,sweep
+EXTRAS ?= test,driving,rsl-rl,sweep,smarts
 
 .PHONY: setup run test check clean
 

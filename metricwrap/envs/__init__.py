@@ -3,6 +3,8 @@
 - ``metricwrap/Iroko-v0``: a fluid-level simulation of Iroko's data-centre scenarios.
 - ``metricwrap/DrivingLoop-v0``: a closed driving loop over highway-env's racetrack
   (needs the optional extra ``metricwrap[driving]``).
+- ``metricwrap/SmartsLoop-v0``: the same kind of loop in SMARTS, the paper's driving platform
+  (needs the optional extra ``metricwrap[smarts]``).
 """
 
 import gymnasium as gym
@@ -12,6 +14,7 @@ from .make import make_vector_env
 for _id, _entry in [
     ("metricwrap/Iroko-v0", "metricwrap.envs.iroko:IrokoEnv"),
     ("metricwrap/DrivingLoop-v0", "metricwrap.envs.driving:DrivingLoopEnv"),
+    ("metricwrap/SmartsLoop-v0", "metricwrap.envs.smarts:SmartsLoopEnv"),
 ]:
     if _id not in gym.registry:
         gym.register(_id, entry_point=_entry)

@@ -1,0 +1,44 @@
+# PPO on an engineered reward written the way DAI-2020 teams wrote theirs (ours, not a team's own, which are not public): progress along the route, lane keeping, a crash / off-road penalty.
+# Evaluated on the DAI-2020 score (see specs/smarts.yaml); the same reward as specs/driving_rg1.yaml.
+name: smarts_rg1
+env:
+  id: metricwrap/SmartsLoop-v0
+  kwargs: {vehicles_count: 3, laps: 1}
+  num_envs: 1
+metric:
+  catalog: driving
+  params: {max_steps: 600}     # B_max: the env's time limit (120 s at 5 Hz)
+  set_size: 5                  # n_η (the paper: 20; every candidate evaluation costs n_η episodes)
+reward:
+  hidden_sizes: [256, 256]     # NET_r
+  learning_rate: 0.0051        # l_r
+  updates: 50                  # H
+  diversity: {weight: 0.43, distance: l2}   # λ_RD
+outer:
+  batch_sets: 64               # n_B
+  extra_sets: 20               # K
+  candidates: 3                # m (the paper: 16; each candidate evaluation costs n_η episodes)
+  candidate_data: rollout
+  new_trajectories: 5          # n_E (the paper: 20; = n_η: the winner's evaluation episodes,
+                               # and the training rollouts' episodes also go to 𝔅)
+  replay_capacity: 2048        # n_𝔅
+  initial_trajectories: 64
+  inner_iterations: 2
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.0001          # l_a
+    critic_learning_rate: 0.0003   # l_c
+    hidden_sizes: [128, 128]
+    num_steps: 2048                # n_H (the paper: 4096)
+    update_epochs: 5
+    minibatch_size: 128
+    gamma: 0.99
+    gae_lambda: 0.99
+    clip_coef: 0.4
+    ent_coef: 0.00001
+train:
+  method: ppo
+  engineered_reward: "info.progress_delta - 0.1 * info.lane_offset - 5 * max(info.crashed, 1 - info.on_road)"
+  total_steps: 300000
+  eval_every: 15000
