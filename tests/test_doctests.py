@@ -29,5 +29,7 @@ def test_docstring_examples_run(name, monkeypatch):
         module = importlib.import_module(name)
     except ImportError as err:  # an optional extra that is not installed
         pytest.skip(str(err))
+    for extra in getattr(module, "__doctest_requires__", ()):  # examples that need an extra
+        pytest.importorskip(extra, reason=f"{name}'s examples need {extra}")
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0

@@ -19,10 +19,14 @@ does not.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import numbers
+import sys
 import warnings
 import weakref
+from collections.abc import Iterator
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -36,11 +40,34 @@ from metricwrap.envs.smarts.loop import LoopMap
 from metricwrap.envs.smarts.observation import SENSE_RANGE, EgoState, Observer
 from metricwrap.envs.smarts.scenario import ensure_built
 
+__doctest_requires__ = ("smarts",)  # tests/test_doctests.py skips the example without it
+
 SECONDS_PER_LAP = 120.0  # default time limit per lap (DrivingLoop-v0's): a lap is about 21 s
 STEP_SECONDS = 0.2  # one env step [s]: 5 decisions per second, as DrivingLoop-v0
 AGENT = "ego"
 # SUMO 1.28 deprecates a TraCI argument SMARTS 2.0.1 passes on every step; harmless.
 DEPRECATION = "Use of deprecated parameter lane"
+
+
+def _has_fileno(stream: Any) -> bool:
+    try:
+        stream.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def _stdio_with_fileno() -> Iterator[None]:
+    """SMARTS silences pybullet by redirecting ``sys.stdout.fileno()``; where the streams are
+    in-memory (doctest, some notebooks and log capturers) it would crash, so SMARTS gets the
+    process's real streams for the duration."""
+    with contextlib.ExitStack() as stack:
+        if not _has_fileno(sys.stdout):
+            stack.enter_context(contextlib.redirect_stdout(sys.__stdout__))
+        if not _has_fileno(sys.stderr):
+            stack.enter_context(contextlib.redirect_stderr(sys.__stderr__))
+        yield
 
 
 def _hiway_env(scenario: str, seed: int) -> Any:
@@ -112,7 +139,7 @@ class SmartsLoopEnv(gym.Env):
         ((25,), (2,), 308.5, 15.0)
         >>> obs, reward, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
         >>> round(info["progress_delta"], 1), info["crashed"], terminated
-        (3.0, False, False)
+        (2.9, False, False)
         >>> env.close()
     """
 
@@ -162,12 +189,14 @@ class SmartsLoopEnv(gym.Env):
         self._hiway: Any = None
         self._finalizer: weakref.finalize | None = None
         self._steps: int | None = None
+        self._ended = False
         self._open()
 
     # ------------------------------------------------------------------------- lifecycle
 
     def _open(self) -> None:
-        self._hiway = _hiway_env(self._scenario, seed=0)
+        with _stdio_with_fileno():
+            self._hiway = _hiway_env(self._scenario, seed=0)
         # Closes SMARTS (and SUMO) if this env is collected or the interpreter exits unclosed.
         self._finalizer = weakref.finalize(self, self._hiway.close)
 
@@ -180,7 +209,7 @@ class SmartsLoopEnv(gym.Env):
     def _call(self, method: str, *args: Any, **kwargs: Any) -> Any:
         """``self._hiway.<method>(...)``; on any exception, close the simulation first."""
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), _stdio_with_fileno():
                 warnings.filterwarnings("ignore", message=DEPRECATION)
                 return getattr(self._hiway, method)(*args, **kwargs)
         except BaseException:
@@ -200,7 +229,7 @@ class SmartsLoopEnv(gym.Env):
         import_smarts("smarts.core").seed(int(self.np_random.integers(2**31)))
         observations, _ = self._call("reset")
         raw = observations[AGENT]
-        self._steps = 0
+        self._steps, self._ended = 0, False
         state = self._observer.state(raw)
         self._tracker.reset(state.x)
         obs = self._observer.observe(raw, state, 0.0)
@@ -209,6 +238,8 @@ class SmartsLoopEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._steps is None:
             raise RuntimeError("SmartsLoopEnv.step() called before reset() (or after close())")
+        if self._ended:  # SMARTS has removed the ego: there is nothing left to step
+            raise RuntimeError("SmartsLoopEnv.step() called after the episode ended; reset()")
         a = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
         # [throttle, brake, steering] for SMARTS, whose positive steering turns right.
         control = np.array([max(a[0], 0.0), max(-a[0], 0.0), -a[1]], dtype=np.float32)
@@ -226,6 +257,7 @@ class SmartsLoopEnv(gym.Env):
             state.crashed or state.off_road or lap_complete or dones.get(AGENT, False)
         )
         truncated = not terminated and self._steps >= self.max_steps
+        self._ended = terminated
         info = self._info(state, progress_delta, lap_complete, env_reward)
         return obs, env_reward, terminated, truncated, info
 

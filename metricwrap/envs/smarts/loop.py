@@ -43,15 +43,17 @@ class LoopMap:
         lanes: number of lanes.
         lane_width: lane width [m].
         speed_limit: the road's speed limit [m/s] (the ego starts at it).
-        vehicles: number of traffic vehicles, spread evenly around the loop, the first one in
-            the ego's lane ahead of it, the others cycling through the lanes.
+        vehicles: number of traffic vehicles, ``L / vehicles`` apart round the loop, the
+            first one ``lead`` metres ahead of the ego in its lane, the others cycling
+            through the lanes.
         traffic_speed: traffic's desired speed as a fraction of the speed limit.
         ego_lane: the ego's start lane (0 = rightmost).
         ego_offset: where the ego's front bumper starts on edge S [m].
+        lead: distance from the ego's start to the first traffic vehicle's [m].
 
     Example:
         >>> loop = LoopMap()
-        >>> round(loop.length, 2), loop.half_road_width, loop.lane_centre(0)
+        >>> round(loop.length, 2), round(loop.half_road_width, 6), loop.lane_centre(0)
         (308.5, 4.8, -3.2)
         >>> x, lat, heading = loop.project(np.array([10.0, 1.0]))
         >>> float(x), float(lat), float(heading)
@@ -67,6 +69,7 @@ class LoopMap:
     traffic_speed: float = 0.6
     ego_lane: int = 1
     ego_offset: float = 5.0
+    lead: float = 30.0
 
     def __post_init__(self) -> None:
         for name in ("straight", "radius", "lane_width", "speed_limit", "traffic_speed"):
@@ -86,6 +89,8 @@ class LoopMap:
                 f"radius must exceed half the road width + 1 m ({self.half_road_width + 1.0}), "
                 f"got {self.radius!r}"
             )
+        if not 0 < self.lead < self.length:
+            raise ValueError(f"lead must be in (0, {self.length}), got {self.lead!r}")
         if not 0 < self.ego_offset < self.straight:
             raise ValueError(f"ego_offset must be in (0, {self.straight}), got {self.ego_offset!r}")
 
@@ -167,11 +172,8 @@ class LoopMap:
         ls, r = self.straight, self.radius
         x = x % self.length
         arc = math.pi * r
-        for edge, start, length in (("S", 0.0, ls), ("E", ls, arc), ("N", ls + arc, ls)):
-            if x < start + length:
-                break
-        else:
-            edge, start, length = "W", 2 * ls + arc, arc
+        segments = [("S", 0.0, ls), ("E", ls, arc), ("N", ls + arc, ls), ("W", 2 * ls + arc, arc)]
+        edge, start, length = next(seg for seg in segments if x < seg[1] + seg[2] or seg[0] == "W")
         # SUMO measures every lane of an edge by the edge's centre-line length, inner and outer
         # alike; the junctions take a few decimetres off each end.
         offset = min(max(x - start, 1.0), length - 2.0)
@@ -196,9 +198,7 @@ class LoopMap:
 
         def arc(cx: float, a0: float) -> str:
             angles = a0 + math.pi * np.arange(ARC_POINTS + 1) / ARC_POINTS
-            return " ".join(
-                f"{cx + r * math.cos(a):.3f},{r + r * math.sin(a):.3f}" for a in angles
-            )
+            return " ".join(f"{cx + r * math.cos(a):.3f},{r + r * math.sin(a):.3f}" for a in angles)
 
         edges = [
             ("S", "sw", "se", None),
@@ -217,12 +217,12 @@ class LoopMap:
         return f"<edges>\n{rows}</edges>\n"
 
     def traffic_starts(self) -> list[tuple[str, int, float]]:
-        """``(edge, lane, offset)`` of each traffic vehicle: evenly spaced ahead of the ego,
-        vehicle k in lane ``(ego_lane + k) % lanes``."""
+        """``(edge, lane, offset)`` of each traffic vehicle: vehicle k at route coordinate
+        ``ego_offset + lead + k L / vehicles``, in lane ``(ego_lane + k) % lanes``."""
         starts = []
         for k in range(self.vehicles):
             lane = (self.ego_lane + k) % self.lanes
-            x = self.ego_offset + self.length * (k + 1) / (self.vehicles + 1)
+            x = self.ego_offset + self.lead + self.length * k / self.vehicles
             edge, offset = self.edge_at(x)
             starts.append((edge, lane, round(offset, 3)))
         return starts
