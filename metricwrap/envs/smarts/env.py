@@ -197,6 +197,12 @@ class SmartsLoopEnv(gym.Env):
     def _open(self) -> None:
         with _stdio_with_fileno():
             self._hiway = _hiway_env(self._scenario, seed=0)
+        # One Scenario object for every reset. HiWayEnvV1 otherwise draws a new one from its
+        # iterator each time, re-reading the road map (with two gc.collect() calls): 0.85 s of
+        # a 1.0 s reset here, against 0.15 s when the object is passed back (measured).
+        from smarts.core.scenario import Scenario
+
+        self._scenario_object = next(Scenario.scenario_variations([self._scenario], [AGENT]))
         # Closes SMARTS (and SUMO) if this env is collected or the interpreter exits unclosed.
         self._finalizer = weakref.finalize(self, self._hiway.close)
 
@@ -227,7 +233,7 @@ class SmartsLoopEnv(gym.Env):
         # SMARTS draws SUMO's seed and its own randomness from Python's global generator:
         # seeding it from ours makes every episode a function of the reset seed.
         import_smarts("smarts.core").seed(int(self.np_random.integers(2**31)))
-        observations, _ = self._call("reset")
+        observations, _ = self._call("reset", options={"scenario": self._scenario_object})
         raw = observations[AGENT]
         self._steps, self._ended = 0, False
         state = self._observer.state(raw)
