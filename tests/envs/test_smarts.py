@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 import types
 from pathlib import Path
 
@@ -354,28 +355,34 @@ CHILD = textwrap.dedent(
 
 
 @needs_smarts
-@pytest.mark.parametrize("how", ["crash", "kill"])
-def test_no_sumo_left_when_the_process_dies_and_no_state_under_home(how, smarts_cache, tmp_path):
+def test_no_sumo_left_when_the_process_dies_and_no_state_under_home(smarts_cache, tmp_path):
     import psutil
 
     home = tmp_path / "home"
     home.mkdir()
     env = {**os.environ, "HOME": str(home), "METRICWRAP_CACHE_DIR": str(smarts_cache)}
-    done = subprocess.run(
-        [sys.executable, "-c", CHILD, how], capture_output=True, text=True, env=env, timeout=120
-    )
-    assert done.returncode == (-9 if how == "kill" else 1), done.stderr
-    pids = [int(p) for p in done.stdout.split()]
-    assert len(pids) == 1
-    deadline = 50
-    while deadline and psutil.pid_exists(pids[0]):
-        try:
-            if psutil.Process(pids[0]).status() == psutil.STATUS_ZOMBIE:
+    children = {  # both at once: each spends most of its few seconds importing
+        how: subprocess.Popen(
+            [sys.executable, "-c", CHILD, how],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        for how in ("crash", "kill")
+    }
+    for how, child in children.items():
+        out, err = child.communicate(timeout=120)
+        assert child.returncode == (-9 if how == "kill" else 1), err
+        (sumo,) = (int(p) for p in out.split())
+        for _ in range(50):  # SUMO exits once its TraCI client is gone (a zombie is gone)
+            try:
+                if psutil.Process(sumo).status() == psutil.STATUS_ZOMBIE:
+                    break
+            except psutil.NoSuchProcess:
                 break
-        except psutil.NoSuchProcess:
-            break
-        deadline -= 1
-        subprocess.run(["sleep", "0.1"])
-    assert deadline, "SUMO outlived its env's process"
+            time.sleep(0.1)
+        else:
+            raise AssertionError(f"SUMO outlived its env's process ({how})")
     assert list(home.iterdir()) == []  # SMARTS wrote nothing under $HOME
     assert (smarts_cache / "smarts" / "user" / "_sumo_run_logs").is_dir()

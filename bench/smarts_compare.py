@@ -1,0 +1,56 @@
+"""The SMARTS loop: `lr4gpm` on the DAI-2020 competition metric vs PPO on SMARTS's default
+reward (distance driven) and PPO on the two engineered rewards RG1/RG2 of the driving loop, at
+equal total env steps (every step counted), through `metricwrap train`.
+
+    METRICWRAP_CACHE_DIR=... nice .venv/bin/python -m bench.smarts_compare --seeds 3 --steps 15000
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bench.compare import ROOT, Method, header, run_matrix, table
+from metricwrap.plot import plot_runs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=15_000)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/smarts")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    methods = [
+        Method("lr4gpm", "specs/smarts.yaml"),
+        Method("ppo_default_reward", "specs/smarts_default_reward.yaml"),
+        Method("ppo_rg1", "specs/smarts_rg1.yaml"),
+        Method("ppo_rg2", "specs/smarts_rg2.yaml"),
+    ]
+    grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
+    plot = ROOT / "bench/results/smarts_comparison.png"
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        plot,
+        "SMARTS loop: DAI-2020 score",
+        labels={r: k for k, runs in grouped.items() for r in runs},
+    )
+    lines = header(
+        "SMARTS loop: LR4GPM vs engineered-reward PPO vs default-reward PPO",
+        f".venv/bin/python -m bench.smarts_compare --seeds {args.seeds} --steps {args.steps}",
+    )
+    lines += [
+        "Metric: 0.4·A·(1 − B/B_max) + 0.1·(1 − C/W_road) + 0.5·D/L_route over sets of "
+        "n_η = 5 fresh episodes (mean over 5 sets); every env step the method used is "
+        "counted. The env is metricwrap/SmartsLoop-v0 (SMARTS 2.0.1, SUMO traffic, our 3-lane "
+        "loop); the specs are the driving loop's with the env swapped (specs/smarts*.yaml).",
+        "",
+    ]
+    lines += table(grouped)
+    lines += ["", f"![curves]({plot.name})", ""]
+    (ROOT / "bench/results/smarts_comparison.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
