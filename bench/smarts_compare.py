@@ -2,7 +2,7 @@
 reward (distance driven) and PPO on the two engineered rewards RG1/RG2 of the driving loop, at
 equal total env steps (every step counted), through `metricwrap train`.
 
-    METRICWRAP_CACHE_DIR=... nice .venv/bin/python -m bench.smarts_compare --seeds 3 --steps 15000
+    METRICWRAP_CACHE_DIR=... nice .venv/bin/python -m bench.smarts_compare --seeds 3 --steps 10000
 """
 
 from __future__ import annotations
@@ -17,15 +17,19 @@ from metricwrap.plot import plot_runs
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=15_000)
+    ap.add_argument("--steps", type=int, default=10_000)
     ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/smarts")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--eval-sets", type=int, default=3)
     args = ap.parse_args()
+    # Fewer evaluation sets than the specs' 5, for every method alike: a driving policy's
+    # evaluation episodes run up to 600 steps at tens of steps/s.
+    sets = (f"train.eval_sets={args.eval_sets}",)
     methods = [
-        Method("lr4gpm", "specs/smarts.yaml"),
-        Method("ppo_default_reward", "specs/smarts_default_reward.yaml"),
-        Method("ppo_rg1", "specs/smarts_rg1.yaml"),
-        Method("ppo_rg2", "specs/smarts_rg2.yaml"),
+        Method("lr4gpm", "specs/smarts.yaml", sets),
+        Method("ppo_default_reward", "specs/smarts_default_reward.yaml", sets),
+        Method("ppo_rg1", "specs/smarts_rg1.yaml", sets),
+        Method("ppo_rg2", "specs/smarts_rg2.yaml", sets),
     ]
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     plot = ROOT / "bench/results/smarts_comparison.png"
@@ -37,13 +41,15 @@ def main() -> None:
     )
     lines = header(
         "SMARTS loop: LR4GPM vs engineered-reward PPO vs default-reward PPO",
-        f".venv/bin/python -m bench.smarts_compare --seeds {args.seeds} --steps {args.steps}",
+        f".venv/bin/python -m bench.smarts_compare --seeds {args.seeds} --steps {args.steps} "
+        f"--eval-sets {args.eval_sets}",
     )
     lines += [
         "Metric: 0.4·A·(1 − B/B_max) + 0.1·(1 − C/W_road) + 0.5·D/L_route over sets of "
-        "n_η = 5 fresh episodes (mean over 5 sets); every env step the method used is "
-        "counted. The env is metricwrap/SmartsLoop-v0 (SMARTS 2.0.1, SUMO traffic, our 3-lane "
-        "loop); the specs are the driving loop's with the env swapped (specs/smarts*.yaml).",
+        f"n_η = 5 fresh episodes (mean over {args.eval_sets} sets); every env step the method "
+        "used is counted. The env is metricwrap/SmartsLoop-v0 (SMARTS 2.0.1, SUMO traffic, "
+        "our 3-lane loop); the specs are the driving loop's with the env swapped "
+        "(specs/smarts*.yaml).",
         "",
     ]
     lines += table(grouped)

@@ -2,9 +2,9 @@
 
 Both in their default configuration (3 traffic vehicles, 1 lap), unwrapped, timed the same way:
 
-- ``driver``: a scripted lane-keeping driver (pure pursuit of the lane centre 5 m ahead, 12 m/s
-  on SMARTS's loop, 8 m/s on highway-env's), so episodes last as in training once a policy
-  drives; resets when an episode ends count;
+- ``driver``: a scripted lane-keeping driver (pure pursuit of the lane centre 5 m ahead, at
+  8 m/s), so episodes last tens to hundreds of steps, as in training once a policy drives
+  (it does not overtake: it ends on the traffic); resets when an episode ends count;
 - ``random``: random actions from a seeded action space (episodes of a few steps: mostly resets);
 - reset alone: the mean time of a ``reset()``.
 
@@ -43,9 +43,9 @@ RESULTS = Path(__file__).parent / "results" / "smarts_speed.md"
 
 
 def smarts_driver(obs: np.ndarray, speed: float) -> np.ndarray:
-    """Pure pursuit of SmartsLoopEnv's lane centre 5 m ahead (obs[4:6]), 12 m/s."""
+    """Pure pursuit of SmartsLoopEnv's lane centre 5 m ahead (obs[4:6]), 8 m/s."""
     steer = 2.0 * math.atan2(float(obs[5]), float(obs[4]))
-    return np.clip(np.array([0.5 * (12.0 - speed), steer], np.float32), -1, 1)
+    return np.clip(np.array([0.5 * (8.0 - speed), steer], np.float32), -1, 1)
 
 
 def driving_driver(obs: np.ndarray, speed: float) -> np.ndarray:
