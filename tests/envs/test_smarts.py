@@ -182,6 +182,22 @@ def drive(env, policy, seed: int, steps: int):
 
 
 @needs_smarts
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"vehicles_count": 31}, "vehicles_count"),
+        ({"laps": 0}, "laps"),
+        ({"max_steps": 0}, "max_steps"),
+    ],
+)
+def test_bad_env_arguments_name_the_argument(kwargs, field):
+    from metricwrap.envs.smarts import SmartsLoopEnv
+
+    with pytest.raises(ValueError, match=f"^{field} must"):
+        SmartsLoopEnv(**kwargs)
+
+
+@needs_smarts
 def test_build_goes_to_the_cache_once(smarts_cache):
     from metricwrap.envs.smarts.scenario import BUILT, ensure_built
 

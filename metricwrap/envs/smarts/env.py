@@ -36,7 +36,7 @@ from gymnasium import spaces
 from metricwrap.envs.driving.route import ProgressTracker
 from metricwrap.envs.smarts.cache import redirect_smarts_user_dir
 from metricwrap.envs.smarts.extra import import_smarts
-from metricwrap.envs.smarts.loop import LoopMap
+from metricwrap.envs.smarts.loop import MAX_VEHICLES, LoopMap
 from metricwrap.envs.smarts.observation import SENSE_RANGE, EgoState, Observer
 from metricwrap.envs.smarts.scenario import ensure_built
 
@@ -155,8 +155,15 @@ class SmartsLoopEnv(gym.Env):
     ) -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (headless SMARTS), got {render_mode!r}")
-        if isinstance(vehicles_count, bool) or not isinstance(vehicles_count, numbers.Integral):
-            raise ValueError(f"vehicles_count must be an integer, got {vehicles_count!r}")
+        if (
+            isinstance(vehicles_count, bool)
+            or not isinstance(vehicles_count, numbers.Integral)
+            or not 0 <= vehicles_count <= MAX_VEHICLES
+        ):
+            raise ValueError(
+                f"vehicles_count must be an integer from 0 to {MAX_VEHICLES}, "
+                f"got {vehicles_count!r}"
+            )
         if (
             isinstance(laps, bool)
             or not isinstance(laps, numbers.Real)

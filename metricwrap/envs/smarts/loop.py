@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_VEHICLES = 30
 ARC_POINTS = 128  # polyline points per half circle in the SUMO map: chord sag r(1 - cos(π/256))
 
 
@@ -78,8 +79,10 @@ class LoopMap:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if not isinstance(self.lanes, int) or not 1 <= self.lanes <= 6:
             raise ValueError(f"lanes must be an integer from 1 to 6, got {self.lanes!r}")
-        if not isinstance(self.vehicles, int) or not 0 <= self.vehicles <= 30:
-            raise ValueError(f"vehicles must be an integer from 0 to 30, got {self.vehicles!r}")
+        if not isinstance(self.vehicles, int) or not 0 <= self.vehicles <= MAX_VEHICLES:
+            raise ValueError(
+                f"vehicles must be an integer from 0 to {MAX_VEHICLES}, got {self.vehicles!r}"
+            )
         if not isinstance(self.ego_lane, int) or not 0 <= self.ego_lane < self.lanes:
             raise ValueError(
                 f"ego_lane must be an integer from 0 to {self.lanes - 1}, got {self.ego_lane!r}"
