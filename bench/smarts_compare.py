@@ -2,7 +2,7 @@
 reward (distance driven) and PPO on the two engineered rewards RG1/RG2 of the driving loop, at
 equal total env steps (every step counted), through `metricwrap train`.
 
-    METRICWRAP_CACHE_DIR=... nice .venv/bin/python -m bench.smarts_compare --seeds 3 --steps 10000
+    METRICWRAP_CACHE_DIR=... nice .venv/bin/python -m bench.smarts_compare --seeds 3 --steps 8000
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from metricwrap.plot import plot_runs
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=10_000)
+    ap.add_argument("--steps", type=int, default=8_000)
     ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/smarts")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--eval-sets", type=int, default=3)
