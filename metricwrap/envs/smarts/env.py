@@ -105,8 +105,9 @@ class SmartsLoopEnv(gym.Env):
     """Drive laps of a closed three-lane loop among SUMO traffic, in SMARTS.
 
     Args:
-        vehicles_count: number of traffic vehicles, 0 to 30, evenly spaced ahead of the ego
-            (the first in its lane), driving at 60 % of the 15 m/s limit. Default 3.
+        vehicles_count: number of traffic vehicles, 0 to 30, evenly spaced round the loop,
+            the first 30 m ahead of the ego in its lane, driving at 60 % of the 15 m/s limit
+            (SUMO's car following and lane changing). Default 3.
         laps: length of the route in laps of the 308.5 m loop, a positive number. Default 1.
         max_steps: time limit in env steps (truncation). Default ``None``: 120 s per lap, 600
             steps for one lap at 5 steps/s (DrivingLoop-v0's).
