@@ -21,6 +21,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/smarts")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--eval-sets", type=int, default=3)
+    ap.add_argument(
+        "--report-only",
+        action="store_true",
+        help="start no run: tabulate the finished ones (with a policy.pt) and say which are not",
+    )
     args = ap.parse_args()
     # Fewer evaluation sets than the specs' 5, for every method alike: a driving policy's
     # evaluation episodes run up to 600 steps at tens of steps/s.
@@ -31,7 +36,19 @@ def main() -> None:
         Method("ppo_rg1", "specs/smarts_rg1.yaml", sets),
         Method("ppo_rg2", "specs/smarts_rg2.yaml", sets),
     ]
-    grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
+    seeds = list(range(args.seeds))
+    missing = []
+    if args.report_only:
+        grouped = {}
+        for m in methods:
+            for seed in seeds:
+                run = args.out / m.label / f"seed{seed}"
+                if (run / "policy.pt").exists():
+                    grouped.setdefault(m.label, []).append(run)
+                else:
+                    missing.append(f"{m.label} seed {seed}")
+    else:
+        grouped = run_matrix(methods, seeds, args.steps, args.out, args.workers)
     plot = ROOT / "bench/results/smarts_comparison.png"
     plot_runs(
         [r for runs in grouped.values() for r in runs],
@@ -53,6 +70,8 @@ def main() -> None:
         "",
     ]
     lines += table(grouped)
+    if missing:
+        lines += ["", "Not finished within the session (not in the table): " + ", ".join(missing)]
     lines += ["", f"![curves]({plot.name})", ""]
     (ROOT / "bench/results/smarts_comparison.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
