@@ -147,7 +147,7 @@ def main() -> None:
         f"{args.repeats} repeats interleaved, median; unwrapped envs, default configurations "
         "(3 traffic vehicles, 1 lap, 5 decisions per second).",
         "",
-        "| env | actions | steps/s (median) | all repeats | mean episode length [steps] |",
+        "| env | actions | steps/s (median) | all repeats | steps per episode begun |",
         "|---|---|---:|---|---:|",
     ]
     for (name, mode), runs in rows.items():
