@@ -1,0 +1,71 @@
+name: smarts_default_reward
+description:
+env:
+  id: metricwrap/SmartsLoop-v0
+  kwargs:
+    vehicles_count: 3
+    laps: 1
+  num_envs: 1
+  vectorization: sync
+  max_episode_steps:
+metric:
+  catalog: driving
+  params:
+    max_steps: 600
+  components: {}
+  aggregator:
+  dim:
+  set_size: 5
+  concave: report
+reward:
+  dim:
+  hidden_sizes:
+  - 256
+  - 256
+  activation: relu
+  learning_rate: 0.0051
+  updates: 50
+  aggregator:
+    family: polynomial
+    degree: 2
+  use_target: true
+  target_rate: 0.1
+  target_mix: 0.5
+  diversity:
+    weight: 0.43
+    distance: l2
+outer:
+  batch_sets: 64
+  extra_sets: 20
+  candidates: 3
+  candidate_data: rollout
+  new_trajectories: 5
+  replay_capacity: 2048
+  initial_trajectories: 64
+  inner_iterations: 2
+  rollout_trajectories: true
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.0001
+    critic_learning_rate: 0.0003
+    hidden_sizes:
+    - 128
+    - 128
+    num_steps: 2048
+    update_epochs: 5
+    minibatch_size: 128
+    gamma: 0.99
+    gae_lambda: 0.99
+    clip_coef: 0.4
+    ent_coef: 1e-05
+train:
+  method: ppo
+  engineered_reward:
+  total_steps: 8000
+  seed: 2
+  eval_every: 15000
+  eval_sets: 3
+  checkpoint_every: 1
+  out: runs
+  torch_threads: 1
