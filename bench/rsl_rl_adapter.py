@@ -108,7 +108,8 @@ def minimal_iterations(agent, env, iterations: int) -> float:
 
 def ours(spec, n: int, iterations: int, learned: bool) -> float:
     plan = Plan.of(spec)
-    runner = EnvRunner(make_vector_env(spec.env, num_envs=n), StepCounter(), None)
+    # the info fields the metric reads, as the trainer records them (none for standard_rl)
+    runner = EnvRunner(make_vector_env(spec.env, num_envs=n), StepCounter(), plan.metric.info_keys)
     runner.reset(0)
     agent = plan.backend.create(
         runner.single_observation_space, runner.single_action_space, 1, plan.agent_config, 0
