@@ -41,6 +41,22 @@ BOUND = 10.0  # clip bound of every feature
 DEFAULT_LOOKAHEAD = (5.0, 10.0, 20.0, 30.0)  # [m]
 
 
+def checked_layout(
+    observed_vehicles: int, lookahead: Sequence[float]
+) -> tuple[int, tuple[float, ...]]:
+    """The observation layout's two knobs, validated (shared by the driving loops' observers).
+
+    Example:
+        >>> checked_layout(3, [5, 10])
+        (3, (5.0, 10.0))
+    """
+    if observed_vehicles < 0:
+        raise ValueError(f"observed_vehicles must be >= 0, got {observed_vehicles!r}")
+    if not lookahead or any(not d > 0 for d in lookahead):
+        raise ValueError(f"lookahead must be positive distances in metres, got {lookahead!r}")
+    return int(observed_vehicles), tuple(float(d) for d in lookahead)
+
+
 class Observer:
     """Builds the observation vector of the ego vehicle.
 
@@ -56,13 +72,8 @@ class Observer:
         observed_vehicles: int = 3,
         lookahead: Sequence[float] = DEFAULT_LOOKAHEAD,
     ) -> None:
-        if observed_vehicles < 0:
-            raise ValueError(f"observed_vehicles must be >= 0, got {observed_vehicles!r}")
-        if not lookahead or any(not d > 0 for d in lookahead):
-            raise ValueError(f"lookahead must be positive distances in metres, got {lookahead!r}")
         self.route = route
-        self.observed_vehicles = int(observed_vehicles)
-        self.lookahead = tuple(float(d) for d in lookahead)
+        self.observed_vehicles, self.lookahead = checked_layout(observed_vehicles, lookahead)
         self.size = 4 + 2 * len(self.lookahead) + 4 * self.observed_vehicles
 
     def space(self) -> spaces.Box:

@@ -36,11 +36,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from metricwrap.envs.driving.observation import BOUND, DEFAULT_LOOKAHEAD, checked_layout
 from metricwrap.envs.smarts.loop import LoopMap
 
 SENSE_RANGE = 50.0  # [m] along-route distance within which other vehicles are observed
-BOUND = 10.0  # clip bound of every feature
-DEFAULT_LOOKAHEAD = (5.0, 10.0, 20.0, 30.0)  # [m]
 
 
 @dataclass(frozen=True)
@@ -77,13 +76,8 @@ class Observer:
         observed_vehicles: int = 3,
         lookahead: Sequence[float] = DEFAULT_LOOKAHEAD,
     ) -> None:
-        if observed_vehicles < 0:
-            raise ValueError(f"observed_vehicles must be >= 0, got {observed_vehicles!r}")
-        if not lookahead or any(not d > 0 for d in lookahead):
-            raise ValueError(f"lookahead must be positive distances in metres, got {lookahead!r}")
         self.loop = loop
-        self.observed_vehicles = int(observed_vehicles)
-        self.lookahead = tuple(float(d) for d in lookahead)
+        self.observed_vehicles, self.lookahead = checked_layout(observed_vehicles, lookahead)
         self.size = 5 + 2 * len(self.lookahead) + 4 * self.observed_vehicles
 
     def space(self) -> spaces.Box:
