@@ -143,6 +143,27 @@ def split_reference(ref: str) -> tuple[str, str] | None:
     return (match["module"], match["attr"]) if match else None
 
 
+class RefusedImport(Exception):
+    """Why ``module:attr`` may not be, or could not be, imported (callers add where)."""
+
+
+def import_trusted(module: str, attr: str) -> Any:
+    """``module.attr``, imported only if the trust rule lets ``module`` be imported (its
+    declaration in ``code:`` was checked when the spec loaded); the one place a reference from
+    a spec is imported.
+
+    Raises:
+        RefusedImport: the rule refuses the module, or the module or attribute is missing.
+    """
+    why = check_module(module, None)
+    if why is not None:
+        raise RefusedImport(why)
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise RefusedImport(f"cannot import {module}:{attr}: {err}") from None
+
+
 def load_spec_function(ref: str) -> Callable[..., Any]:
     """Import ``"package.module:function"`` and return the function, if it may be called.
 
@@ -152,14 +173,10 @@ def load_spec_function(ref: str) -> Callable[..., Any]:
     parts = split_reference(ref)
     if parts is None:
         raise ExprError(f"{ref!r} is not a 'package.module:function' reference")
-    module, attr = parts
-    why = check_module(module, None)
-    if why is not None:
-        raise ExprError(f"user code {ref!r}: {why}")
     try:
-        fn = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as err:
-        raise ExprError(f"cannot import user code {ref!r}: {err}") from None
+        fn = import_trusted(*parts)
+    except RefusedImport as err:
+        raise ExprError(f"user code {ref!r}: {err}") from None
     if not is_spec_function(fn):
         raise ExprError(
             f"user code {ref!r} is not marked as callable from a spec: decorate it with "

@@ -10,7 +10,6 @@ env), after a vector reward has been made Gymnasium-vector-ready
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import gymnasium as gym
@@ -18,7 +17,7 @@ import gymnasium.wrappers
 
 from ..errors import UserError
 from ..spec import WrapperSpec
-from ..trust import GYMNASIUM_WRAPPERS, check_module, split_reference
+from ..trust import GYMNASIUM_WRAPPERS, RefusedImport, import_trusted, split_reference
 
 
 def wrapper_class(wrapper: WrapperSpec, where: str) -> type[gym.Wrapper]:
@@ -33,14 +32,10 @@ def wrapper_class(wrapper: WrapperSpec, where: str) -> type[gym.Wrapper]:
         if wrapper.name not in GYMNASIUM_WRAPPERS:
             raise UserError(f"{where}: {wrapper.name!r} is not a wrapper a spec may name")
         return getattr(gymnasium.wrappers, wrapper.name)
-    module, attr = parts
-    why = check_module(module, None)  # the declaration in code: was checked when loaded
-    if why is not None:
-        raise UserError(f"{where}: {why}")
     try:
-        cls = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as err:
-        raise UserError(f"{where}: cannot import {wrapper.name!r}: {err}") from None
+        cls = import_trusted(*parts)
+    except RefusedImport as err:
+        raise UserError(f"{where}: {err}") from None
     if not (isinstance(cls, type) and issubclass(cls, gym.Wrapper)):
         raise UserError(
             f"{where}: {wrapper.name!r} is not a gymnasium.Wrapper subclass: a spec wraps its "

@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from metricwrap.envs.driving.observation import Observer
-from metricwrap.envs.driving.route import LoopRoute, ProgressTracker
+from metricwrap.envs.driving.route import LoopRoute, ProgressTracker, check_laps
 
 SECONDS_PER_LAP = 120.0  # default time limit per lap: a lap is 361 m, 36 s at 10 m/s
 RENDER_MODES = ("rgb_array", "human")
@@ -124,13 +124,7 @@ class DrivingLoopEnv(gym.Env):
             raise ValueError(
                 f"vehicles_count must be between 0 and {MAX_VEHICLES}, got {vehicles_count!r}"
             )
-        if (
-            isinstance(laps, bool)
-            or not isinstance(laps, numbers.Real)
-            or not math.isfinite(laps)
-            or laps <= 0
-        ):
-            raise ValueError(f"laps must be a finite number > 0 (e.g. 1, 2, 0.25), got {laps!r}")
+        check_laps(laps)
         policy_frequency = _positive_int("policy_frequency", policy_frequency)
         simulation_frequency = _positive_int("simulation_frequency", simulation_frequency)
         if simulation_frequency % policy_frequency:

@@ -24,6 +24,7 @@ highway-env's arcs (below a metre).
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 LaneIndex = tuple[str, str, int]
@@ -181,3 +182,22 @@ class ProgressTracker:
         delta = self._travel - self.progress
         self.progress = self._travel
         return delta
+
+
+def check_laps(laps: Any) -> None:
+    """A loop's episode length in laps must be a finite number > 0 (both driving loops).
+
+    Example:
+        >>> check_laps(0.25)
+        >>> check_laps(0)
+        Traceback (most recent call last):
+        ...
+        ValueError: laps must be a finite number > 0 (e.g. 1, 2, 0.25), got 0
+    """
+    if (
+        isinstance(laps, bool)
+        or not isinstance(laps, numbers.Real)
+        or not math.isfinite(laps)
+        or laps <= 0
+    ):
+        raise ValueError(f"laps must be a finite number > 0 (e.g. 1, 2, 0.25), got {laps!r}")

@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from metricwrap.envs.driving.route import ProgressTracker
+from metricwrap.envs.driving.route import ProgressTracker, check_laps
 from metricwrap.envs.smarts.cache import redirect_smarts_user_dir
 from metricwrap.envs.smarts.extra import import_smarts
 from metricwrap.envs.smarts.loop import MAX_VEHICLES, LoopMap
@@ -165,13 +165,7 @@ class SmartsLoopEnv(gym.Env):
                 f"vehicles_count must be an integer from 0 to {MAX_VEHICLES}, "
                 f"got {vehicles_count!r}"
             )
-        if (
-            isinstance(laps, bool)
-            or not isinstance(laps, numbers.Real)
-            or not math.isfinite(laps)
-            or laps <= 0
-        ):
-            raise ValueError(f"laps must be a finite number > 0 (e.g. 1, 2, 0.25), got {laps!r}")
+        check_laps(laps)
         if max_steps is None:
             max_steps = math.ceil(SECONDS_PER_LAP / STEP_SECONDS * laps)
         if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral):
