@@ -354,5 +354,95 @@ def test_background_refits_train_and_state_waits_for_them(tmp_path):
         pass
     state = env.state_dict()  # waits for a fit in progress
     assert env.online.refits >= 1 and state["refits"] == env.online.refits
-    with pytest.raises(ValueError, match="refit: expected 'sync' or 'background'"):
+    with pytest.raises(ValueError, match="refit: expected 'sync', 'background' or 'process'"):
         wrap(Line(), spec(), refit="later")
+
+
+# ---- refits in a child process (each test spawns one: ~1–2 s of start-up) ---------------------
+
+
+def play_waiting(env, actions, seed=0):
+    """``play``, waiting after each step for a fit in progress: the sync mode's refit points."""
+    out = []
+    for step in steps(env, actions, seed):
+        env.online.wait()
+        out.append(step)
+    return out
+
+
+def assert_same_state(a, b, where="state"):
+    assert type(a) is type(b), where
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            assert_same_state(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same_state(x, y, f"{where}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), where
+    else:
+        assert a == b, where
+
+
+def test_process_refits_equal_sync_refits_and_close_stops_the_child():
+    a = wrap(Line(), spec(), refit_every=2, seed=3)
+    play(a, [0.5, -0.5, 0.25, 1.0, 0.0, 0.5, 0.5])  # 3 episodes, 1 refit
+    b = wrap(Line(first=4), spec(), refit_every=2, seed=99, refit="process")
+    b.load_state_dict(a.state_dict())  # the child's loop becomes a's too
+    acts = [0.1 * k for k in range(20)]
+    ra, rb = play(a, acts, seed=5), play_waiting(b, acts, seed=5)
+    assert a.online.refits == b.online.refits == 5  # 1 pending + 8 more episodes: 4 refits
+    assert [r for _, r, _ in ra] == [r for _, r, _ in rb]  # the fits are sync's, bit for bit
+    np.testing.assert_array_equal(a.online.weights, b.online.weights)
+    np.testing.assert_array_equal(a.online.j_hat, b.online.j_hat)
+    assert a.online.last_fit == b.online.last_fit
+    assert_same_state(a.state_dict(), b.state_dict())  # the parent's mirror of the child
+    worker = b.online._worker
+    b.close()
+    assert not worker.alive and worker.process.exitcode == 0
+    with pytest.raises(metricwrap.RunError, match=r"process was stopped \(the env was closed\)"):
+        play(b, [0.5] * 3)  # the next episode end looks for the child
+
+
+def test_process_refit_switches_the_reward_as_one_object_at_an_episode_end():
+    sync = wrap(Line(), spec(), refit_every=2)
+    env = wrap(Line(), spec(), refit_every=2, refit="process")
+    online = env.online
+    probe = (np.array([[1.0, 7.0]], np.float32), np.array([[0.3]], np.float32))
+    old = (online.vector_rewards(*probe).copy(), online.weights.copy(), online.j_hat.copy())
+    net = [p.clone() for p in online.learner.net.parameters()]
+    play(sync, [0.5] * 5)  # episodes of 2 and 3 steps: the 2nd ends at step 5, a refit point
+    assert sync.online.refits == 1
+    out = iter(steps(env, [0.5] * 7))
+    for _ in range(5):
+        next(out)
+    assert online._worker.pending and online._worker._conn.poll(60)  # the fit is back ...
+    _, r, info = next(out)  # ... but mid-episode the step keeps the old reward, whole
+    assert online.refits == 0 and online.episodes == 2
+    np.testing.assert_array_equal(online.vector_rewards(*probe), old[0])
+    np.testing.assert_array_equal(online.weights, old[1])
+    np.testing.assert_array_equal(online.j_hat, old[2])
+    assert r == float(info["vector_reward"] @ old[1])
+    assert all(torch.equal(p, q) for p, q in zip(online.learner.net.parameters(), net))
+    next(out)  # the 3rd episode ends: the fit is taken in, reward, w and Ĵ together
+    assert online.refits == 1 and online.episodes == 3
+    np.testing.assert_array_equal(online.vector_rewards(*probe), sync.online.vector_rewards(*probe))
+    np.testing.assert_array_equal(online.weights, sync.online.weights)
+    np.testing.assert_array_equal(online.j_hat, sync.online.j_hat)
+    assert not np.array_equal(online.vector_rewards(*probe), old[0])
+    env.close()
+
+
+def test_a_killed_reward_fit_process_raises_a_clear_error():
+    import os
+    import signal
+
+    env = wrap(Line(), spec(), refit_every=2, refit="process")
+    process = env.online._worker.process
+    os.kill(process.pid, signal.SIGKILL)
+    process.join(30)
+    with pytest.raises(metricwrap.RunError, match=r"stopped unexpectedly \(exit code -9\)"):
+        play(env, [0.5] * 2)  # the first episode end looks for the child
+    env.close()  # nothing left to stop: no error

@@ -47,9 +47,10 @@ def wrap(
             ``spec.outer.new_trajectories``).
         seed: seeds the reward network's initial weights and the sampling of sets.
         refit: ``"sync"`` (deterministic; the refit runs inside the step that finishes the
-            k-th episode) or ``"background"`` (a thread fits on a frozen copy of the buffer
-            while the caller keeps stepping with the previous reward; see
-            :class:`OnlineReward`).
+            k-th episode), ``"background"`` (a thread fits on a frozen copy of the buffer
+            while the caller keeps stepping with the previous reward) or ``"process"`` (the
+            same in a child process, off this process's GIL; ``env.close()`` stops it); see
+            :class:`OnlineReward`.
     """
     if isinstance(spec, (str, Path)):
         if not Path(spec).is_file():

@@ -108,3 +108,8 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
         """The info fields ν reads, shaped as a one-env vector info."""
         keys = info if self._info_keys is None else self._info_keys
         return {k: (info[k],) for k in keys if k in info}
+
+    def close(self) -> None:
+        """Close the env (and, under ``refit="process"``, stop the reward-fit process)."""
+        self.online.close()
+        super().close()

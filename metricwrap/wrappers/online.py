@@ -40,8 +40,11 @@ from ..reward.chain_rule import rho_gradient
 from ..reward.loop import RewardLoop
 from ..reward.network import NumpyReward
 from ..spec import Spec
+from .worker import FitWorker, from_bytes
 
-Refit = Literal["sync", "background"]
+Refit = Literal["sync", "background", "process"]
+REFITS = ("sync", "background", "process")
+POLL_EVERY = 32  # process mode: steps between two looks at the child's pipe (and at episode ends)
 
 
 class _Current(NamedTuple):
@@ -69,7 +72,14 @@ class OnlineReward:
             the caller keeps stepping with the previous reward, which is replaced as one
             object when the fit is done; a refit point reached while a fit runs waits for the
             first episode to finish after it. Which step sees the new reward then depends on
-            timing: not deterministic.
+            timing: not deterministic. ``"process"``: the same, the fit in a child process
+            (:mod:`.worker`: spawned, one torch thread, its own copy of 𝔅 fed with the new
+            episodes at each refit point), so that its Python work does not hold this
+            process's GIL; the new reward is looked for at episode ends and every
+            ``POLL_EVERY`` steps, and a failed or killed child raises RunError there.
+            :meth:`wait` blocks until a fit in progress is back; :meth:`close` (the wrappers'
+            ``env.close()``) stops the child. Given the same refit points (e.g. ``wait()``
+            after each), rewards, weights and state are the synchronous mode's exactly.
 
     Example:
         >>> import gymnasium as gym, numpy as np
@@ -94,8 +104,8 @@ class OnlineReward:
         seed: int = 0,
         refit: Refit = "sync",
     ):
-        if refit not in ("sync", "background"):
-            raise ValueError(f"refit: expected 'sync' or 'background'; got {refit!r}")
+        if refit not in REFITS:
+            raise ValueError(f"refit: expected 'sync', 'background' or 'process'; got {refit!r}")
         if not isinstance(spec, Spec):
             raise TypeError(f"spec: expected a metricwrap Spec; got {type(spec).__name__}")
         if refit_every is not None and (not isinstance(refit_every, int) or refit_every < 1):
@@ -125,6 +135,11 @@ class OnlineReward:
             np.full(self.dim, 1.0 / self.dim, dtype=np.float32),
             np.zeros(self.dim, dtype=np.float32),
         )
+        self._worker: FitWorker | None = None
+        self._unsent: list[Trajectory] = []  # process mode: episodes the child has not got
+        self._countdown = POLL_EVERY
+        if refit == "process":
+            self._worker = FitWorker(spec, observation_space, action_space, self.refit_every, seed)
 
     @property
     def weights(self) -> np.ndarray:
@@ -149,6 +164,10 @@ class OnlineReward:
     def rewards(self, obs: np.ndarray, actions: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(vector rewards (B, D'), scalar rewards w · r (B,))`` from one consistent reward
         (the per-step path of the wrappers)."""
+        if self._worker is not None:
+            self._countdown -= 1
+            if self._countdown <= 0:
+                self._poll()
         current = self._current  # read once: a background refit replaces it as a whole
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
         vec = current.reward(obs, self.loop.encoder.encode(actions).reshape(len(obs), -1))
@@ -170,6 +189,9 @@ class OnlineReward:
         self.loop.add(trajectories, observe=False)
         self.episodes += len(trajectories)
         self.pending += len(trajectories)
+        if self._worker is not None:
+            self._unsent += trajectories
+            self._poll()
         if self.pending < self.refit_every:
             return False
         self._refit_point()
@@ -184,13 +206,17 @@ class OnlineReward:
         return self.buffer.nus[self.loop.recent(count)]
 
     def _refit_point(self) -> None:
-        if self._fit_thread is not None:
-            if self._fit_thread.is_alive():
-                return  # a background fit still runs: this refit point waits for an episode
-            self.wait()
+        if self._fitting():
+            return  # a background fit still runs: this refit point waits for an episode
+        self.wait()
         self.loop.observe()
         self.pending = 0
-        if len(self.buffer) < self.metric.set_size:
+        fit = len(self.buffer) >= self.metric.set_size
+        if self._worker is not None:  # the child takes the episodes in as this loop did
+            self._worker.refit(self._unsent, fit)
+            self._unsent = []
+            return
+        if not fit:
             return
         if self.refit == "sync":
             self._fit(self.buffer)
@@ -207,6 +233,30 @@ class OnlineReward:
         self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
         self.refits += 1
 
+    def _fitting(self) -> bool:
+        """Whether a background fit (thread or process) is still running."""
+        if self._worker is not None:
+            self._poll()
+            return self._worker.pending
+        return self._fit_thread is not None and self._fit_thread.is_alive()
+
+    def _poll(self) -> None:
+        """Process mode: take a finished fit in, if its answer is there (never waits)."""
+        self._countdown = POLL_EVERY
+        answer = self._worker.poll()
+        if answer is not None:
+            self._take(answer)
+
+    def _take(self, answer: tuple) -> None:
+        """Mirror the child's fit (learner, set-sampling rng), then publish its reward, Ĵ and w
+        as one object."""
+        learner, rng, j_hat, weights, stats = answer
+        self.learner.load_state_dict(from_bytes(learner))
+        self.loop.rng.bit_generator.state = rng
+        self.last_fit = stats
+        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
+        self.refits += 1
+
     def _background_fit(self, buffer: Any) -> None:
         try:
             self._fit(buffer)
@@ -215,6 +265,11 @@ class OnlineReward:
 
     def wait(self) -> None:
         """Wait for a background refit to finish (and raise its error, if it failed)."""
+        if self._worker is not None:
+            answer = self._worker.wait()
+            if answer is not None:
+                self._take(answer)
+            return
         if self._fit_thread is not None:
             self._fit_thread.join()
             self._fit_thread = None
@@ -228,6 +283,20 @@ class OnlineReward:
         self.wait()
         self.learner._numpy = None
         self._current = self._current._replace(reward=self.learner.numpy_rewards())
+        self._push()
+
+    def close(self) -> None:
+        """Process mode: stop the child (a fit in progress is dropped; later refits raise
+        RunError). The other modes have nothing to stop."""
+        if self._worker is not None:
+            self._worker.close()
+
+    def _push(self) -> None:
+        """Process mode: make the child's loop this one's (after a load or a change by hand).
+        The episodes not yet sent are in the state's 𝔅: the child gets them there."""
+        if self._worker is not None:
+            self._worker.load(self.state_dict())
+            self._unsent = []
 
     def update_weights(self) -> None:
         """Recompute Ĵ = mean R(η) over the n_η·k most recent trajectories and w = ∇ρ̂(Ĵ)
@@ -289,6 +358,7 @@ class OnlineReward:
             state["weights"].numpy().copy(),
             state["j_hat"].numpy().copy(),
         )
+        self._push()
 
     def save(self, path: str | Path) -> None:
         """``torch.save(self.state_dict(), path)``."""

@@ -113,3 +113,8 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
         out["_env_reward"] = np.ones(self.num_envs, dtype=bool)
         reward = vec if self.vector else scalar.astype(np.float64)
         return obs, reward, terminated, truncated, out
+
+    def close(self, **kwargs: Any) -> Any:
+        """Close the envs (and, under ``refit="process"``, stop the reward-fit process)."""
+        self.online.close()
+        return super().close(**kwargs)

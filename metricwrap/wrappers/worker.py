@@ -1,0 +1,292 @@
+"""The reward fit in a child process: the ``refit="process"`` mode of the wrappers.
+
+A refit is r_ψ's and ρ̂_ξ's H gradient steps on small tensors: mostly Python and torch's
+dispatcher, holding the GIL. In a thread (``refit="background"``) it competes with the caller's
+own Python loop (SB3's); in a child process it runs on the other core beside it.
+
+The child owns a :class:`~metricwrap.wrappers.online.OnlineReward` of its own, built from the
+same spec, spaces and seed as the parent's (hence the same initial r_ψ), which it only ever
+refits synchronously. Messages on one pipe, in order:
+
+- parent → child ``("refit", episodes, fit)`` at a refit point: the finished episodes since the
+  previous refit point (with their ν, computed once by the parent), which enter the child's 𝔅
+  and r_ψ's input statistics exactly as they enter the parent's; if ``fit`` (𝔅 holds at least
+  n_η trajectories) r_ψ and ρ̂_ξ are refitted and w = ∇ρ̂(Ĵ), Ĵ recomputed, then the child answers
+  ``("fit", learner state, rng state, Ĵ, w, fit statistics)``;
+- parent → child ``("load", state)`` (the parent loaded a state, or changed its nets by hand)
+  and ``("close",)``;
+- child → parent ``("error", message, is_run_error)`` when a fit failed (the child then exits).
+
+The parent keeps a mirror of the learner and of 𝔅 (its own loop: ν, ``recent_nus``,
+``state_dict``) and loads the child's learner state when a fit comes back, so that its state is
+the synchronous mode's given the same refit points. Torch states cross the pipe as
+``torch.save`` bytes (torch's own pickling of tensors would go through shared memory).
+
+The child is started with multiprocessing's ``spawn`` context (never a fork of a process holding
+torch's threads), runs torch on one thread, is a daemon (stopped when the parent exits), and
+returns when the parent's end of the pipe closes (the parent died), so it never outlives it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import multiprocessing
+import os
+import sys
+import traceback
+import weakref
+from typing import Any, NoReturn
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ..errors import RunError
+from ..spec import Spec
+
+HINT = (
+    "the child is started with multiprocessing's spawn: a script that starts training at top "
+    "level needs `if __name__ == '__main__':`"
+)
+
+
+def to_bytes(state: Any) -> bytes:
+    """A state with tensors as ``torch.save`` bytes (loads with ``weights_only=True``).
+
+    Example:
+        >>> from_bytes(to_bytes({"w": torch.ones(2), "n": 3}))
+        {'w': tensor([1., 1.]), 'n': 3}
+    """
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    return buf.getvalue()
+
+
+def from_bytes(blob: bytes) -> Any:
+    return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+
+
+def portable(spec: Spec) -> Spec:
+    """``spec`` without its resolved plan (compiled ν and ρ, backend objects: not picklable);
+    the child resolves it again (:meth:`metricwrap.plan.Plan.of`).
+
+    Example:
+        >>> import pickle
+        >>> from metricwrap.loader import load_spec
+        >>> from metricwrap.plan import Plan
+        >>> spec = load_spec("specs/reacher.yaml")
+        >>> again = pickle.loads(pickle.dumps(portable(spec)))
+        >>> again.model_dump() == spec.model_dump(), Plan.of(again).reward == Plan.of(spec).reward
+        (True, True)
+    """
+    copy = spec.model_copy()
+    copy._plan = None
+    copy._source = None
+    return copy
+
+
+class FitWorker:
+    """The parent's handle on the child process that refits the reward.
+
+    Args:
+        spec, observation_space, action_space, refit_every, seed: those of the parent's
+            :class:`~metricwrap.wrappers.online.OnlineReward`; the child builds its own from
+            them.
+
+    ``pending`` says whether a fit was asked for and its answer not yet received.
+    """
+
+    def __init__(
+        self,
+        spec: Spec,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        refit_every: int,
+        seed: int,
+    ):
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        args = (child, portable(spec), observation_space, action_space, refit_every, seed)
+        self.process = ctx.Process(
+            target=serve, args=args, daemon=True, name="metricwrap-reward-fit"
+        )
+        try:
+            self.process.start()
+        except Exception as err:  # pickling the spec or the spaces, starting the interpreter
+            self._conn.close()
+            raise RunError(
+                f"refit='process': could not start the reward-fit process ({err}); "
+                "use refit='sync' or 'background'"
+            ) from err
+        finally:
+            child.close()  # the child's end lives in the child only: its exit closes the pipe
+        self.pending = False
+        self._error: str | None = None  # why the worker cannot be used any more
+        self._finalizer = weakref.finalize(self, _stop, self.process, self._conn)
+
+    def refit(self, episodes: list, fit: bool) -> None:
+        """Send a refit point's new episodes; ``fit``: refit after taking them in."""
+        self._send(("refit", episodes, fit))
+        self.pending = fit
+
+    def load(self, state: dict) -> None:
+        """Make the child's reward loop ``state`` (an ``OnlineReward.state_dict()``)."""
+        self._send(("load", to_bytes(state)))
+
+    def poll(self) -> tuple | None:
+        """The answer of a finished fit, if one is there; never waits. Raises RunError if the
+        child failed or stopped."""
+        self._check()
+        try:
+            ready = self._conn.poll()
+        except (OSError, ValueError):
+            ready = True  # a broken pipe: receiving says why
+        return self._receive() if ready else None
+
+    def wait(self) -> tuple | None:
+        """Block until the pending fit's answer is back (None if none is pending: then a
+        stopped child is no error, so that the parent's state can still be saved)."""
+        return self._receive() if self.pending else None
+
+    def close(self, why: str = "the env was closed") -> None:
+        """Stop the child (a fit in progress is dropped)."""
+        if self._error is None:
+            self._error = f"refit='process': the reward-fit process was stopped ({why})"
+        self._finalizer()
+
+    @property
+    def alive(self) -> bool:
+        return self.process.is_alive()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise RunError(self._error)
+
+    def _send(self, message: tuple) -> None:
+        self._check()
+        try:
+            self._conn.send(message)
+        except (OSError, ValueError):
+            self._fail(self._stopped())
+
+    def _receive(self) -> tuple:
+        try:
+            kind, *body = self._conn.recv()
+        except (EOFError, OSError, ValueError):
+            self._fail(self._stopped())
+        if kind == "error":
+            message, is_run_error = body
+            self._fail(
+                message if is_run_error else f"refit='process': the reward fit failed: {message}"
+            )
+        self.pending = False
+        return tuple(body)
+
+    def _stopped(self) -> str:
+        self.process.join(timeout=1.0)
+        code = self.process.exitcode
+        how = "is still running" if code is None else f"exit code {code}"
+        return f"refit='process': the reward-fit process stopped unexpectedly ({how}); {HINT}"
+
+    def _fail(self, message: str) -> NoReturn:
+        self._error = message
+        self.pending = False
+        self._finalizer()
+        raise RunError(message)
+
+
+def _stop(process: multiprocessing.process.BaseProcess, conn: Any) -> None:
+    try:
+        conn.send(("close",))
+    except (OSError, ValueError):
+        pass
+    conn.close()  # a child blocked sending an answer gets a broken pipe and returns
+    process.join(timeout=5.0)
+    if process.is_alive():
+        process.terminate()
+        process.join(timeout=1.0)
+
+
+def serve(
+    conn: Any,
+    spec: Spec,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    refit_every: int,
+    seed: int,
+) -> None:
+    """The child's main: :func:`_serve`, then an immediate exit (nothing to flush or save; an
+    interpreter tear-down with torch loaded takes seconds on a loaded machine)."""
+    code = 0
+    try:
+        _serve(conn, spec, observation_space, action_space, refit_every, seed)
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _serve(
+    conn: Any,
+    spec: Spec,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    refit_every: int,
+    seed: int,
+) -> None:
+    """The child's loop (see the module docstring); returns when the parent closes or dies."""
+    torch.set_num_threads(1)
+    from .online import OnlineReward
+
+    try:
+        online = OnlineReward(
+            spec, observation_space, action_space, refit_every=refit_every, seed=seed
+        )
+    except Exception as err:
+        with contextlib.suppress(OSError, ValueError):
+            conn.send(("error", "".join(traceback.format_exception(err)), False))
+        return
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        kind = message[0]
+        if kind == "close":
+            return
+        try:
+            if kind == "refit":
+                _, episodes, fit = message
+                online.loop.add(episodes, observe=False)
+                online.loop.observe()
+                if not fit:
+                    continue
+                online._fit(online.buffer)
+                state = online.loop.state_dict()
+                answer = (
+                    "fit",
+                    to_bytes(state["reward"]),
+                    state["rng"],
+                    np.array(online.j_hat),
+                    np.array(online.weights),
+                    online.last_fit,
+                )
+            elif kind == "load":
+                online.load_state_dict(from_bytes(message[1]))
+                continue
+            else:
+                raise ValueError(f"unknown message {kind!r}")
+        except RunError as err:
+            answer = ("error", str(err), True)
+        except Exception as err:
+            answer = ("error", "".join(traceback.format_exception(err)), False)
+        try:
+            conn.send(answer)
+        except (OSError, ValueError):
+            return
+        if answer[0] == "error":
+            return
