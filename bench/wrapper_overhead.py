@@ -3,8 +3,11 @@
 Run from the repository root:
 
     .venv/bin/python bench/wrapper_overhead.py [--part step|sb3|all] [--repeats 3]
+        [--sb3-steps 20480] [--modes sync,background,process] [--envs Reacher-v5,Hopper-v5]
+        [--out FILE]
 
-Writes ``bench/results/wrapper_overhead.md``.
+Writes ``bench/results/wrapper_overhead.md`` (``--part all``), else
+``bench/results/wrapper_overhead_<part>.md``, or ``--out``.
 
 - ``step``: µs per env step of the raw env and of the same env wrapped (``MetricReward``, refits
   off: the per-step path alone), on the same random action sequence, raw and wrapped
@@ -14,14 +17,18 @@ Writes ``bench/results/wrapper_overhead.md``.
 - ``sb3``: wall time of SB3 PPO (default hyperparameters, 1 env) for the same env steps on the
   raw env and on the wrapped env with the specs' reward settings (specs/reacher.yaml,
   specs/hopper.yaml: their refit schedule, reward net and updates), with the refits
-  synchronous (deterministic, the default) and in a background thread; paired ratios over
-  ``--repeats`` interleaved repeats.
+  synchronous (deterministic, the default), in a background thread and in a child process;
+  paired ratios over ``--repeats`` interleaved repeats (raw, then each mode, per repeat), with
+  the refits each mode did (a background fit that outlasts k episodes delays the next refit
+  point). The machine's load average at the start is written in the header: on 2 cores a
+  background fit needs the second core free.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import statistics
 import sys
 import time
@@ -40,7 +47,8 @@ from metricwrap.loader import load_spec, load_spec_text  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "wrapper_overhead.md"
 STEP_ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
-SB3_ENVS = [("Reacher-v5", "specs/reacher.yaml"), ("Hopper-v5", "specs/hopper.yaml")]
+SB3_ENVS = {"Reacher-v5": "specs/reacher.yaml", "Hopper-v5": "specs/hopper.yaml"}
+MODES = ("sync", "background", "process")
 MEASURED = ("metricwrap/wrappers", "metricwrap/reward", "metricwrap/data")
 
 SPEC = """\
@@ -134,7 +142,9 @@ def profile_part() -> list[str]:
     return lines
 
 
-def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> float:
+def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> tuple[float, int]:
+    """(wall seconds of ``model.learn(steps)``, refits done); the wrapped env is closed after
+    (under ``refit="process"`` that stops the child, started with the wrapper)."""
     from stable_baselines3 import PPO
 
     env = gym.make(env_id)
@@ -143,33 +153,42 @@ def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> float
     model = PPO("MlpPolicy", env, seed=0, device="cpu")
     t0 = time.perf_counter()
     model.learn(steps)
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    refits = env.online.refits if spec_path is not None else 0
+    env.close()
+    return seconds, refits
 
 
-def sb3_part(repeats: int, steps: int) -> list[str]:
+def sb3_part(repeats: int, steps: int, modes: list[str], envs: list[str]) -> list[str]:
+    head = "".join(f" {m} s | ratio | refits |" for m in modes)
     lines = [
         "## SB3 PPO, wall time for the same env steps",
         "",
         f"{steps:,} env steps per run, SB3 PPO defaults (n_steps 2048, 1 env), specs' reward "
-        "settings; ratio = wrapped / raw, median of paired repeats.",
+        "settings; per refit mode the wall time (median), the ratio wrapped / raw (median of "
+        f"{repeats} paired, interleaved repeats) and the refits done (median). Target ≤ 1.3×.",
         "",
-        "| env | raw s | wrapped, sync refits s | ratio | wrapped, background refits s | ratio "
-        "| target |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        f"| env | raw s |{head}",
+        "|---|---:|" + "---:|---:|---:|" * len(modes),
     ]
-    for env_id, spec_path in SB3_ENVS:
-        raw, sync, bg = [], [], []
+    for env_id in envs:
+        raw: list[float] = []
+        runs: dict[str, list[tuple[float, int]]] = {m: [] for m in modes}
         for _ in range(repeats):
-            raw.append(sb3_run(env_id, None, steps, "sync"))
-            sync.append(sb3_run(env_id, spec_path, steps, "sync"))
-            bg.append(sb3_run(env_id, spec_path, steps, "background"))
-        rs = statistics.median(s / r for s, r in zip(sync, raw))
-        rb = statistics.median(b / r for b, r in zip(bg, raw))
-        lines.append(
-            f"| {env_id} | {statistics.median(raw):.1f} | {statistics.median(sync):.1f} | "
-            f"{rs:.2f} | {statistics.median(bg):.1f} | {rb:.2f} | ≤ 1.3× |"
-        )
-        print(lines[-1], flush=True)
+            raw.append(sb3_run(env_id, None, steps, "sync")[0])
+            for m in modes:
+                runs[m].append(sb3_run(env_id, SB3_ENVS[env_id], steps, m))
+        row = f"| {env_id} | {statistics.median(raw):.1f} |"
+        for m in modes:
+            seconds = [s for s, _ in runs[m]]
+            ratio = statistics.median(s / r for s, r in zip(seconds, raw))
+            refits = statistics.median(n for _, n in runs[m])
+            row += f" {statistics.median(seconds):.1f} | {ratio:.2f} | {refits:g} |"
+        lines.append(row)
+        print(row, flush=True)
+        print("  raw", [round(r, 2) for r in raw], flush=True)
+        for m in modes:
+            print(f"  {m}", [(round(s, 2), n) for s, n in runs[m]], flush=True)
     return lines
 
 
@@ -178,26 +197,36 @@ def main() -> None:
     p.add_argument("--part", choices=["step", "sb3", "all"], default="all")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sb3-steps", type=int, default=20_480)
+    p.add_argument("--modes", default=",".join(MODES), help="refit modes, comma-separated")
+    p.add_argument("--envs", default=",".join(SB3_ENVS), help="SB3 envs, comma-separated")
+    p.add_argument("--out", type=Path, default=None, help="the results file (default: above)")
     args = p.parse_args()
+    modes, envs = args.modes.split(","), args.envs.split(",")
+    if bad := [m for m in modes if m not in MODES] + [e for e in envs if e not in SB3_ENVS]:
+        p.error(f"unknown mode or env {bad}; modes: {MODES}, envs: {list(SB3_ENVS)}")
     torch.set_num_threads(1)
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     parts = []
     if args.part in ("step", "all"):
         parts += step_part(args.repeats) + profile_part()
     if args.part in ("sb3", "all"):
-        parts += [""] + sb3_part(args.repeats, args.sb3_steps)
+        parts += [""] + sb3_part(args.repeats, args.sb3_steps, modes, envs)
+    command = " ".join(["bench/wrapper_overhead.py", *sys.argv[1:]])
     header = [
         "# metricwrap.wrap: the cost per env step",
         "",
-        f"- command: `.venv/bin/python bench/wrapper_overhead.py --part {args.part} "
-        f"--repeats {args.repeats}`",
+        f"- command: `.venv/bin/python {command}`",
         f"- commit: {git_commit(*MEASURED)}",
         f"- date: {started}",
         f"- machine: {machine()}",
-        "- torch threads: 1 (the background refit runs its torch kernels on the other core)",
+        f"- load average at the start (1 / 5 / 15 min): {load}",
+        "- torch threads: 1 (a background refit runs its torch work on the other core)",
         "",
     ]
-    out = RESULTS if args.part == "all" else RESULTS.with_name(f"wrapper_overhead_{args.part}.md")
+    out = args.out or (
+        RESULTS if args.part == "all" else RESULTS.with_name(f"wrapper_overhead_{args.part}.md")
+    )
     out.write_text("\n".join(header + parts) + "\n")
     print(f"wrote {out}")
 
