@@ -20,7 +20,9 @@ Writes ``bench/results/wrapper_overhead.md`` (``--part all``), else
   synchronous (deterministic, the default), in a background thread and in a child process;
   paired ratios over ``--repeats`` interleaved repeats (raw, then each mode, per repeat), with
   the refits each mode did (a background fit that outlasts k episodes delays the next refit
-  point). The machine's load average at the start is written in the header: on 2 cores a
+  point), and the CPU time of the training process (and of the fit process): on a loaded
+  machine the wall times mostly measure the other jobs, the training process's CPU time much
+  less so. The machine's load average at the start is written in the header: on 2 cores a
   background fit needs the second core free.
 """
 
@@ -29,10 +31,12 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
+import resource
 import statistics
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -142,54 +146,85 @@ def profile_part() -> list[str]:
     return lines
 
 
-def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> tuple[float, int]:
-    """(wall seconds of ``model.learn(steps)``, refits done); the wrapped env is closed after
-    (under ``refit="process"`` that stops the child, started with the wrapper)."""
+class Run(NamedTuple):
+    wall: float  # s of model.learn
+    cpu: float  # CPU s of this process meanwhile (SB3, the wrapper, a background thread's fit)
+    child_cpu: float  # CPU s of the reward-fit process (refit="process"), else 0
+    refits: int
+
+
+def sb3_run(env_id: str, spec_path: str | None, steps: int, refit: str) -> Run:
+    """One SB3 PPO run; the wrapped env is closed after it (under ``refit="process"`` that stops
+    and reaps the child, whose CPU time is then in ``RUSAGE_CHILDREN``)."""
     from stable_baselines3 import PPO
 
     env = gym.make(env_id)
     if spec_path is not None:
         env = metricwrap.wrap(env, load_spec(ROOT / spec_path), refit=refit)
     model = PPO("MlpPolicy", env, seed=0, device="cpu")
-    t0 = time.perf_counter()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(steps)
-    seconds = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     refits = env.online.refits if spec_path is not None else 0
     env.close()
-    return seconds, refits
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
+    return Run(wall, cpu, child, refits)
 
 
 def sb3_part(repeats: int, steps: int, modes: list[str], envs: list[str]) -> list[str]:
-    head = "".join(f" {m} s | ratio | refits |" for m in modes)
-    lines = [
+    """Wall time, and CPU time of the training process, per refit mode against raw."""
+    med = statistics.median
+    wall_head = "".join(f" {m} s | ratio | refits |" for m in modes)
+    cpu_head = "".join(f" {m} CPU s | ratio | fit process CPU s |" for m in modes)
+    wall = [
         "## SB3 PPO, wall time for the same env steps",
         "",
         f"{steps:,} env steps per run, SB3 PPO defaults (n_steps 2048, 1 env), specs' reward "
         "settings; per refit mode the wall time (median), the ratio wrapped / raw (median of "
         f"{repeats} paired, interleaved repeats) and the refits done (median). Target ≤ 1.3×.",
         "",
-        f"| env | raw s |{head}",
+        f"| env | raw s |{wall_head}",
+        "|---|---:|" + "---:|---:|---:|" * len(modes),
+    ]
+    cpu = [
+        "",
+        "## CPU time of the training process",
+        "",
+        "CPU seconds of the process running SB3 during `learn` (a background thread's fit "
+        "included; a child process's not: its CPU seconds, start-up imports included, are "
+        "the last column), ratio to raw "
+        "(median of paired repeats). On 2 otherwise idle cores the training process's CPU "
+        "time is its wall time when the fit has the other core.",
+        "",
+        f"| env | raw CPU s |{cpu_head}",
         "|---|---:|" + "---:|---:|---:|" * len(modes),
     ]
     for env_id in envs:
-        raw: list[float] = []
-        runs: dict[str, list[tuple[float, int]]] = {m: [] for m in modes}
+        raw: list[Run] = []
+        runs: dict[str, list[Run]] = {m: [] for m in modes}
         for _ in range(repeats):
-            raw.append(sb3_run(env_id, None, steps, "sync")[0])
+            raw.append(sb3_run(env_id, None, steps, "sync"))
             for m in modes:
                 runs[m].append(sb3_run(env_id, SB3_ENVS[env_id], steps, m))
-        row = f"| {env_id} | {statistics.median(raw):.1f} |"
+        w_row = f"| {env_id} | {med(r.wall for r in raw):.1f} |"
+        c_row = f"| {env_id} | {med(r.cpu for r in raw):.1f} |"
         for m in modes:
-            seconds = [s for s, _ in runs[m]]
-            ratio = statistics.median(s / r for s, r in zip(seconds, raw))
-            refits = statistics.median(n for _, n in runs[m])
-            row += f" {statistics.median(seconds):.1f} | {ratio:.2f} | {refits:g} |"
-        lines.append(row)
-        print(row, flush=True)
-        print("  raw", [round(r, 2) for r in raw], flush=True)
-        for m in modes:
-            print(f"  {m}", [(round(s, 2), n) for s, n in runs[m]], flush=True)
-    return lines
+            rs = runs[m]
+            w_ratio = med(x.wall / r.wall for x, r in zip(rs, raw))
+            c_ratio = med(x.cpu / r.cpu for x, r in zip(rs, raw))
+            w_row += (
+                f" {med(x.wall for x in rs):.1f} | {w_ratio:.2f} | {med(x.refits for x in rs):g} |"
+            )
+            child = med(x.child_cpu for x in rs)
+            c_row += f" {med(x.cpu for x in rs):.1f} | {c_ratio:.2f} | {child:.1f} |"
+        wall.append(w_row)
+        cpu.append(c_row)
+        print(w_row, c_row, sep="\n", flush=True)
+        for name, rs in [("raw", raw), *runs.items()]:
+            print(f"  {name}", [tuple(round(v, 2) for v in x) for x in rs], flush=True)
+    return wall + cpu
 
 
 def main() -> None:

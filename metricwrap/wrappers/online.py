@@ -40,7 +40,7 @@ from ..reward.chain_rule import rho_gradient
 from ..reward.loop import RewardLoop
 from ..reward.network import NumpyReward
 from ..spec import Spec
-from .worker import FitWorker, from_bytes
+from .worker import FitWorker, as_torch
 
 Refit = Literal["sync", "background", "process"]
 REFITS = ("sync", "background", "process")
@@ -251,7 +251,7 @@ class OnlineReward:
         """Mirror the child's fit (learner, set-sampling rng), then publish its reward, Ĵ and w
         as one object."""
         learner, rng, j_hat, weights, stats = answer
-        self.learner.load_state_dict(from_bytes(learner))
+        self.learner.load_state_dict(as_torch(learner))
         self.loop.rng.bit_generator.state = rng
         self.last_fit = stats
         self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)

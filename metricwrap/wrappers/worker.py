@@ -19,8 +19,8 @@ refits synchronously. Messages on one pipe, in order:
 
 The parent keeps a mirror of the learner and of 𝔅 (its own loop: ν, ``recent_nus``,
 ``state_dict``) and loads the child's learner state when a fit comes back, so that its state is
-the synchronous mode's given the same refit points. Torch states cross the pipe as
-``torch.save`` bytes (torch's own pickling of tensors would go through shared memory).
+the synchronous mode's given the same refit points. Torch states cross the pipe as numpy
+arrays (:func:`as_numpy`).
 
 The child is started with multiprocessing's ``spawn`` context (never a fork of a process holding
 torch's threads), runs torch on one thread, is a daemon (stopped when the parent exits), and
@@ -30,7 +30,6 @@ returns when the parent's end of the pipe closes (the parent died), so it never 
 from __future__ import annotations
 
 import contextlib
-import io
 import multiprocessing
 import os
 import sys
@@ -51,20 +50,33 @@ HINT = (
 )
 
 
-def to_bytes(state: Any) -> bytes:
-    """A state with tensors as ``torch.save`` bytes (loads with ``weights_only=True``).
+def as_numpy(tree: Any) -> Any:
+    """A state with its tensors as numpy arrays (dicts, lists and tuples walked), to cross the
+    pipe by plain pickling: torch's own pickling of tensors goes through shared memory, and
+    ``torch.load`` of a few kB costs milliseconds at every take-in.
 
     Example:
-        >>> from_bytes(to_bytes({"w": torch.ones(2), "n": 3}))
-        {'w': tensor([1., 1.]), 'n': 3}
+        >>> as_torch(as_numpy({"w": torch.ones(2), "steps": [torch.tensor(3.0)], "n": 3}))
+        {'w': tensor([1., 1.]), 'steps': [tensor(3.)], 'n': 3}
     """
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    return buf.getvalue()
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().cpu().numpy().copy()
+    if isinstance(tree, dict):
+        return {k: as_numpy(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(as_numpy(v) for v in tree)
+    return tree
 
 
-def from_bytes(blob: bytes) -> Any:
-    return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+def as_torch(tree: Any) -> Any:
+    """The inverse of :func:`as_numpy` (every numpy array becomes a tensor)."""
+    if isinstance(tree, np.ndarray):
+        return torch.from_numpy(tree)
+    if isinstance(tree, dict):
+        return {k: as_torch(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(as_torch(v) for v in tree)
+    return tree
 
 
 def portable(spec: Spec) -> Spec:
@@ -132,7 +144,7 @@ class FitWorker:
 
     def load(self, state: dict) -> None:
         """Make the child's reward loop ``state`` (an ``OnlineReward.state_dict()``)."""
-        self._send(("load", to_bytes(state)))
+        self._send(("load", as_numpy(state)))
 
     def poll(self) -> tuple | None:
         """The answer of a finished fit, if one is there; never waits. Raises RunError if the
@@ -269,14 +281,14 @@ def _serve(
                 state = online.loop.state_dict()
                 answer = (
                     "fit",
-                    to_bytes(state["reward"]),
+                    as_numpy(state["reward"]),
                     state["rng"],
                     np.array(online.j_hat),
                     np.array(online.weights),
                     online.last_fit,
                 )
             elif kind == "load":
-                online.load_state_dict(from_bytes(message[1]))
+                online.load_state_dict(as_torch(message[1]))
                 continue
             else:
                 raise ValueError(f"unknown message {kind!r}")
