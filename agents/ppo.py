@@ -264,8 +264,18 @@ class PPOAgent:
 
     # ---- collecting -----------------------------------------------------------------------
 
-    def collect(self, runner: Any, num_steps: int | None = None, phase: str = "train") -> Rollout:
+    def collect(
+        self,
+        runner: Any,
+        num_steps: int | None = None,
+        phase: str = "train",
+        episodes: int | None = None,
+    ) -> Rollout:
         """Step `runner` (same-step autoreset) `num_steps` times with the current policy.
+
+        With ``episodes``, stop early at the first step where every env has finished its share
+        (⌈episodes / N⌉) of episodes — ``num_steps`` is then the most it may take — so that a
+        rollout can serve both as a candidate's evaluation and as its next training batch.
 
         Per step only the actor runs, in numpy on weights copied once; the random draws for the
         whole rollout come from one call. Critic values, bootstrap values and log-probabilities
@@ -283,8 +293,9 @@ class PPOAgent:
                 f"runner.obs has shape {obs.shape}; the agent expects ({N}, {self.obs_dim})"
             )
         policy = self._numpy_actor()
-        draws = self._draws((T, N))
-        per_step = isinstance(draws, np.ndarray)  # a Beta's Generator serves every step
+        # noise for the whole rollout in one call; stopping at an episode count, in chunks
+        chunk = T if episodes is None else min(T, 512)
+        quota = None if episodes is None else np.full(N, -(-int(episodes) // N))
         obs_buf = np.empty((T, N, self.obs_dim), np.float32)
         final_buf = np.zeros((T, N, self.obs_dim), np.float32)
         shape = (T, N) if self.discrete else (T, N, self.act_dim)
@@ -297,9 +308,12 @@ class PPOAgent:
 
         start = np.array(runner.episode_start, dtype=bool)
         for t in range(T):
+            if t % chunk == 0:
+                draws = self._draws((min(chunk, T - t), N))
+                per_step = isinstance(draws, np.ndarray)  # a Beta's Generator serves every step
             obs_buf[t] = obs
             start_buf[t] = start
-            noise = draws[t] if per_step else draws
+            noise = draws[t % chunk] if per_step else draws
             action_buf[t] = policy.sample(self._normalize_numpy(obs), noise)
             if not self.discrete:
                 self._env_actions(action_buf[t], out=env_action_buf[t])
@@ -314,6 +328,18 @@ class PPOAgent:
                 final_buf[t][trunc_buf[t]] = step.final_obs[trunc_buf[t]]
             start = term_buf[t] | trunc_buf[t]
             obs = np.asarray(step.next_obs, dtype=np.float32)
+            if quota is not None:
+                quota -= start
+                if (quota <= 0).all():
+                    T = t + 1
+                    break
+        if T < len(obs_buf):  # stopped at the episode count: keep the steps taken
+            obs_buf, final_buf, action_buf, reward_buf = (
+                b[:T] for b in (obs_buf, final_buf, action_buf, reward_buf)
+            )
+            env_action_buf = action_buf if self.discrete else env_action_buf[:T]
+            term_buf, trunc_buf, start_buf = (b[:T] for b in (term_buf, trunc_buf, start_buf))
+            info_buf = {key: value[:T] for key, value in info_buf.items()}
 
         obs_t, actions, truncated = map(torch.from_numpy, (obs_buf, action_buf, trunc_buf))
         if self.discrete:
@@ -354,10 +380,22 @@ class PPOAgent:
         reward: Any,
         rho_hat: Callable[[torch.Tensor], torch.Tensor],
         phase: str = "train",
+        reuse: Rollout | None = None,
     ) -> Learned:
-        """collect → ``reward.rollout`` for the whole rollout in one batched pass → update."""
+        """collect → ``reward.rollout`` for the whole rollout in one batched pass → update.
+
+        ``reuse``: steps this policy already took with its current parameters (its selection
+        episodes, kept with their log-probabilities and values); the batch is those steps
+        followed by a fresh collection of what remains of ``num_steps`` (none if they fill it).
+        """
         t0 = time.perf_counter()
-        rollout = self.collect(runner, phase=phase)
+        fresh = self.config.num_steps - (0 if reuse is None else reuse.num_steps)
+        if reuse is None:
+            rollout = self.collect(runner, phase=phase)
+        elif fresh > 0:
+            rollout = Rollout.concat([reuse, self.collect(runner, fresh, phase=phase)])
+        else:
+            rollout = reuse
         t1 = time.perf_counter()
         rewards = reward.rollout(rollout)
         t2 = time.perf_counter()

@@ -84,9 +84,28 @@ class AgentBackend(Protocol):
 class RolloutAgent(AgentBackend, Protocol):
     """A backend whose rollouts the method can hold, re-use and update on."""
 
-    def collect(self, runner: EnvRunner, num_steps: int | None = None, phase: str = "train"):
-        """Step `runner` for `num_steps` steps; the rollout (time-major tensors) with the
-        episodes that finished in it."""
+    def collect(
+        self,
+        runner: EnvRunner,
+        num_steps: int | None = None,
+        phase: str = "train",
+        episodes: int | None = None,
+    ):
+        """Step `runner` for `num_steps` steps (with `episodes`: at most, stopping once every
+        env finished its share of them); the rollout (time-major tensors) with the episodes
+        that finished in it."""
+        ...
+
+    def learn(
+        self,
+        runner: EnvRunner,
+        reward: RewardSource,
+        rho_hat: RhoHat,
+        phase: str = "train",
+        reuse: Any = None,
+    ) -> Learned:
+        """`AgentBackend.learn`, whose batch may begin with `reuse`: a rollout this policy took
+        with its current parameters (e.g. its selection episodes)."""
         ...
 
     def update(self, rollout: Any, rewards: torch.Tensor, rho_hat: RhoHat) -> dict[str, float]:

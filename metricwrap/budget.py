@@ -5,10 +5,13 @@ iteration costs (N envs, T = the backend's rollout steps per env, L = an episode
 
     train       inner_iterations × T·N          (policy iterations)
     candidate   m × T·N                          (fresh candidate rollouts; 0 with 'rollout')
-    select      (m·n_η + max(0, n_E − n_η)) × L  (the candidates' evaluation, then 𝔅's top-up)
+    select      s/(1 − s) × (train + candidate)  (the race's allowance, selection_budget s)
+                or, with selection_budget null,
+                (m·n_η + max(0, n_E − n_η)) × L  (the candidates' evaluation, then 𝔅's top-up)
 
-and LR4GPM first fills 𝔅 with ``outer.initial_trajectories`` (default the replay capacity)
-random-policy episodes, or with whole episodes holding ``outer.initial_steps`` steps.
+and LR4GPM first fills 𝔅 with ``outer.initial_trajectories`` random-policy episodes, or with
+whole episodes holding ``outer.initial_steps`` steps; by default with whole episodes until 𝔅
+is full or they hold 2 % of ``train.total_steps``.
 Episode-counted phases depend on L, which a policy changes: ``check`` estimates it from its
 random episodes, ``train`` from its random fill.
 

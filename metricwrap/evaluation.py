@@ -70,18 +70,24 @@ def collect_episodes(
 
 
 def collect_steps(
-    policy: Any, runner: EnvRunner, steps: int, phase: str, seed: int
+    policy: Any,
+    runner: EnvRunner,
+    steps: int,
+    phase: str,
+    seed: int,
+    most_episodes: int | None = None,
 ) -> list[Trajectory]:
     """Whole episodes of ``policy`` from a fresh reset until they hold at least ``steps`` env
-    steps (the episodes in progress then are dropped; their steps are counted all the same)."""
+    steps, or number ``most_episodes`` (the episodes in progress then are dropped; their steps
+    are counted all the same)."""
     runner.reset(seed)
     episodes: list[Trajectory] = []
     held = 0
-    while held < steps:
+    while held < steps and (most_episodes is None or len(episodes) < most_episodes):
         for t in runner.step(policy.act(runner.obs), phase).episodes:
             episodes.append(t)
             held += t.length
-    return episodes
+    return episodes if most_episodes is None else episodes[:most_episodes]
 
 
 def evaluate(

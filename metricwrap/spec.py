@@ -263,6 +263,10 @@ class RewardSpec(Strict):
         return _hidden_sizes(v)
 
 
+#: the default random fill's most, as a share of train.total_steps (outer.initial_trajectories)
+FILL_SHARE_DEFAULT = 0.02
+
+
 class OuterSpec(Strict):
     """The outer loop of Algorithm 1."""
 
@@ -282,9 +286,25 @@ class OuterSpec(Strict):
         description="m: candidate policies of the optimistic update (0 disables it)",
     )
     candidate_data: Literal["fresh", "rollout"] = Field(
-        "fresh",
-        description="'fresh': one new rollout per candidate (Algorithm 1); 'rollout': "
-        "each candidate updates on a random half of the last rollout",
+        "rollout",
+        description="'rollout': each candidate updates on a random half of the last rollout "
+        "(no extra env steps); 'fresh': one new rollout per candidate (Algorithm 1)",
+    )
+    selection_budget: float | None = Field(
+        0.2,
+        gt=0,
+        lt=1,
+        description="the most the candidates' evaluation may spend, as a share of the steps "
+        "spent on training and selection (a running account: what one iteration leaves unspent "
+        "the next may use); candidates race by successive halving — a few episodes each, the "
+        "better half goes on with twice as many — and the winner is kept. null: the paper's n_η "
+        "fresh episodes per candidate, then n_E of the winner for 𝔅",
+    )
+    selection_reuse: bool = Field(
+        True,
+        description="the kept policy's selection episodes, sampled from it with their "
+        "log-probabilities and values, open its next training batch instead of fresh steps "
+        "(a backend that keeps rollouts: the built-in ppo; ignored by others unless set)",
     )
     new_trajectories: int = Field(
         10,
@@ -297,7 +317,9 @@ class OuterSpec(Strict):
         None,
         ge=1,
         le=MAX_COUNT,
-        description="random-policy trajectories to start with (default: capacity)",
+        description="random-policy trajectories to start with (the paper: n_𝔅). Default, with "
+        "initial_steps unset too: whole random episodes until 𝔅 is full or they hold "
+        f"{FILL_SHARE_DEFAULT:.0%} of train.total_steps, whichever comes first",
     )
     initial_steps: int | None = Field(
         None,
@@ -317,7 +339,7 @@ class OuterSpec(Strict):
         "the n_E trajectories of the kept policy — set false for the paper's)",
     )
     candidate_episodes: bool = Field(
-        False,
+        True,
         description="also add every candidate's episodes to 𝔅 — the evaluation episodes of "
         "the candidates not kept, and the episodes their fresh rollouts finish (free data for "
         "the reward fit, which is regression on (trajectory, ν) pairs whatever policy played "

@@ -20,6 +20,13 @@ outer:
   candidates: 8            # m
   new_trajectories: 10     # n_E
   replay_capacity: 64      # n_𝔅
+  # Algorithm 1's selection and fill (metricwrap's defaults race the candidates
+  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
+  candidate_data: fresh       # a fresh rollout per candidate
+  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
+  selection_reuse: false
+  candidate_episodes: false   # 𝔅 gets the kept policy's episodes only
+  initial_trajectories: 64   # the random fill: n_𝔅 episodes
 agent:
   backend: rsl_rl
   params:

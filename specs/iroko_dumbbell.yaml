@@ -31,6 +31,11 @@ outer:
   replay_capacity: 1024      # n_𝔅
   initial_trajectories: 64
   inner_iterations: 4
+  # the selection these results ran with (metricwrap's defaults race the candidates
+  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
+  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
+  selection_reuse: false
+  candidate_episodes: false
 agent:
   backend: ppo
   params:

@@ -17,7 +17,8 @@ env: {id: CartPole-v1, max_episode_steps: 40}
 metric: {catalog: standard_rl, set_size: 2}
 reward: {hidden_sizes: [8], updates: 2}
 outer: {batch_sets: 2, extra_sets: 1, candidates: 3, new_trajectories: 4,
-        replay_capacity: 8, initial_trajectories: 6, inner_iterations: 2}
+        replay_capacity: 8, initial_trajectories: 6, inner_iterations: 2,
+        candidate_data: fresh, selection_budget: null}   # the paper's selection
 agent: {params: {num_steps: 100, hidden_sizes: [8], update_epochs: 1, minibatch_size: 50}}
 train: {total_steps: 1000, eval_every: 100000, eval_sets: 1}
 """
@@ -34,6 +35,25 @@ def test_one_iteration_by_phase_and_the_fill():
     assert ppo.iteration == {"train": 100} and ppo.random_fill == 0 and not ppo.warnings()
 
 
+def test_the_default_selection_and_fill():
+    spec = load_spec_text(
+        SPEC,
+        overrides={
+            "outer.candidate_data": "rollout",
+            "outer.selection_budget": 0.2,
+            "outer.initial_trajectories": None,
+            "train.total_steps": 10_000,
+        },
+    )
+    b = estimate(Plan.of(spec), episode_length=20)
+    # no candidate rollouts; the race's allowance is 0.2 / 0.8 of the 200 training steps
+    assert b.iteration == {"train": 200, "candidate": 0, "select": 50}
+    # until 𝔅 (8 episodes) is full or the fill holds 2 % of 10,000 steps: 8 × 20 = 160 < 200
+    assert b.random_fill == 160
+    wide = load_spec_text(SPEC, overrides={"outer.initial_trajectories": None})
+    assert estimate(Plan.of(wide), episode_length=20).random_fill == 20  # 2 % of 1000
+
+
 @pytest.mark.parametrize("total", [1500, 1833])
 def test_a_run_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, total):
     spec = load_spec_text(SPEC, overrides={"train.total_steps": total})
@@ -47,3 +67,15 @@ def test_a_run_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, tota
     assert skipped == sorted(skipped)
     log = (result.run_dir / "log.txt").read_text()
     assert "step budget: train.total_steps" in log and "random fill: ~" in log
+
+
+@pytest.mark.parametrize("total", [1500, 1833])
+def test_the_race_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, total):
+    overrides = {"outer.selection_budget": 0.3, "outer.candidate_data": "rollout"}
+    spec = load_spec_text(SPEC, overrides={**overrides, "train.total_steps": total})
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    assert total <= result.env_steps <= total + 100
+    with open(result.run_dir / "metrics.csv") as fh:
+        last = list(csv.DictReader(fh))[-1]
+    used = int(last["steps/train"]) + int(last["steps/select"])
+    assert int(last["steps/select"]) > 0 and int(last["steps/select"]) <= 0.3 * used + 40

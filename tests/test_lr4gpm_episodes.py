@@ -14,7 +14,8 @@ env: {id: Pendulum-v1, max_episode_steps: 20}   # every episode lasts exactly 20
 metric: {catalog: standard_rl, set_size: 2}
 reward: {hidden_sizes: [8], updates: 2}
 outer: {batch_sets: 2, extra_sets: 1, candidates: 3, new_trajectories: 3,
-        replay_capacity: 64, initial_trajectories: 4, inner_iterations: 1}
+        replay_capacity: 64, initial_trajectories: 4, inner_iterations: 1,
+        candidate_data: fresh, selection_budget: null, selection_reuse: false}
 agent: {params: {num_steps: 40, hidden_sizes: [8], update_epochs: 1, minibatch_size: 40}}
 train: {total_steps: 10000, eval_every: 100000, eval_sets: 1}
 """
