@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, header
+from bench.compare import ROOT, final_metrics, header
 
 OUT = ROOT / "bench/runs/reproduce"
 RESULTS = ROOT / "bench/results/reproduce"
@@ -126,6 +126,18 @@ def ppo_sets(env: str) -> tuple[str, ...]:
     )
 
 
+def default_selection_sets() -> tuple[str, ...]:
+    """``--set`` values restoring metricwrap's defaults for the selection block the MuJoCo
+    specs carry (Algorithm 1's): the LR4GPM "metricwrap default" arm, read off the spec model
+    so it always is the default."""
+    from metricwrap.spec import OuterSpec
+
+    fields = OuterSpec.model_fields
+    names = ("candidate_data", "selection_budget", "selection_reuse", "candidate_episodes")
+    sets = tuple(f"outer.{n}={json.dumps(fields[n].default)}" for n in names)
+    return sets + ("outer.initial_trajectories=null",)
+
+
 PAPER = "agent.params.advantage=paper"
 # study → (spec, the chain-rule arm's sweep, its fixed --set values). specs/reacher.yaml learns
 # an affine ρ̂ (known_form; ρ is the identity), for which the two estimators are the same
@@ -153,6 +165,13 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             for s in (
                 Sweep(f"{env}-lr4gpm", f"specs/{env}.yaml", (), env, "lr4gpm"),
                 Sweep(f"{env}-ppo", f"specs/{env}.yaml", ppo_sets(env), env, "ppo (true reward)"),
+                Sweep(
+                    f"{env}-lr4gpm-default",
+                    f"specs/{env}.yaml",
+                    default_selection_sets(),
+                    env,
+                    "lr4gpm (metricwrap default)",
+                ),
             )
         ]
     if name == "ablation":
@@ -290,6 +309,7 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
                 f"| {int(np.mean([env_steps(r) for r in done])):,} "
                 f"| {np.mean([wall_time(r) for r in done]):.0f} |"
             )
+        lines += efficiency(members, runs)
         starts = {(e["commit"], e["date"][:10]) for sw in members for e in provenance(sw, steps)}
         if starts:
             made = "; ".join(f"{c} on {d}" for c, d in sorted(starts, key=lambda x: x[1]))
@@ -303,6 +323,67 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
             plot_runs(list(shown), png, title=title, labels=shown)
             lines += ["", f"![{png.stem}]({png.name})"]
         lines.append("")
+    return lines
+
+
+def curve(run: Path) -> list[tuple[int, float]]:
+    """(env steps, metric) at each evaluation of a run."""
+    with open(run / "metrics.csv") as fh:
+        return [
+            (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
+        ]
+
+
+def steps_to(run: Path, target: float) -> int | None:
+    """Env steps at the first evaluation reaching ``target``; None if none does."""
+    return next((step for step, metric in curve(run) if metric >= target), None)
+
+
+def shares(run: Path) -> tuple[float, float, float]:
+    """(random fill, selection (candidate rollouts + evaluations), of which reused for
+    training) as shares of the run's env steps, from its last row."""
+    with open(run / "metrics.csv") as fh:
+        last = list(csv.DictReader(fh))[-1]
+    total = int(last["env_steps"])
+    pick = lambda key: float(last.get(key) or 0.0)  # noqa: E731 - a column, absent as 0
+    select = pick("steps/candidate") + pick("steps/select")
+    return pick("steps/random") / total, select / total, pick("steps/select_reused") / total
+
+
+def efficiency(members: list[Sweep], runs: dict[str, list[Path]]) -> list[str]:
+    """Where a group has a PPO arm: each arm's env steps to reach 90 % of the way from the
+    initial policy's score (the first evaluation, mean over PPO's seeds) to PPO's final score
+    (mean over seeds) — for a positive metric starting near 0, about 0.9 × PPO's — and the
+    shares of steps the random fill and the selection took."""
+    ppo = next(
+        (runs[sw.label] for sw in members if sw.label.startswith("ppo") and sw.label in runs), None
+    )
+    if ppo is None:
+        return []
+    start = float(np.mean([curve(r)[0][1] for r in ppo]))
+    final = float(np.mean([final_metrics(r) for r in ppo]))
+    target = start + 0.9 * (final - start)
+    lines = [
+        "",
+        f"Sample efficiency: env steps to reach {target:.3f} (90 % of the way from the initial "
+        f"policy's {start:.3f} to PPO's final {final:.3f}, means over seeds; every env step "
+        "counted), and the shares of each run's steps spent on the random fill and on "
+        "selection (candidate rollouts and evaluations; the part of them that also trained "
+        "the kept policy in brackets).",
+        "",
+        "| label | env steps to target (mean ± s.e.) | seeds reaching it | random fill | "
+        "selection (reused) | fill + selection |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for label, done in runs.items():
+        reached = [s for s in (steps_to(r, target) for r in done) if s is not None]
+        m, se = mean_se(reached) if reached else (0.0, 0.0)
+        when = f"{m:,.0f} ± {se:,.0f}" if reached else "not reached"
+        fill, select, reused = (float(np.mean(v)) for v in zip(*(shares(r) for r in done)))
+        lines.append(
+            f"| {label} | {when} | {len(reached)} of {len(done)} | {fill:.1%} | "
+            f"{select:.1%} ({reused:.1%}) | {fill + select:.1%} |"
+        )
     return lines
 
 
