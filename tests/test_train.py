@@ -64,8 +64,15 @@ def rows(run: Path) -> list[dict]:
         ]
 
 
+PAPER_SELECTION = {
+    "outer.candidate_data": "fresh",
+    "outer.selection_budget": None,
+    "outer.selection_reuse": False,
+}
+
+
 def test_same_seed_same_metrics(tmp_path):
-    spec = load_spec_text(TINY)
+    spec = load_spec_text(TINY, overrides=PAPER_SELECTION)  # fixed step counts per iteration
     a = train(spec, seed=3, run_dir=tmp_path / "a", progress=False)
     b = train(spec, seed=3, run_dir=tmp_path / "b", progress=False)
     ra, rb = rows(a.run_dir), rows(b.run_dir)
@@ -81,6 +88,15 @@ def test_same_seed_same_metrics(tmp_path):
     assert int(last["steps/train"]) == 128 * (len(ra) - 1)
     c = train(spec, seed=4, run_dir=tmp_path / "c", progress=False)
     assert rows(c.run_dir) != ra
+
+
+def test_the_default_selection_is_deterministic_too(tmp_path):
+    spec = load_spec_text(TINY)  # the race, the winner's episodes reused
+    a = train(spec, seed=3, run_dir=tmp_path / "a", progress=False)
+    b = train(spec, seed=3, run_dir=tmp_path / "b", progress=False)
+    ra = rows(a.run_dir)
+    assert ra == rows(b.run_dir)
+    assert float(ra[-1]["steps/select_reused"]) > 0 and int(ra[-1]["steps/candidate"]) == 0
 
 
 def test_run_directory_is_complete(tmp_path):
