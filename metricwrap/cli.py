@@ -75,6 +75,11 @@ def check(
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
     from .budget import estimate
     from .plan import Plan
+    from .reward.exact import describe
+
+    console.rule("[bold]reward")
+    for line in describe(Plan.of(loaded), [t.length for t in report.trajectories]):
+        console.print(line, highlight=False, markup=False)
 
     console.rule("[bold]budget")
     lengths = [t.length for t in report.trajectories]

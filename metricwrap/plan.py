@@ -12,7 +12,9 @@ re-decide what it holds:
 - ``reward``: the reward spec actually used (``known_form`` becomes ``polynomial`` where one
   learned component must feed a ρ of D > 1 components);
 - ``gamma``: the discount of the learned returns R_ψ(η) (``reward.gamma``, else the agent's γ);
-- ``engineered``: the compiled per-step engineered reward (``train.engineered_reward``), if any.
+- ``engineered``: the compiled per-step engineered reward (``train.engineered_reward``), if any;
+- ``exact``: the ν components with an exact per-step reward (``reward.decompose: auto``,
+  :mod:`metricwrap.reward.exact`), None where r_ψ learns every component.
 
 Example:
     >>> from metricwrap.loader import load_spec
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
     from .expr import StepExpr
     from .methods import Method
     from .metrics import Metric
+    from .reward.exact import ExactTerms
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,7 @@ class Plan:
     reward: RewardSpec
     gamma: float
     engineered: StepExpr | None
+    exact: ExactTerms | None = None
 
     @staticmethod
     def of(spec: Spec) -> Plan:
@@ -84,4 +88,14 @@ def build_plan(
     gamma = reward.gamma
     if gamma is None:
         gamma = float(backend.discount(config)) if backend.discount is not None else 0.99
-    return Plan(spec, metric, backend, config, method, reward_dim, reward, gamma, engineered)
+    from .reward.exact import resolve
+
+    exact = resolve(spec, metric, method.name, gamma)
+    if exact is not None and reward.dim not in (None, metric.dim):
+        raise MethodError(
+            ["reward", "decompose"],
+            f"reward.dim {reward.dim} learned components, but under reward.decompose: auto the "
+            f"agent's reward is ν's {metric.dim} components (exact where they decompose, learned "
+            "elsewhere): drop reward.dim, or set reward.decompose: learned",
+        )
+    return Plan(spec, metric, backend, config, method, reward_dim, reward, gamma, engineered, exact)

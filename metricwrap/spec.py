@@ -256,6 +256,13 @@ class RewardSpec(Strict):
     target_rate: float = Field(0.1, gt=0, le=1, description="τ: ψ⁻ ← τ·ψ + (1−τ)·ψ⁻")
     target_mix: float = Field(0.5, ge=0, le=1, description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
     diversity: DiversitySpec = Field(default_factory=DiversitySpec)
+    decompose: Literal["auto", "learned"] = Field(
+        "auto",
+        description="'auto': a ν component that is a sum, a discounted sum or a fixed-length "
+        "mean of a per-step expression gets that exact per-step reward and r_ψ learns only the "
+        "rest (nothing at all when every component decomposes; train.method lr4gpm); "
+        "'learned': r_ψ learns every component (the paper's LR4GPM)",
+    )
 
     @field_validator("hidden_sizes")
     @classmethod

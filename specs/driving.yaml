@@ -13,6 +13,8 @@ metric:
   params: {max_steps: 600}     # B_max: the env's time limit (120 s at 5 Hz)
   set_size: 5                  # n_η (the paper: 20; every candidate evaluation costs n_η episodes)
 reward:
+  decompose: learned           # the paper's LR4GPM: r_ψ learns every component (under the
+                               # default auto, time = length() gets r_t = 1 exactly)
   hidden_sizes: [256, 256]     # NET_r
   learning_rate: 0.0051        # l_r
   updates: 50                  # H

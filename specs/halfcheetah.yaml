@@ -10,6 +10,8 @@ metric:
   set_size: 5              # n_η
   concave: required        # ρ = identity is affine
 reward:
+  decompose: learned       # the paper's LR4GPM: r_ψ learns every component (under the
+                           # default auto, ν = the discounted return is exact: nothing learned)
   hidden_sizes: [64, 64]   # NET_r
   learning_rate: 0.004     # l_r
   updates: 64              # H

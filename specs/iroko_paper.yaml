@@ -20,6 +20,7 @@ metric:
   params: {delta: 1.0}
   set_size: 10               # n_η
 reward:
+  decompose: learned       # the paper's LR4GPM (no Iroko component decomposes: auto would learn every one too)
   hidden_sizes: [64, 64]     # NET_r
   learning_rate: 0.003       # l_r
   updates: 32                # H

@@ -12,5 +12,8 @@ metric:
   aggregator: "ggf(x, weights)"             # generalised Gini welfare, worse-off first
   set_size: 10
   concave: required
+# reward.decompose is auto (the default): upright, a mean over Pendulum's fixed 200 steps, gets
+# its exact reward r_t = (obs[0] > 0.9) / 200; r_ψ learns frugal (its constant term 1 has no
+# per-step form)
 train:
   total_steps: 200000

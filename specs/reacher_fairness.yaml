@@ -13,6 +13,10 @@ metric:
   set_size: 5
   concave: required
 reward:
+  # the default decompose: auto gives both components their exact per-step rewards
+  # (info.reward_dist, info.reward_ctrl): nothing is learned and the chain rule is the exact
+  # gradient of ρ(J); set decompose: learned for the paper's LR4GPM
+  decompose: auto
   learning_rate: 0.008
 outer:
   batch_sets: 16

@@ -35,6 +35,12 @@ if TYPE_CHECKING:
     from ..train.loop import Trainer
 
 
+def _learns(spec: Any) -> bool:
+    """Is anything left for r_ψ to learn (``reward.decompose``, :mod:`..reward.exact`)?"""
+    exact = spec._plan.exact if spec._plan is not None else None
+    return exact is None or exact.learns
+
+
 class LR4GPM(MethodBase):
     name = "lr4gpm"
     two_timescale = True  # the reward learns while the policy does: warn on lr order
@@ -55,6 +61,11 @@ class LR4GPM(MethodBase):
     @classmethod
     def budget(cls, spec: Any, rollout: int, episode_length: float) -> tuple[int, dict]:
         o = spec.outer
+        if not _learns(spec):  # every ν component exact: no fill, 𝔅 top-up or fit
+            select = o.candidates * spec.metric.set_size * episode_length
+            return 0, {"train": o.inner_iterations * rollout,
+                       "candidate": o.candidates * rollout if o.candidate_data == "fresh" else 0,
+                       "select": round(select)}  # fmt: skip
         if o.initial_steps is not None:
             fill = o.initial_steps
         else:
@@ -80,6 +91,7 @@ class LR4GPM(MethodBase):
             runner.single_action_space,
             learner_seed=derive_seed(seed, REWARD_NET),
             rng_seed=derive_seed(seed, REPLAY),
+            exact=trainer.plan.exact,  # reward.decompose: auto (metricwrap.reward.exact)
         )
         self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
         self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
@@ -88,6 +100,8 @@ class LR4GPM(MethodBase):
 
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
+        if not self.loop.learns:
+            return  # every ν component has its exact reward: nothing to fit, no fill
         t, o = self.trainer, self.trainer.spec.outer
         seed, policy = derive_seed(t.seed, 0, RANDOM), RandomPolicy(t.eval_runner)
         if o.initial_steps is not None:
@@ -106,7 +120,7 @@ class LR4GPM(MethodBase):
         t0 = time.perf_counter()
         fit = self.loop.fit()
         timing = {"time/reward_fit": time.perf_counter() - t0}
-        rho_hat = self.loop.learner.rho_hat_fn()
+        rho_hat = self.loop.rho_hat_fn()
         stats: dict[str, float] = {}
         finished: list = []
         train_before = t.counter["train"]
@@ -167,6 +181,8 @@ class LR4GPM(MethodBase):
     def _optimistic_update(self, rho_hat: Any) -> tuple[list, dict]:
         t, o = self.trainer, self.trainer.spec.outer
         if o.candidates == 0:
+            if not self.loop.learns:
+                return [], {}  # 𝔅's n_E episodes would feed a fit there is not
             seed = derive_seed(t.seed, t.iteration, SELECT)
             return collect_episodes(t.agent, t.eval_runner, o.new_trajectories, "select", seed), {}
         best, best_eval, scores = None, None, []
@@ -192,7 +208,7 @@ class LR4GPM(MethodBase):
         t.agent = best
         new = list(best_eval.trajectories)
         more = o.new_trajectories - len(new)
-        if more > 0:
+        if more > 0 and self.loop.learns:
             seed = derive_seed(t.seed, t.iteration, SELECT, 10_000)
             new += collect_episodes(t.agent, t.eval_runner, more, "select", seed)
         return new[: o.new_trajectories], {

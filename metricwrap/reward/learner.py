@@ -29,6 +29,7 @@ from ..metrics import Metric
 from ..spec import RewardSpec
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity
+from .exact import ExactTerms
 from .network import NumpyReward, RewardNet, soft_update
 
 
@@ -70,17 +71,21 @@ class RewardLearner:
         gamma: float,
         dim: int | None = None,
         seed: int = 0,
+        exact: ExactTerms | None = None,
     ):
         self.metric, self.spec, self.gamma = metric, spec, gamma
         self.dim = dim or spec.dim or metric.dim
+        # reward.decompose: auto — ρ̂ sees the exact components' ν beside the learned returns
+        self.exact = exact
+        rho_dim = self.dim + (exact.dim if exact is not None else 0)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.net = RewardNet(obs_dim, act_dim, self.dim, spec.hidden_sizes, spec.activation)
         self.target = self.net.copy()
         if spec.aggregator.family == "polynomial":
-            self.rho_hat: torch.nn.Module = PolynomialRhoHat(self.dim, spec.aggregator.degree)
+            self.rho_hat: torch.nn.Module = PolynomialRhoHat(rho_dim, spec.aggregator.degree)
         else:
-            self.rho_hat = KnownFormRhoHat(metric.rho_torch, self.dim)
+            self.rho_hat = KnownFormRhoHat(metric.rho_torch, rho_dim)
         params = list(self.net.parameters()) + list(self.rho_hat.parameters())
         self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
         self._numpy: NumpyReward | None = None  # numpy copy of `rewards`, made on demand
@@ -120,7 +125,10 @@ class RewardLearner:
             )
             batch = buffer.gather(sets, self.gamma)
             returns = self.learned_returns(batch)
-            pred = self.rho_hat(returns[batch.sets].mean(dim=1))
+            y = returns[batch.sets].mean(dim=1)
+            if self.exact is not None:  # [ν_exact ; R_ψ] in ν's order
+                y = self.exact.merge(self.exact.set_values(batch.nu).to(y.dtype), y)
+            pred = self.rho_hat(y)
             target = torch.as_tensor(scores, dtype=pred.dtype)
             fit = (((target - pred) / sigma) ** 2).mean()
             div = diversity(returns, self.spec.diversity.distance)

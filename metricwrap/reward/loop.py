@@ -11,6 +11,10 @@ Both LR4GPM's outer loop and :func:`metricwrap.wrap` feed finished episodes here
 3. :meth:`RewardLoop.fit`: r_ψ and ρ̂_ξ are refitted on 𝔅 (optimistic sampling, diversity,
    target soft update — :class:`~.learner.RewardLearner`).
 
+With ``exact`` (``reward.decompose: auto``, :mod:`.exact`) the decomposed ν components get
+their exact per-step rewards and r_ψ learns the rest; when every component decomposes there is
+no learner: ``fit`` does nothing and ρ̂ is ρ.
+
 The loop owns the learner, the buffer and the random generator of set sampling; its
 :meth:`state_dict` is theirs.
 """
@@ -27,8 +31,19 @@ from ..data.trajectory import Trajectory
 from ..evaluation import attach_nu
 from ..plan import Plan
 from . import chain_rule
+from .exact import ExactReward, ExactTerms, HybridReward
 from .learner import FitStats, RewardLearner
-from .source import LearnedReward
+from .source import LearnedReward, RewardSource
+
+
+class _NoFit:
+    """The reward fit's statistics when nothing is learned: none."""
+
+    def as_dict(self) -> dict[str, float]:
+        return {}
+
+
+NO_FIT = _NoFit()
 
 
 def obs_dim_of(space: gym.Space) -> int:
@@ -67,23 +82,36 @@ class RewardLoop:
         *,
         learner_seed: int = 0,
         rng_seed: int = 0,
+        exact: ExactTerms | None = None,
     ):
         self.plan, self.metric = plan, plan.metric
         self.encoder = ActionEncoder(action_space)
         self.obs_dim = obs_dim_of(observation_space)
-        self.learner = RewardLearner(
-            self.obs_dim,
-            self.encoder.dim,
-            self.metric,
-            plan.reward,
-            plan.gamma,
-            dim=plan.reward_dim,
-            seed=learner_seed,
-        )
-        self.dim = self.learner.dim
+        self.exact = exact
+        #: is anything learned? (reward.decompose: auto with every ν component exact: no)
+        self.learns = exact is None or exact.learns
+        self.learner: RewardLearner | None = None
+        if self.learns:
+            self.learner = RewardLearner(
+                self.obs_dim,
+                self.encoder.dim,
+                self.metric,
+                plan.reward,
+                plan.gamma,
+                dim=plan.reward_dim - (exact.dim if exact is not None else 0),
+                seed=learner_seed,
+                exact=exact,
+            )
+        self.dim = plan.reward_dim if exact is not None else self.learner.dim
         self.buffer = TrajectoryBuffer(plan.spec.outer.replay_capacity)
         self.rng = np.random.default_rng(rng_seed)
-        self.reward = LearnedReward(self.learner, self.encoder)
+        self.reward: RewardSource
+        if exact is None:
+            self.reward = LearnedReward(self.learner, self.encoder)
+        elif self.learner is None:
+            self.reward = ExactReward(exact)
+        else:
+            self.reward = HybridReward(exact, self.learner, self.encoder)
         self._unobserved: list[tuple[torch.Tensor, torch.Tensor]] = []
 
     def add(self, trajectories: list[Trajectory], observe: bool = True) -> list[Trajectory]:
@@ -102,6 +130,8 @@ class RewardLoop:
 
     def observe(self) -> None:
         """Fold the episodes added since the last call into r_ψ's input statistics."""
+        if self.learner is None:
+            self._unobserved = []  # nothing learned: no statistics to keep
         if self._unobserved:
             obs, act = zip(*self._unobserved)
             self.learner.observe(torch.cat(obs), torch.cat(act))
@@ -111,9 +141,16 @@ class RewardLoop:
         """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it: ``buffer``) with ``outer.batch_sets``
         n_B and ``outer.extra_sets`` K."""
         o = self.plan.spec.outer
+        if self.learner is None:
+            return NO_FIT
         return self.learner.fit(
             self.buffer if buffer is None else buffer, self.rng, o.batch_sets, o.extra_sets
         )
+
+    def rho_hat_fn(self):
+        """ρ̂ for the agent's advantages: the learned ρ̂_ξ, or ρ itself when nothing is learned
+        (the metric's differentiable torch ρ)."""
+        return self.metric.rho_torch if self.learner is None else self.learner.rho_hat_fn()
 
     def recent(self, count: int, buffer: TrajectoryBuffer | None = None) -> np.ndarray:
         """Buffer positions of the ``count`` most recently added trajectories, newest first."""
@@ -138,15 +175,17 @@ class RewardLoop:
         return chain_rule.returns_j_hat(returns)
 
     def state_dict(self) -> dict:
+        learned = {} if self.learner is None else {"reward": self.learner.state_dict()}
         return {
-            "reward": self.learner.state_dict(),
+            **learned,
             "buffer": self.buffer.state_dict(),
             "rng": self.rng.bit_generator.state,
             "unobserved": len(self._unobserved),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        self.learner.load_state_dict(state["reward"])
+        if self.learner is not None:
+            self.learner.load_state_dict(state["reward"])
         self.buffer.load_state_dict(state["buffer"])
         self.rng.bit_generator.state = state["rng"]
         # the episodes added but not yet observed are the most recent of 𝔅, oldest first

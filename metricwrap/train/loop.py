@@ -26,6 +26,8 @@ class Trainer:
         self.counter = StepCounter()
         keys = self.metric.info_keys
         step_keys = EngineeredReward(plan.engineered).info_keys if plan.engineered else frozenset()
+        if plan.exact is not None:  # the exact per-step rewards' info fields
+            step_keys |= plan.exact.info_keys
         self.runner = EnvRunner(make_vector_env(self.spec.env), self.counter, keys, step_keys)
         self.eval_runner = EnvRunner(make_vector_env(self.spec.env), self.counter, keys)
         obs_space, act_space = self.runner.single_observation_space, self.runner.single_action_space

@@ -1,0 +1,327 @@
+"""Exact rewards where ν decomposes (``reward.decompose: auto``), learned ones elsewhere.
+
+A ν component that is a (discounted) sum of a per-step expression e (:mod:`metricwrap.expr.
+decompose`) has the known per-step reward r_t = e_t: its return is ν itself, so nothing about
+it needs learning. Under ``auto`` LR4GPM gives those components their exact rewards and r_ψ
+learns only the rest; the agent's reward vector keeps ν's component order,
+
+    r_t = (r_t,1, …, r_t,D),   r_t,i = e_i(step t) if component i decomposes, else r_ψ(s_t, a_t)_i
+
+so that ρ̂ and ∇ρ̂ line up with ν. In the reward fit the exact components enter ρ̂ as their
+ν values (their returns), beside the learned returns R_ψ:
+
+    L = mean_B ( ρ(mean_B ν) − ρ̂(mean_B [ν_exact ; R_ψ]) )²
+
+When every component decomposes nothing is learned: no random fill of 𝔅, no fit, and ρ̂ = ρ
+itself (the metric's compiled, differentiable ρ) — with the chain-rule advantage the exact
+policy gradient of ρ(J(π)).
+
+Two caveats, both printed by ``metricwrap check``: the agent's critic discounts every component
+with the plan's γ (``reward.gamma``, else the agent's), so a ``discounted_sum(e, γ′)`` with
+γ′ ≠ γ, or a ``sum(e)`` with γ < 1, is given r_t = e_t but optimised under γ; and a ``mean(e)``
+is r_t = e_t / L over episodes of the fixed length L that the spec sets (``env.max_episode_steps``,
+a ``TimeLimit`` wrapper, or the env's registered limit) — a run that meets an episode of another
+length stops with a message (set ``reward.decompose: learned`` there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from ..errors import RunError
+from ..expr.decompose import Decomposition, decompose
+
+if TYPE_CHECKING:
+    from ..agents.rollout import Rollout
+    from ..data.runner import StepResult
+    from ..metrics import Metric
+    from ..spec import EnvSpec, Spec
+    from .learner import RewardLearner
+
+
+def fixed_length(env: EnvSpec) -> int | None:
+    """The episode length L the spec sets: ``env.max_episode_steps``, a ``TimeLimit`` wrapper's,
+    or the env's registered limit (None: unknown). An upper bound only: the env may end an
+    episode sooner, which the run checks (:meth:`ExactTerms.check_lengths`)."""
+    import gymnasium as gym
+
+    limits = [
+        int(w.kwargs["max_episode_steps"])
+        for w in env.wrappers
+        if w.name in ("TimeLimit", "gymnasium.wrappers.TimeLimit")
+        and isinstance(w.kwargs.get("max_episode_steps"), int)
+    ]
+    if env.max_episode_steps is not None:
+        limits.append(env.max_episode_steps)
+    else:
+        try:
+            from .. import envs  # noqa: F401 - registers metricwrap's own envs
+
+            registered = gym.spec(env.id).max_episode_steps
+        except Exception:  # noqa: BLE001 - an unregistered or importable-only id: unknown
+            registered = None
+        if registered is not None:
+            limits.append(int(registered))
+    return min(limits) if limits else None
+
+
+def decompositions(metric: Metric, length: int | None) -> list[Decomposition]:
+    """Each ν component's per-step form; a ``mean`` without a fixed episode length is refused."""
+    out = []
+    for comp in metric.components.values():
+        d = decompose(comp)
+        if d.decomposes and d.per_length and length is None:
+            d = Decomposition(
+                d.source,
+                reason="mean() needs episodes of a fixed length, which the spec does not set "
+                "(env.max_episode_steps)",
+            )
+        out.append(d)
+    return out
+
+
+class ExactTerms:
+    """The decomposed components of a metric: their positions in ν, r_t per step, and the
+    merge of exact and learned values in ν's order.
+
+    Example:
+        >>> import numpy as np, torch
+        >>> from metricwrap.metrics import Metric
+        >>> from metricwrap.spec import MetricSpec
+        >>> m = Metric(MetricSpec(components={"a": "sum(reward)", "b": "max(reward)"},
+        ...                       aggregator="a + b"))
+        >>> exact = ExactTerms(m, decompositions(m, None), None, gamma=1.0)
+        >>> exact.index, exact.learned
+        ([0], [1])
+        >>> exact.merge(torch.tensor([[5.0]]), torch.tensor([[7.0]])).tolist()
+        [[5.0, 7.0]]
+    """
+
+    def __init__(
+        self, metric: Metric, parts: Sequence[Decomposition], length: int | None, gamma: float
+    ):
+        self.metric, self.length, self.gamma = metric, length, gamma
+        self.index = [i for i, d in enumerate(parts) if d.decomposes]
+        self.learned = [i for i, d in enumerate(parts) if not d.decomposes]
+        self.parts = [parts[i] for i in self.index]
+        self.dim, self.learned_dim = len(self.index), len(self.learned)
+        self.info_keys = frozenset().union(*(d.info_keys for d in self.parts))
+        self._per_length = [(metric.names[i], d) for i, d in zip(self.index, self.parts)
+                            if d.per_length]  # fmt: skip
+
+    @property
+    def learns(self) -> bool:
+        """Is any component left for r_ψ to learn?"""
+        return self.learned_dim > 0
+
+    def rewards(self, fields: dict[str, np.ndarray]) -> np.ndarray:
+        """``(R, k)`` float32 exact rewards of R steps, one column per decomposed component."""
+        cols = [d.evaluate(fields, self.length) for d in self.parts]
+        out = np.stack(cols, axis=-1).astype(np.float32)
+        if not np.isfinite(out).all():
+            bad = self.metric.names[self.index[int(np.argwhere(~np.isfinite(out))[0][1])]]
+            raise RunError(
+                f"metric.components.{bad}: its per-step reward is not finite at some step "
+                "(reward.decompose: auto evaluates it per step; guard a division or a log)"
+            )
+        return out
+
+    def check_lengths(self, episodes: Iterable[Any]) -> None:
+        """A ``mean`` is exact only over episodes of L steps: stop at one of another length."""
+        if not self._per_length:
+            return
+        for ep in episodes:
+            if ep.length != self.length:
+                name, d = self._per_length[0]
+                raise RunError(
+                    f"metric.components.{name}: '{d.source}' is given r_t = e_t / {self.length} "
+                    f"(a mean over episodes of {self.length} steps), but an episode lasted "
+                    f"{ep.length} steps; set reward.decompose: learned for this env"
+                )
+
+    def rollout_fields(self, rollout: Rollout) -> dict[str, np.ndarray]:
+        """A rollout's steps as flat ``(T·N, ...)`` fields."""
+        T, N = rollout.num_steps, rollout.num_envs
+        discrete = not rollout.actions.is_floating_point()
+        actions = rollout.actions if discrete else rollout.env_actions
+        fields = {
+            "reward": rollout.env_reward.reshape(T * N).numpy(),
+            "obs": rollout.obs.reshape(T * N, -1).numpy(),
+            "action": actions.reshape(T * N, *actions.shape[2:]).numpy(),
+            "terminated": rollout.terminated.reshape(T * N).numpy(),
+            "truncated": rollout.truncated.reshape(T * N).numpy(),
+        }
+        return self._with_info(
+            fields, {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
+        )
+
+    def step_fields(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> dict:
+        """One vector step's fields, ``(N, ...)``."""
+        fields = {
+            "reward": result.reward,
+            "obs": obs,
+            "action": actions,
+            "terminated": result.terminated,
+            "truncated": result.truncated,
+        }
+        return self._with_info(fields, result.info)
+
+    def _with_info(self, fields: dict, info: dict) -> dict:
+        for key in self.info_keys:
+            if key not in info:
+                raise RunError(
+                    f"reward.decompose: auto reads info.{key} per step, which the env does not "
+                    f"provide (info keys it returned: {', '.join(sorted(info)) or 'none'})"
+                )
+            fields[f"info.{key}"] = info[key]
+        return fields
+
+    def merge(self, exact: torch.Tensor, learned: torch.Tensor | None) -> torch.Tensor:
+        """``(..., k)`` exact and ``(..., D − k)`` learned values as ``(..., D)`` in ν's order."""
+        if learned is None or not self.learned:
+            return exact
+        out = exact.new_empty(*exact.shape[:-1], self.dim + self.learned_dim)
+        out[..., self.index] = exact
+        out[..., self.learned] = learned.to(exact.dtype)
+        return out
+
+    def set_values(self, nu: np.ndarray) -> torch.Tensor:
+        """The exact components' ν averaged over each set: ``(S, n_η, D)`` → ``(S, k)``."""
+        return torch.as_tensor(nu[..., self.index].mean(axis=-2))
+
+    def notes(self) -> list[str]:
+        """The discount mismatches (r_t = e_t optimised under the plan's γ)."""
+        out = []
+        for i, d in zip(self.index, self.parts):
+            if d.gamma != self.gamma:
+                what = "sum" if d.gamma == 1.0 else f"discount {d.gamma:g}"
+                out.append(
+                    f"{self.metric.names[i]}: ν is a {what} but the agent discounts its "
+                    f"rewards with γ = {self.gamma:g} (reward.gamma, else the agent's gamma)"
+                )
+        return out
+
+
+def resolve(spec: Spec, metric: Metric, method: str, gamma: float) -> ExactTerms | None:
+    """The exact terms of a run, or None where every component is learned (``learned``, a
+    method other than lr4gpm, or nothing decomposes)."""
+    if spec.reward.decompose == "learned" or method != "lr4gpm":
+        return None
+    length = fixed_length(spec.env)
+    exact = ExactTerms(metric, decompositions(metric, length), length, gamma)
+    return exact if exact.dim else None
+
+
+class ExactReward:
+    """Every ν component's exact reward (D = ``metric.dim``): nothing is learned."""
+
+    flat = None  # the env's step defines it
+
+    def __init__(self, exact: ExactTerms):
+        self.exact, self.dim, self.info_keys = exact, exact.dim, exact.info_keys
+
+    def rollout(self, rollout: Rollout) -> torch.Tensor:
+        self.exact.check_lengths(rollout.episodes)
+        T, N = rollout.num_steps, rollout.num_envs
+        return torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout))).reshape(
+            T, N, self.dim
+        )
+
+    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
+        self.exact.check_lengths(result.episodes)
+        return self.exact.rewards(self.exact.step_fields(obs, actions, result))
+
+
+class HybridReward:
+    """Exact rewards for the decomposed components, r = mix·r_ψ + (1 − mix)·r_ψ⁻ for the rest,
+    in ν's order (D = ``metric.dim``)."""
+
+    flat = None  # the exact part needs the step's fields, not only (s, a)
+
+    def __init__(self, exact: ExactTerms, learner: RewardLearner, encoder: Any):
+        self.exact, self.learner, self.encoder = exact, learner, encoder
+        self.dim, self.info_keys = exact.dim + exact.learned_dim, exact.info_keys
+        self.gamma = learner.gamma
+
+    def rollout(self, rollout: Rollout) -> torch.Tensor:
+        self.exact.check_lengths(rollout.episodes)
+        T, N = rollout.num_steps, rollout.num_envs
+        exact = torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout)))
+        learned = self.learner.rewards(rollout.obs, rollout.env_actions)
+        return self.exact.merge(exact.reshape(T, N, -1), learned)
+
+    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
+        self.exact.check_lengths(result.episodes)
+        exact = torch.from_numpy(self.exact.rewards(self.exact.step_fields(obs, actions, result)))
+        obs = np.asarray(obs, dtype=np.float32)
+        learned = self.learner.numpy_rewards()(obs, self.encoder.encode(actions))
+        return self.exact.merge(exact, torch.from_numpy(np.asarray(learned))).numpy()
+
+
+def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
+    """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
+    per-step reward or why it has none; the discount mismatches; and ``lengths``, the episode
+    lengths check saw, against a mean's fixed L.
+
+    Example:
+        >>> from metricwrap.loader import load_spec
+        >>> from metricwrap.plan import Plan
+        >>> lines = describe(Plan.of(load_spec("specs/reacher_fairness.yaml")))
+        >>> lines[0].split(": ", 2)[2]
+        '2 of 2 ν components exact — nothing is learned (no random fill, no reward fit; ρ̂ = ρ)'
+        >>> for line in lines[1:]:
+        ...     print(line)
+          distance: exact, r_t = info.reward_dist, discount 0.99
+          control: exact, r_t = info.reward_ctrl, discount 0.99
+    """
+    spec, metric = plan.spec, plan.metric
+    length = fixed_length(spec.env)
+    parts = decompositions(metric, length)
+    k = sum(d.decomposes for d in parts)
+    applied = plan.exact is not None
+    mode = spec.reward.decompose
+    if applied:
+        rest = (
+            "nothing is learned (no random fill, no reward fit; ρ̂ = ρ)"
+            if not plan.exact.learns
+            else f"r_ψ learns the other {metric.dim - k}"
+        )
+        head = (
+            f"reward.decompose: auto (train.method lr4gpm): {k} of {metric.dim} ν components "
+            f"exact — {rest}"
+        )
+    elif mode == "learned":
+        head = (
+            f"reward.decompose: learned: r_ψ learns every ν component ({k} of {metric.dim} "
+            "would be exact under auto)"
+        )
+    elif spec.train.method != "lr4gpm":
+        head = (
+            f"reward.decompose: applies to train.method lr4gpm only (this spec: "
+            f"{spec.train.method}); {k} of {metric.dim} ν components decompose"
+        )
+    else:
+        head = f"reward.decompose: auto: no ν component decomposes; r_ψ learns all {metric.dim}"
+    out = [head]
+    for name, d in zip(metric.names, parts):
+        if d.decomposes:
+            disc = "none (a sum)" if d.gamma == 1.0 else f"{d.gamma:g}"
+            per = f" (L = {length})" if d.per_length else ""
+            out.append(f"  {name}: exact, r_t = {d.step_source()}{per}, discount {disc}")
+        else:
+            out.append(f"  {name}: learned — {d.reason}")
+    if applied:
+        out += [f"  note: {n}" for n in plan.exact.notes()]
+        means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
+        odd = sorted({n for n in lengths if n != length})
+        if means and odd:
+            out.append(
+                f"  warning: {', '.join(means)} divide by L = {length}, but episodes here lasted "
+                f"{', '.join(map(str, odd))} steps: a run stops at such an episode (set "
+                "reward.decompose: learned)"
+            )
+    return out

@@ -1,0 +1,255 @@
+"""reward.decompose: which ν components have an exact per-step reward, and LR4GPM with them."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from metricwrap.errors import RunError, SpecError
+from metricwrap.expr import NuExpr
+from metricwrap.expr.decompose import decompose
+from metricwrap.loader import load_spec_text
+from metricwrap.plan import Plan
+from metricwrap.reward.exact import ExactTerms, decompositions, describe, fixed_length
+from metricwrap.train import train
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = {"gamma": 0.99, "c": 2.0}
+
+# (component, r_t it yields, γ′) — every form that decomposes
+DECOMPOSE = [
+    ("sum(reward)", "reward", 1.0),
+    ("discounted_sum(reward, gamma)", "reward", 0.99),
+    ("discounted_sum(info.a, 0.5)", "info.a", 0.5),
+    ("mean(obs[0] > 0.9)", "(obs[0] > 0.9) / L", 1.0),
+    ("length()", "1", 1.0),
+    ("-sum(reward)", "-reward", 1.0),
+    ("2 * sum(info.a) - sum(info.b) / 4", "2 * info.a - 0.25 * info.b", 1.0),
+    ("c * discounted_sum(reward, gamma)", "2 * reward", 0.99),
+    ("log(2) * sum(reward)", "0.693147 * reward", 1.0),
+    ("sum(discounted_sum(reward, gamma), discounted_sum(info.x, gamma))", "reward + info.x", 0.99),
+    ("mean(sum(reward), sum(info.a))", "0.5 * reward + 0.5 * info.a", 1.0),
+    ("mean(reward) + sum(reward)", "reward / L + reward", 1.0),
+    ("sum(obs[0] * action[1])", "obs[0] * action[1]", 1.0),
+]
+
+# (component, a fragment of the reason it does not decompose)
+REFUSE = [
+    ("max(reward)", "max() over time"),
+    ("min(reward)", "min() over time"),
+    ("first(info.x)", "first() over time"),
+    ("last(info.x)", "last() over time"),
+    ("any(info.crashed)", "any() over time"),
+    ("all(info.on_road)", "all() over time"),
+    ("std(reward)", "std() over time"),
+    ("sum(reward) / length()", "a ratio of trajectory values"),
+    ("sum(reward) * sum(info.a)", "a product of trajectory values"),
+    ("sum(reward) ** 2", "a power of trajectory values"),
+    ("log(sum(reward))", "log() of a trajectory value"),
+    ("square(discounted_sum(reward, gamma))", "square() of a trajectory value"),
+    ("exp(0.1 * discounted_sum(reward, gamma))", "exp() of a trajectory value"),
+    ("max(sum(reward), sum(info.a))", "max() of a trajectory value"),
+    ("sum(reward) > 0", "a comparison"),
+    ("3.0", "a constant"),
+    ("c * gamma", "a constant"),
+    ("sum(reward) + 1", "a constant term (1)"),
+    ("sum(reward) + discounted_sum(reward, gamma)", "different discounts (0.99, 1)"),
+    ("sum(reward - mean(reward))", "reads a trajectory value (mean(reward))"),
+    ("sum(reward * length())", "reads a trajectory value (length())"),
+    ("sum(next_obs[0])", "next_obs"),
+    ("sum(reward[0])", "reward[0], an entry of a vector field"),
+    ("sum(info.v[1])", "info.v[1], an entry of a vector field"),
+    ("sum(reward) / (c - 2)", "divides by zero"),
+]
+
+
+@pytest.mark.parametrize("source, step, gamma", DECOMPOSE)
+def test_components_that_decompose(source, step, gamma):
+    d = decompose(NuExpr(source, PARAMS))
+    assert d.decomposes, d.reason
+    assert (d.step_source(), d.gamma) == (step, gamma)
+
+
+@pytest.mark.parametrize("source, fragment", REFUSE)
+def test_components_that_do_not_decompose(source, fragment):
+    d = decompose(NuExpr(source, PARAMS))
+    assert not d.decomposes and fragment in d.reason, d.reason
+
+
+def test_every_reducer_has_a_row():
+    from metricwrap.expr import REDUCERS
+
+    rows = " ".join(s for s, *_ in DECOMPOSE + REFUSE)
+    assert all(f"{name}(" in rows for name in REDUCERS), set(REDUCERS)
+
+
+@pytest.mark.parametrize("source, step, gamma", DECOMPOSE)
+def test_the_per_step_reward_sums_to_the_component(source, step, gamma):
+    """Σ_t γ′^t r_t over a recorded trajectory is ν itself (L = its length for a mean)."""
+    rng = np.random.default_rng(0)
+    T = 7
+    fields = {
+        "reward": rng.normal(size=T),
+        "obs": rng.uniform(0.5, 1.0, size=(T, 2)),
+        "action": rng.normal(size=(T, 2)),
+        "info.a": rng.normal(size=T),
+        "info.b": rng.normal(size=T),
+        "info.x": rng.normal(size=T),
+    }
+    nu = NuExpr(source, PARAMS)
+    r = decompose(nu).evaluate(fields, length=T)
+    assert float(np.sum(gamma ** np.arange(T) * r)) == pytest.approx(nu.evaluate(fields), 1e-12)
+
+
+def test_a_mean_needs_a_fixed_episode_length():
+    spec = load_spec_text(TWO.replace("  max_episode_steps: 20\n", ""))
+    # Pendulum-v1 registers a TimeLimit of 200 steps; an unregistered length is refused
+    assert fixed_length(spec.env) == 200
+    metric = Plan.of(spec).metric
+    refused = decompositions(metric, None)[1]
+    assert "fixed length" in refused.reason
+    exact = ExactTerms(metric, decompositions(metric, 20), 20, gamma=0.99)
+
+    class Ep:
+        length = 13
+
+    with pytest.raises(RunError, match="upright.*lasted 13 steps.*decompose: learned"):
+        exact.check_lengths([Ep()])
+
+
+TWO = """\
+env:
+  id: Pendulum-v1
+  max_episode_steps: 20
+metric:
+  components:
+    ret: "discounted_sum(reward, 0.99)"
+    upright: "mean(obs[0] > 0.9)"
+    peak: "max(obs[1])"
+  aggregator: "ret / 100 + upright + peak"
+  set_size: 2
+reward: {hidden_sizes: [8], updates: 2}
+outer: {batch_sets: 4, extra_sets: 2, candidates: 0, new_trajectories: 2, replay_capacity: 8,
+        initial_trajectories: 4, inner_iterations: 1}
+agent: {params: {num_steps: 64, minibatch_size: 32, update_epochs: 1, hidden_sizes: [8]}}
+train: {total_steps: 400, eval_every: 400, eval_sets: 1}
+"""
+
+
+def test_hybrid_reward_keeps_nu_order_and_the_fit_sees_exact_nu(tmp_path):
+    spec = load_spec_text(TWO)
+    plan = Plan.of(spec)
+    assert plan.exact.index == [0, 1] and plan.exact.learned == [2]
+    from metricwrap.train.loop import Trainer
+
+    trainer = Trainer(plan, seed=0)
+    try:
+        trainer.start()
+        trainer.runner.reset(0)
+        loop = trainer.method.loop
+        assert loop.learner.dim == 1 and loop.reward.dim == 3  # r_ψ learns peak only
+        rollout = trainer.agent.collect(trainer.runner)
+        r = loop.reward.rollout(rollout)
+        assert r.shape == (64, 1, 3)
+        obs = rollout.obs[:, 0]
+        assert torch.equal(r[:, 0, 0], rollout.env_reward[:, 0])  # ret: r_t = reward
+        assert torch.equal(r[:, 0, 1], (obs[:, 0] > 0.9).float() / 20)  # upright: / L
+        learned = loop.learner.rewards(rollout.obs, rollout.env_actions)
+        assert torch.equal(r[..., 2], learned[..., 0])
+        fit = loop.fit()
+        assert np.isfinite(fit.loss)
+        # ρ̂ takes the whole D = 3 vector: [ν_ret, ν_upright, R_ψ]
+        assert loop.learner.rho_hat(torch.zeros(5, 3)).shape == (5,)
+    finally:
+        trainer.close()
+
+
+PENDULUM = """\
+env: {id: Pendulum-v1, max_episode_steps: 50}
+metric: {catalog: standard_rl, params: {gamma: 0.99}, set_size: 2}
+outer: {candidates: 0, inner_iterations: 1}
+agent: {params: {num_steps: 128, minibatch_size: 64, update_epochs: 2, hidden_sizes: [16]}}
+train: {total_steps: 1024, eval_every: 256, eval_sets: 1, method: METHOD}
+"""
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    with open(run_dir / "metrics.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_fully_decomposed_lr4gpm_trains_exactly_like_ppo(tmp_path):
+    """ν = the discounted return, ρ = identity, γ′ = the agent's γ: LR4GPM under auto learns
+    nothing and is PPO on the env's reward — the same numbers, and not one env step more."""
+    runs = {}
+    for method in ("lr4gpm", "ppo"):
+        spec = load_spec_text(PENDULUM.replace("METHOD", method))
+        result = train(spec, seed=3, run_dir=tmp_path / method, progress=False)
+        runs[method] = _rows(result.run_dir)
+    auto, ppo = runs["lr4gpm"], runs["ppo"]
+    assert len(auto) == len(ppo) == 9
+    skip = {"wall_time", "fps", "buffer/added"}
+    for a, p in zip(auto, ppo):
+        same = {k for k in p if not k.startswith("time/") and k not in skip}
+        assert {k: a[k] for k in same} == {k: p[k] for k in same}
+    last = auto[-1]
+    assert (last["env_steps"], last["steps/train"]) == ("1024", "1024")
+    assert (last["steps/random"], last["steps/select"], last["steps/candidate"]) == ("0", "0", "0")
+    assert not any(k.startswith("reward/") and k != "reward/learned_mean" for k in last)
+    assert float(auto[-1]["metric"]) == float(ppo[-1]["metric"])
+
+
+def test_nothing_learned_costs_no_fill_and_no_top_up():
+    from metricwrap.budget import estimate
+
+    spec = load_spec_text(
+        PENDULUM.replace("METHOD", "lr4gpm").replace("candidates: 0", "candidates: 2")
+    )
+    b = estimate(Plan.of(spec), episode_length=50)
+    # no random fill and no 𝔅 top-up: only the candidates' evaluation, 2 × n_η episodes of 50
+    assert (b.random_fill, b.iteration) == (0, {"train": 128, "candidate": 256, "select": 200})
+
+
+def test_learned_keeps_the_paper_method():
+    spec = load_spec_text(PENDULUM.replace("METHOD", "lr4gpm") + "reward: {decompose: learned}\n")
+    assert Plan.of(spec).exact is None
+
+
+def test_reward_dim_contradicts_auto():
+    with pytest.raises(SpecError, match="reward.decompose.*drop reward.dim"):
+        load_spec_text(TWO.replace("reward: {", "reward: {dim: 2, "))
+
+
+def test_describe_names_each_component():
+    lines = describe(Plan.of(load_spec_text(TWO)), [20, 20, 17])
+    assert lines == [
+        "reward.decompose: auto (train.method lr4gpm): 2 of 3 ν components exact — r_ψ learns "
+        "the other 1",
+        "  ret: exact, r_t = reward, discount 0.99",
+        "  upright: exact, r_t = (obs[0] > 0.9) / L (L = 20), discount none (a sum)",
+        "  peak: learned — max() over time has no per-step reward",
+        "  note: upright: ν is a sum but the agent discounts its rewards with γ = 0.99 "
+        "(reward.gamma, else the agent's gamma)",
+        "  warning: upright divide by L = 20, but episodes here lasted 17 steps: a run stops at "
+        "such an episode (set reward.decompose: learned)",
+    ]
+
+
+def test_check_prints_the_decomposition():
+    proc = subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", "check", "specs/reacher_fairness.yaml",
+         "--episodes", "1"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        env={**os.environ, "COLUMNS": "200"},  # rich wraps at the terminal's width
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "2 of 2 ν components exact — nothing is learned" in proc.stdout
+    assert "distance: exact, r_t = info.reward_dist, discount 0.99" in proc.stdout
+    assert "control: exact, r_t = info.reward_ctrl, discount 0.99" in proc.stdout
