@@ -90,7 +90,7 @@ def build_plan(
         gamma = float(backend.discount(config)) if backend.discount is not None else 0.99
     from .reward.exact import resolve
 
-    exact = resolve(spec, metric, method.name, gamma)
+    exact = resolve(spec, metric, method.name, gamma, backend)
     if exact is not None and reward.dim not in (None, metric.dim):
         raise MethodError(
             ["reward", "decompose"],

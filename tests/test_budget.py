@@ -15,7 +15,7 @@ from metricwrap.train import train
 SPEC = """\
 env: {id: CartPole-v1, max_episode_steps: 40}
 metric: {catalog: standard_rl, set_size: 2}
-reward: {hidden_sizes: [8], updates: 2}
+reward: {hidden_sizes: [8], updates: 2, decompose: learned}  # the learned path under test
 outer: {batch_sets: 2, extra_sets: 1, candidates: 3, new_trajectories: 4,
         replay_capacity: 8, initial_trajectories: 6, inner_iterations: 2}
 agent: {params: {num_steps: 100, hidden_sizes: [8], update_epochs: 1, minibatch_size: 50}}

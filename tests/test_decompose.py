@@ -222,6 +222,17 @@ def test_learned_keeps_the_paper_method():
     assert Plan.of(spec).exact is None
 
 
+def test_a_backend_without_rollouts_learns_every_component():
+    from types import SimpleNamespace
+
+    from metricwrap.reward.exact import resolve
+
+    plan = Plan.of(load_spec_text(TWO))
+    assert resolve(plan.spec, plan.metric, "lr4gpm", 0.99, SimpleNamespace(rollouts=True))
+    assert resolve(plan.spec, plan.metric, "lr4gpm", 0.99, SimpleNamespace(rollouts=False)) is None
+    assert resolve(plan.spec, plan.metric, "single_reward", 0.99, plan.backend) is None
+
+
 def test_reward_dim_contradicts_auto():
     with pytest.raises(SpecError, match="reward.decompose.*drop reward.dim"):
         load_spec_text(TWO.replace("reward: {", "reward: {dim: 2, "))

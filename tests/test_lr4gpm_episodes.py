@@ -12,7 +12,7 @@ from metricwrap.train import train
 SPEC = """\
 env: {id: Pendulum-v1, max_episode_steps: 20}   # every episode lasts exactly 20 steps
 metric: {catalog: standard_rl, set_size: 2}
-reward: {hidden_sizes: [8], updates: 2}
+reward: {hidden_sizes: [8], updates: 2, decompose: learned}  # the learned path under test
 outer: {batch_sets: 2, extra_sets: 1, candidates: 3, new_trajectories: 3,
         replay_capacity: 64, initial_trajectories: 4, inner_iterations: 1}
 agent: {params: {num_steps: 40, hidden_sizes: [8], update_epochs: 1, minibatch_size: 40}}

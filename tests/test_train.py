@@ -33,6 +33,7 @@ metric:
   aggregator: "ret / 100 + upright"
   set_size: 2
 reward:
+  decompose: learned  # the learned reward is what these tests exercise (auto: both exact)
   hidden_sizes: [16]
   updates: 4
   diversity: {weight: 0.01}

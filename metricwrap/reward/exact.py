@@ -206,10 +206,18 @@ class ExactTerms:
         return out
 
 
-def resolve(spec: Spec, metric: Metric, method: str, gamma: float) -> ExactTerms | None:
+def resolve(
+    spec: Spec, metric: Metric, method: str, gamma: float, backend: Any
+) -> ExactTerms | None:
     """The exact terms of a run, or None where every component is learned (``learned``, a
-    method other than lr4gpm, or nothing decomposes)."""
-    if spec.reward.decompose == "learned" or method != "lr4gpm":
+    method other than lr4gpm, a backend that does not keep its rollouts, or nothing
+    decomposes).
+
+    The exact rewards need a backend that computes a whole rollout's rewards and applies ρ̂ to
+    its vector critic (the built-in ppo); a backend of its own loop (rsl-rl) scalarises a
+    learned reward by ∇ρ̂ at a Ĵ it estimates from r_ψ(s, a) alone, which exact rewards (read
+    from the step's fields) cannot feed."""
+    if spec.reward.decompose == "learned" or method != "lr4gpm" or not backend.rollouts:
         return None
     length = fixed_length(spec.env)
     exact = ExactTerms(metric, decompositions(metric, length), length, gamma)
@@ -299,6 +307,12 @@ def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
             f"reward.decompose: learned: r_ψ learns every ν component ({k} of {metric.dim} "
             "would be exact under auto)"
         )
+    elif spec.train.method == "lr4gpm" and not plan.backend.rollouts:
+        head = (
+            f"reward.decompose: auto needs the built-in ppo backend (agent.backend "
+            f"{plan.backend.name!r}): r_ψ learns every ν component ({k} of {metric.dim} would "
+            "be exact)"
+        )
     elif spec.train.method != "lr4gpm":
         head = (
             f"reward.decompose: applies to train.method lr4gpm only (this spec: "
@@ -311,7 +325,8 @@ def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
         if d.decomposes:
             disc = "none (a sum)" if d.gamma == 1.0 else f"{d.gamma:g}"
             per = f" (L = {length})" if d.per_length else ""
-            out.append(f"  {name}: exact, r_t = {d.step_source()}{per}, discount {disc}")
+            word = "exact" if applied else "decomposes"
+            out.append(f"  {name}: {word}, r_t = {d.step_source()}{per}, discount {disc}")
         else:
             out.append(f"  {name}: learned — {d.reason}")
     if applied:
