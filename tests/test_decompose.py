@@ -264,3 +264,12 @@ def test_check_prints_the_decomposition():
     assert "2 of 2 ν components exact — nothing is learned" in proc.stdout
     assert "distance: exact, r_t = info.reward_dist, discount 0.99" in proc.stdout
     assert "control: exact, r_t = info.reward_ctrl, discount 0.99" in proc.stdout
+
+
+def test_a_hybrid_run_trains_end_to_end(tmp_path):
+    spec = load_spec_text(TWO.replace("candidates: 0", "candidates: 1"))
+    result = train(spec, seed=0, run_dir=tmp_path / "hybrid", progress=False)
+    last = _rows(result.run_dir)[-1]
+    assert np.isfinite(result.final_metric)
+    assert last["steps/random"] == "80"  # 4 random episodes of 20 steps: r_ψ still learns peak
+    assert float(last["steps/select"]) > 0 and np.isfinite(float(last["reward/loss"]))

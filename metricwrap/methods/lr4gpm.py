@@ -14,6 +14,10 @@ One outer iteration:
    towards them, so no step is spent twice), with the inner loop's finished episodes when
    ``outer.rollout_trajectories``.
 
+Under ``reward.decompose: auto`` the ν components with a known per-step reward get it exactly
+and r_ψ learns the rest (:mod:`metricwrap.reward.exact`); when every component decomposes there
+is nothing to learn: no random fill, no fit, no n_E top-up of 𝔅, and ρ̂ = ρ.
+
 It starts with 𝔅 filled by a uniformly random policy. The last iteration shrinks to fit
 ``train.total_steps`` (:mod:`metricwrap.budget`): a policy iteration starts only while steps
 remain, and the optimistic update runs only if its estimated cost fits in what remains.

@@ -12,6 +12,9 @@ Per gradient step (``reward.updates`` = H of them per outer iteration):
    makes the loss scale-free), and div the diversity of the D' components (maximised, hence
    the minus sign).
 
+With exact components (``reward.decompose: auto``, :mod:`.exact`) r_ψ has the D − k learned
+outputs and ρ̂ reads [ν_exact ; R_ψ] in ν's order: the exact components' ν beside R_ψ.
+
 Then the target network is soft-updated, ψ⁻ ← τ·ψ + (1 − τ)·ψ⁻, and the agent is trained on
 r = mix·r_ψ + (1 − mix)·r_ψ⁻.
 """
