@@ -1,0 +1,104 @@
+"""reward.decompose on specs/reacher_fairness.yaml: `auto` vs `learned` vs PPO on the env's
+summed reward, through `metricwrap sweep` (resumable), then a results table.
+
+    .venv/bin/python -m bench.decompose_study            # run (or resume) the sweeps, aggregate
+    .venv/bin/python -m bench.decompose_study --aggregate
+
+Each arm is one sweep folder under `bench/runs/reacher_fairness_decompose/` (one trial at a
+time, `nice -n 10`); the table is the final evaluation's ρ (mean ± s.e. over the seeds that
+finished), with each arm's ν components and env steps by phase, every env step counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import subprocess
+
+import numpy as np
+
+from bench.compare import ROOT, header
+
+SPEC = "specs/reacher_fairness.yaml"
+OUT = ROOT / "bench/runs/reacher_fairness_decompose"
+RESULT = ROOT / "bench/results/reacher_fairness_decompose.md"
+#: arm → (sweep folder, its --set grid); the lr4gpm sweep holds two arms
+SWEEPS = {
+    "lr4gpm": ["reward.decompose=auto,learned"],
+    "ppo": ["train.method=ppo"],
+}
+ARMS = {
+    "lr4gpm, decompose: auto": "lr4gpm/reward.decompose=auto",
+    "lr4gpm, decompose: learned": "lr4gpm/reward.decompose=learned",
+    "ppo (env's summed reward)": "ppo/train.method=ppo",
+}
+
+
+def sweep_command(name: str, steps: int, seeds: int, resume: bool) -> list[str]:
+    out = OUT / f"{name}-{steps // 1000}k"
+    cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/metricwrap"), "sweep", SPEC,
+           "--seeds", str(seeds), "--max-concurrent", "1", "--num-cpus", "1",
+           "--set", f"train.total_steps={steps}", "--out", str(out)]  # fmt: skip
+    for s in SWEEPS[name]:
+        cmd += ["--set", s]
+    return cmd + (["--resume"] if resume else [])
+
+
+def aggregate(steps: int) -> list[str]:
+    rows = [
+        "| arm | seeds done | final ρ (mean ± s.e.) | ν distance | ν control | env steps by phase "
+        "(train / candidate / select / random) |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for arm, folder in ARMS.items():
+        name, grid = folder.split("/")
+        runs = sorted((OUT / f"{name}-{steps // 1000}k" / grid).glob("seed*/metrics.csv"))
+        finals, partial = [], []
+        for path in runs:
+            with open(path) as fh:
+                last = [r for r in csv.DictReader(fh) if r["metric"]][-1]
+            if int(last["env_steps"]) >= steps:
+                finals.append(last)
+            else:
+                at, rho = int(last["env_steps"]), float(last["metric"])
+                partial.append(f"{path.parent.name} at {at:,}: ρ {rho:.3f}")
+        more = f" (running: {'; '.join(partial)})" if partial else ""
+        if not finals:
+            rows.append(f"| {arm} | 0{more} | – | – | – | – |")
+            continue
+        rho = np.array([float(r["metric"]) for r in finals])
+        se = rho.std(ddof=1) / np.sqrt(len(rho)) if len(rho) > 1 else float("nan")
+        nu = {k: np.mean([float(r[f"nu/{k}"]) for r in finals]) for k in ("distance", "control")}
+        phases = " / ".join(
+            f"{np.mean([int(r[f'steps/{p}']) for r in finals]):,.0f}"
+            for p in ("train", "candidate", "select", "random")
+        )
+        rows.append(
+            f"| {arm} | {len(finals)}{more} | {rho.mean():.3f} ± {se:.3f} | {nu['distance']:.3f} | "
+            f"{nu['control']:.3f} | {phases} |"
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--aggregate", action="store_true", help="only write the table")
+    args = parser.parse_args()
+    if not args.aggregate:
+        for name in SWEEPS:
+            folder = OUT / f"{name}-{args.steps // 1000}k"
+            cmd = sweep_command(name, args.steps, args.seeds, folder.exists())
+            subprocess.run(cmd, cwd=ROOT, check=True)
+    lines = header(
+        f"reward.decompose on Reacher fairness (GGF of two decomposable components), "
+        f"{args.steps:,} env steps",
+        f"python -m bench.decompose_study --steps {args.steps} --seeds {args.seeds}",
+    )
+    RESULT.write_text("\n".join(lines + aggregate(args.steps)) + "\n")
+    print(RESULT.read_text())
+
+
+if __name__ == "__main__":
+    main()
