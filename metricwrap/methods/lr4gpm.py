@@ -41,7 +41,9 @@ if TYPE_CHECKING:
 
 def _learns(spec: Any) -> bool:
     """Is anything left for r_ψ to learn (``reward.decompose``, :mod:`..reward.exact`)?"""
-    exact = spec._plan.exact if spec._plan is not None else None
+    from ..plan import Plan
+
+    exact = Plan.of(spec).exact
     return exact is None or exact.learns
 
 

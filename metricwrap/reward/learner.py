@@ -22,6 +22,7 @@ r = mix·r_ψ + (1 − mix)·r_ψ⁻.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -32,8 +33,10 @@ from ..metrics import Metric
 from ..spec import RewardSpec
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity
-from .exact import ExactTerms
 from .network import NumpyReward, RewardNet, soft_update
+
+if TYPE_CHECKING:
+    from .exact import ExactTerms
 
 
 @dataclass
