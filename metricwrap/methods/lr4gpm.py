@@ -21,6 +21,10 @@ With ``outer.selection_reuse`` the kept policy's selection episodes, collected a
 with their log-probabilities and values, open its next training batch: those steps train it as
 well as choose it.
 
+Under ``reward.decompose: auto`` the ν components with a known per-step reward get it exactly
+and r_ψ learns the rest (:mod:`metricwrap.reward.exact`); when every component decomposes there
+is nothing to learn: no random fill, no fit, no n_E top-up of 𝔅, and ρ̂ = ρ.
+
 It starts with 𝔅 filled by a uniformly random policy. The last iteration shrinks to fit
 ``train.total_steps`` (:mod:`metricwrap.budget`): a policy iteration starts only while steps
 remain, and the optimistic update runs only if its estimated cost fits in what remains.
@@ -43,6 +47,14 @@ from .selection import Entrant, plan_race, survivors
 
 if TYPE_CHECKING:
     from ..train.loop import Trainer
+
+
+def _learns(spec: Any) -> bool:
+    """Is anything left for r_ψ to learn (``reward.decompose``, :mod:`..reward.exact`)?"""
+    from ..plan import Plan
+
+    exact = Plan.of(spec).exact
+    return exact is None or exact.learns
 
 
 class LR4GPM(MethodBase):
@@ -79,7 +91,10 @@ class LR4GPM(MethodBase):
     @classmethod
     def budget(cls, spec: Any, rollout: int, episode_length: float) -> tuple[int, dict]:
         o = spec.outer
-        if o.initial_steps is not None:
+        learns = _learns(spec)  # with every ν component exact: no fill, 𝔅 top-up or fit
+        if not learns:
+            fill = 0
+        elif o.initial_steps is not None:
             fill = o.initial_steps
         elif o.initial_trajectories is not None:
             fill = round(o.initial_trajectories * episode_length)
@@ -93,10 +108,11 @@ class LR4GPM(MethodBase):
             select = round(o.selection_budget / (1 - o.selection_budget) * (train + candidate))
         elif o.candidates:
             episodes = o.candidates * spec.metric.set_size
-            episodes += max(0, o.new_trajectories - spec.metric.set_size)
+            if learns:
+                episodes += max(0, o.new_trajectories - spec.metric.set_size)
             select = round(episodes * episode_length)
         else:
-            select = round(o.new_trajectories * episode_length)
+            select = round(o.new_trajectories * episode_length) if learns else 0
         return fill, {"train": train, "candidate": candidate, "select": select}
 
     def __init__(self, trainer: Trainer):
@@ -108,6 +124,7 @@ class LR4GPM(MethodBase):
             runner.single_action_space,
             learner_seed=derive_seed(seed, REWARD_NET),
             rng_seed=derive_seed(seed, REPLAY),
+            exact=trainer.plan.exact,  # reward.decompose: auto (metricwrap.reward.exact)
         )
         self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
         self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
@@ -119,6 +136,8 @@ class LR4GPM(MethodBase):
 
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
+        if not self.loop.learns:
+            return  # every ν component has its exact reward: nothing to fit, no fill
         t, o = self.trainer, self.trainer.spec.outer
         seed, policy = derive_seed(t.seed, 0, RANDOM), RandomPolicy(t.eval_runner)
         if o.initial_steps is not None:
@@ -139,7 +158,7 @@ class LR4GPM(MethodBase):
         t0 = time.perf_counter()
         fit = self.loop.fit()
         timing = {"time/reward_fit": time.perf_counter() - t0}
-        rho_hat = self.loop.learner.rho_hat_fn()
+        rho_hat = self.loop.rho_hat_fn()
         stats: dict[str, float] = {}
         finished: list = []
         train_before = t.counter["train"]
@@ -325,6 +344,8 @@ class LR4GPM(MethodBase):
         is kept, and 𝔅 gets n_E episodes of it (its evaluation episodes count towards them)."""
         t, o, metric = self.trainer, self.trainer.spec.outer, self.trainer.metric
         if o.candidates == 0:
+            if not self.loop.learns:
+                return [], {}  # 𝔅's n_E episodes would feed a fit there is not
             seed = derive_seed(t.seed, t.iteration, SELECT)
             scored, extra, rollout = self._play(t.agent, o.new_trajectories, seed)
             keeper = Entrant(0, t.agent, scored, extra, [rollout] if rollout is not None else [])
@@ -340,7 +361,7 @@ class LR4GPM(MethodBase):
         scores = [ent.score(metric) for ent in entrants]
         winner = entrants[int(np.argmax(scores))]  # the first of equals, as before
         more = o.new_trajectories - len(winner.episodes)
-        if more > 0:
+        if more > 0 and self.loop.learns:  # the top-up feeds the fit only
             seed = derive_seed(t.seed, t.iteration, SELECT, 10_000)
             scored, extra, rollout = self._play(winner.agent, more, seed)
             winner.episodes += scored

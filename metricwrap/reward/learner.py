@@ -12,6 +12,9 @@ Per gradient step (``reward.updates`` = H of them per outer iteration):
    makes the loss scale-free), and div the diversity of the D' components (maximised, hence
    the minus sign).
 
+With exact components (``reward.decompose: auto``, :mod:`.exact`) r_ψ has the D − k learned
+outputs and ρ̂ reads [ν_exact ; R_ψ] in ν's order: the exact components' ν beside R_ψ.
+
 Then the target network is soft-updated, ψ⁻ ← τ·ψ + (1 − τ)·ψ⁻, and the agent is trained on
 r = mix·r_ψ + (1 − mix)·r_ψ⁻.
 """
@@ -19,6 +22,7 @@ r = mix·r_ψ + (1 − mix)·r_ψ⁻.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -30,6 +34,9 @@ from ..spec import RewardSpec
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity
 from .network import NumpyReward, RewardNet, soft_update
+
+if TYPE_CHECKING:
+    from .exact import ExactTerms
 
 
 @dataclass
@@ -70,17 +77,21 @@ class RewardLearner:
         gamma: float,
         dim: int | None = None,
         seed: int = 0,
+        exact: ExactTerms | None = None,
     ):
         self.metric, self.spec, self.gamma = metric, spec, gamma
         self.dim = dim or spec.dim or metric.dim
+        # reward.decompose: auto — ρ̂ sees the exact components' ν beside the learned returns
+        self.exact = exact
+        rho_dim = self.dim + (exact.dim if exact is not None else 0)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.net = RewardNet(obs_dim, act_dim, self.dim, spec.hidden_sizes, spec.activation)
         self.target = self.net.copy()
         if spec.aggregator.family == "polynomial":
-            self.rho_hat: torch.nn.Module = PolynomialRhoHat(self.dim, spec.aggregator.degree)
+            self.rho_hat: torch.nn.Module = PolynomialRhoHat(rho_dim, spec.aggregator.degree)
         else:
-            self.rho_hat = KnownFormRhoHat(metric.rho_torch, self.dim)
+            self.rho_hat = KnownFormRhoHat(metric.rho_torch, rho_dim)
         params = list(self.net.parameters()) + list(self.rho_hat.parameters())
         self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
         self._numpy: NumpyReward | None = None  # numpy copy of `rewards`, made on demand
@@ -120,7 +131,10 @@ class RewardLearner:
             )
             batch = buffer.gather(sets, self.gamma)
             returns = self.learned_returns(batch)
-            pred = self.rho_hat(returns[batch.sets].mean(dim=1))
+            y = returns[batch.sets].mean(dim=1)
+            if self.exact is not None:  # [ν_exact ; R_ψ] in ν's order
+                y = self.exact.merge(self.exact.set_values(batch.nu).to(y.dtype), y)
+            pred = self.rho_hat(y)
             target = torch.as_tensor(scores, dtype=pred.dtype)
             fit = (((target - pred) / sigma) ** 2).mean()
             div = diversity(returns, self.spec.diversity.distance)
