@@ -209,12 +209,14 @@ def test_fully_decomposed_lr4gpm_trains_exactly_like_ppo(tmp_path):
 def test_nothing_learned_costs_no_fill_and_no_top_up():
     from metricwrap.budget import estimate
 
-    spec = load_spec_text(
-        PENDULUM.replace("METHOD", "lr4gpm").replace("candidates: 0", "candidates: 2")
-    )
-    b = estimate(Plan.of(spec), episode_length=50)
+    text = PENDULUM.replace("METHOD", "lr4gpm").replace("candidates: 0", "candidates: 2")
+    paper = {"outer.candidate_data": "fresh", "outer.selection_budget": None}
+    b = estimate(Plan.of(load_spec_text(text, overrides=paper)), episode_length=50)
     # no random fill and no 𝔅 top-up: only the candidates' evaluation, 2 × n_η episodes of 50
     assert (b.random_fill, b.iteration) == (0, {"train": 128, "candidate": 256, "select": 200})
+    # the default race: no fill either, an allowance of 0.2 / 0.8 of the training steps
+    b = estimate(Plan.of(load_spec_text(text)), episode_length=50)
+    assert (b.random_fill, b.iteration) == (0, {"train": 128, "candidate": 0, "select": 32})
 
 
 def test_learned_keeps_the_paper_method():
@@ -267,7 +269,9 @@ def test_check_prints_the_decomposition():
 
 
 def test_a_hybrid_run_trains_end_to_end(tmp_path):
-    spec = load_spec_text(TWO.replace("candidates: 0", "candidates: 1"))
+    # the paper's selection: the one candidate plays n_η episodes (which feed 𝔅)
+    paper = {"outer.candidate_data": "fresh", "outer.selection_budget": None}
+    spec = load_spec_text(TWO.replace("candidates: 0", "candidates: 1"), overrides=paper)
     result = train(spec, seed=0, run_dir=tmp_path / "hybrid", progress=False)
     last = _rows(result.run_dir)[-1]
     assert np.isfinite(result.final_metric)

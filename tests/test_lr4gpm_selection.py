@@ -23,7 +23,7 @@ from metricwrap.train import train
 SPEC = """\
 env: {id: Pendulum-v1, max_episode_steps: 20}
 metric: {catalog: standard_rl, set_size: 2}
-reward: {hidden_sizes: [8], updates: 2}
+reward: {hidden_sizes: [8], updates: 2, decompose: learned}  # the learned path under test
 outer: {batch_sets: 2, extra_sets: 1, candidates: 4, replay_capacity: 64,
         initial_trajectories: 4, inner_iterations: 1, selection_budget: 0.5}
 agent: {params: {num_steps: 40, hidden_sizes: [8], update_epochs: 1, minibatch_size: 40}}
