@@ -30,7 +30,7 @@ SWEEPS = {
 ARMS = {
     "lr4gpm, decompose: auto": "lr4gpm/reward.decompose=auto",
     "lr4gpm, decompose: learned": "lr4gpm/reward.decompose=learned",
-    "ppo (env's summed reward)": "ppo/train.method=ppo",
+    "ppo (env's summed reward)": "ppo/base",  # one --set value: a fixed override, no grid
 }
 
 
@@ -62,19 +62,19 @@ def aggregate(steps: int) -> list[str]:
             else:
                 at, rho = int(last["env_steps"]), float(last["metric"])
                 partial.append(f"{path.parent.name} at {at:,}: ρ {rho:.3f}")
-        more = f" (running: {'; '.join(partial)})" if partial else ""
+        more = f" (unfinished: {'; '.join(partial)})" if partial else ""
         if not finals:
             rows.append(f"| {arm} | 0{more} | – | – | – | – |")
             continue
         rho = np.array([float(r["metric"]) for r in finals])
-        se = rho.std(ddof=1) / np.sqrt(len(rho)) if len(rho) > 1 else float("nan")
+        se = f"{rho.std(ddof=1) / np.sqrt(len(rho)):.3f}" if len(rho) > 1 else "– (1 seed)"
         nu = {k: np.mean([float(r[f"nu/{k}"]) for r in finals]) for k in ("distance", "control")}
         phases = " / ".join(
             f"{np.mean([int(r[f'steps/{p}']) for r in finals]):,.0f}"
             for p in ("train", "candidate", "select", "random")
         )
         rows.append(
-            f"| {arm} | {len(finals)}{more} | {rho.mean():.3f} ± {se:.3f} | {nu['distance']:.3f} | "
+            f"| {arm} | {len(finals)}{more} | {rho.mean():.3f} ± {se} | {nu['distance']:.3f} | "
             f"{nu['control']:.3f} | {phases} |"
         )
     return rows
