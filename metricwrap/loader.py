@@ -250,6 +250,13 @@ def resolve(spec: Spec) -> Plan:
             f"the known_form aggregator needs reward.dim == "
             f"{metric.dim} (the metric's D), got {r.dim}",
         )
+    if r.fit_loss == "rrd" and r.dim not in (None, 1, metric.dim):
+        # each learned component decomposes its ν component, or one scalar reward ρ(ν)
+        raise src.error(
+            ["reward", "dim"],
+            f"reward.fit_loss: rrd needs reward.dim {metric.dim} (the metric's D) or 1, "
+            f"got {r.dim}; change reward.dim or use reward.fit_loss: sets",
+        )
     engineered = None
     if spec.train.engineered_reward is not None:
         from .expr import StepExpr

@@ -230,6 +230,18 @@ class DiversitySpec(Strict):
     )
 
 
+class RRDSpec(Strict):
+    """Randomized return decomposition (Ren et al., ICLR 2022): the return of each trajectory
+    regressed on T/|I| times the learned rewards of a random sub-sequence I of its steps."""
+
+    subsequence: int = Field(
+        64, ge=1, le=MAX_COUNT, description="|I|: steps drawn per trajectory (all if shorter)"
+    )
+    weight: float = Field(
+        1.0, gt=0, description="λ_RRD: weight of the RRD term beside the set-level ρ̂ fit"
+    )
+
+
 class RewardSpec(Strict):
     """The learned vector reward r_ψ(s, a) ∈ R^D' and the approximate aggregator ρ̂_ξ."""
 
@@ -256,6 +268,12 @@ class RewardSpec(Strict):
     target_rate: float = Field(0.1, gt=0, le=1, description="τ: ψ⁻ ← τ·ψ + (1−τ)·ψ⁻")
     target_mix: float = Field(0.5, ge=0, le=1, description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
     diversity: DiversitySpec = Field(default_factory=DiversitySpec)
+    fit_loss: Literal["sets", "rrd"] = Field(
+        "sets",
+        description="'sets': the paper's loss on sets only; 'rrd': plus λ_RRD times randomized "
+        "return decomposition of each trajectory's ν (see reward.rrd)",
+    )
+    rrd: RRDSpec = Field(default_factory=RRDSpec)
 
     @field_validator("hidden_sizes")
     @classmethod

@@ -10,7 +10,15 @@ Per gradient step (``reward.updates`` = H of them per outer iteration):
 
    with R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t), σ the spread of the true set scores (a constant that
    makes the loss scale-free), and div the diversity of the D' components (maximised, hence
-   the minus sign).
+   the minus sign). With ``reward.fit_loss: rrd`` the loss gains λ_RRD · L_RRD, randomized
+   return decomposition of each trajectory of the batch (:mod:`.decomposition`).
+
+Before the gradient steps, the fit's **held-out error** is measured on the episodes that
+entered 𝔅 since the last fit (no gradient step has seen them yet): n_B random sets drawn among
+them, scored as the fit term, 1/n_B Σ_B ((ρ(mean_B ν) − ρ̂(mean_B R_ψ)) / σ)². Well above
+``reward/fit``, the reward does not generalise to the policy's new trajectories: the fit is the
+bottleneck. The sets come from a generator of their own, seeded by 𝔅's count of additions,
+so measuring leaves training unchanged.
 
 Then the target network is soft-updated, ψ⁻ ← τ·ψ + (1 − τ)·ψ⁻, and the agent is trained on
 r = mix·r_ψ + (1 − mix)·r_ψ⁻.
@@ -27,6 +35,7 @@ from ..data.replay import TrajectoryBuffer
 from ..errors import RunError
 from ..metrics import Metric
 from ..spec import RewardSpec
+from . import decomposition
 from .aggregator import KnownFormRhoHat, PolynomialRhoHat, set_scale
 from .diversity import diversity
 from .network import NumpyReward, RewardNet, soft_update
@@ -39,9 +48,11 @@ class FitStats:
     diversity: float
     kept_score: float  # mean true score of the kept sets
     all_score: float  # mean true score of all drawn sets (kept ≥ all: optimism)
+    heldout: float  # the fit term on sets of episodes no gradient step has seen (NaN: none)
+    rrd: float | None = None  # L_RRD, with reward.fit_loss: rrd
 
     def as_dict(self) -> dict[str, float]:
-        return {f"reward/{k}": v for k, v in self.__dict__.items()}
+        return {f"reward/{k}": v for k, v in self.__dict__.items() if v is not None}
 
 
 def optimistic_sets(
@@ -84,6 +95,9 @@ class RewardLearner:
         params = list(self.net.parameters()) + list(self.rho_hat.parameters())
         self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
         self._numpy: NumpyReward | None = None  # numpy copy of `rewards`, made on demand
+        self.fitted_added = 0  # 𝔅's count of additions at the last fit
+        if spec.fit_loss == "rrd" and self.dim not in (1, metric.dim):  # the loader says so
+            raise ValueError(f"RRD needs D' = D ({metric.dim}) or D' = 1, got D' = {self.dim}")
 
     def observe(self, obs: torch.Tensor, action: torch.Tensor) -> None:
         self.net.observe(obs, action)
@@ -102,9 +116,40 @@ class RewardLearner:
 
     def learned_returns(self, batch, net: RewardNet | None = None) -> torch.Tensor:
         """R_ψ(η) of every trajectory in a flat batch: ``(U, D')``."""
-        rows = (net or self.net)(batch.obs, batch.action) * batch.discount[:, None]
+        return self._returns(self._discounted(batch, net), batch)
+
+    def _discounted(self, batch, net: RewardNet | None = None) -> torch.Tensor:
+        """γ^t r_ψ(s_t, a_t) of every row of a flat batch: ``(R, D')``."""
+        return (net or self.net)(batch.obs, batch.action) * batch.discount[:, None]
+
+    def _returns(self, rows: torch.Tensor, batch) -> torch.Tensor:
         out = rows.new_zeros(int(batch.row_traj.max()) + 1, self.dim)
         return out.index_add_(0, batch.row_traj, rows)
+
+    @torch.no_grad()
+    def set_error(self, buffer: TrajectoryBuffer, sets: np.ndarray, sigma: float) -> float:
+        """The fit term on given sets ``(S, n_η)`` of 𝔅's positions, no gradients:
+        1/S Σ_B ((ρ(mean_B ν) − ρ̂(mean_B R_ψ)) / σ)²."""
+        scores = self.metric.rho(buffer.nus[sets].mean(axis=1))
+        batch = buffer.gather(sets, self.gamma)
+        pred = self.rho_hat(self.learned_returns(batch)[batch.sets].mean(dim=1))
+        target = torch.as_tensor(scores, dtype=pred.dtype)
+        return float((((target - pred) / sigma) ** 2).mean())
+
+    def heldout_error(self, buffer: TrajectoryBuffer, num_sets: int, sigma: float) -> float:
+        """:meth:`set_error` on ``num_sets`` random sets of the episodes added to 𝔅 since the
+        last fit (NaN if none), drawn with a generator seeded by ``buffer.added``."""
+        new = min(buffer.added - self.fitted_added, len(buffer))
+        if new <= 0:
+            return float("nan")
+        pos = (buffer.added - 1 - np.arange(new)) % buffer.capacity
+        rng = np.random.default_rng(buffer.added)
+        size = self.metric.set_size
+        if new >= size:
+            picks = np.stack([rng.choice(new, size, replace=False) for _ in range(num_sets)])
+        else:
+            picks = rng.integers(0, new, size=(num_sets, size))
+        return self.set_error(buffer, pos[picks], sigma)
 
     def fit(
         self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int, extra_sets: int
@@ -113,18 +158,34 @@ class RewardLearner:
         spread = metric_spread(buffer, self.metric, rng)
         set_scale(self.rho_hat, *spread)
         sigma = spread[1]
+        heldout = self.heldout_error(buffer, batch_sets, sigma)
+        self.fitted_added = buffer.added
+        rrd = self.spec.fit_loss == "rrd"
+        if rrd:  # the targets y of every trajectory of 𝔅 and their spreads s (decomposition)
+            y_all = decomposition.targets(self.metric, buffer.nus, self.dim)
+            s = torch.as_tensor(decomposition.spread(y_all), dtype=torch.float32)
         stats = []
         for _ in range(self.spec.updates):
             sets, scores, all_scores = optimistic_sets(
                 buffer, self.metric, rng, batch_sets, extra_sets
             )
             batch = buffer.gather(sets, self.gamma)
-            returns = self.learned_returns(batch)
+            rows = self._discounted(batch)
+            returns = self._returns(rows, batch)
             pred = self.rho_hat(returns[batch.sets].mean(dim=1))
             target = torch.as_tensor(scores, dtype=pred.dtype)
             fit = (((target - pred) / sigma) ** 2).mean()
             div = diversity(returns, self.spec.diversity.distance)
             loss = fit - self.spec.diversity.weight * div
+            if rrd:  # L += λ_RRD · L_RRD over the U trajectories of the batch
+                unique = np.unique(sets)
+                lengths = np.array([len(buffer.obs[i]) for i in unique])
+                mask, scale = decomposition.subsequence_mask(
+                    lengths, self.spec.rrd.subsequence, rng
+                )
+                y = torch.as_tensor(y_all[unique], dtype=torch.float32)
+                rrd_term = decomposition.rrd_loss(rows, batch.row_traj, mask, scale, y, s)
+                loss = loss + self.spec.rrd.weight * rrd_term
             if not torch.isfinite(loss):
                 raise RunError(
                     f"the reward network diverged (reward loss {loss.item()}); "
@@ -133,13 +194,17 @@ class RewardLearner:
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
-            stats.append((loss.item(), fit.item(), div.item(), scores.mean(), all_scores.mean()))
+            stats.append(
+                (loss.item(), fit.item(), div.item(), scores.mean(), all_scores.mean())
+                + ((rrd_term.item(),) if rrd else ())
+            )
         if self.spec.use_target:
             soft_update(self.target, self.net, self.spec.target_rate)
         else:
             self.target.load_state_dict(self.net.state_dict())
         self._numpy = None
-        return FitStats(*np.mean(np.array(stats), axis=0).tolist())
+        means = np.mean(np.array(stats), axis=0).tolist()
+        return FitStats(*means[:5], heldout=heldout, rrd=means[5] if rrd else None)
 
     @torch.no_grad()
     def rewards(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -167,6 +232,7 @@ class RewardLearner:
             "target": self.target.state_dict(),
             "rho_hat": self.rho_hat.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "fitted_added": self.fitted_added,
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -174,6 +240,7 @@ class RewardLearner:
         self.target.load_state_dict(state["target"])
         self.rho_hat.load_state_dict(state["rho_hat"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self.fitted_added = int(state.get("fitted_added", 0))
         self._numpy = None
 
 

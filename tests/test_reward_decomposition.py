@@ -1,0 +1,217 @@
+"""Randomized return decomposition (reward.fit_loss: rrd) and the fit's held-out error: the
+loss by hand on a known linear reward net, the sub-sequence draw, the default loss untouched,
+spec errors."""
+
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+
+from metricwrap.data.replay import TrajectoryBuffer
+from metricwrap.data.trajectory import Trajectory
+from metricwrap.errors import SpecError
+from metricwrap.loader import load_spec_text
+from metricwrap.metrics import Metric
+from metricwrap.reward import RewardLearner
+from metricwrap.reward.decomposition import rrd_loss, subsequence_mask, targets
+from metricwrap.reward.diversity import diversity
+from metricwrap.reward.learner import metric_spread, optimistic_sets
+from metricwrap.spec import MetricSpec, RewardSpec
+
+
+def traj(obs_rows, nu):
+    obs = np.asarray(obs_rows, np.float32).reshape(-1, 1)
+    fields = {"obs": obs, "action": np.zeros_like(obs), "reward": np.zeros(len(obs))}
+    return Trajectory(fields, np.zeros(1, np.float32), nu=np.asarray(nu, float))
+
+
+def ret_metric(set_size=2):
+    return Metric(
+        MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=set_size)
+    )
+
+
+def linear_learner(spec: RewardSpec, gamma=0.5) -> RewardLearner:
+    """r_ψ(s, a) = s exactly: no hidden layer, unit weight on s, no input statistics."""
+    learner = RewardLearner(1, 1, ret_metric(), spec, gamma=gamma)
+    with torch.no_grad():
+        learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+        learner.net.body[0].bias.zero_()
+    return learner
+
+
+def test_rrd_loss_by_hand_on_two_trajectories():
+    # r = s, γ = 0.5; η_A = (1, 2, 3, 4) with ν = 10, I_A = {0, 2}: T/K = 4/2,
+    # R̂_A = 2·(1 + 0.25·3) = 3.5; η_B = (2, 6) with ν = 4, all drawn: R̂_B = 2 + 0.5·6 = 5;
+    # s = 2: L = ((10 − 3.5)/2)² + ((4 − 5)/2)²) / 2 = (10.5625 + 0.25) / 2 = 5.40625
+    learner = linear_learner(RewardSpec(dim=1, hidden_sizes=[], fit_loss="rrd"))
+    buf = TrajectoryBuffer(4)
+    buf.add(traj([1.0, 2.0, 3.0, 4.0], [10.0]))
+    buf.add(traj([2.0, 6.0], [4.0]))
+    batch = buf.gather(np.array([[0, 1]]), gamma=0.5)
+    rows = learner._discounted(batch)
+    np.testing.assert_array_equal(rows[:, 0].detach().numpy(), [1.0, 1.0, 0.75, 0.5, 2.0, 3.0])
+    mask = torch.tensor([True, False, True, False, True, True])
+    loss = rrd_loss(
+        rows,
+        batch.row_traj,
+        mask,
+        torch.tensor([2.0, 1.0]),
+        torch.tensor([[10.0], [4.0]]),
+        torch.tensor([2.0]),
+    )
+    assert loss.item() == 5.40625
+
+
+def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss():
+    # |I| ≥ every T: the sub-sequence is the whole trajectory, R̂ = R_ψ (no randomness).
+    # R_A = 1 + 0.5·2 + 0.25·3 + 0.125·4 = 3.25, R_B = 2 + 0.5·6 = 5; ν = 10, 4: s = std = 3;
+    # L_RRD = ((6.75/3)² + (1/3)²) / 2 = (5.0625 + 1/9) / 2, before the one gradient step
+    spec = RewardSpec(
+        dim=1,
+        hidden_sizes=[],
+        updates=1,
+        use_target=False,
+        learning_rate=1e-6,
+        fit_loss="rrd",
+        rrd={"subsequence": 8, "weight": 0.5},
+    )
+    learner = linear_learner(spec)
+    buf = TrajectoryBuffer(4)
+    buf.add(traj([1.0, 2.0, 3.0, 4.0], [10.0]))
+    buf.add(traj([2.0, 6.0], [4.0]))
+    stats = learner.fit(buf, np.random.default_rng(0), batch_sets=3, extra_sets=0)
+    assert stats.rrd == pytest.approx((5.0625 + 1 / 9) / 2, rel=1e-6)
+    assert stats.loss == pytest.approx(stats.fit + 0.5 * stats.rrd, rel=1e-6)
+    assert stats.as_dict()["reward/rrd"] == stats.rrd
+
+
+def test_subsequence_draw_is_uniform_sized_and_seeded():
+    lengths = np.array([5, 2, 7])
+    a, scale = subsequence_mask(lengths, 3, np.random.default_rng(7))
+    b, _ = subsequence_mask(lengths, 3, np.random.default_rng(7))
+    c, _ = subsequence_mask(lengths, 3, np.random.default_rng(8))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+    per_traj = [int(m.sum()) for m in torch.split(a, lengths.tolist())]
+    assert per_traj == [3, 2, 3]  # min(|I|, T)
+    np.testing.assert_array_equal(scale.numpy(), np.float32([5 / 3, 1.0, 7 / 3]))
+    # each step of a T = 5 trajectory is drawn with probability 3/5 (4,000 seeded draws)
+    rng = np.random.default_rng(0)
+    freq = np.mean([subsequence_mask(np.array([5]), 3, rng)[0].numpy() for _ in range(4000)], 0)
+    np.testing.assert_allclose(freq, 0.6, atol=0.03)
+
+
+def test_targets_are_nu_or_the_singleton_score():
+    metric = Metric(
+        MetricSpec(components={"a": "sum(reward)", "b": "sum(reward)"}, aggregator="a + 2 * b")
+    )
+    nus = np.array([[1.0, 2.0], [3.0, -1.0]])
+    np.testing.assert_array_equal(targets(metric, nus, 2), nus)
+    np.testing.assert_array_equal(targets(metric, nus, 1), [[5.0], [1.0]])
+    with pytest.raises(ValueError, match="D' = 3"):
+        targets(metric, nus, 3)
+
+
+def test_the_default_loss_is_the_papers_step_for_step():
+    # the default (fit_loss: sets) against the loss written out as before RRD: same seeds,
+    # the same losses bit for bit, and no rrd stat
+    spec = RewardSpec(dim=2, hidden_sizes=[8], updates=3)
+    assert spec.fit_loss == "sets"
+    metric = ret_metric()
+    buf = TrajectoryBuffer(16)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        s = rng.uniform(-1, 1, size=int(rng.integers(2, 6)))
+        buf.add(traj(s, [float((s**2).sum())]))
+    ours = RewardLearner(1, 1, metric, spec, gamma=0.9, seed=4)
+    theirs = RewardLearner(1, 1, metric, spec, gamma=0.9, seed=4)
+    stats = ours.fit(buf, np.random.default_rng(5), batch_sets=4, extra_sets=2)
+    assert stats.rrd is None and "reward/rrd" not in stats.as_dict()
+
+    from metricwrap.reward.aggregator import set_scale
+
+    r = np.random.default_rng(5)
+    spread = metric_spread(buf, metric, r)
+    set_scale(theirs.rho_hat, *spread)
+    losses = []
+    for _ in range(spec.updates):
+        sets, scores, _ = optimistic_sets(buf, metric, r, 4, 2)
+        batch = buf.gather(sets, 0.9)
+        rows = theirs.net(batch.obs, batch.action) * batch.discount[:, None]
+        returns = rows.new_zeros(int(batch.row_traj.max()) + 1, 2).index_add_(
+            0, batch.row_traj, rows
+        )
+        pred = theirs.rho_hat(returns[batch.sets].mean(dim=1))
+        fit = (((torch.as_tensor(scores, dtype=pred.dtype) - pred) / spread[1]) ** 2).mean()
+        loss = fit - spec.diversity.weight * diversity(returns, spec.diversity.distance)
+        theirs.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        theirs.optimizer.step()
+        losses.append(loss.item())
+    assert stats.loss == float(np.mean(losses))
+    for p, q in zip(ours.net.parameters(), theirs.net.parameters(), strict=True):
+        assert torch.equal(p, q)
+
+
+def test_heldout_error_is_the_fit_term_on_the_episodes_since_the_last_fit():
+    # r = s, γ = 0.5, ρ̂ starts as the identity (μ = 0, σ = 1, coefficient 1 on y)
+    learner = linear_learner(RewardSpec(dim=1, hidden_sizes=[]))
+    buf = TrajectoryBuffer(8)
+    buf.add(traj([1.0], [100.0]))
+    buf.add(traj([1.0], [100.0]))
+    learner.fitted_added = 2  # both seen by a fit
+    assert np.isnan(learner.heldout_error(buf, 4, sigma=1.0))
+    buf.add(traj([2.0, 2.0], [4.0]))  # R = 2 + 0.5·2 = 3
+    buf.add(traj([4.0], [2.0]))  # R = 4
+    # n_η = 2 of the 2 new episodes: every set is both; (mean ν − mean R)/σ = (3 − 3.5)/2
+    assert learner.heldout_error(buf, 4, sigma=2.0) == pytest.approx(0.0625)
+    stats = learner.fit(buf, np.random.default_rng(0), batch_sets=2, extra_sets=0)
+    assert learner.fitted_added == 4 and np.isfinite(stats.heldout)
+    assert learner.state_dict()["fitted_added"] == 4
+
+
+BASE = """\
+env:
+  id: CartPole-v1
+metric:
+  components:
+    a: "sum(reward)"
+    b: "length()"
+  aggregator: "a + b"
+reward:
+"""
+
+
+@pytest.mark.parametrize(
+    "extra, expected",
+    [
+        (
+            "  fit_loss: rdd\n",
+            "specs/bad.yaml:9:13: reward.fit_loss: input should be 'sets' or 'rrd'; got 'rdd'",
+        ),
+        (
+            "  rrd: {subsequence: 0}\n",
+            "specs/bad.yaml:9:22: reward.rrd.subsequence: input should be greater than or "
+            "equal to 1; got 0",
+        ),
+        (
+            "  rrd: {weight: 0}\n",
+            "specs/bad.yaml:9:17: reward.rrd.weight: input should be greater than 0; got 0",
+        ),
+        (
+            "  fit_loss: rrd\n  dim: 3\n",
+            "specs/bad.yaml:10:8: reward.dim: reward.fit_loss: rrd needs reward.dim 2 (the "
+            "metric's D) or 1, got 3; change reward.dim or use reward.fit_loss: sets",
+        ),
+    ],
+)
+def test_bad_rrd_settings_are_located(extra, expected):
+    with pytest.raises(SpecError) as err:
+        load_spec_text(textwrap.dedent(BASE + extra), "specs/bad.yaml")
+    assert str(err.value) == expected
+
+
+def test_rrd_settings_load():
+    spec = load_spec_text(BASE + "  fit_loss: rrd\n  dim: 1\n  rrd: {subsequence: 16}\n")
+    assert (spec.reward.fit_loss, spec.reward.rrd.subsequence) == ("rrd", 16)
