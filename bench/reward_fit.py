@@ -11,7 +11,7 @@ on sets of *held-out* episodes of the same mixture, never trained on:
 with σ the spread of the held-out set scores (err = 1: no better than predicting the mean),
 beside the same error on random sets of the training episodes (the generalisation gap).
 
-    nice -n 10 .venv/bin/python -m bench.reward_fit --seeds 2 --fits 8
+    nice -n 10 .venv/bin/python -m bench.reward_fit --seeds 2 --steps 640
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ CONFIGS: list[tuple[str, dict]] = [
     *[
         (f"rrd K={k} λ={w:g}", {"fit_loss": "rrd", "rrd": {"subsequence": k, "weight": w}})
         for k in (8, 32)
-        for w in (0.3, 1.0, 3.0)
+        for w in (0.3, 1.0)
     ],
 ]
 
@@ -91,7 +91,7 @@ def set_errors(loop: RewardLoop, buffer: TrajectoryBuffer, seed: int, num_sets: 
     return loop.learner.set_error(buffer, sets, sigma)
 
 
-def measure(env_id: str, seed: int, fits: int, train: int, test: int) -> list[dict]:
+def measure(env_id: str, seed: int, steps: int, train: int, test: int) -> list[dict]:
     train_eps = episodes(env_id, train, seed)
     test_eps = episodes(env_id, test, 10_000 + seed)
     rows = []
@@ -107,7 +107,7 @@ def measure(env_id: str, seed: int, fits: int, train: int, test: int) -> list[di
         loop.add([Trajectory(t.fields, t.final_obs) for t in train_eps])
         held.add([Trajectory(t.fields, t.final_obs) for t in test_eps], observe=False)
         t0 = time.perf_counter()
-        for _ in range(fits):
+        for _ in range(-(-steps // plan.reward.updates)):  # ⌈steps / H⌉ fits
             stats = loop.fit()
         rows.append(
             {
@@ -137,8 +137,9 @@ def report(rows: list[dict], args: argparse.Namespace, lengths: dict) -> str:
         "in turn: uniform random actions, random linear policies of gain 0.3, 1, 3 (mean "
         + ", ".join(f"{k} {v:.0f}" for k, v in lengths.items())
         + " steps per episode)",
-        f"- fit: {args.fits} × `RewardLoop.fit` (each H gradient steps of the env's spec; "
-        "n_B, K from the spec), then the fit term on 256 random sets of n_η episodes",
+        f"- fit: ⌈{args.steps} / H⌉ × `RewardLoop.fit` (H gradient steps each; H, n_B, K, "
+        "learning rate, ρ̂ family from the env's spec), then the fit term on 256 random sets "
+        "of n_η episodes",
         "",
         "Error = mean ((ρ(mean ν) − ρ̂(mean R_ψ))/σ)² over sets, σ the spread of those sets' "
         "true scores: 1 is no better than predicting the mean, 0 is exact. Mean ± s.e. over "
@@ -169,7 +170,7 @@ def report(rows: list[dict], args: argparse.Namespace, lengths: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--fits", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=640, help="reward gradient steps (≥)")
     parser.add_argument("--train", type=int, default=256)
     parser.add_argument("--test", type=int, default=128)
     parser.add_argument("--envs", nargs="*", default=list(ENVS))
@@ -180,7 +181,7 @@ def main() -> None:
     for env_id in args.envs:
         lengths[env_id] = np.mean([t.length for t in episodes(env_id, 16, 99)])
         for seed in range(args.seeds):
-            rows += measure(env_id, seed, args.fits, args.train, args.test)
+            rows += measure(env_id, seed, args.steps, args.train, args.test)
     text = report(rows, args, lengths)
     (ROOT / args.out).write_text(text)
     print(text)

@@ -69,10 +69,12 @@ def targets(metric: Metric, nus: np.ndarray, dim: int) -> np.ndarray:
     """y_u: ν(η_u) itself ``(U, D)`` where D′ = D, else ρ(ν(η_u)) ``(U, 1)`` for D′ = 1.
 
     Example:
-        >>> from metricwrap.metrics import catalog
-        >>> m = catalog.build("standard_rl", {"gamma": 0.99})
-        >>> targets(m, np.array([[1.0], [3.0]]), 1).tolist()
-        [[1.0], [3.0]]
+        >>> from metricwrap.metrics import Metric
+        >>> from metricwrap.spec import MetricSpec
+        >>> m = Metric(MetricSpec(components={"a": "sum(reward)", "b": "length()"},
+        ...                       aggregator="a - b"))
+        >>> targets(m, np.array([[5.0, 2.0], [1.0, 3.0]]), 1).tolist()   # ρ(ν(η)), D' = 1
+        [[3.0], [-2.0]]
     """
     if dim == nus.shape[1]:
         return nus
