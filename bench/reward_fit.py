@@ -174,9 +174,11 @@ def main() -> None:
     parser.add_argument("--train", type=int, default=256)
     parser.add_argument("--test", type=int, default=128)
     parser.add_argument("--envs", nargs="*", default=list(ENVS))
+    parser.add_argument("--configs", nargs="*", default=[name for name, _ in CONFIGS])
     parser.add_argument("--out", default="bench/results/reward_fit.md")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    CONFIGS[:] = [c for c in CONFIGS if c[0] in args.configs]
     rows, lengths = [], {}
     for env_id in args.envs:
         lengths[env_id] = np.mean([t.length for t in episodes(env_id, 16, 99)])

@@ -231,8 +231,10 @@ class DiversitySpec(Strict):
 
 
 class RRDSpec(Strict):
-    """Randomized return decomposition (Ren et al., ICLR 2022): the return of each trajectory
-    regressed on T/|I| times the learned rewards of a random sub-sequence I of its steps."""
+    """Randomized return decomposition (Ren et al. 2022), the fit's option reward.fit_loss: rrd.
+
+    Each trajectory's ν is regressed on T/|I| times its learned discounted rewards summed over
+    a random sub-sequence I of its steps (metricwrap.reward.decomposition)."""
 
     subsequence: int = Field(
         64, ge=1, le=MAX_COUNT, description="|I|: steps drawn per trajectory (all if shorter)"

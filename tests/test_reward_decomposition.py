@@ -64,16 +64,25 @@ def test_rrd_loss_by_hand_on_two_trajectories():
     assert loss.item() == 5.40625
 
 
-def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss():
-    # |I| ≥ every T: the sub-sequence is the whole trajectory, R̂ = R_ψ (no randomness).
-    # R_A = 1 + 0.5·2 + 0.25·3 + 0.125·4 = 3.25, R_B = 2 + 0.5·6 = 5; ν = 10, 4: s = std = 3;
-    # L_RRD = ((6.75/3)² + (1/3)²) / 2 = (5.0625 + 1/9) / 2, before the one gradient step
+@pytest.mark.parametrize(
+    "family, expected",
+    [
+        # known form: raw targets ν = 10, 4, s = std = 3: ((6.75/3)² + (1/3)²) / 2
+        ("known_form", (5.0625 + 1 / 9) / 2),
+        # polynomial: standardised targets (ν − 7)/3 = 1, −1, s = 1: ((1 − 3.25)² + 6²) / 2
+        ("polynomial", (5.0625 + 36.0) / 2),
+    ],
+)
+def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss(family, expected):
+    # |I| ≥ every T: the sub-sequence is the whole trajectory, R̂ = R_ψ (no randomness):
+    # R_A = 1 + 0.5·2 + 0.25·3 + 0.125·4 = 3.25, R_B = 2 + 0.5·6 = 5, before the one step
     spec = RewardSpec(
         dim=1,
         hidden_sizes=[],
         updates=1,
         use_target=False,
         learning_rate=1e-6,
+        aggregator={"family": family},
         fit_loss="rrd",
         rrd={"subsequence": 8, "weight": 0.5},
     )
@@ -82,7 +91,7 @@ def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss():
     buf.add(traj([1.0, 2.0, 3.0, 4.0], [10.0]))
     buf.add(traj([2.0, 6.0], [4.0]))
     stats = learner.fit(buf, np.random.default_rng(0), batch_sets=3, extra_sets=0)
-    assert stats.rrd == pytest.approx((5.0625 + 1 / 9) / 2, rel=1e-6)
+    assert stats.rrd == pytest.approx(expected, rel=1e-6)
     assert stats.loss == pytest.approx(stats.fit + 0.5 * stats.rrd, rel=1e-6)
     assert stats.as_dict()["reward/rrd"] == stats.rrd
 
