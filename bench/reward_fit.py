@@ -17,6 +17,7 @@ beside the same error on random sets of the training episodes (the generalisatio
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from datetime import datetime, timezone
@@ -125,7 +126,7 @@ def measure(env_id: str, seed: int, steps: int, train: int, test: int) -> list[d
 
 
 def report(rows: list[dict], args: argparse.Namespace, lengths: dict) -> str:
-    cmd = "nice -n 10 .venv/bin/python -m bench.reward_fit " + " ".join(sys.argv[1:])
+    cmd = "nice -n 10 .venv/bin/python -m bench.reward_fit " + shlex.join(sys.argv[1:])
     lines = [
         "# Reward fit: held-out error of `reward.fit_loss: sets` vs `rrd`",
         "",

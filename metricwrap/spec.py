@@ -237,7 +237,11 @@ class RRDSpec(Strict):
     a random sub-sequence I of its steps (metricwrap.reward.decomposition)."""
 
     subsequence: int = Field(
-        64, ge=1, le=MAX_COUNT, description="|I|: steps drawn per trajectory (all if shorter)"
+        32,
+        ge=1,
+        le=MAX_COUNT,
+        description="|I|: steps drawn per trajectory (all if shorter); 32 and λ_RRD = 1: "
+        "Reacher's lowest held-out error of those measured (bench/results/reward_fit*.md)",
     )
     weight: float = Field(
         1.0, gt=0, description="λ_RRD: weight of the RRD term beside the set-level ρ̂ fit"

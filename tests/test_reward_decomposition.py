@@ -67,10 +67,9 @@ def test_rrd_loss_by_hand_on_two_trajectories():
 @pytest.mark.parametrize(
     "family, expected",
     [
-        # known form: raw targets ν = 10, 4, s = std = 3: ((6.75/3)² + (1/3)²) / 2
+        # raw targets ν = 10, 4 for either ρ̂ family, s = std = 3: ((6.75/3)² + (1/3)²) / 2
         ("known_form", (5.0625 + 1 / 9) / 2),
-        # polynomial: standardised targets (ν − 7)/3 = 1, −1, s = 1: ((1 − 3.25)² + 6²) / 2
-        ("polynomial", (5.0625 + 36.0) / 2),
+        ("polynomial", (5.0625 + 1 / 9) / 2),
     ],
 )
 def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss(family, expected):

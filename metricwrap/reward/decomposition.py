@@ -15,12 +15,10 @@ so the loss
 is the return-decomposition regression (R_ψ(η) onto y) plus the variance of the sub-sequence
 estimate, which rewards r_ψ for spreading the return over the steps that earn it (Ren et al.,
 Prop. 1). The targets are the trajectory's own ν (D′ = D: component d of r_ψ decomposes
-ν_d), or its score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in the units
-ρ̂ reads R_ψ in: as they are for the known-form ρ̂(y) = ρ(a ⊙ y + b) (a = 1, b = 0 at the
-start), standardised over 𝔅, (y_d − m_d)/s_d, for the polynomial (which starts as
-μ + σ·mean_d(y_d), standardised units; raw targets made it unlearn that start and measured
-worse on Hopper, bench/results/reward_fit.md). s_d is the spread of the targets over 𝔅
-(floored like σ of the set scores; 1 once standardised) so that L_RRD is scale-free.
+ν_d), or its score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own
+units for either ρ̂ family (standardising them for the polynomial ρ̂, whose input starts in
+standardised units, measured worse on Hopper: bench/results/reward_fit_hopper.md); s_d is the
+spread of y_d over 𝔅 (floored like σ of the set scores) so that L_RRD is scale-free.
 
 How it meets ρ̂: with ``reward.fit_loss: rrd`` the learner minimises
 
@@ -85,17 +83,6 @@ def targets(metric: Metric, nus: np.ndarray, dim: int) -> np.ndarray:
     if dim == 1:
         return metric.rho(nus)[:, None]
     raise ValueError(f"RRD needs D' = D ({nus.shape[1]}) or D' = 1, got D' = {dim}")
-
-
-def standardised(y: np.ndarray) -> np.ndarray:
-    """(y − m_d) / s_d per component, m_d the mean over 𝔅: the targets for the polynomial ρ̂,
-    which reads its input in standardised units (it starts as μ + σ·mean_d(y_d)).
-
-    Example:
-        >>> standardised(np.array([[10.0], [4.0]])).tolist()
-        [[1.0], [-1.0]]
-    """
-    return (y - y.mean(axis=0)) / spread(y)
 
 
 def spread(y: np.ndarray) -> np.ndarray:

@@ -163,8 +163,6 @@ class RewardLearner:
         rrd = self.spec.fit_loss == "rrd"
         if rrd:  # the targets y of every trajectory of 𝔅 and their spreads s (decomposition)
             y_all = decomposition.targets(self.metric, buffer.nus, self.dim)
-            if isinstance(self.rho_hat, PolynomialRhoHat):  # in the units ρ̂ reads
-                y_all = decomposition.standardised(y_all)
             s = torch.as_tensor(decomposition.spread(y_all), dtype=torch.float32)
         stats = []
         for _ in range(self.spec.updates):
