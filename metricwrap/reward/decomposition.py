@@ -12,13 +12,15 @@ so the loss
 
     L_RRD = 1/(U·D′) Σ_u Σ_d ( (y_ud − R̂_ψ,d(η_u; I_u)) / s_d )²
 
-is the return-decomposition regression (R_ψ(η) onto y) plus the variance of the sub-sequence
-estimate, which rewards r_ψ for spreading the return over the steps that earn it (Ren et al.,
-Prop. 1). The targets are the trajectory's own ν (D′ = D: component d of r_ψ decomposes
-ν_d), or its score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own
-units for either ρ̂ family (standardising them for the polynomial ρ̂, whose input starts in
-standardised units, measured worse on Hopper: bench/results/reward_fit_hopper.md); s_d is the
-spread of y_d over 𝔅 (floored like σ of the set scores) so that L_RRD is scale-free.
+is, in expectation over I, the return-decomposition regression plus the variance of the
+estimate (R̂ is unbiased: E_I[(y − R̂)²] = (y − R_ψ(η))² + Var_I R̂), a regulariser against
+per-step rewards that swing within a trajectory.
+
+The targets are the trajectory's own ν (D′ = D: component d of r_ψ decomposes ν_d), or its
+score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own units for
+either ρ̂ family (standardising them for the polynomial ρ̂, whose input starts in standardised
+units, measured worse on Hopper: bench/results/reward_fit_hopper.md); s_d is the spread of y_d
+over 𝔅 (floored like σ of the set scores) so that L_RRD is scale-free.
 
 How it meets ρ̂: with ``reward.fit_loss: rrd`` the learner minimises
 
