@@ -230,6 +230,24 @@ class DiversitySpec(Strict):
     )
 
 
+class RRDSpec(Strict):
+    """Randomized return decomposition (Ren et al. 2022), the fit's option reward.fit_loss: rrd.
+
+    Each trajectory's ν is regressed on T/|I| times its learned discounted rewards summed over
+    a random sub-sequence I of its steps (metricwrap.reward.decomposition)."""
+
+    subsequence: int = Field(
+        32,
+        ge=1,
+        le=MAX_COUNT,
+        description="|I|: steps drawn per trajectory (all if shorter); 32 and λ_RRD = 1: "
+        "Reacher's lowest held-out error of those measured (bench/results/reward_fit*.md)",
+    )
+    weight: float = Field(
+        1.0, gt=0, description="λ_RRD: weight of the RRD term beside the set-level ρ̂ fit"
+    )
+
+
 class RewardSpec(Strict):
     """The learned vector reward r_ψ(s, a) ∈ R^D' and the approximate aggregator ρ̂_ξ."""
 
@@ -263,6 +281,12 @@ class RewardSpec(Strict):
         "rest (nothing at all when every component decomposes; train.method lr4gpm); "
         "'learned': r_ψ learns every component (the paper's LR4GPM)",
     )
+    fit_loss: Literal["sets", "rrd"] = Field(
+        "sets",
+        description="'sets': the paper's loss on sets only; 'rrd': plus λ_RRD times randomized "
+        "return decomposition of each trajectory's ν (see reward.rrd)",
+    )
+    rrd: RRDSpec = Field(default_factory=RRDSpec)
 
     @field_validator("hidden_sizes")
     @classmethod
