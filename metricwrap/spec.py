@@ -230,6 +230,24 @@ class DiversitySpec(Strict):
     )
 
 
+class RRDSpec(Strict):
+    """Randomized return decomposition (Ren et al. 2022), the fit's option reward.fit_loss: rrd.
+
+    Each trajectory's ν is regressed on T/|I| times its learned discounted rewards summed over
+    a random sub-sequence I of its steps (metricwrap.reward.decomposition)."""
+
+    subsequence: int = Field(
+        32,
+        ge=1,
+        le=MAX_COUNT,
+        description="|I|: steps drawn per trajectory (all if shorter); 32 and λ_RRD = 1: "
+        "Reacher's lowest held-out error of those measured (bench/results/reward_fit*.md)",
+    )
+    weight: float = Field(
+        1.0, gt=0, description="λ_RRD: weight of the RRD term beside the set-level ρ̂ fit"
+    )
+
+
 class RewardSpec(Strict):
     """The learned vector reward r_ψ(s, a) ∈ R^D' and the approximate aggregator ρ̂_ξ."""
 
@@ -256,11 +274,28 @@ class RewardSpec(Strict):
     target_rate: float = Field(0.1, gt=0, le=1, description="τ: ψ⁻ ← τ·ψ + (1−τ)·ψ⁻")
     target_mix: float = Field(0.5, ge=0, le=1, description="agent reward = mix·r_ψ + (1−mix)·r_ψ⁻")
     diversity: DiversitySpec = Field(default_factory=DiversitySpec)
+    decompose: Literal["auto", "learned"] = Field(
+        "auto",
+        description="'auto': a ν component that is a sum, a discounted sum or a fixed-length "
+        "mean of a per-step expression gets that exact per-step reward and r_ψ learns only the "
+        "rest (nothing at all when every component decomposes; train.method lr4gpm); "
+        "'learned': r_ψ learns every component (the paper's LR4GPM)",
+    )
+    fit_loss: Literal["sets", "rrd"] = Field(
+        "sets",
+        description="'sets': the paper's loss on sets only; 'rrd': plus λ_RRD times randomized "
+        "return decomposition of each trajectory's ν (see reward.rrd)",
+    )
+    rrd: RRDSpec = Field(default_factory=RRDSpec)
 
     @field_validator("hidden_sizes")
     @classmethod
     def _check_sizes(cls, v: list[int]) -> list[int]:
         return _hidden_sizes(v)
+
+
+#: the default random fill's most, as a share of train.total_steps (outer.initial_trajectories)
+FILL_SHARE_DEFAULT = 0.02
 
 
 class OuterSpec(Strict):
@@ -282,9 +317,25 @@ class OuterSpec(Strict):
         description="m: candidate policies of the optimistic update (0 disables it)",
     )
     candidate_data: Literal["fresh", "rollout"] = Field(
-        "fresh",
-        description="'fresh': one new rollout per candidate (Algorithm 1); 'rollout': "
-        "each candidate updates on a random half of the last rollout",
+        "rollout",
+        description="'rollout': each candidate updates on a random half of the last rollout "
+        "(no extra env steps); 'fresh': one new rollout per candidate (Algorithm 1)",
+    )
+    selection_budget: float | None = Field(
+        0.2,
+        gt=0,
+        lt=1,
+        description="the most the candidates' evaluation may spend, as a share of the steps "
+        "spent on training and selection (a running account: what one iteration leaves unspent "
+        "the next may use); candidates race by successive halving — a few episodes each, the "
+        "better half goes on with twice as many — and the winner is kept. null: the paper's n_η "
+        "fresh episodes per candidate, then n_E of the winner for 𝔅",
+    )
+    selection_reuse: bool = Field(
+        True,
+        description="the kept policy's selection episodes, sampled from it with their "
+        "log-probabilities and values, open its next training batch instead of fresh steps "
+        "(a backend that keeps rollouts: the built-in ppo; ignored by others unless set)",
     )
     new_trajectories: int = Field(
         10,
@@ -297,7 +348,9 @@ class OuterSpec(Strict):
         None,
         ge=1,
         le=MAX_COUNT,
-        description="random-policy trajectories to start with (default: capacity)",
+        description="random-policy trajectories to start with (the paper: n_𝔅). Default, with "
+        "initial_steps unset too: whole random episodes until 𝔅 is full or they hold "
+        f"{FILL_SHARE_DEFAULT:.0%} of train.total_steps, whichever comes first",
     )
     initial_steps: int | None = Field(
         None,
@@ -317,7 +370,7 @@ class OuterSpec(Strict):
         "the n_E trajectories of the kept policy — set false for the paper's)",
     )
     candidate_episodes: bool = Field(
-        False,
+        True,
         description="also add every candidate's episodes to 𝔅 — the evaluation episodes of "
         "the candidates not kept, and the episodes their fresh rollouts finish (free data for "
         "the reward fit, which is regression on (trajectory, ν) pairs whatever policy played "

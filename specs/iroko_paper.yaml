@@ -20,6 +20,7 @@ metric:
   params: {delta: 1.0}
   set_size: 10               # n_η
 reward:
+  decompose: learned       # the paper's LR4GPM (no Iroko component decomposes: auto would learn every one too)
   hidden_sizes: [64, 64]     # NET_r
   learning_rate: 0.003       # l_r
   updates: 32                # H
@@ -33,6 +34,11 @@ outer:
   replay_capacity: 1024      # n_𝔅
   initial_trajectories: 64
   inner_iterations: 4
+  # the selection these results ran with (metricwrap's defaults race the candidates
+  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
+  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
+  selection_reuse: false
+  candidate_episodes: false
 agent:
   backend: ppo
   params:

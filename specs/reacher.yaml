@@ -13,6 +13,8 @@ metric:
   set_size: 5              # n_η
   concave: required        # ρ = identity is affine
 reward:
+  decompose: learned       # the paper's LR4GPM: r_ψ learns every component (under the
+                           # default auto, ν = the discounted return is exact: nothing learned)
   hidden_sizes: [64, 64]   # NET_r
   learning_rate: 0.003     # l_r (tuned; the paper: 0.008)
   updates: 200             # H (tuned; the paper: 32)
@@ -26,6 +28,11 @@ outer:
   replay_capacity: 256     # n_𝔅 (tuned; the paper: 64)
   initial_trajectories: 64
   inner_iterations: 4      # tuned
+  # the selection these results ran with (metricwrap's defaults race the candidates
+  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
+  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
+  selection_reuse: false
+  candidate_episodes: false
 agent:
   backend: ppo
   params:
