@@ -174,7 +174,10 @@ class LR4GPM(MethodBase):
             stats.update(checked(learned.stats, "policy update"))
             finished += learned.episodes
             self.last_rollout = learned.rollout
-            self.last_rollout_steps = t.counter["train"] - train_before
+            # what a fresh candidate rollout costs: the batch, reused steps included
+            fresh = t.counter["train"] - train_before
+            ro = learned.rollout
+            self.last_rollout_steps = fresh if ro is None else ro.num_steps * ro.num_envs
             train_before = t.counter["train"]
         self._note_length(finished)
         t0 = time.perf_counter()
