@@ -34,6 +34,7 @@ import torch
 
 from ..errors import RunError
 from ..expr.decompose import Decomposition, decompose
+from .source import rollout_fields, step_fields, with_info
 
 if TYPE_CHECKING:
     from ..agents.rollout import Rollout
@@ -145,40 +146,13 @@ class ExactTerms:
 
     def rollout_fields(self, rollout: Rollout) -> dict[str, np.ndarray]:
         """A rollout's steps as flat ``(T·N, ...)`` fields."""
-        T, N = rollout.num_steps, rollout.num_envs
-        discrete = not rollout.actions.is_floating_point()
-        actions = rollout.actions if discrete else rollout.env_actions
-        fields = {
-            "reward": rollout.env_reward.reshape(T * N).numpy(),
-            "obs": rollout.obs.reshape(T * N, -1).numpy(),
-            "action": actions.reshape(T * N, *actions.shape[2:]).numpy(),
-            "terminated": rollout.terminated.reshape(T * N).numpy(),
-            "truncated": rollout.truncated.reshape(T * N).numpy(),
-        }
-        return self._with_info(
-            fields, {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
-        )
+        return with_info(*rollout_fields(rollout), self.info_keys, "reward.decompose: auto")
 
     def step_fields(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> dict:
         """One vector step's fields, ``(N, ...)``."""
-        fields = {
-            "reward": result.reward,
-            "obs": obs,
-            "action": actions,
-            "terminated": result.terminated,
-            "truncated": result.truncated,
-        }
-        return self._with_info(fields, result.info)
-
-    def _with_info(self, fields: dict, info: dict) -> dict:
-        for key in self.info_keys:
-            if key not in info:
-                raise RunError(
-                    f"reward.decompose: auto reads info.{key} per step, which the env does not "
-                    f"provide (info keys it returned: {', '.join(sorted(info)) or 'none'})"
-                )
-            fields[f"info.{key}"] = info[key]
-        return fields
+        return with_info(
+            *step_fields(obs, actions, result), self.info_keys, "reward.decompose: auto"
+        )
 
     def merge(self, exact: torch.Tensor, learned: torch.Tensor | None) -> torch.Tensor:
         """``(..., k)`` exact and ``(..., D − k)`` learned values as ``(..., D)`` in ν's order."""

@@ -86,39 +86,58 @@ class EngineeredReward:
         self.info_keys = frozenset(f[5:] for f in expr.fields if f.startswith("info."))
 
     def _evaluate(self, fields: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
-        for key in self.info_keys:
-            if key not in info:
-                raise RunError(
-                    f"train.engineered_reward reads info.{key}, which the env does "
-                    f"not provide (info keys it returned: {', '.join(sorted(info)) or 'none'})"
-                )
-            fields[f"info.{key}"] = np.asarray(info[key], dtype=np.float64)
+        with_info(fields, info, self.info_keys, "train.engineered_reward")
         return self.expr.evaluate(fields).astype(np.float32)
 
     def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
-        fields = {
-            "reward": result.reward,
-            "obs": obs,
-            "action": actions,
-            "terminated": result.terminated,
-            "truncated": result.truncated,
-        }
-        return self._evaluate(fields, result.info)[:, None]
+        return self._evaluate(*step_fields(obs, actions, result))[:, None]
 
     def rollout(self, rollout: Rollout) -> torch.Tensor:
         # One evaluation over the T·N flattened steps.
-        T, N = rollout.num_steps, rollout.num_envs
-        discrete = not rollout.actions.is_floating_point()
-        actions = rollout.actions if discrete else rollout.env_actions
-        fields = {
-            "reward": rollout.env_reward.reshape(T * N).numpy(),
-            "obs": rollout.obs.reshape(T * N, -1).numpy(),
-            "action": actions.reshape(T * N, *actions.shape[2:]).numpy(),
-            "terminated": rollout.terminated.reshape(T * N).numpy(),
-            "truncated": rollout.truncated.reshape(T * N).numpy(),
-        }
-        info = {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
-        return torch.from_numpy(self._evaluate(fields, info)).reshape(T, N, 1)
+        values = self._evaluate(*rollout_fields(rollout))
+        return torch.from_numpy(values).reshape(rollout.num_steps, rollout.num_envs, 1)
+
+
+def step_fields(obs: np.ndarray, actions: np.ndarray, result: StepResult) -> tuple[dict, dict]:
+    """One vector step's per-step fields ``(N, ...)`` (what a per-step expression reads) and its
+    info fields."""
+    fields = {
+        "reward": result.reward,
+        "obs": obs,
+        "action": actions,
+        "terminated": result.terminated,
+        "truncated": result.truncated,
+    }
+    return fields, result.info
+
+
+def rollout_fields(rollout: Rollout) -> tuple[dict, dict]:
+    """A rollout's steps as flat ``(T·N, ...)`` per-step fields (actions as the env received
+    them, a Discrete one as its index) and info fields."""
+    T, N = rollout.num_steps, rollout.num_envs
+    discrete = not rollout.actions.is_floating_point()
+    actions = rollout.actions if discrete else rollout.env_actions
+    fields = {
+        "reward": rollout.env_reward.reshape(T * N).numpy(),
+        "obs": rollout.obs.reshape(T * N, -1).numpy(),
+        "action": actions.reshape(T * N, *actions.shape[2:]).numpy(),
+        "terminated": rollout.terminated.reshape(T * N).numpy(),
+        "truncated": rollout.truncated.reshape(T * N).numpy(),
+    }
+    return fields, {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
+
+
+def with_info(fields: dict, info: dict, keys: frozenset[str], reader: str) -> dict:
+    """``fields`` with ``info.<key>`` for each key ``reader`` (a spec field, for the message)
+    reads per step; a key the env does not provide stops the run, naming what it gave."""
+    for key in keys:
+        if key not in info:
+            raise RunError(
+                f"{reader} reads info.{key}, which the env does not provide "
+                f"(info keys it returned: {', '.join(sorted(info)) or 'none'})"
+            )
+        fields[f"info.{key}"] = np.asarray(info[key], dtype=np.float64)
+    return fields
 
 
 class LearnedReward:
