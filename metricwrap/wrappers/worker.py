@@ -59,23 +59,22 @@ def as_numpy(tree: Any) -> Any:
         >>> as_torch(as_numpy({"w": torch.ones(2), "steps": [torch.tensor(3.0)], "n": 3}))
         {'w': tensor([1., 1.]), 'steps': [tensor(3.)], 'n': 3}
     """
-    if isinstance(tree, torch.Tensor):
-        return tree.detach().cpu().numpy().copy()
-    if isinstance(tree, dict):
-        return {k: as_numpy(v) for k, v in tree.items()}
-    if isinstance(tree, (list, tuple)):
-        return type(tree)(as_numpy(v) for v in tree)
-    return tree
+    return _map_leaves(tree, torch.Tensor, lambda t: t.detach().cpu().numpy().copy())
 
 
 def as_torch(tree: Any) -> Any:
     """The inverse of :func:`as_numpy` (every numpy array becomes a tensor)."""
-    if isinstance(tree, np.ndarray):
-        return torch.from_numpy(tree)
+    return _map_leaves(tree, np.ndarray, torch.from_numpy)
+
+
+def _map_leaves(tree: Any, leaf: type, fn: Any) -> Any:
+    """``tree`` (dicts, lists, tuples) with every ``leaf`` instance replaced by ``fn(leaf)``."""
+    if isinstance(tree, leaf):
+        return fn(tree)
     if isinstance(tree, dict):
-        return {k: as_torch(v) for k, v in tree.items()}
+        return {k: _map_leaves(v, leaf, fn) for k, v in tree.items()}
     if isinstance(tree, (list, tuple)):
-        return type(tree)(as_torch(v) for v in tree)
+        return type(tree)(_map_leaves(v, leaf, fn) for v in tree)
     return tree
 
 
