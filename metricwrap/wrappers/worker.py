@@ -219,19 +219,13 @@ def _stop(process: multiprocessing.process.BaseProcess, conn: Any) -> None:
         process.join(timeout=1.0)
 
 
-def serve(
-    conn: Any,
-    spec: Spec,
-    observation_space: gym.Space,
-    action_space: gym.Space,
-    refit_every: int,
-    seed: int,
-) -> None:
-    """The child's main: :func:`_serve`, then an immediate exit (nothing to flush or save; an
-    interpreter tear-down with torch loaded takes seconds on a loaded machine)."""
+def serve(*args: Any) -> None:
+    """The child's main: :func:`_serve` with the same arguments, then an immediate exit
+    (nothing to flush or save; an interpreter tear-down with torch loaded takes seconds on a
+    loaded machine)."""
     code = 0
     try:
-        _serve(conn, spec, observation_space, action_space, refit_every, seed)
+        _serve(*args)
     except BaseException:
         traceback.print_exc()
         code = 1
