@@ -112,25 +112,41 @@ def profile_part() -> list[str]:
     wrapped = metricwrap.wrap(gym.make(env_id), load_spec_text(SPEC % env_id), refit_every=10**9)
     wrapped.reset(seed=0)
     online, rec = wrapped.online, wrapped.recorder
-    obs, act = np.zeros((1, 2), np.float32), np.zeros((1, 1), np.float32)
-    a = np.zeros(1, np.float32)
+    obs, act = np.zeros(2, np.float32), np.zeros(1, np.float32)
     x = np.zeros((1, 4), np.float32)
+    raw = gym.make(env_id)
+    raw.reset(seed=0)
+    info = {"TimeLimit.truncated": False}
 
     def best(fn) -> float:
         return min(timeit.repeat(fn, number=20_000, repeat=5)) / 20_000 * 1e6
 
     def step():
-        _, _, term, trunc, _ = wrapped.step(a)
+        _, _, term, trunc, _ = wrapped.step(act)
         if term or trunc:
             wrapped.reset()
 
+    def raw_step():
+        _, _, term, trunc, _ = raw.step(act)
+        if term or trunc:
+            raw.reset()
+
+    def recorded():
+        if rec.add(act, obs, 0.0, False, False, info) is None and rec.steps >= 999:
+            rec.start(obs)  # episodes of 1,000 steps, as the env's
+
     parts = [
         ("one numpy ufunc call on a (1, 4) array (the unit of cost)", lambda: np.add(x, x)),
-        ("the learned reward, batch 1, with encoding", lambda: online.vector_rewards(obs, act)),
-        ("action encoding (clip to the Box)", lambda: online.loop.encoder.encode(act)),
-        ("`online.rewards`: encoding + reward + w · r", lambda: online.rewards(obs, act)),
-        ("recording the step (`EpisodeRecorder.add`)",
-         lambda: rec.add(act, obs, (0.0,), (False,), (False,), {})),
+        ("the raw env step (gymnasium's wrappers included)", raw_step),
+        ("the learned reward of one (s, a), action clip folded in (`NumpyReward.one`)",
+         lambda: online._current.one(obs, act)),
+        ("`online.reward_one`: the reward and w · r", lambda: online.reward_one(obs, act)),
+        ("recording the step (`StepRecorder.add`, amortised over 1,000-step episodes)",
+         recorded),
+        ("copying s_{t+1} to float32 (`np.array(obs, np.float32)`)",
+         lambda: np.array(obs, dtype=np.float32).reshape(-1)),
+        ("the info dict handed on (`dict(info)` + 2 keys)",
+         lambda: dict(info, vector_reward=obs, env_reward=0.0)),
         ("the whole wrapped step, env included", step),
     ]  # fmt: skip
     lines = [

@@ -312,6 +312,67 @@ def test_numpy_rewards_agree_with_the_torch_nets(activation, use_target):
     np.testing.assert_allclose(fast, slow, rtol=1e-5, atol=1e-6)  # float32, other sum order
 
 
+@pytest.mark.parametrize("activation", ["relu", "tanh"])
+@pytest.mark.parametrize("shared", [True, False])
+@pytest.mark.parametrize("hidden", [[32, 16], []])
+def test_the_one_pair_path_agrees_with_the_torch_nets_and_folds_the_action_clip(
+    activation, shared, hidden
+):
+    """NumpyReward.one: one (s, a) at a time, the Box clip folded into the normaliser's,
+    against the torch nets on the clipped action (inputs beyond both clips included)."""
+    from metricwrap.metrics import Metric
+    from metricwrap.reward import RewardLearner
+    from metricwrap.spec import MetricSpec, RewardSpec
+
+    metric = Metric(MetricSpec(catalog="standard_rl"))
+    reward = RewardSpec(hidden_sizes=hidden, activation=activation, target_mix=0.3)
+    learner = RewardLearner(5, 2, metric, reward, 0.99, dim=3, seed=1)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(3.0, 5.0, (64, 5)).astype(np.float32)
+    act = rng.normal(0.0, 4.0, (64, 2)).astype(np.float32)
+    learner.observe(torch.from_numpy(obs[:32]), torch.from_numpy(act[:32] / 10))
+    with torch.no_grad():
+        for p in learner.target.parameters():
+            p.add_(torch.randn(p.shape, generator=torch.Generator().manual_seed(2)))
+        if shared:  # as after a soft update: the target has the net's normaliser
+            learner.target.in_mean.copy_(learner.net.in_mean)
+            learner.target.in_var.copy_(learner.net.in_var)
+        else:
+            learner.target.in_mean.fill_(0.5)
+    fast = learner.numpy_rewards()
+    assert fast.tiles == (1 if shared else 2)
+    low, high = np.array([-1.0, -np.inf], np.float32), np.array([0.5, 2.0], np.float32)
+    one = fast.one(low, high)
+    clipped = np.clip(act, low, high)
+    slow = learner.rewards(torch.from_numpy(obs), torch.from_numpy(clipped)).numpy()
+    got = np.stack([one(o, a) for o, a in zip(obs, act)])
+    assert got.dtype == np.float32 and got.shape == (64, 3)
+    tol = 1e-6 * np.abs(slow).max()  # float32 sums in another order (outputs up to ~400)
+    np.testing.assert_allclose(got, slow, rtol=1e-5, atol=tol)
+    np.testing.assert_allclose(fast(obs, clipped), slow, rtol=1e-5, atol=tol)
+    first = one(obs[0], act[0])
+    one(obs[1], act[1])
+    np.testing.assert_array_equal(first, got[0])  # a new array each call, not a buffer
+
+
+def test_the_wrapper_step_reward_is_the_batched_reward_for_discrete_and_box_actions():
+    """MetricReward's per-step path (one pair) gives the batched path's numbers: a Box action
+    outside its bounds is clipped, a Discrete one encoded one-hot."""
+    box = wrap(Line(), spec())
+    box.reset(seed=0)
+    obs_t = box._obs.copy()
+    _, r, _, _, info = box.step(np.array([3.0], np.float32))  # beyond the bound 1
+    vec, scalar = box.online.rewards(obs_t[None], np.array([[3.0]], np.float32))
+    np.testing.assert_allclose(info["vector_reward"], vec[0], rtol=1e-6, atol=1e-7)
+    assert r == pytest.approx(float(scalar[0]), rel=1e-5, abs=1e-7)
+    cart = wrap(gym.make("CartPole-v1"), spec(**{"metric.components.ret": "sum(reward)"}))
+    obs, _ = cart.reset(seed=0)
+    _, r, _, _, info = cart.step(1)
+    vec, scalar = cart.online.rewards(np.asarray(obs)[None], np.array([1]))
+    np.testing.assert_allclose(info["vector_reward"], vec[0], rtol=1e-6, atol=1e-7)
+    assert r == pytest.approx(float(scalar[0]), rel=1e-5, abs=1e-7)
+
+
 def test_background_refit_never_exposes_a_half_updated_net(monkeypatch):
     import threading
 

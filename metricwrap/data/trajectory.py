@@ -272,3 +272,125 @@ class EpisodeRecorder:
             if self._valid[key][span, i].all():  # absent at some step: left out
                 fields[f"info.{key}"] = column[span, i].copy()
         return Trajectory(fields, final_obs.astype(np.float32))
+
+
+_MISSING = object()  # an info field a step did not report
+
+
+class StepRecorder:
+    """Records one env's episodes, step by step, for the single-env wrapper: per step a few
+    list appends (copies of the observation and action, the env's reward and flags, the info
+    fields ν reads), stacked into arrays once, when the episode ends. The episode it returns
+    is field for field what :class:`EpisodeRecorder` gives for one env under NEXT_STEP, at a
+    fraction of its per-step cost (no per-field array writes).
+
+    An episode begins at :meth:`start` (after ``env.reset()``). A step taken after an
+    episode's end without a reset is read as NEXT_STEP's reset transition (not recorded, its
+    observation the next episode's s_0), as :class:`EpisodeRecorder` reads it.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> env = gym.make("CartPole-v1")
+        >>> rec = StepRecorder(info_keys=set())
+        >>> obs, _ = env.reset(seed=0); rec.start(obs)
+        >>> done = None
+        >>> while done is None:
+        ...     obs, r, term, trunc, info = env.step(env.action_space.sample())
+        ...     done = rec.add(0, obs, r, term, trunc, info)
+        >>> done.length == len(done.obs) == len(done.next_obs) > 0
+        True
+    """
+
+    def __init__(self, info_keys: set[str] | None):
+        self.info_keys = None if info_keys is None else sorted(info_keys)
+        self._vector = None  # is the reward field info["vector_reward"]? (set at the first step)
+        self._open = False
+
+    def start(self, obs: np.ndarray) -> None:
+        """Begin an episode at s_0 = ``obs`` (a partial episode in progress is dropped)."""
+        self.steps = 0  # steps since start() (a finished episode's end_step counts in them)
+        self._begin(obs)
+
+    def _begin(self, obs: np.ndarray) -> None:
+        self._obs = [np.array(obs, dtype=np.float32)]
+        self._action: list[np.ndarray] = []
+        self._reward: list[Any] = []
+        self._terminated: list[bool] = []
+        self._truncated: list[bool] = []
+        self._info: list[Any] = []  # per step: a tuple of the keys' values, or the info dict
+        self._open: bool | None = True  # None: an episode ended, no reset since
+
+    def add(
+        self,
+        action: Any,
+        next_obs: np.ndarray,
+        reward: float,
+        terminated: bool,
+        truncated: bool,
+        info: Mapping[str, Any],
+        owned: bool = False,
+    ) -> Trajectory | None:
+        """Record one step; return the episode if it finished at it. ``owned``: ``next_obs``
+        is a float32 array of the caller's that nothing will change, kept as it is (else
+        copied)."""
+        if not self._open:
+            if self._open is None:  # the step after an end: NEXT_STEP's reset transition
+                self._begin(next_obs)
+                self.steps += 1
+            return None
+        self.steps += 1
+        if self._vector is None:
+            vector = info.get(VECTOR_REWARD)
+            self._vector = vector is not None
+            self._reward_dim = None if vector is None else int(np.shape(vector)[-1])
+        self._action.append(np.array(action, dtype=np.float32))
+        self._obs.append(next_obs if owned else np.array(next_obs, dtype=np.float32))
+        self._reward.append(info.get(VECTOR_REWARD) if self._vector else reward)
+        self._terminated.append(terminated)
+        self._truncated.append(truncated)
+        keys = self.info_keys
+        if keys is None:
+            self._info.append(dict(info))
+        else:
+            self._info.append(tuple([info.get(k, _MISSING) for k in keys]))
+        if not (terminated or truncated):
+            return None
+        self._open = None
+        return self._close()
+
+    def _close(self) -> Trajectory:
+        fields = {
+            "obs": np.stack(self._obs[:-1]),
+            "next_obs": np.stack(self._obs[1:]),
+            "action": np.stack(self._action),
+            "reward": self._rewards(),
+            "terminated": np.asarray(self._terminated, np.float64),
+            "truncated": np.asarray(self._truncated, np.float64),
+        }
+        for key, values in self._columns():
+            if any(v is _MISSING for v in values):
+                continue  # absent at some step: left out
+            try:
+                column = np.asarray(values, dtype=np.float64)
+            except (TypeError, ValueError):
+                continue  # non-numeric info (strings, objects) cannot be reduced
+            if column.shape == (len(values),):  # per-step vectors, dicts: not a scalar field
+                fields[f"info.{key}"] = column
+        return Trajectory(fields, self._obs[-1].copy(), env=0, end_step=self.steps - 1)
+
+    def _rewards(self) -> np.ndarray:
+        """The env's rewards ``(T,)``, or its reward vectors ``(T, k)`` (zeros at a step
+        without one)."""
+        if not self._vector:
+            return np.asarray(self._reward, np.float64)
+        zero = np.zeros(self._reward_dim, np.float64)
+        rows = [zero if v is None else np.asarray(v, np.float64).reshape(-1) for v in self._reward]
+        return np.stack(rows)
+
+    def _columns(self) -> list[tuple[str, list[Any]]]:
+        if self.info_keys is not None:
+            return [(k, [step[i] for step in self._info]) for i, k in enumerate(self.info_keys)]
+        skip = ("final_obs", "final_info", VECTOR_REWARD, "reward_weights")
+        keys = sorted({k for step in self._info for k in step})
+        keys = [k for k in keys if not k.startswith("_") and k not in skip]
+        return [(k, [step.get(k, _MISSING) for step in self._info]) for k in keys]

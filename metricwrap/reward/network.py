@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -41,7 +42,7 @@ class RewardNet(nn.Module):
         nn.init.uniform_(last.weight, -1e-2, 1e-2)
         nn.init.zeros_(last.bias)
         self.body = nn.Sequential(*layers, last)
-        self.dim = dim
+        self.dim, self.obs_dim, self.act_dim = dim, obs_dim, act_dim
         self.register_buffer("in_mean", torch.zeros(obs_dim + act_dim))
         self.register_buffer("in_var", torch.ones(obs_dim + act_dim))
         self.register_buffer("in_count", torch.zeros(()))
@@ -85,14 +86,19 @@ class NumpyReward:
     once: the per-step path of the wrappers and of backends that score one vector step at a
     time (a torch call costs ~30 µs whatever its size; these few numpy ops a few µs).
 
-    The K nets are fused into one MLP (the input tiled K times, each net's layers on the
-    diagonal of one wider layer, the last layers stacked with their coefficients c_k folded
-    in), so the target-smoothed reward mix·r_ψ + (1 − mix)·r_ψ⁻ costs one pass:
+    The K nets are fused into one MLP, so the target-smoothed reward mix·r_ψ + (1 − mix)·r_ψ⁻
+    costs one pass. Where the K nets share their input normaliser (the target copies the
+    net's at every soft update, so after each fit) the input is normalised once and the first
+    layers sit side by side; otherwise it is tiled K times and each net's layers sit on the
+    diagonal of one wider layer. The last layers are stacked with their coefficients c_k folded
+    in:
 
         z_k = clip((x − μ_k) / sqrt(σ²_k + 1e-8), −10, 10),   x = [s, a]
         h   = act(W_1 [z_1; …; z_K] + b_1) …,   r = Σ_k c_k (W_L,k h_k + b_L,k)
 
-    Agrees with the torch nets to float32 precision (the sums run in another order).
+    :meth:`one` is the same function for a single (s, a), in preallocated buffers, with the
+    action space's clip folded into the normaliser's. Both agree with the torch nets to float32
+    precision (the sums run in another order).
 
     Example:
         >>> import torch
@@ -101,14 +107,21 @@ class NumpyReward:
         >>> fast = NumpyReward([net, net.copy()], [0.25, 0.75])
         >>> bool(np.allclose(fast(x.numpy(), a.numpy()), net(x, a).detach().numpy(), atol=1e-6))
         True
+        >>> one = fast.one(low=np.full(2, -1.0), high=np.full(2, 1.0))
+        >>> bool(np.allclose(one(x[0].numpy(), a[0].numpy()),
+        ...                  fast(x[:1].numpy(), a[:1].clamp(-1, 1).numpy())[0], atol=1e-6))
+        True
     """
 
     def __init__(self, nets: list[RewardNet], coefficients: list[float]):
         with torch.no_grad():
-            self.mean = np.stack([n.in_mean.numpy() for n in nets]).astype(np.float32)
-            self.std = np.stack([torch.sqrt(n.in_var + 1e-8).numpy() for n in nets]).astype(
+            means = np.stack([n.in_mean.numpy() for n in nets]).astype(np.float32)
+            stds = np.stack([torch.sqrt(n.in_var + 1e-8).numpy() for n in nets]).astype(
                 np.float32
             )  # the torch net's float32 sqrt, bit for bit
+            shared = bool((means == means[0]).all() and (stds == stds[0]).all())
+            self.tiles = 1 if shared else len(nets)  # copies of x the first layer reads
+            self.mean, self.std = means[: self.tiles], stds[: self.tiles]
             linears = [[m for m in n.body if isinstance(m, nn.Linear)] for n in nets]
             self.activation = next(
                 (type(m) for m in nets[0].body if not isinstance(m, nn.Linear)), None
@@ -118,15 +131,20 @@ class NumpyReward:
             for d in range(depth):
                 ws = [lin[d].weight.numpy().T for lin in linears]  # (in, out) each
                 bs = [lin[d].bias.numpy() for lin in linears]
-                if d < depth - 1:
-                    w = _block_diagonal(ws)
-                    b = np.concatenate(bs)
-                else:  # r = Σ_k c_k (W_k h_k + b_k): stacked rows, coefficients folded in
-                    w = np.concatenate([c * wk for c, wk in zip(coefficients, ws)], axis=0)
+                last = d == depth - 1
+                if last:  # r = Σ_k c_k (W_k h_k + b_k): coefficients folded in
+                    ws = [c * wk for c, wk in zip(coefficients, ws)]
                     b = sum(c * bk for c, bk in zip(coefficients, bs))
+                    # one shared input: the nets' outputs summed; K inputs: stacked rows
+                    w = sum(ws) if d == 0 and shared else np.concatenate(ws, axis=0)
+                else:
+                    b = np.concatenate(bs)
+                    # one shared input feeds every net's first layer: side by side
+                    w = np.concatenate(ws, axis=1) if d == 0 and shared else _block_diagonal(ws)
                 self.layers.append((w.astype(np.float32), np.asarray(b, np.float32)))
         self.k, self.width = len(nets), self.mean.shape[1]
-        # x = [s, a] tiled K times by one concatenate; the K normalisers flattened to match
+        self.obs_dim = nets[0].obs_dim
+        # x = [s, a] tiled by one concatenate; the normalisers flattened to match
         self._mean = self.mean.reshape(-1)
         self._std = self.std.reshape(-1)
         self._relu = self.activation is nn.ReLU
@@ -134,7 +152,7 @@ class NumpyReward:
     def __call__(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """``(B, obs_dim)``, ``(B, act_dim)`` → ``(B, D')`` float32."""
         # ufuncs with out=, not np.clip: a microsecond each matters at batch 1
-        h = np.concatenate((obs, action) * self.k, axis=-1, dtype=np.float32)
+        h = np.concatenate((obs, action) * self.tiles, axis=-1, dtype=np.float32)
         h -= self._mean
         h /= self._std
         np.maximum(h, -10.0, out=h)
@@ -149,6 +167,75 @@ class NumpyReward:
                 else:
                     np.tanh(h, out=h)
         return h
+
+    def one(
+        self, low: np.ndarray | None = None, high: np.ndarray | None = None
+    ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """r(s, a) of one pair, ``(obs_dim,)``, ``(act_dim,)`` → ``(D',)`` float32 (a new array),
+        for the per-step path at batch 1: about one ufunc call per layer and per input part,
+        each biases folded into its matmul (a constant 1 at the end of every layer's input),
+        and a Box action's clip to ``[low, high]`` folded into the normaliser's, which is
+        monotone: clip((clip(a, l, h) − μ)/σ, −10, 10) = clip((a − μ)/σ, L, H) with
+        L = clip((l − μ)/σ, −10, 10), H likewise. The returned function writes into buffers
+        of its own: one caller at a time (every :meth:`one` call makes a new one). Without
+        ``low``/``high`` the action is taken as encoded (a Discrete action's one-hot row)."""
+        width, obs_dim = self.width, self.obs_dim
+        z = np.ones(self.tiles * width + 1, np.float32)  # [z_1; …; z_K; 1]
+        std = np.concatenate([self._std, [1.0]]).astype(np.float32)
+        lo = np.full(len(z), -10.0, np.float32)
+        hi = np.full(len(z), 10.0, np.float32)
+        lo[-1] = hi[-1] = 1.0
+        parts = []
+        for k in range(self.tiles):
+            o, a = (
+                slice(k * width, k * width + obs_dim),
+                slice(k * width + obs_dim, (k + 1) * width),
+            )
+            parts.append((z[o], self.mean[k, :obs_dim], z[a], self.mean[k, obs_dim:]))
+            if low is not None:
+                mu, sd = self.mean[k, obs_dim:], self.std[k, obs_dim:]
+                low32 = np.asarray(low, np.float32).reshape(-1)
+                high32 = np.asarray(high, np.float32).reshape(-1)
+                with np.errstate(invalid="ignore", over="ignore"):
+                    lo[a] = np.clip((low32 - mu) / sd, -10.0, 10.0)
+                    hi[a] = np.clip((high32 - mu) / sd, -10.0, 10.0)
+        weights, hidden = [], []
+        for w, b in self.layers:
+            weights.append(np.concatenate([w, b[None]], axis=0))
+            out = np.ones(w.shape[1] + 1, np.float32)  # [h; 1]
+            hidden.append((out, out[:-1], np.zeros(w.shape[1], np.float32)))
+        last = weights.pop()
+        hidden.pop()
+        relu = self._relu
+        # np.dot, not matmul: ~2× cheaper for a vector at batch 1; array operands, not Python
+        # scalars (each scalar is converted on every call)
+        subtract, divide, maximum, minimum, dot, tanh = (
+            np.subtract,
+            np.divide,
+            np.maximum,
+            np.minimum,
+            np.dot,
+            np.tanh,
+        )
+
+        def reward(obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+            for z_obs, mu_obs, z_act, mu_act in parts:
+                subtract(obs, mu_obs, out=z_obs)
+                subtract(action, mu_act, out=z_act)
+            divide(z, std, out=z)
+            maximum(z, lo, out=z)
+            minimum(z, hi, out=z)
+            h = z
+            for w, (full, body, zero) in zip(weights, hidden):
+                dot(h, w, out=body)
+                if relu:
+                    maximum(body, zero, out=body)
+                else:
+                    tanh(body, out=body)
+                h = full
+            return dot(h, last)
+
+        return reward
 
 
 def _block_diagonal(blocks: list[np.ndarray]) -> np.ndarray:

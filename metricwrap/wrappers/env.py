@@ -6,9 +6,8 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode
 
-from ..data.trajectory import EpisodeRecorder
+from ..data.trajectory import StepRecorder
 from ..spec import Spec
 from .online import OnlineReward, OnlineState
 
@@ -65,22 +64,20 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
             seed=seed,
             refit=refit,
         )
-        keys = self.online.info_keys
-        self._info_keys = None if keys is None else sorted(keys)
         self.vector = vector
         if vector:
             self.reward_space = gym.spaces.Box(-np.inf, np.inf, (self.online.dim,), np.float32)
-        # A single env never autoresets: with NEXT_STEP bookkeeping every step is recorded.
-        self.recorder = EpisodeRecorder(1, self.online.info_keys, AutoresetMode.NEXT_STEP)
-        self._obs: np.ndarray | None = None
+        # A single env never autoresets: an episode runs from reset() to its end.
+        self.recorder = StepRecorder(self.online.info_keys)
+        self._obs: np.ndarray | None = None  # s_t, flat float32, as r(s, a) reads it
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Reset the env; an unfinished episode is dropped (it has no ν)."""
         obs, info = self.env.reset(seed=seed, options=options)
-        self._obs = np.asarray(obs, dtype=np.float32)
-        self.recorder.start(self._obs[None])
+        self._obs = np.array(obs, dtype=np.float32).reshape(-1)
+        self.recorder.start(obs)
         return obs, info
 
     def step(
@@ -90,24 +87,18 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        batch = np.asarray(action)[None]
-        vec, scalar = self.online.rewards(obs_t[None], batch)  # numpy, one consistent reward
-        self._obs = np.asarray(obs, dtype=np.float32)
+        vec, scalar = self.online.reward_one(obs_t, action)  # numpy, one consistent reward
+        obs32 = np.array(obs, dtype=np.float32)  # a copy: the env may reuse its array
+        self._obs = obs32 if obs32.ndim == 1 else obs32.reshape(-1)
         finished = self.recorder.add(
-            batch, self._obs[None], (env_reward,), (terminated,), (truncated,), self._batched(info)
+            action, obs32, env_reward, terminated, truncated, info, owned=True
         )
-        if finished:
-            self.online.add_episodes(finished)
+        if finished is not None:
+            self.online.add_episodes([finished])
         out = dict(info)
-        out["vector_reward"] = vec[0]
+        out["vector_reward"] = vec
         out["env_reward"] = env_reward
-        reward = vec[0] if self.vector else float(scalar[0])
-        return obs, reward, terminated, truncated, out
-
-    def _batched(self, info: dict[str, Any]) -> dict[str, tuple]:
-        """The info fields ν reads, shaped as a one-env vector info."""
-        keys = info if self._info_keys is None else self._info_keys
-        return {k: (info[k],) for k in keys if k in info}
+        return obs, vec if self.vector else scalar, terminated, truncated, out
 
     def close(self) -> None:
         """Close the env (and, under ``refit="process"``, stop the reward-fit process)."""

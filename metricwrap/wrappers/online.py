@@ -25,6 +25,7 @@ optimistic policy update of Algorithm 1 is not done here: the policy belongs to 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
@@ -50,7 +51,8 @@ POLL_EVERY = 32  # process mode: steps between two looks at the child's pipe (an
 class _Current(NamedTuple):
     """What the per-step path reads, replaced as one object (never half-updated)."""
 
-    reward: NumpyReward  # r(s, a) in numpy
+    reward: NumpyReward  # r(s, a) in numpy, a batch
+    one: Callable[[np.ndarray, np.ndarray], np.ndarray]  # the same for one (s, a)
     weights: np.ndarray  # w = ∇ρ̂(Ĵ), (D',)
     j_hat: np.ndarray  # Ĵ, (D',)
 
@@ -130,8 +132,12 @@ class OnlineReward:
         self.last_fit: FitStats | None = None
         self._fit_thread: threading.Thread | None = None
         self._fit_error: BaseException | None = None
-        self._current = _Current(
-            self.learner.numpy_rewards(),
+        encoder = self.loop.encoder
+        # a Box action's clip goes into the one-pair path's normaliser; Discrete is encoded
+        self._bounds = (None, None) if encoder.discrete else (encoder._low, encoder._high)
+        self._encode_one = encoder.encode if encoder.discrete else None
+        self._flat_action = not encoder.discrete and len(action_space.shape) != 1
+        self._publish(
             np.full(self.dim, 1.0 / self.dim, dtype=np.float32),
             np.zeros(self.dim, dtype=np.float32),
         )
@@ -172,6 +178,28 @@ class OnlineReward:
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
         vec = current.reward(obs, self.loop.encoder.encode(actions).reshape(len(obs), -1))
         return vec, vec @ current.weights
+
+    def reward_one(self, obs: np.ndarray, action: Any) -> tuple[np.ndarray, float]:
+        """``(r(s, a) (D',), w · r(s, a))`` of one pair, ``obs`` a flat ``(obs_dim,)`` array and
+        ``action`` one action of the space: the single-env wrapper's per-step path, the
+        numbers of :meth:`rewards` at batch 1 (to float32 precision) in about a third of its
+        time (:meth:`NumpyReward.one`)."""
+        if self._worker is not None:
+            self._countdown -= 1
+            if self._countdown <= 0:
+                self._poll()
+        current = self._current  # read once: a background refit replaces it as a whole
+        if self._encode_one is not None:
+            action = self._encode_one(action)
+        elif self._flat_action:
+            action = np.asarray(action).reshape(-1)
+        vec = current.one(obs, action)
+        return vec, float(vec.dot(current.weights))
+
+    def _publish(self, weights: np.ndarray, j_hat: np.ndarray) -> None:
+        """Replace what the per-step path reads (the numpy reward, w, Ĵ) as one object."""
+        reward = self.learner.numpy_rewards()
+        self._current = _Current(reward, reward.one(*self._bounds), weights, j_hat)
 
     def scalarize(self, vector_rewards: np.ndarray) -> np.ndarray:
         """w · r: ``(..., D')`` → ``(...)``."""
@@ -230,7 +258,7 @@ class OnlineReward:
         """Refit, then publish the new reward, Ĵ and w as one object."""
         self.last_fit = self.loop.fit(buffer)
         j_hat, weights = self._weights(buffer)
-        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
+        self._publish(weights, j_hat)
         self.refits += 1
 
     def _fitting(self) -> bool:
@@ -254,7 +282,7 @@ class OnlineReward:
         self.learner.load_state_dict(as_torch(learner))
         self.loop.rng.bit_generator.state = rng
         self.last_fit = stats
-        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
+        self._publish(weights, j_hat)
         self.refits += 1
 
     def _background_fit(self, buffer: Any) -> None:
@@ -282,7 +310,7 @@ class OnlineReward:
         ``learner.net`` or ``learner.target`` by hand; refits and loads do it themselves)."""
         self.wait()
         self.learner._numpy = None
-        self._current = self._current._replace(reward=self.learner.numpy_rewards())
+        self._publish(self._current.weights, self._current.j_hat)
         self._push()
 
     def close(self) -> None:
@@ -304,7 +332,7 @@ class OnlineReward:
         if len(self.buffer) == 0:
             raise RuntimeError("update_weights() needs finished episodes in the buffer")
         j_hat, weights = self._weights(self.buffer)
-        self._current = _Current(self.learner.numpy_rewards(), weights, j_hat)
+        self._publish(weights, j_hat)
 
     def _weights(self, buffer: Any) -> tuple[np.ndarray, np.ndarray]:
         j_hat = self.loop.j_hat(self.metric.set_size * self.refit_every, buffer)
@@ -353,11 +381,7 @@ class OnlineReward:
         self.episodes, self.pending, self.refits = (
             int(state[k]) for k in ("episodes", "pending", "refits")
         )
-        self._current = _Current(
-            self.learner.numpy_rewards(),
-            state["weights"].numpy().copy(),
-            state["j_hat"].numpy().copy(),
-        )
+        self._publish(state["weights"].numpy().copy(), state["j_hat"].numpy().copy())
         self._push()
 
     def save(self, path: str | Path) -> None:
