@@ -142,7 +142,9 @@ def test_the_single_env_recorder_gives_the_vector_recorders_episodes(info_keys):
         obs, r, term, trunc, info = env.step(action)
         done = single.add(action, obs, r, term, trunc, info)
         got += [] if done is None else [done]
-        batched = {k: (v,) if k != "vector_reward" else np.asarray(v)[None] for k, v in info.items()}
+        batched = {
+            k: (v,) if k != "vector_reward" else np.asarray(v)[None] for k, v in info.items()
+        }
         want += vector.add(action[None], np.asarray(obs)[None], (r,), (term,), (trunc,), batched)
         if (term or trunc) and step % 3 != 0:  # else: step on without a reset
             obs, _ = env.reset()

@@ -145,7 +145,8 @@ class RewardLearner:
         batch = buffer.gather(sets, self.gamma)
         y = self.learned_returns(batch)[batch.sets].mean(dim=1)
         pred = self.rho_hat(self._rho_input(y, batch))
-        target = torch.as_tensor(scores, dtype=pred.dtype)
+        # a copy: ρ may return a read-only view, which torch warns about
+        target = torch.as_tensor(np.array(scores), dtype=pred.dtype)
         return float((((target - pred) / sigma) ** 2).mean())
 
     def _rho_input(self, y: torch.Tensor, batch) -> torch.Tensor:
