@@ -110,11 +110,12 @@ def test_the_per_step_reward_sums_to_the_component(source, step, gamma):
 
 def test_a_mean_needs_a_fixed_episode_length():
     spec = load_spec_text(TWO.replace("  max_episode_steps: 20\n", ""))
-    # Pendulum-v1 registers a TimeLimit of 200 steps; an unregistered length is refused
-    assert fixed_length(spec.env) == 200
+    # Pendulum-v1 registers a TimeLimit of 200 steps: a bound, not a stated length
+    assert fixed_length(spec.env) is None
+    assert fixed_length(load_spec_text(TWO).env) == 20
     metric = Plan.of(spec).metric
-    refused = decompositions(metric, None)[1]
-    assert "fixed length" in refused.reason
+    refused = decompositions(metric, fixed_length(spec.env))[1]
+    assert "fixed length" in refused.reason and "env.max_episode_steps" in refused.reason
     exact = ExactTerms(metric, decompositions(metric, 20), 20, gamma=0.99)
 
     class Ep:

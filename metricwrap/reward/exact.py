@@ -19,9 +19,10 @@ policy gradient of ρ(J(π)).
 Two caveats, both printed by ``metricwrap check``: the agent's critic discounts every component
 with the plan's γ (``reward.gamma``, else the agent's), so a ``discounted_sum(e, γ′)`` with
 γ′ ≠ γ, or a ``sum(e)`` with γ < 1, is given r_t = e_t but optimised under γ; and a ``mean(e)``
-is r_t = e_t / L over episodes of the fixed length L that the spec sets (``env.max_episode_steps``,
-a ``TimeLimit`` wrapper, or the env's registered limit) — a run that meets an episode of another
-length stops with a message (set ``reward.decompose: learned`` there).
+is r_t = e_t / L over episodes of the fixed length L that the spec states
+(``env.max_episode_steps``; a registered limit or a ``TimeLimit`` only bounds episodes that may
+end sooner, and does not count) — a run that meets an episode of another length stops with a
+message (set ``reward.decompose: learned`` there, or remove ``env.max_episode_steps``).
 """
 
 from __future__ import annotations
@@ -45,29 +46,12 @@ if TYPE_CHECKING:
 
 
 def fixed_length(env: EnvSpec) -> int | None:
-    """The episode length L the spec sets: ``env.max_episode_steps``, a ``TimeLimit`` wrapper's,
-    or the env's registered limit (None: unknown). An upper bound only: the env may end an
-    episode sooner, which the run checks (:meth:`ExactTerms.check_lengths`)."""
-    import gymnasium as gym
-
-    limits = [
-        int(w.kwargs["max_episode_steps"])
-        for w in env.wrappers
-        if w.name in ("TimeLimit", "gymnasium.wrappers.TimeLimit")
-        and isinstance(w.kwargs.get("max_episode_steps"), int)
-    ]
-    if env.max_episode_steps is not None:
-        limits.append(env.max_episode_steps)
-    else:
-        try:
-            from .. import envs  # noqa: F401 - registers metricwrap's own envs
-
-            registered = gym.spec(env.id).max_episode_steps
-        except Exception:  # noqa: BLE001 - an unregistered or importable-only id: unknown
-            registered = None
-        if registered is not None:
-            limits.append(int(registered))
-    return min(limits) if limits else None
+    """The episode length L a ``mean`` decomposes over: ``env.max_episode_steps``, the spec's
+    statement that its episodes last that long (None: not stated). A ``TimeLimit`` wrapper's or
+    the env's registered limit does not count: it bounds episodes that may end sooner
+    (CartPole's 500, Hopper's 1000), and a mean over them is not a fixed sum. The run still
+    checks the stated length (:meth:`ExactTerms.check_lengths`)."""
+    return env.max_episode_steps
 
 
 def decompositions(metric: Metric, length: int | None) -> list[Decomposition]:
@@ -78,8 +62,8 @@ def decompositions(metric: Metric, length: int | None) -> list[Decomposition]:
         if d.decomposes and d.per_length and length is None:
             d = Decomposition(
                 d.source,
-                reason="mean() needs episodes of a fixed length, which the spec does not set "
-                "(env.max_episode_steps)",
+                reason="mean() needs episodes of a fixed length, which the spec does not "
+                "state (env.max_episode_steps)",
             )
         out.append(d)
     return out
