@@ -1,0 +1,71 @@
+"""The wrapper's per-step cost of one checkout of metricwrap, for before/after comparisons.
+
+    git worktree add /tmp/before <commit>
+    .venv/bin/python bench/wrapper_ab.py /tmp/before   # the code at <commit>
+    .venv/bin/python bench/wrapper_ab.py .             # this checkout
+
+Imports metricwrap from the given checkout, then times the same random actions on the raw env
+and on the wrapped env (refits off), interleaved, 5 rounds; prints the medians of µs per step,
+of the overhead and of the paired ratio wrapped / raw. Run the two checkouts one after the
+other on a quiet machine and compare the ratios (the results:
+``bench/results/wrapper_overhead_step.md``).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(sys.argv[1]).resolve()))
+
+import gymnasium as gym  # noqa: E402 (after the sys.path insert)
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+import metricwrap  # noqa: E402
+from metricwrap.loader import load_spec_text  # noqa: E402
+
+SPEC = """env: {id: %s}
+metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
+"""
+ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
+
+
+def us_per_step(env: gym.Env, actions: np.ndarray) -> float:
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return (time.perf_counter() - t0) / len(actions) * 1e6
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    med = statistics.median
+    for env_id, n in ENVS:
+        raw = gym.make(env_id)
+        wrapped = metricwrap.wrap(
+            gym.make(env_id), load_spec_text(SPEC % env_id), refit_every=10**9
+        )
+        space = raw.action_space
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(space.low, space.high, (n, *space.shape)).astype(np.float32)
+        us_per_step(raw, actions[:500]), us_per_step(wrapped, actions[:500])  # warm up
+        r, w = [], []
+        for _ in range(5):
+            r.append(us_per_step(raw, actions))
+            w.append(us_per_step(wrapped, actions))
+        print(
+            f"{sys.argv[1]} {env_id}: raw {med(r):.1f} µs, wrapped {med(w):.1f} µs, "
+            f"overhead {med(b - a for a, b in zip(r, w)):.1f} µs, "
+            f"wrapped / raw {med(b / a for a, b in zip(r, w)):.3f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
