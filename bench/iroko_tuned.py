@@ -4,6 +4,7 @@ runs at equal total env steps (resumable: finished runs are kept).
 
     .venv/bin/python -m bench.iroko_tuned --study distributions --seeds 3 --steps 60000
     .venv/bin/python -m bench.iroko_tuned --study main --seeds 3
+    .venv/bin/python -m bench.iroko_tuned --study decompose --seeds 3
 
 ``distributions``: PPO on the engineered reward in Iroko's own action mode (absolute rates in
 [0.001, 1], finite asymmetric bounds) with each policy of ``agent.params.distribution`` —
@@ -11,6 +12,11 @@ the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
 engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
+``decompose``: ``make run`` (``specs/iroko.yaml``: r_ψ learns both ν components) against
+``specs/iroko_hybrid.yaml`` (the same metric, throughput written as a mean of per-step
+rates: ``reward.decompose: auto`` makes it exact, r_ψ learns the delay) and against
+``make run`` with metricwrap's default selection (a race within 20 % of the steps, the
+winner's episodes reused, every episode into 𝔅).
 Results: ``bench/results/iroko_tuned_<study>.md``; runs under ``bench/runs/iroko_tuned/``.
 """
 
@@ -29,6 +35,14 @@ from metricwrap.plot import plot_runs
 
 SPEC = "specs/iroko_log.yaml"
 PAPER_SPEC = "specs/iroko_paper.yaml"
+MAIN_SPEC = "specs/iroko.yaml"  # make run
+HYBRID_SPEC = "specs/iroko_hybrid.yaml"  # the same, throughput written to decompose
+# metricwrap's default selection (issue 13), which specs/iroko.yaml sets back to the paper's
+DEFAULT_SELECTION = (
+    "outer.selection_budget=0.2",
+    "outer.selection_reuse=true",
+    "outer.candidate_episodes=true",
+)
 # the distribution study: the paper's spec with the actor's learning rate of the tuned one
 DIST_BASE = ("train.method=ppo", "agent.params.learning_rate=0.0003")
 
@@ -70,6 +84,12 @@ def studies() -> dict[str, list[Method]]:
         "main": [
             Method("lr4gpm", SPEC),
             Method("ppo (Iroko's engineered reward, ω=1)", SPEC, ("train.method=ppo",)),
+        ],
+        # reward.decompose (issue 14, item 4) and metricwrap's default selection on `make run`
+        "decompose": [
+            Method("lr4gpm, learned (make run)", MAIN_SPEC),
+            Method("lr4gpm, auto: throughput exact", HYBRID_SPEC),
+            Method("lr4gpm, learned, default selection", MAIN_SPEC, DEFAULT_SELECTION),
         ],
         # the paper takes PPO's best over the engineered reward's queue weight ω; ω = 4 (a
         # heavier queue penalty) is the next value to run
