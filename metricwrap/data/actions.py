@@ -39,6 +39,12 @@ class ActionEncoder:
             )
         self.space = space
 
+    @property
+    def bounds(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """A Box's flat float32 ``(low, high)``, which :meth:`encode` clips to; ``(None, None)``
+        for Discrete."""
+        return (None, None) if self.discrete else (self._low, self._high)
+
     def encode(self, actions: Any) -> np.ndarray:
         """``(B...)`` indices (Discrete) or ``(B..., *shape)`` values (Box) → ``(B..., dim)``
         float32."""

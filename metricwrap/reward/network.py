@@ -173,7 +173,7 @@ class NumpyReward:
     ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         """r(s, a) of one pair, ``(obs_dim,)``, ``(act_dim,)`` → ``(D',)`` float32 (a new array),
         for the per-step path at batch 1: about one ufunc call per layer and per input part,
-        each biases folded into its matmul (a constant 1 at the end of every layer's input),
+        each layer's bias folded into its matmul (a constant 1 at the end of every layer's input),
         and a Box action's clip to ``[low, high]`` folded into the normaliser's, which is
         monotone: clip((clip(a, l, h) − μ)/σ, −10, 10) = clip((a − μ)/σ, L, H) with
         L = clip((l − μ)/σ, −10, 10), H likewise. The returned function writes into buffers
@@ -186,6 +186,9 @@ class NumpyReward:
         hi = np.full(len(z), 10.0, np.float32)
         lo[-1] = hi[-1] = 1.0
         parts = []
+        if low is not None:
+            low32 = np.asarray(low, np.float32).reshape(-1)
+            high32 = np.asarray(high, np.float32).reshape(-1)
         for k in range(self.tiles):
             o, a = (
                 slice(k * width, k * width + obs_dim),
@@ -194,8 +197,6 @@ class NumpyReward:
             parts.append((z[o], self.mean[k, :obs_dim], z[a], self.mean[k, obs_dim:]))
             if low is not None:
                 mu, sd = self.mean[k, obs_dim:], self.std[k, obs_dim:]
-                low32 = np.asarray(low, np.float32).reshape(-1)
-                high32 = np.asarray(high, np.float32).reshape(-1)
                 with np.errstate(invalid="ignore", over="ignore"):
                     lo[a] = np.clip((low32 - mu) / sd, -10.0, 10.0)
                     hi[a] = np.clip((high32 - mu) / sd, -10.0, 10.0)

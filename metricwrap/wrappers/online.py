@@ -134,7 +134,7 @@ class OnlineReward:
         self._fit_error: BaseException | None = None
         encoder = self.loop.encoder
         # a Box action's clip goes into the one-pair path's normaliser; Discrete is encoded
-        self._bounds = (None, None) if encoder.discrete else (encoder._low, encoder._high)
+        self._bounds = encoder.bounds
         self._encode_one = encoder.encode if encoder.discrete else None
         self._flat_action = not encoder.discrete and len(action_space.shape) != 1
         self._publish(
@@ -171,9 +171,7 @@ class OnlineReward:
         """``(vector rewards (B, D'), scalar rewards w · r (B,))`` from one consistent reward
         (the per-step path of the wrappers)."""
         if self._worker is not None:
-            self._countdown -= 1
-            if self._countdown <= 0:
-                self._poll()
+            self._tick()
         current = self._current  # read once: a background refit replaces it as a whole
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
         vec = current.reward(obs, self.loop.encoder.encode(actions).reshape(len(obs), -1))
@@ -185,9 +183,7 @@ class OnlineReward:
         numbers of :meth:`rewards` at batch 1 (to float32 precision) in about a third of its
         time (:meth:`NumpyReward.one`)."""
         if self._worker is not None:
-            self._countdown -= 1
-            if self._countdown <= 0:
-                self._poll()
+            self._tick()
         current = self._current  # read once: a background refit replaces it as a whole
         if self._encode_one is not None:
             action = self._encode_one(action)
@@ -195,6 +191,12 @@ class OnlineReward:
             action = np.asarray(action).reshape(-1)
         vec = current.one(obs, action)
         return vec, float(vec.dot(current.weights))
+
+    def _tick(self) -> None:
+        """Process mode, per step: look at the child's pipe every ``POLL_EVERY`` steps."""
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._poll()
 
     def _publish(self, weights: np.ndarray, j_hat: np.ndarray) -> None:
         """Replace what the per-step path reads (the numpy reward, w, Ĵ) as one object."""
