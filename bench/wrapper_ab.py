@@ -15,32 +15,24 @@ from __future__ import annotations
 
 import statistics
 import sys
-import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(sys.argv[1]).resolve()))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(sys.argv[1]).resolve()))  # metricwrap from the checkout measured
+sys.path.append(str(ROOT))  # bench.timing from this one
 
 import gymnasium as gym  # noqa: E402 (after the sys.path insert)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import metricwrap  # noqa: E402
+from bench.timing import time_steps  # noqa: E402
 from metricwrap.loader import load_spec_text  # noqa: E402
 
 SPEC = """env: {id: %s}
 metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
 """
 ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
-
-
-def us_per_step(env: gym.Env, actions: np.ndarray) -> float:
-    env.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    return (time.perf_counter() - t0) / len(actions) * 1e6
 
 
 def main() -> None:
@@ -54,11 +46,11 @@ def main() -> None:
         space = raw.action_space
         rng = np.random.default_rng(0)
         actions = rng.uniform(space.low, space.high, (n, *space.shape)).astype(np.float32)
-        us_per_step(raw, actions[:500]), us_per_step(wrapped, actions[:500])  # warm up
+        time_steps(raw, actions[:500]), time_steps(wrapped, actions[:500])  # warm up
         r, w = [], []
         for _ in range(5):
-            r.append(us_per_step(raw, actions))
-            w.append(us_per_step(wrapped, actions))
+            r.append(time_steps(raw, actions) / n * 1e6)
+            w.append(time_steps(wrapped, actions) / n * 1e6)
         print(
             f"{sys.argv[1]} {env_id}: raw {med(r):.1f} µs, wrapped {med(w):.1f} µs, "
             f"overhead {med(b - a for a, b in zip(r, w)):.1f} µs, "

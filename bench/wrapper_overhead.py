@@ -47,6 +47,7 @@ import torch  # noqa: E402
 
 import metricwrap  # noqa: E402
 from bench.provenance import git_commit, machine  # noqa: E402
+from bench.timing import time_steps  # noqa: E402
 from metricwrap.loader import load_spec, load_spec_text  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "wrapper_overhead.md"
@@ -59,17 +60,6 @@ SPEC = """\
 env: {id: %s}
 metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
 """
-
-
-def time_steps(env: gym.Env, actions: np.ndarray) -> float:
-    """Seconds for ``len(actions)`` steps (resets excluded from nothing: they are part of use)."""
-    env.reset(seed=0)
-    t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    return time.perf_counter() - t0
 
 
 def step_part(repeats: int) -> list[str]:
