@@ -18,6 +18,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if len(sys.argv) != 2 or not (Path(sys.argv[1]) / "metricwrap").is_dir():
+    sys.exit(
+        "usage: bench/wrapper_ab.py CHECKOUT (a folder holding metricwrap/, e.g. . or a worktree)"
+    )
 sys.path.insert(0, str(Path(sys.argv[1]).resolve()))  # metricwrap from the checkout measured
 sys.path.append(str(ROOT))  # bench.timing from this one
 
