@@ -35,17 +35,17 @@ ARMS = (
 RESULT = ROOT / "bench/results/sample_efficiency.md"
 
 
-def runs_of(env: str, arm: str) -> list[Path]:
-    """The finished seeds of the arm's longest sweep (``<env>-<arm>-<budget>``)."""
+def runs_of(env: str, arm: str, at: int) -> list[Path]:
+    """The finished seeds of one of the arm's sweeps (``<env>-<arm>-<budget>``): of those whose
+    runs reach ``at`` steps (else of all), the one with the most finished seeds, the longer on a
+    tie — so that a 1M sweep with one seed done does not displace a finished 300k one at 300k."""
     folders = [
         p for p in OUT.glob(f"{env}-{arm}-*") if p.name[len(env) + len(arm) + 2 :][:1].isdigit()
     ]
-    best: list[Path] = []
-    for folder in folders:
-        done = sorted(p.parent for p in folder.glob("base/seed*/outcome.json"))
-        if done and (not best or steps_of(done[0]) > steps_of(best[0])):
-            best = done
-    return best
+    sweeps = [sorted(p.parent for p in f.glob("base/seed*/outcome.json")) for f in folders]
+    sweeps = [done for done in sweeps if done]
+    reaching = [done for done in sweeps if steps_of(done[0]) >= at] or sweeps
+    return max(reaching, key=lambda done: (len(done), steps_of(done[0])), default=[])
 
 
 def rows(run: Path) -> list[dict]:
@@ -80,7 +80,7 @@ def shares(run: Path, until: int) -> tuple[float, float, float]:
 
 
 def table(env: str, at: int) -> list[str]:
-    arms = {label: runs_of(env, arm) for label, arm in ARMS}
+    arms = {label: runs_of(env, arm, at) for label, arm in ARMS}
     ppo = arms["ppo (true reward)"]
     if not ppo or not any(arms.values()):
         return []
@@ -127,6 +127,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--budget", type=int, default=1_000_000, help="compare at these env steps")
     ap.add_argument("--envs", default=",".join(ENVS))
+    ap.add_argument("--out", type=Path, default=RESULT, help=f"default: {RESULT.name}")
     args = ap.parse_args()
     lines = []
     for env in args.envs.split(","):
@@ -134,9 +135,10 @@ def main() -> None:
     command = (
         f".venv/bin/python -m bench.sample_efficiency --budget {args.budget} --envs {args.envs}"
     )
-    RESULT.write_text("\n".join(header("LR4GPM sample efficiency", command) + lines))
+    command += f" --out {args.out}" if args.out != RESULT else ""
+    args.out.write_text("\n".join(header("LR4GPM sample efficiency", command) + lines))
     print("\n".join(lines))
-    print(f"→ {RESULT.relative_to(ROOT)} ({budget(args.budget)})")
+    print(f"→ {args.out} ({budget(args.budget)})")
 
 
 if __name__ == "__main__":
