@@ -142,7 +142,7 @@ class NumpyReward:
                     # one shared input feeds every net's first layer: side by side
                     w = np.concatenate(ws, axis=1) if d == 0 and shared else _block_diagonal(ws)
                 self.layers.append((w.astype(np.float32), np.asarray(b, np.float32)))
-        self.k, self.width = len(nets), self.mean.shape[1]
+        self.width = self.mean.shape[1]
         self.obs_dim = nets[0].obs_dim
         # x = [s, a] tiled by one concatenate; the normalisers flattened to match
         self._mean = self.mean.reshape(-1)
