@@ -44,7 +44,10 @@ from metricwrap.envs.iroko_emu.netns import NamespaceSet, new_prefix, sweep, wri
 
 FRAME_BYTES = 1514  # an MTU-sized IP packet on Ethernet: what tbf and the counters count
 SWITCH_BURST = 2 * FRAME_BYTES
-HOST_BURST = 1600  # one frame: every `tc change` refills the bucket, so keep it small
+# Two frames: every `tc change` refills the bucket (so small), but a one-frame bucket loses
+# every microsecond its timer fires late — 9-12 % of a 0.6 rate on a slow VM; two absorb
+# a late wake-up of up to one packet time.
+HOST_BURST = 2 * FRAME_BYTES
 HOST_QUEUE_BYTES = 1 << 26
 NUD_PERMANENT = 0x80
 IFNAMSIZ = 15
