@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from ..data.actions import ActionEncoder
-from ..reward.chain_rule import critic_j_hat
+from ..reward.chain_rule import critic_j_hat, defined_at
 from .advantage import chain_rule_advantage, gae, paper_advantage
 from .networks import MLP, Actor, Distribution, NumpyActor
 from .normalizer import RunningNormalizer
@@ -449,6 +449,10 @@ class PPOAgent:
                 cfg.gae_lambda,
             )
             j_hat = critic_j_hat(rollout.values, rollout.episode_start)
+            if cfg.advantage != "paper" and not defined_at(rho_hat, j_hat):
+                # an untrained critic (V ≈ 0) can put Ĵ outside ρ̂'s domain (log of a
+                # positive exact component): the λ-returns at the episode starts stand in
+                j_hat = critic_j_hat(returns, rollout.episode_start)
             if cfg.advantage == "paper":
                 advantages = paper_advantage(returns, rollout.values, rho_hat)
             else:

@@ -9,7 +9,8 @@ scalar advantage w · A^GAE) has the policy gradient of the metric to first orde
 Every consumer estimates Ĵ from what it has, through this module:
 
 - the built-in PPO, from its vector critic: Ĵ = mean V_φ(s_0) over the rollout's episode
-  starts (:func:`critic_j_hat`);
+  starts (:func:`critic_j_hat`), or of the λ-returns there where ρ̂ is not defined at the
+  critic's estimate (:func:`defined_at`: an untrained critic outputs ≈ 0, outside log's domain);
 - the rsl-rl backend, from the episodes its rollout finished: Ĵ = mean R_ψ(η)
   (:func:`returns_j_hat` over :func:`episode_returns`), or mean_t r_ψ / (1 − γ) when none
   finished (:func:`stationary_j_hat`);
@@ -55,6 +56,21 @@ def rho_gradient(rho_hat: RhoHat, point: torch.Tensor) -> torch.Tensor:
             "reward.aggregator.family: polynomial)"
         )
     return grad.detach()
+
+
+def defined_at(rho_hat: RhoHat, point: torch.Tensor) -> bool:
+    """Whether ρ̂ has a finite value and gradient at `point` ``(D,)``.
+
+    Example:
+        >>> defined_at(lambda y: torch.log(y).sum(-1), torch.tensor([1.0, 0.0]))
+        False
+    """
+    try:
+        grad = rho_gradient(rho_hat, point)
+    except ValueError:
+        return False
+    with torch.no_grad():
+        return bool(torch.isfinite(apply_rho(rho_hat, point)).all() and torch.isfinite(grad).all())
 
 
 def critic_j_hat(values: torch.Tensor, episode_start: torch.Tensor) -> torch.Tensor:

@@ -403,3 +403,28 @@ def test_docstring_example():
 
     result = doctest.testmod(metricwrap.agents.ppo)
     assert result.attempted > 0 and result.failed == 0
+
+
+@pytest.mark.parametrize("bias", [-0.5, 5.0])
+def test_j_hat_is_the_critic_s_where_rho_is_defined_else_the_lambda_returns(bias):
+    """ρ̂ = log: an untrained critic's Ĵ ≤ 0 is outside its domain, and the mean λ-return at
+    the episode starts (5 steps of reward 1, bootstrapped at −0.5) stands in; where the
+    critic's Ĵ is inside (bias +5) it is used."""
+    from metricwrap.agents.advantage import gae
+    from metricwrap.reward.chain_rule import critic_j_hat
+
+    runner = TargetRunner(num_envs=4, horizon=5, mark_resets=True)
+    agent = make_agent(runner)
+    with torch.no_grad():
+        agent.critic[-1].weight.zero_()
+        agent.critic[-1].bias.fill_(bias)
+    rollout = agent.collect(runner)
+    rewards = torch.ones(rollout.num_steps, rollout.num_envs, 1)
+    cfg = agent.config
+    _, returns = gae(rewards, rollout.values, rollout.bootstrap_values, rollout.next_value,
+                     rollout.terminated, rollout.truncated, cfg.gamma, cfg.gae_lambda)  # fmt: skip
+    expected = critic_j_hat(rollout.values if bias > 0 else returns, rollout.episode_start)
+    stats = agent.update(rollout, rewards, lambda y: torch.log(y).sum(-1))
+    assert stats["rho_hat_of_j_hat"] == pytest.approx(float(torch.log(expected)), abs=1e-6)
+    critic = float(critic_j_hat(rollout.values, rollout.episode_start))
+    assert critic == pytest.approx(bias, abs=1e-6) and float(expected) > 0
