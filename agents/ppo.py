@@ -84,6 +84,12 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         "matters through gradient clipping",
     )
     max_grad_norm: float = pydantic.Field(0.5, gt=0, description="gradient-norm clip")
+    target_kl: float | None = pydantic.Field(
+        None,
+        gt=0,
+        description="stop an update's epochs at the first minibatch whose approximate KL from "
+        "the rollout's policy exceeds 1.5 × target_kl (Stable-Baselines3's rule); null: never",
+    )
     norm_obs: bool = pydantic.Field(True, description="running mean/std observation normaliser")
     norm_adv: bool = pydantic.Field(True, description="normalise advantages per minibatch")
     advantage: Literal["paper", "chain_rule"] = pydantic.Field(
@@ -466,13 +472,23 @@ class PPOAgent:
         advantages = advantages.reshape(B)
         returns = returns.reshape(B, self.reward_dim)
         stats: list[torch.Tensor] = []
+        planned = cfg.update_epochs * -(-B // cfg.minibatch_size)
+        stopped = False
         for _ in range(cfg.update_epochs):
+            if stopped:
+                break
             order = torch.randperm(B, generator=self.generator)
             for start in range(0, B, cfg.minibatch_size):
                 idx = order[start : start + cfg.minibatch_size]
                 logprob, entropy = self.actor.log_prob_entropy(obs[idx], actions[idx])
                 log_ratio = logprob - old_logprobs[idx]
                 ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s)
+                if cfg.target_kl is not None and stats:
+                    with torch.no_grad():  # k3 estimator of KL(old || new), as logged below
+                        kl = float(((ratio - 1) - log_ratio).mean())
+                    if kl > 1.5 * cfg.target_kl:
+                        stopped = True
+                        break
                 adv = advantages[idx]
                 if cfg.norm_adv and adv.numel() > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
@@ -507,6 +523,8 @@ class PPOAgent:
         )
         result["explained_variance"] = float(explained.mean())
         result["rho_hat_of_j_hat"] = rho_of_j
+        if cfg.target_kl is not None:
+            result["update_fraction"] = len(stats) / planned  # minibatch steps taken
         if self.actor.log_std is not None:
             result["action_std"] = self.actor.log_std.detach().exp().mean().item()
         return result

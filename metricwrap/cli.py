@@ -169,11 +169,14 @@ def eval_(
     run: Path = typer.Argument(..., help="a run directory"),
     sets: int = typer.Option(5, help="sets of n_η fresh trajectories"),
     seed: int = typer.Option(12345, help="evaluation seed"),
+    metric: Path | None = typer.Option(
+        None, help="score on this spec's metric instead of the run's (same env)"
+    ),
 ):
     """Evaluate RUN's saved policy on the true metric."""
     from .evaluation import evaluate_run
 
-    plan, ev = evaluate_run(run, sets, seed)
+    plan, ev = evaluate_run(run, sets, seed, metric)
     console.print(
         f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
         f"{plan.metric.set_size} trajectories)",

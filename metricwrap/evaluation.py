@@ -151,10 +151,15 @@ def score_policy(
     return metric.score(np.stack([t.nu for t in attach_nu(metric, trajs)]))
 
 
-def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Any, Evaluation]:
+def evaluate_run(
+    run: str | Path, sets: int = 5, seed: int = 12345, metric_spec: str | Path | None = None
+) -> tuple[Any, Evaluation]:
     """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes.
 
-    Returns the plan of the run's spec and the evaluation.
+    With ``metric_spec``, the policy is scored on that spec's metric instead (ν, ρ and n_η) —
+    to compare runs trained on different declarations of one goal; its env must be the run's.
+
+    Returns the plan whose metric scored the policy, and the evaluation.
     """
     from .loader import load_spec
     from .plan import Plan
@@ -166,10 +171,21 @@ def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Any
     if not spec_file.exists():
         raise UserError(f"{run}: not a run directory (no spec.yaml)")
     plan = Plan.of(load_spec(spec_file))
+    scorer = plan
+    if metric_spec is not None:
+        scorer = Plan.of(load_spec(Path(metric_spec)))
+        mine, theirs = plan.spec.env.model_dump(), scorer.spec.env.model_dump()
+        if mine != theirs:
+            differ = sorted(k for k in mine if mine[k] != theirs.get(k))
+            raise UserError(
+                f"{metric_spec}: env differs from the run's ({run / 'spec.yaml'}) in "
+                f"{', '.join('env.' + k for k in differ)}; a metric compares policies only on "
+                "the env they were trained on"
+            )
     source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
     if not source.exists():
         raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
-    runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), plan.metric.info_keys)
+    runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), scorer.metric.info_keys)
     try:
         agent = plan.backend.create(
             runner.single_observation_space,
@@ -179,6 +195,6 @@ def evaluate_run(run: str | Path, sets: int = 5, seed: int = 12345) -> tuple[Any
             derive_seed(plan.spec.train.seed, AGENT),
         )
         agent.load_state_dict(checkpoint.load(source)["agent"])
-        return plan, evaluate(agent, runner, plan.metric, sets, "eval", seed)
+        return scorer, evaluate(agent, runner, scorer.metric, sets, "eval", seed)
     finally:
         runner.envs.close()

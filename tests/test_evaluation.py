@@ -51,3 +51,28 @@ def test_evaluate_run_loads_the_saved_policy(tmp_path):
     assert all(t.length <= 30 for t in ev.trajectories)
     again = evaluate_run(result.run_dir, sets=2, seed=3)[1]
     assert ev.score == again.score  # fresh envs, same seed: the same episodes
+
+
+def test_evaluate_run_scores_the_same_episodes_on_another_spec_s_metric(tmp_path):
+    """--metric: the run's policy, the other spec's ν and ρ (here the episode length, which
+    CartPole's summed reward of 1 per step equals); an env that differs is refused by field."""
+    from metricwrap.errors import UserError
+
+    base = "env: {id: CartPole-v1, max_episode_steps: 30}\n"
+    spec = load_spec_text(
+        base + "metric: {catalog: standard_rl, set_size: 2, params: {gamma: 1.0}}\n"
+        "agent: {params: {num_steps: 64, hidden_sizes: [8], update_epochs: 1}}\n"
+        "train: {method: ppo, total_steps: 64, eval_every: 64, eval_sets: 1}\n"
+    )
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    other = tmp_path / "length.yaml"
+    other.write_text(base + 'metric: {components: {steps: "length()"}, aggregator: "-steps", '
+                     "set_size: 2}\n")  # fmt: skip
+    own = evaluate_run(result.run_dir, sets=2, seed=3)[1]
+    plan, ev = evaluate_run(result.run_dir, sets=2, seed=3, metric_spec=other)
+    assert plan.metric.names == ["steps"]
+    assert [t.length for t in ev.trajectories] == [t.length for t in own.trajectories]
+    assert ev.score == pytest.approx(-own.score)  # −length = −(Σ of rewards of 1)
+    other.write_text(other.read_text().replace("30", "40"))
+    with pytest.raises(UserError, match="env.max_episode_steps"):
+        evaluate_run(result.run_dir, sets=2, seed=3, metric_spec=other)

@@ -428,3 +428,33 @@ def test_j_hat_is_the_critic_s_where_rho_is_defined_else_the_lambda_returns(bias
     assert stats["rho_hat_of_j_hat"] == pytest.approx(float(torch.log(expected)), abs=1e-6)
     critic = float(critic_j_hat(rollout.values, rollout.episode_start))
     assert critic == pytest.approx(bias, abs=1e-6) and float(expected) > 0
+
+
+def test_target_kl_stops_the_epochs_at_the_first_minibatch_past_one_and_a_half_times_it():
+    """Every minibatch step is taken while the k3 KL measured before it is ≤ 1.5 × target_kl,
+    and the update stops at the first one above it: replayed from the generator's state."""
+    runner = TargetRunner(num_envs=4, horizon=8)
+    target = 1e-3
+    agent = make_agent(runner, learning_rate=3e-2, update_epochs=8, target_kl=target)
+    free = make_agent(runner, learning_rate=3e-2, update_epochs=8)
+    rollout = agent.collect(runner)
+    rewards = rollout.env_reward.unsqueeze(-1)
+    generator = torch.Generator()
+    generator.set_state(agent.generator.get_state())
+    B, size = rollout.num_steps * rollout.num_envs, agent.config.minibatch_size
+    obs = agent._normalize(rollout.obs.reshape(B, 1))  # as the update sees it (frozen)
+    out = agent.update(rollout, rewards, identity)
+    assert "update_fraction" not in free.update(rollout, rewards, identity)
+
+    per_epoch = -(-B // size)
+    taken = round(out["update_fraction"] * 8 * per_epoch)
+    assert 1 <= taken < 8 * per_epoch
+    assert out["approx_kl"] <= 1.5 * target  # the mean of the KLs measured before each step
+    orders = [torch.randperm(B, generator=generator) for _ in range(taken // per_epoch + 1)]
+    start = (taken % per_epoch) * size
+    idx = orders[taken // per_epoch][start : start + size]  # the minibatch it stopped at
+    with torch.no_grad():
+        logprob, _ = agent.actor.log_prob_entropy(obs[idx], rollout.actions.reshape(B, 1)[idx])
+        log_ratio = logprob - rollout.logprobs.reshape(B)[idx]
+        kl = float(((log_ratio.exp() - 1) - log_ratio).mean())
+    assert kl > 1.5 * target
