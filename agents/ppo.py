@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from ..data.actions import ActionEncoder
-from ..reward.chain_rule import critic_j_hat
+from ..reward.chain_rule import critic_j_hat, defined_at
 from .advantage import chain_rule_advantage, gae, paper_advantage
 from .networks import MLP, Actor, Distribution, NumpyActor
 from .normalizer import RunningNormalizer
@@ -84,6 +84,12 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         "matters through gradient clipping",
     )
     max_grad_norm: float = pydantic.Field(0.5, gt=0, description="gradient-norm clip")
+    target_kl: float | None = pydantic.Field(
+        None,
+        gt=0,
+        description="stop an update's epochs at the first minibatch whose approximate KL from "
+        "the rollout's policy exceeds 1.5 × target_kl (Stable-Baselines3's rule); null: never",
+    )
     norm_obs: bool = pydantic.Field(True, description="running mean/std observation normaliser")
     norm_adv: bool = pydantic.Field(True, description="normalise advantages per minibatch")
     advantage: Literal["paper", "chain_rule"] = pydantic.Field(
@@ -449,6 +455,10 @@ class PPOAgent:
                 cfg.gae_lambda,
             )
             j_hat = critic_j_hat(rollout.values, rollout.episode_start)
+            if cfg.advantage != "paper" and not defined_at(rho_hat, j_hat):
+                # an untrained critic (V ≈ 0) can put Ĵ outside ρ̂'s domain (log of a
+                # positive exact component): the λ-returns at the episode starts stand in
+                j_hat = critic_j_hat(returns, rollout.episode_start)
             if cfg.advantage == "paper":
                 advantages = paper_advantage(returns, rollout.values, rho_hat)
             else:
@@ -462,13 +472,23 @@ class PPOAgent:
         advantages = advantages.reshape(B)
         returns = returns.reshape(B, self.reward_dim)
         stats: list[torch.Tensor] = []
+        planned = cfg.update_epochs * -(-B // cfg.minibatch_size)
+        stopped = False
         for _ in range(cfg.update_epochs):
+            if stopped:
+                break
             order = torch.randperm(B, generator=self.generator)
             for start in range(0, B, cfg.minibatch_size):
                 idx = order[start : start + cfg.minibatch_size]
                 logprob, entropy = self.actor.log_prob_entropy(obs[idx], actions[idx])
                 log_ratio = logprob - old_logprobs[idx]
                 ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s)
+                if cfg.target_kl is not None and stats:
+                    with torch.no_grad():  # k3 estimator of KL(old || new), as logged below
+                        kl = float(((ratio - 1) - log_ratio).mean())
+                    if kl > 1.5 * cfg.target_kl:
+                        stopped = True
+                        break
                 adv = advantages[idx]
                 if cfg.norm_adv and adv.numel() > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
@@ -503,6 +523,8 @@ class PPOAgent:
         )
         result["explained_variance"] = float(explained.mean())
         result["rho_hat_of_j_hat"] = rho_of_j
+        if cfg.target_kl is not None:
+            result["update_fraction"] = len(stats) / planned  # minibatch steps taken
         if self.actor.log_std is not None:
             result["action_std"] = self.actor.log_std.detach().exp().mean().item()
         return result
