@@ -73,11 +73,11 @@ class EmulatedNetwork:
         self.last_interval_s = 0.0  # the real length of the last interval
 
     def start(self) -> None:
-        """Start the senders; the first interval starts now."""
+        """Start the senders; the first interval starts once they run."""
+        self.traffic.start()
         self._last = self.counters.read()
         self._deadline = time.monotonic()
         self._boundary = time.time_ns()
-        self.traffic.start()
 
     def set_rates(self, flow_rate: np.ndarray) -> None:
         """Put the hosts' rates (``(F,)`` bytes/s per flow, summed per host) in force now."""

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import os
+import select
 import signal
 import socket
 import struct
@@ -169,17 +171,24 @@ class Traffic:
         return sock
 
     # Running ---------------------------------------------------------------------------
-    def start(self) -> None:
+    def start(self, timeout_s: float = 30.0) -> None:
         """Fork the sender process: one greedy thread per flow on the inherited sockets.
 
         A process of its own, so that the senders' thousands of wake-ups per second never
         compete with the env (and the agent) for this interpreter's lock. It dies with us
-        (``PR_SET_PDEATHSIG``), and ``stop()`` kills it.
+        (``PR_SET_PDEATHSIG``), and ``stop()`` kills it. Returns once every sender thread
+        runs: a fork of a large interpreter (torch, simulators) under load can take ~1 s to
+        get going, and an episode's first interval must not start before its traffic.
+        The child never collects garbage: its cycle collector would touch every inherited
+        object, copying the parent's pages, while it only ever runs the send loops.
         """
         parent = os.getpid()
+        ready_r, ready_w = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: never returns into the caller's code
             try:
+                gc.disable()
+                os.close(ready_r)
                 ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
                 if os.getppid() != parent:
                     os._exit(0)
@@ -191,11 +200,21 @@ class Traffic:
                 ]
                 for thread in threads:
                     thread.start()
+                os.write(ready_w, b"1")
+                os.close(ready_w)
                 for thread in threads:
                     thread.join()
             finally:
                 os._exit(0)
         self._sender_pid = pid
+        os.close(ready_w)
+        try:
+            ready, _, _ = select.select([ready_r], [], [], timeout_s)
+            if not ready or os.read(ready_r, 1) != b"1":
+                self.stop()
+                raise RuntimeError(f"the sender process did not start within {timeout_s:g} s")
+        finally:
+            os.close(ready_r)
 
     def kick(self, host: int) -> None:
         """Enqueue one throw-away frame on host ``host``'s interface (see module doc)."""
