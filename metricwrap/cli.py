@@ -78,7 +78,8 @@ def check(
     from .reward.exact import describe
 
     console.rule("[bold]reward")
-    for line in describe(Plan.of(loaded), [t.length for t in report.trajectories]):
+    lengths = [t.length for t in report.trajectories]
+    for line in describe(Plan.of(loaded), lengths, report.nus.mean(0)):
         console.print(line, highlight=False, markup=False)
 
     console.rule("[bold]budget")

@@ -256,6 +256,17 @@ def test_describe_names_each_component():
     ]
 
 
+def test_describe_warns_where_exact_rewards_differ_a_hundredfold_in_scale():
+    """Per-step scale ≈ |mean ν| / mean length: ret −1200 over 20 steps is 60 a step, upright
+    0.5 is 0.025 (2400×); the learned `peak` does not count. 0.6 against 0.025 (24×) is fine."""
+    plan = Plan.of(load_spec_text(TWO))
+    lines = describe(plan, [20, 20], [-1200.0, 0.5, 3.0])
+    (warning,) = [line for line in lines if "100×" in line]
+    assert "(ret ~60, upright ~0.025 per step)" in warning
+    assert not [line for line in describe(plan, [20, 20], [-12.0, 0.5, 3.0]) if "100×" in line]
+    assert not [line for line in describe(plan, [20, 20]) if "100×" in line]  # no ν: no check
+
+
 def test_check_prints_the_decomposition():
     proc = subprocess.run(
         [sys.executable, "-m", "metricwrap.cli", "check", "specs/reacher_fairness.yaml",

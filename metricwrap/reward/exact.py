@@ -228,10 +228,13 @@ class HybridReward:
         return self.exact.merge(exact, torch.from_numpy(np.asarray(learned))).numpy()
 
 
-def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
+def describe(
+    plan: Any, lengths: Sequence[int] = (), nu_means: Sequence[float] | None = None
+) -> list[str]:
     """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
-    per-step reward or why it has none; the discount mismatches; and ``lengths``, the episode
-    lengths check saw, against a mean's fixed L.
+    per-step reward or why it has none; the discount mismatches; ``lengths``, the episode
+    lengths check saw, against a mean's fixed L; and, from ``nu_means`` (ν's mean over those
+    episodes), exact components whose per-step rewards differ by more than 100× in scale.
 
     Example:
         >>> from metricwrap.loader import load_spec
@@ -289,6 +292,8 @@ def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
             out.append(f"  {name}: learned — {d.reason}")
     if applied:
         out += [f"  note: {n}" for n in plan.exact.notes()]
+        if nu_means is not None and lengths:
+            out += _scale_warning(metric.names, parts, nu_means, float(np.mean(lengths)))
         means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
         odd = sorted({n for n in lengths if n != length})
         if means and odd:
@@ -298,3 +303,25 @@ def describe(plan: Any, lengths: Sequence[int] = ()) -> list[str]:
                 "reward.decompose: learned)"
             )
     return out
+
+
+def _scale_warning(
+    names: Sequence[str], parts: Sequence[Decomposition], nu_means: Sequence[float], steps: float
+) -> list[str]:
+    """A warning where exact per-step rewards (≈ |ν| / episode length) differ > 100× in scale:
+    the built-in PPO's critic fits every component with one summed squared error, so the small
+    ones — and Ĵ = V(s_0) with them, where ∇ρ is taken — come out as noise."""
+    scale = {
+        n: abs(float(v)) / max(steps, 1.0)
+        for n, d, v in zip(names, parts, nu_means)
+        if d.decomposes and abs(float(v)) > 0
+    }
+    if len(scale) < 2 or max(scale.values()) <= 100 * min(scale.values()):
+        return []
+    sizes = ", ".join(f"{n} ~{v:.2g}" for n, v in scale.items())
+    return [
+        f"  warning: the exact per-step rewards differ more than 100× in scale ({sizes} per "
+        "step): the critic fits all of them with one summed squared error, so the small ones "
+        "are fitted poorly; multiply components by constants and divide them out in "
+        "metric.aggregator (as specs/iroko_exact.yaml does)"
+    ]
