@@ -242,10 +242,10 @@ def skip_if_the_kernel_fell_behind(env, rows) -> None:
     Every tbf of the fabric is read from the kernel (``tc -s -j``). One that still has a
     backlog has been busy since the second interval (the first at the test's rates), so it
     should have sent at its configured rate since then; the time is counted up to the moment
-    its read starts, so a slow read cannot make it look behind. Less means its timers fired
-    late — a machine too loaded for a real-time emulation (two training runs beside the test
-    on a 2-core VM: 93–97 %), not a fault of the env: the env's own counting, a wrong rate or
-    an idle sender still fail the test.
+    its read starts, so a slow read cannot make it look behind. Below 97.5 % its timers fired
+    late by more than the comparison's 3 % can absorb — a machine too loaded for a real-time
+    emulation (two training runs beside the test on a 2-core VM: 95–98 %; idle: 98–100 %),
+    not a fault of the env: the env's own counting, a wrong rate or an idle sender still fail.
     """
     import json
 
@@ -258,7 +258,7 @@ def skip_if_the_kernel_fell_behind(env, rows) -> None:
         ).stdout  # fmt: skip
         for tbf in [q for q in json.loads(out) if q["kind"] == "tbf" and q["backlog"] > 0]:
             share = tbf["bytes"] / (tbf["options"]["rate"] * busy_s)
-            if share < 0.985:
+            if share < 0.975:  # the kernel alone short of the 3 % tolerance below
                 pytest.skip(
                     f"the kernel fell behind real time: the tbf of {namespace} {tbf['dev']} "
                     f"sent {share:.1%} of its rate with {tbf['backlog']} bytes queued (load "

@@ -17,9 +17,9 @@ created inside the namespace of one end with its peer placed straight into the o
   the edge and at the aggregation level is the same hash modulo 2 and only half the core is
   ever used.
 * **Queues.** Every switch port (a directed link leaving a switch) has a root
-  ``tbf rate C burst 2·MTU limit queue_bytes``: a token bucket at the link's capacity in
+  ``tbf rate C burst 3·MTU limit queue_bytes``: a token bucket at the link's capacity in
   front of a byte FIFO of Iroko's queue size (tail drop). Every host uplink has a tbf at the
-  host's rate (the action), a one-packet bucket and a queue longer than its senders' socket
+  host's rate (the action), a two-packet bucket and a queue longer than its senders' socket
   buffers, so a host never drops: its senders block instead.
 
 Example (needs root; see ``capability``):
@@ -43,11 +43,15 @@ from metricwrap.envs.iroko.topology import Topology
 from metricwrap.envs.iroko_emu.netns import NamespaceSet, new_prefix, sweep, write_sysctl
 
 FRAME_BYTES = 1514  # an MTU-sized IP packet on Ethernet: what tbf and the counters count
-SWITCH_BURST = 2 * FRAME_BYTES
-# Two frames: every `tc change` refills the bucket (so small), but a one-frame bucket loses
-# every microsecond its timer fires late — 9-12 % of a 0.6 rate on a slow VM; two absorb
-# a late wake-up of up to one packet time.
-HOST_BURST = 2 * FRAME_BYTES
+# Buckets, in whole frames plus a margin: the kernel keeps a bucket as a time and rounds it
+# down (3028 bytes read back as 3027, less than two frames). Every late wake-up of a tbf's
+# timer beyond its bucket's slack is throughput lost: a one-frame host bucket lost 9-12 % of a
+# 0.6 rate on a slow VM, and a switch port at the full link rate with two frames lost 1-3 % of
+# C. Two frames at a host and three at a switch port absorb a wake-up late by one packet time
+# (two at a port), and agree with the fluid env within 1 % idle (bench/iroko_fidelity.py).
+# Every `tc change` refills a host's bucket, so it stays small.
+SWITCH_BURST = 3 * FRAME_BYTES + 100
+HOST_BURST = 2 * FRAME_BYTES + 100
 HOST_QUEUE_BYTES = 1 << 26
 NUD_PERMANENT = 0x80
 IFNAMSIZ = 15
