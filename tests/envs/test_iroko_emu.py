@@ -189,7 +189,9 @@ def test_fat_tree_routes_every_pair_and_ecmp_needs_distinct_hash_seeds():
 
 
 def ports_carrying(fabric, flows, sports, dports) -> np.ndarray:
-    """``(P,)`` which switch ports transmit anything while the flows send for 0.3 s."""
+    """``(P,)`` which switch ports transmit anything while the flows send: 0.3 s after every
+    flow has delivered a packet (on a loaded machine a sender thread may start late), 10 s at
+    most."""
     from metricwrap.envs.iroko_emu.counters import PortCounters
     from metricwrap.envs.iroko_emu.traffic import Traffic
 
@@ -198,6 +200,11 @@ def ports_carrying(fabric, flows, sports, dports) -> np.ndarray:
     before = counters.read().sent_bytes
     traffic = Traffic(fabric, flows, sports, dports, episode=1)
     traffic.start()
+    delivered = np.zeros(len(flows))
+    deadline = time.monotonic() + 10.0
+    while not delivered.all() and time.monotonic() < deadline:
+        time.sleep(0.05)
+        delivered += traffic.collect(time.time_ns()).delivered
     time.sleep(0.3)
     traffic.stop()
     after = counters.read().sent_bytes
