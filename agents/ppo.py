@@ -483,12 +483,12 @@ class PPOAgent:
                 logprob, entropy = self.actor.log_prob_entropy(obs[idx], actions[idx])
                 log_ratio = logprob - old_logprobs[idx]
                 ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s)
-                if cfg.target_kl is not None and stats:
-                    with torch.no_grad():  # k3 estimator of KL(old || new), as logged below
-                        kl = float(((ratio - 1) - log_ratio).mean())
-                    if kl > 1.5 * cfg.target_kl:
-                        stopped = True
-                        break
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean()  # k3 estimator of KL(old || new)
+                    clipped = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
+                if cfg.target_kl is not None and stats and approx_kl > 1.5 * cfg.target_kl:
+                    stopped = True
+                    break
                 adv = advantages[idx]
                 if cfg.norm_adv and adv.numel() > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
@@ -508,8 +508,6 @@ class PPOAgent:
                 self.actor_optimizer.step()
                 self.critic_optimizer.step()
                 with torch.no_grad():
-                    approx_kl = ((ratio - 1) - log_ratio).mean()  # k3 estimator of KL(old || new)
-                    clipped = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
                     stats.append(
                         torch.stack([policy_loss, value_loss, entropy, approx_kl, clipped])
                     )
