@@ -66,11 +66,11 @@ def defined_at(rho_hat: RhoHat, point: torch.Tensor) -> bool:
         False
     """
     try:
-        grad = rho_gradient(rho_hat, point)
+        rho_gradient(rho_hat, point)  # raises where the gradient is not finite
     except ValueError:
         return False
     with torch.no_grad():
-        return bool(torch.isfinite(apply_rho(rho_hat, point)).all() and torch.isfinite(grad).all())
+        return bool(torch.isfinite(apply_rho(rho_hat, point)).all())
 
 
 def critic_j_hat(values: torch.Tensor, episode_start: torch.Tensor) -> torch.Tensor:
