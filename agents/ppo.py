@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from ..data.actions import ActionEncoder
-from ..reward.chain_rule import critic_j_hat, defined_at
+from ..reward.chain_rule import critic_j_hat, start_j_hat
 from .advantage import chain_rule_advantage, gae, paper_advantage
 from .networks import MLP, Actor, Distribution, NumpyActor
 from .normalizer import RunningNormalizer
@@ -454,14 +454,11 @@ class PPOAgent:
                 cfg.gamma,
                 cfg.gae_lambda,
             )
-            j_hat = critic_j_hat(rollout.values, rollout.episode_start)
-            if cfg.advantage != "paper" and not defined_at(rho_hat, j_hat):
-                # an untrained critic (V ≈ 0) can put Ĵ outside ρ̂'s domain (log of a
-                # positive exact component): the λ-returns at the episode starts stand in
-                j_hat = critic_j_hat(returns, rollout.episode_start)
             if cfg.advantage == "paper":
+                j_hat = critic_j_hat(rollout.values, rollout.episode_start)
                 advantages = paper_advantage(returns, rollout.values, rho_hat)
             else:
+                j_hat = start_j_hat(rho_hat, rollout.values, returns, rollout.episode_start)
                 advantages = chain_rule_advantage(vector_adv, j_hat, rho_hat)
             rho_of_j = float(rho_hat(j_hat))
 

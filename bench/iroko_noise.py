@@ -18,13 +18,8 @@ import argparse
 import numpy as np
 
 from bench.compare import ROOT, header
-from bench.iroko_compare import ControllerPolicy
-from metricwrap.data.runner import EnvRunner, StepCounter
-from metricwrap.envs import make_vector_env
+from bench.iroko_tuned import controller_score
 from metricwrap.envs.iroko import Controller
-from metricwrap.evaluation import evaluate
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
 
 SPEC = "specs/iroko.yaml"  # make run
 RESULT = ROOT / "bench/results/iroko_noise.md"
@@ -47,17 +42,11 @@ class NoisyRate(Controller):
 
 def scores(seed: int = 777) -> dict[tuple[float, float], tuple[float, float]]:
     """(μ, σ) → (metric, its standard error) under `make run`'s protocol."""
-    spec = load_spec(ROOT / SPEC, {"env.num_envs": 1})
-    metric = Plan.of(spec).metric
-    out = {}
-    for sigma in SIGMAS:
-        for mean in MEANS:
-            runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
-            policy = ControllerPolicy(NoisyRate(mean, sigma, seed), runner)
-            ev = evaluate(policy, runner, metric, spec.train.eval_sets, "eval", seed)
-            out[(mean, sigma)] = (ev.score, ev.stderr)
-            runner.envs.close()
-    return out
+    return {
+        (mean, sigma): controller_score(SPEC, NoisyRate(mean, sigma, seed), seed)
+        for sigma in SIGMAS
+        for mean in MEANS
+    }
 
 
 def main() -> None:

@@ -57,22 +57,29 @@ class ConstantRate(Controller):
         return np.full(env.num_hosts, self.rate, np.float32)
 
 
-def constant_rate_scores(rates=(0.2, 0.25), seed: int = 777) -> dict[str, tuple[float, float]]:
-    """The paper spec's metric and evaluation protocol, applied to constant rates."""
+def controller_score(spec_file: str, controller: Controller, seed: int) -> tuple[float, float]:
+    """(metric, its s.e.) of a controller under a spec's metric and evaluation protocol."""
     from bench.iroko_compare import ControllerPolicy
     from metricwrap.data.runner import EnvRunner, StepCounter
     from metricwrap.envs import make_vector_env
 
-    spec = load_spec(ROOT / PAPER_SPEC, {"env.num_envs": 1})
+    spec = load_spec(ROOT / spec_file, {"env.num_envs": 1})
     metric = Plan.of(spec).metric
-    out = {}
-    for rate in rates:
-        runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
-        policy = ControllerPolicy(ConstantRate(rate), runner)
+    runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
+    try:
+        policy = ControllerPolicy(controller, runner)
         ev = evaluate(policy, runner, metric, spec.train.eval_sets, "eval", seed)
-        out[f"constant rate {rate}"] = (ev.score, ev.stderr)
+    finally:
         runner.envs.close()
-    return out
+    return ev.score, ev.stderr
+
+
+def constant_rate_scores(rates=(0.2, 0.25), seed: int = 777) -> dict[str, tuple[float, float]]:
+    """The paper spec's metric and evaluation protocol, applied to constant rates."""
+    return {
+        f"constant rate {rate}": controller_score(PAPER_SPEC, ConstantRate(rate), seed)
+        for rate in rates
+    }
 
 
 def studies() -> dict[str, list[Method]]:

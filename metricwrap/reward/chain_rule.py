@@ -9,8 +9,8 @@ scalar advantage w · A^GAE) has the policy gradient of the metric to first orde
 Every consumer estimates Ĵ from what it has, through this module:
 
 - the built-in PPO, from its vector critic: Ĵ = mean V_φ(s_0) over the rollout's episode
-  starts (:func:`critic_j_hat`), or of the λ-returns there where ρ̂ is not defined at the
-  critic's estimate (:func:`defined_at`: an untrained critic outputs ≈ 0, outside log's domain);
+  starts, or of the λ-returns there where ρ̂ is not defined at the critic's estimate
+  (:func:`start_j_hat`);
 - the rsl-rl backend, from the episodes its rollout finished: Ĵ = mean R_ψ(η)
   (:func:`returns_j_hat` over :func:`episode_returns`), or mean_t r_ψ / (1 − γ) when none
   finished (:func:`stationary_j_hat`);
@@ -71,6 +71,22 @@ def defined_at(rho_hat: RhoHat, point: torch.Tensor) -> bool:
         return False
     with torch.no_grad():
         return bool(torch.isfinite(apply_rho(rho_hat, point)).all())
+
+
+def start_j_hat(
+    rho_hat: RhoHat, values: torch.Tensor, returns: torch.Tensor, episode_start: torch.Tensor
+) -> torch.Tensor:
+    """The built-in PPO's Ĵ: the critic's (:func:`critic_j_hat`), or the mean λ-return at the
+    episode starts where ρ̂ is not defined at the critic's (an untrained critic outputs ≈ 0,
+    outside a log's domain). ``values``, ``returns``: ``(T, N, D)``; ``episode_start``: ``(T, N)``.
+
+    Example:
+        >>> v, g = torch.zeros(2, 1, 1), torch.full((2, 1, 1), 3.0)
+        >>> start_j_hat(lambda y: torch.log(y).sum(-1), v, g, torch.ones(2, 1, dtype=bool)).tolist()
+        [3.0]
+    """
+    j_hat = critic_j_hat(values, episode_start)
+    return j_hat if defined_at(rho_hat, j_hat) else critic_j_hat(returns, episode_start)
 
 
 def critic_j_hat(values: torch.Tensor, episode_start: torch.Tensor) -> torch.Tensor:

@@ -48,7 +48,8 @@ FRAME_BYTES = 1514  # an MTU-sized IP packet on Ethernet: what tbf and the count
 # timer beyond its bucket's slack is throughput lost: a one-frame host bucket lost 9-12 % of a
 # 0.6 rate on a slow VM, and a switch port at the full link rate with two frames lost 1-3 % of
 # C. Two frames at a host and three at a switch port absorb a wake-up late by one packet time
-# (two at a port), and agree with the fluid env within 1 % idle (bench/iroko_fidelity.py).
+# (two at a port): idle, the single-bottleneck test's bytes sent and delivered came within
+# 1.5 % of the fluid env's (tests/envs/test_iroko_emu.py).
 # Every `tc change` refills a host's bucket, so it stays small.
 SWITCH_BURST = 3 * FRAME_BYTES + 100
 HOST_BURST = 2 * FRAME_BYTES + 100
