@@ -97,7 +97,39 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         description="paper: Â = ρ̂(G_t) − ρ̂(V(s_t)); chain_rule: Â = ∇ρ̂(Ĵ) · A^GAE (see "
         "agents/advantage.py)",
     )
+    bootstrap_timeouts: bool = pydantic.Field(
+        True,
+        description="bootstrap V(final_obs) where an episode is truncated (a time limit the "
+        "state does not show, as in MuJoCo); false: a truncation ends the returns like a "
+        "termination — right where ν is a per-episode quantity over fixed-length episodes "
+        "(Iroko), whose step L + 1 belongs to no episode",
+    )
+    j_hat: Literal["critic", "returns"] = pydantic.Field(
+        "critic",
+        description="chain_rule: where Ĵ, the point ∇ρ̂ is taken at, comes from — critic: the "
+        "mean V_φ(s_0) over the rollout's episode starts; returns: the mean λ-return there "
+        "(the rollout's own episodes, near Monte Carlo)",
+    )
     init_log_std: float = pydantic.Field(0.0, description="initial log σ of the Gaussian policy")
+    init_action: float | list[float] | None = pydantic.Field(
+        None,
+        description="the initial policy's deterministic action, in the env's units (one "
+        "number for every dimension, or one per dimension): the mean head's bias is set so "
+        "that μ maps onto it (gaussian, squashed); null: the head's zero bias (the middle of "
+        "the bounds when rescaled, 0 when clipped)",
+    )
+    final_log_std: float | None = pydantic.Field(
+        None,
+        description="anneal log σ linearly from init_log_std to this value over "
+        "log_std_steps trained transitions, then hold it (σ is then scheduled, not learned); "
+        "null: σ is learned (PPO's usual state-independent log σ)",
+    )
+    log_std_steps: int = pydantic.Field(
+        100_000,
+        gt=0,
+        description="with final_log_std: the transitions the agent trains on (its updates' "
+        "batches, summed) over which log σ goes from init_log_std to final_log_std",
+    )
     distribution: Literal["auto", "gaussian", "squashed", "beta"] = pydantic.Field(
         "auto",
         description="the policy over a Box (agents/networks.py: Actor): gaussian (clipped or "
@@ -185,7 +217,18 @@ class PPOAgent:
             self.obs_dim, self.act_dim, self.discrete, hidden, activation,
             float(config.init_log_std), self.generator, **box,
         )  # fmt: skip
+        if config.init_action is not None:
+            self._set_initial_action(config.init_action)
         self.critic = MLP(self.obs_dim, hidden, reward_dim, activation, 1.0, self.generator)
+        self.trained_steps = 0  # transitions updated on: the clock of the σ schedule
+        if config.final_log_std is not None:
+            if self.actor.log_std is None:
+                raise ValueError(
+                    "agent.params.final_log_std schedules a Gaussian's σ; this policy has none "
+                    f"(a {'Discrete action space' if self.discrete else 'beta policy'}) — "
+                    "remove final_log_std"
+                )
+            self.actor.log_std.requires_grad_(False)  # Adam skips a parameter without grad
         # Two optimisers for the paper's two learning rates (l_a, l_c); fused Adam takes about
         # an eighth off an update of small MLPs on CPU.
         self.actor_optimizer = torch.optim.Adam(
@@ -449,7 +492,9 @@ class PPOAgent:
                 rollout.values,
                 rollout.bootstrap_values,
                 rollout.next_value,
-                rollout.terminated,
+                rollout.terminated
+                if cfg.bootstrap_timeouts
+                else rollout.terminated | rollout.truncated,
                 rollout.truncated,
                 cfg.gamma,
                 cfg.gae_lambda,
@@ -458,7 +503,11 @@ class PPOAgent:
                 j_hat = critic_j_hat(rollout.values, rollout.episode_start)
                 advantages = paper_advantage(returns, rollout.values, rho_hat)
             else:
-                j_hat = start_j_hat(rho_hat, rollout.values, returns, rollout.episode_start)
+                j_hat = (
+                    start_j_hat(rho_hat, rollout.values, returns, rollout.episode_start)
+                    if cfg.j_hat == "critic"
+                    else critic_j_hat(returns, rollout.episode_start)
+                )
                 advantages = chain_rule_advantage(vector_adv, j_hat, rho_hat)
             rho_of_j = float(rho_hat(j_hat))
 
@@ -508,6 +557,8 @@ class PPOAgent:
                     stats.append(
                         torch.stack([policy_loss, value_loss, entropy, approx_kl, clipped])
                     )
+        self.trained_steps += B
+        self._schedule_log_std()  # for the next rollout: this update's ratios used the old σ
         self._after_parameter_change(rollout.obs.reshape(B, self.obs_dim))
 
         mean_stats = torch.stack(stats).mean(0).tolist()
@@ -547,8 +598,45 @@ class PPOAgent:
         loss.backward()
         nn.utils.clip_grad_norm_(self.actor.parameters(), self.config.max_grad_norm, foreach=True)
         self.actor_optimizer.step()
+        self.trained_steps += obs.shape[0]
+        self._schedule_log_std()
         self._after_parameter_change(obs)
         return {"policy_loss": loss.item(), "entropy": entropy.mean().item()}
+
+    def _set_initial_action(self, value: float | list[float]) -> None:
+        """The mean head's bias b with mode(b) = ``value``: the inverse of `_env_actions` (for a
+        Gaussian rescaled onto [low, high], u = 2(a − low)/(high − low) − 1; squashed,
+        u = atanh of that)."""
+        field = "agent.params.init_action"
+        if self.discrete or self.distribution == "beta":
+            what = "a Discrete action space" if self.discrete else "a beta policy"
+            raise ValueError(f"{field} sets a Gaussian's mean; {what} has none — remove it")
+        if np.ndim(value) and len(value) != self.act_dim:
+            raise ValueError(f"{field}: {len(value)} values for {self.act_dim} action dimensions")
+        a = np.broadcast_to(np.asarray(value, np.float64), (self.act_dim,)).copy()
+        if ((a < self._low) | (a > self._high)).any():
+            raise ValueError(
+                f"{field}: {value!r} is outside the action bounds [{self._low.tolist()}, "
+                f"{self._high.tolist()}]"
+            )
+        if self.distribution == "squashed" or self._rescale:
+            a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+        if self.distribution == "squashed":
+            a = np.arctanh(np.clip(a, -1 + 1e-6, 1 - 1e-6))
+        with torch.no_grad():
+            self.actor.net[-1].bias.copy_(torch.as_tensor(a, dtype=torch.float32))
+
+    def _schedule_log_std(self) -> None:
+        """log σ_k = log σ_0 + min(1, k / K)·(log σ_K − log σ_0) after k trained transitions
+        (``final_log_std`` = log σ_K, ``log_std_steps`` = K); nothing where σ is learned."""
+        cfg = self.config
+        if cfg.final_log_std is None:
+            return
+        progress = min(1.0, self.trained_steps / cfg.log_std_steps)
+        with torch.no_grad():
+            self.actor.log_std.fill_(
+                cfg.init_log_std + progress * (cfg.final_log_std - cfg.init_log_std)
+            )
 
     def _after_parameter_change(self, trained_obs: torch.Tensor) -> None:
         self._snapshot = None
@@ -589,6 +677,7 @@ class PPOAgent:
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "obs_normalizer": self.obs_normalizer.state_dict(),
             "rng": self.generator.get_state(),
+            "trained_steps": self.trained_steps,
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -603,6 +692,7 @@ class PPOAgent:
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.obs_normalizer.load_state_dict(state["obs_normalizer"])
         self.generator.set_state(state["rng"])
+        self.trained_steps = int(state.get("trained_steps", 0))  # checkpoints before the count
         self._snapshot = None
 
 

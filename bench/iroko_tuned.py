@@ -74,10 +74,13 @@ def controller_score(spec_file: str, controller: Controller, seed: int) -> tuple
     return ev.score, ev.stderr
 
 
-def constant_rate_scores(rates=(0.2, 0.25), seed: int = 777) -> dict[str, tuple[float, float]]:
-    """The paper spec's metric and evaluation protocol, applied to constant rates."""
+def constant_rate_scores(
+    rates=(0.2, 0.25), seed: int = 777, spec_file: str = PAPER_SPEC
+) -> dict[str, tuple[float, float]]:
+    """A spec's metric and evaluation protocol (the paper's by default), applied to constant
+    rates."""
     return {
-        f"constant rate {rate}": controller_score(PAPER_SPEC, ConstantRate(rate), seed)
+        f"constant rate {rate}": controller_score(spec_file, ConstantRate(rate), seed)
         for rate in rates
     }
 

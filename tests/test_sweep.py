@@ -135,6 +135,25 @@ def test_space_errors_are_located(tmp_path):
     check_against_spec(load_space(SPACE), TINY.read_text(), str(TINY))  # the shipped one is fine
 
 
+# every shipped search space, with the spec and fixed overrides its header's command names
+SHIPPED_SPACES = {
+    "tiny_space.yaml": ("tiny.yaml", {}),
+    "iroko_space.yaml": ("iroko_exact.yaml", {}),
+    "iroko_engineered_space.yaml": ("iroko_exact.yaml", {"train.method": "ppo"}),
+}
+
+
+def test_every_shipped_space_is_accepted_by_its_spec():
+    assert sorted(SHIPPED_SPACES) == sorted(p.name for p in SPACE.parent.glob("*.yaml"))
+    for space, (spec, fixed) in SHIPPED_SPACES.items():
+        spec_file = ROOT / "specs" / spec
+        text = (SPACE.parent / space).read_text()
+        assert f"specs/{spec}" in text  # the header's command names this spec
+        check_against_spec(
+            load_space(SPACE.parent / space), spec_file.read_text(), str(spec_file), fixed
+        )
+
+
 def test_missing_extra_is_one_line(monkeypatch, capsys):
     for name in ("ray", "ray.tune", "optuna"):
         monkeypatch.setitem(sys.modules, name, None)

@@ -458,3 +458,99 @@ def test_target_kl_stops_the_epochs_at_the_first_minibatch_past_one_and_a_half_t
         log_ratio = logprob - rollout.logprobs.reshape(B)[idx]
         kl = float(((log_ratio.exp() - 1) - log_ratio).mean())
     assert kl > 1.5 * target
+
+
+def test_the_scheduled_sigma_follows_its_line_and_each_rollout_is_drawn_at_the_sigma_logged():
+    """log σ_k = log σ_0 + min(1, k/K)(log σ_K − log σ_0) after k trained transitions; the
+    update itself keeps the rollout's σ (its ratios start at 1), the next rollout uses the new
+    one, and a checkpoint carries the clock."""
+    runner = TargetRunner(num_envs=4, horizon=8)
+    agent = make_agent(runner, init_log_std=-1.0, final_log_std=-2.0, log_std_steps=300)
+    assert not agent.actor.log_std.requires_grad  # scheduled, not learned
+    B = 32 * 4
+    for k in range(1, 5):
+        rollout = agent.collect(runner)
+        # the rollout's log-probs are those of the σ in force while it was drawn
+        with torch.no_grad():
+            before = agent.actor.log_std.clone()
+            lp, _ = agent.actor.log_prob_entropy(
+                agent._normalize(rollout.obs.reshape(B, 1)), rollout.actions.reshape(B, 1)
+            )
+        assert torch.allclose(lp, rollout.logprobs.reshape(B), atol=1e-5)
+        agent.update(rollout, rollout.env_reward.unsqueeze(-1), identity)
+        expected = -1.0 + min(1.0, k * B / 300) * (-2.0 - -1.0)
+        assert agent.trained_steps == k * B
+        assert agent.actor.log_std.tolist() == pytest.approx([expected], abs=1e-7)
+        assert before.item() == pytest.approx(-1.0 + min(1.0, (k - 1) * B / 300) * -1.0, abs=1e-7)
+    assert agent.actor.log_std.item() == pytest.approx(-2.0)  # held past K
+
+    buf = io.BytesIO()
+    torch.save(agent.state_dict(), buf)
+    buf.seek(0)
+    restored = make_agent(runner, init_log_std=-1.0, final_log_std=-2.0, log_std_steps=300)
+    restored.load_state_dict(torch.load(buf, weights_only=True))
+    assert restored.trained_steps == 4 * B
+    assert restored.actor.log_std.item() == pytest.approx(-2.0)
+    assert restored.clone().trained_steps == 4 * B
+
+    learned = make_agent(runner, init_log_std=-1.0)  # null: σ learned as before
+    assert learned.actor.log_std.requires_grad
+    train(learned, runner, 2)
+    assert learned.actor.log_std.item() != pytest.approx(-1.0)
+
+
+def test_a_sigma_schedule_without_a_gaussian_is_refused_naming_the_field():
+    with pytest.raises(ValueError, match="agent.params.final_log_std"):
+        make_agent(BanditRunner(), final_log_std=-2.0)
+    box = TargetRunner()
+    box.single_action_space = Box(0.0, 1.0, (1,), np.float32)
+    with pytest.raises(ValueError, match="beta policy"):
+        make_agent(box, distribution="beta", final_log_std=-2.0)
+
+
+@pytest.mark.parametrize("bootstrap", [True, False])
+def test_a_timeout_ends_the_returns_where_bootstrap_timeouts_is_false(bootstrap):
+    """A critic that outputs 5 everywhere, rewards 1, episodes truncated every 5 steps, γ = 0.9,
+    λ = 1: the return at an episode's start is Σ_{k<5} 0.9^k (+ 0.9^5 · 5 when the timeout is
+    bootstrapped). `j_hat: returns` takes Ĵ as the mean of those, so ρ̂ = identity logs it."""
+    runner = TargetRunner(num_envs=2, horizon=5)
+    agent = make_agent(
+        runner, num_steps=10, gamma=0.9, gae_lambda=1.0, bootstrap_timeouts=bootstrap,
+        j_hat="returns",
+    )  # fmt: skip
+    with torch.no_grad():
+        agent.critic[-1].weight.zero_()
+        agent.critic[-1].bias.fill_(5.0)
+    rollout = agent.collect(runner)
+    assert int(rollout.truncated.sum()) == 4 and int(rollout.episode_start.sum()) == 4
+    rewards = torch.ones(10, 2, 1)
+    stats = agent.update(rollout, rewards, identity)
+    start = sum(0.9**k for k in range(5)) + (0.9**5 * 5.0 if bootstrap else 0.0)
+    assert stats["rho_hat_of_j_hat"] == pytest.approx(start, abs=1e-5)
+
+
+@pytest.mark.parametrize(
+    "distribution, rescale, bias",
+    [
+        ("gaussian", False, 0.1),  # clipped: μ is the action
+        ("gaussian", True, 2 * (0.1 - 0.001) / 0.999 - 1),  # rescaled from [-1, 1]
+        ("squashed", True, float(np.arctanh(2 * (0.1 - 0.001) / 0.999 - 1))),
+    ],
+)
+def test_init_action_is_the_first_policy_s_deterministic_action(distribution, rescale, bias):
+    runner = TargetRunner()
+    runner.single_action_space = Box(0.001, 1.0, (3,), np.float32)
+    agent = make_agent(runner, distribution=distribution, rescale_actions=rescale, init_action=0.1)
+    assert agent.actor.net[-1].bias.tolist() == pytest.approx([bias] * 3, abs=1e-6)
+    # the output layer's weights are small (gain 0.01): the action is 0.1 up to them
+    acts = agent.act(np.zeros((5, 1), np.float32), deterministic=True)
+    assert np.allclose(acts, 0.1, atol=1e-5)
+    per_dim = make_agent(runner, distribution=distribution, init_action=[0.1, 0.5, 1.0])
+    zero = per_dim.act(np.zeros((1, 1), np.float32), deterministic=True)[0]
+    assert zero.tolist() == pytest.approx([0.1, 0.5, 1.0], abs=2e-3)  # atanh clipped near 1
+    with pytest.raises(ValueError, match="outside the action bounds"):
+        make_agent(runner, distribution=distribution, init_action=2.0)
+    with pytest.raises(ValueError, match="2 values for 3 action dimensions"):
+        make_agent(runner, distribution=distribution, init_action=[0.1, 0.2])
+    with pytest.raises(ValueError, match="agent.params.init_action"):
+        make_agent(BanditRunner(), init_action=0.0)

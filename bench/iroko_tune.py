@@ -1,0 +1,191 @@
+"""Issue 14's fair search on Iroko (fat-tree): `metricwrap tune` with the same trials, steps and
+policy knobs for metricwrap (``specs/iroko_exact.yaml``: PPO on the chain rule's gradient of
+the declared metric, every component exact) and for PPO on Iroko's engineered reward (the same
+spec with ``train.method=ppo``; ω searched too), then each study's best configuration on
+fresh seeds — the tuned seed is not among them, so the confirmation is not the search's own
+luck.
+
+The studies (run them first; each is resumable):
+
+    metricwrap tune specs/iroko_exact.yaml --space specs/spaces/iroko_space.yaml --trials 8 \\
+      --max-concurrent 2 --set train.total_steps=200000 --set train.eval_every=25000 \\
+      --out bench/runs/iroko_tune/metricwrap
+    metricwrap tune specs/iroko_exact.yaml --space specs/spaces/iroko_engineered_space.yaml \\
+      --trials 8 --max-concurrent 2 --set train.method=ppo --set train.total_steps=200000 \\
+      --set train.eval_every=25000 --out bench/runs/iroko_tune/ppo_engineered
+
+then:
+
+    .venv/bin/python -m bench.iroko_tune --report            # the studies' tables
+    .venv/bin/python -m bench.iroko_tune --confirm --seeds 1,2,3
+
+Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune_confirm.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bench.compare import ROOT, Method, header, run_matrix, table
+from bench.iroko_tuned import constant_rate_scores
+from metricwrap.evaluation import evaluate_run
+from metricwrap.plot import plot_runs
+
+EXACT = "specs/iroko_exact.yaml"  # the studies' spec and metric
+CATALOG_FORM = "specs/iroko_hybrid.yaml"  # make run's metric on the same env
+
+STUDIES = {
+    "metricwrap": ("specs/spaces/iroko_space.yaml", "metricwrap, exact metric (iroko_exact)"),
+    "ppo_engineered": (
+        "specs/spaces/iroko_engineered_space.yaml",
+        "PPO, Iroko's engineered reward",
+    ),
+}
+TUNE = ROOT / "bench/runs/iroko_tune"
+FIXED = ("train.total_steps", "train.eval_every", "train.method")
+
+
+def trials(study: str) -> list[dict]:
+    """Every trial's outcome (one seed each), best objective first."""
+    rows = []
+    for outcome in sorted((TUNE / study).glob("trial*/seed*/outcome.json")):
+        o = json.loads(outcome.read_text())
+        o["trial"] = outcome.parent.parent.name
+        o["curve"] = _curve(outcome.parent)
+        rows.append(o)
+    return sorted(rows, key=lambda o: -(o["objective"] if o["objective"] is not None else -1e9))
+
+
+def _curve(run: Path) -> list[tuple[int, float]]:
+    import csv
+
+    with open(run / "metrics.csv") as fh:
+        return [
+            (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
+        ]
+
+
+def _param(name: str) -> str:
+    return name.rsplit(".", 1)[-1]
+
+
+def report() -> None:
+    lines = header(
+        "Iroko fat-tree: the fair search (metricwrap tune) — metricwrap vs PPO-engineered",
+        ".venv/bin/python -m bench.iroko_tune --report",
+    )
+    for study, (space, title) in STUDIES.items():
+        rows = trials(study)
+        if not rows:
+            continue
+        params = [k for k in rows[0]["overrides"] if k not in FIXED]
+        lines += [
+            f"## {title}",
+            "",
+            f"Space `{space}`, study `{(TUNE / study).relative_to(ROOT)}` (optuna.db, "
+            f"best.yaml); {len(rows)} trials, one seed (0) each, "
+            f"{rows[0]['overrides'].get('train.total_steps', 0):,} env steps, an evaluation "
+            f"every {rows[0]['overrides'].get('train.eval_every', 0):,}. Objective: the mean of "
+            "the last 3 evaluations (each 5 sets of 10 fresh episodes).",
+            "",
+            "| trial | "
+            + " | ".join(_param(p) for p in params)
+            + " | objective | final | peak (at steps) |",
+            "|---|" + "---:|" * (len(params) + 3),
+        ]
+        for o in rows:
+            if o["status"] != "done":
+                lines.append(f"| {o['trial']} | {o['status']}: {o.get('error')} |")
+                continue
+            peak_step, peak = max(o["curve"], key=lambda c: c[1])
+            values = [o["overrides"][p] for p in params]
+            lines.append(
+                f"| {o['trial']} | "
+                + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in values)
+                + f" | {o['objective']:.4f} | {o['final']:.4f} | {peak:.4f} ({peak_step:,}) |"
+            )
+        lines.append("")
+    out = ROOT / "bench/results/iroko_tune.md"
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def confirm(seeds: list[int], workers: int) -> None:
+    methods = []
+    for study, (_, title) in STUDIES.items():
+        best = TUNE / study / "best.yaml"
+        methods.append(Method(f"{title}, tuned", str(best.relative_to(ROOT))))
+    from metricwrap.loader import load_spec
+
+    steps = load_spec(ROOT / methods[0].spec).train.total_steps
+    out = TUNE / "confirm"
+    grouped = run_matrix(methods, seeds, steps, out, workers)
+    refs = constant_rate_scores(spec_file=EXACT)
+    catalog = constant_rate_scores(spec_file=CATALOG_FORM)
+    plot = ROOT / "bench/results/iroko_tune_confirm.png"
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        plot,
+        "Iroko fat-tree, each study's best on fresh seeds",
+        labels={r: label for label, runs in grouped.items() for r in runs},
+        references={k: v for k, (v, _) in refs.items()},
+    )
+    command = ".venv/bin/python -m bench.iroko_tune --confirm --seeds " + ",".join(map(str, seeds))
+    lines = header("Iroko fat-tree: each study's best configuration on fresh seeds", command)
+    lines += [
+        f"Runs: `{out.relative_to(ROOT)}`; seeds {seeds} (the studies tuned on seed 0). Every "
+        "env step counted; final = the mean of each run's last 3 evaluations (the studies' "
+        "objective).",
+        "",
+        *(f"- `{m.label}`: `{m.spec}`" for m in methods),
+        "",
+    ]
+    lines += table(grouped, last=3)
+    lines += [
+        "",
+        "The final policies on the catalog's form of the metric (`specs/iroko_hybrid.yaml`: the "
+        "delay a per-episode mean, averaged over the set; `metricwrap eval RUN --metric "
+        "specs/iroko_hybrid.yaml`, 5 sets of 10 fresh episodes):",
+        "",
+        "| method | catalog metric (mean ± s.e. over seeds) | per seed |",
+        "|---|---:|---|",
+    ]
+    for label, runs in grouped.items():
+        v = np.array([evaluate_run(r, metric_spec=ROOT / CATALOG_FORM)[1].score for r in runs])
+        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
+        lines.append(
+            f"| {label} | {v.mean():.4f} ± {se:.4f} | {', '.join(f'{x:.3f}' for x in v)} |"
+        )
+    lines += [
+        "",
+        "| state-independent policy (same protocol) | exact metric | catalog metric |",
+        "|---|---:|---:|",
+    ]
+    lines += [
+        f"| {k} | {v:.4f} ± {se:.4f} | {catalog[k][0]:.4f} ± {catalog[k][1]:.4f} |"
+        for k, (v, se) in refs.items()
+    ]
+    lines += ["", f"![curves]({plot.name})", ""]
+    (ROOT / "bench/results/iroko_tune_confirm.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--report", action="store_true", help="tabulate the studies")
+    ap.add_argument("--confirm", action="store_true", help="run each best on fresh seeds")
+    ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    if args.report:
+        report()
+    if args.confirm:
+        confirm([int(s) for s in args.seeds.split(",")], args.workers)
+
+
+if __name__ == "__main__":
+    main()
