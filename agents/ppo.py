@@ -22,12 +22,18 @@ import torch
 from torch import nn
 
 from ..data.actions import ActionEncoder
+from ..errors import UserError
 from ..reward.chain_rule import critic_j_hat, start_j_hat
 from .advantage import chain_rule_advantage, gae, paper_advantage
 from .networks import MLP, Actor, Distribution, NumpyActor
 from .normalizer import RunningNormalizer
 from .protocol import Backend, Learned
 from .rollout import Rollout
+
+
+class AgentConfigError(ValueError, UserError):
+    """An ``agent.params`` value this env's spaces cannot take: one message, no traceback."""
+
 
 # one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
 Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
@@ -36,6 +42,8 @@ Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
 # ``distribution: auto``, by measurement (bench/results/iroko_tuned_distributions.md): on
 # Iroko's absolute rates, PPO with the clipped Gaussian starts and stays ahead of the squashed
 # Gaussian and the Beta, which both start at mid-range rates (0.5 of capacity) that queue.
+
+
 FINITE_ASYMMETRIC_DEFAULT: Distribution = "gaussian"
 
 
@@ -108,7 +116,7 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         "critic",
         description="chain_rule: where Ĵ, the point ∇ρ̂ is taken at, comes from — critic: the "
         "mean V_φ(s_0) over the rollout's episode starts; returns: the mean λ-return there "
-        "(the rollout's own episodes, near Monte Carlo)",
+        "(the rollout's own rewards, leaning on the critic only through λ's bootstrap)",
     )
     init_log_std: float = pydantic.Field(0.0, description="initial log σ of the Gaussian policy")
     init_action: float | list[float] | None = pydantic.Field(
@@ -190,7 +198,7 @@ class PPOAgent:
             )
             self.distribution = resolve_distribution(config.distribution, self._low, self._high)
             if self.distribution != "gaussian" and not np.isfinite([self._low, self._high]).all():
-                raise ValueError(
+                raise AgentConfigError(
                     f"agent.params.distribution: {self.distribution!r} needs finite action "
                     f"bounds; the action space is {action_space} — use 'gaussian' (or 'auto')"
                 )
@@ -223,7 +231,7 @@ class PPOAgent:
         self.trained_steps = 0  # transitions updated on: the clock of the σ schedule
         if config.final_log_std is not None:
             if self.actor.log_std is None:
-                raise ValueError(
+                raise AgentConfigError(
                     "agent.params.final_log_std schedules a Gaussian's σ; this policy has none "
                     f"(a {'Discrete action space' if self.discrete else 'beta policy'}) — "
                     "remove final_log_std"
@@ -610,14 +618,16 @@ class PPOAgent:
         field = "agent.params.init_action"
         if self.discrete or self.distribution == "beta":
             what = "a Discrete action space" if self.discrete else "a beta policy"
-            raise ValueError(f"{field} sets a Gaussian's mean; {what} has none — remove it")
+            raise AgentConfigError(f"{field} sets a Gaussian's mean; {what} has none — remove it")
         if np.ndim(value) and len(value) != self.act_dim:
-            raise ValueError(f"{field}: {len(value)} values for {self.act_dim} action dimensions")
+            raise AgentConfigError(
+                f"{field}: {len(value)} values for {self.act_dim} action dimensions"
+            )
         a = np.broadcast_to(np.asarray(value, np.float64), (self.act_dim,)).copy()
         if ((a < self._low) | (a > self._high)).any():
-            raise ValueError(
-                f"{field}: {value!r} is outside the action bounds [{self._low.tolist()}, "
-                f"{self._high.tolist()}]"
+            raise AgentConfigError(
+                f"{field}: {value!r} is outside the action bounds "
+                f"[{_bounds_text(self._low)}, {_bounds_text(self._high)}]"
             )
         if self.distribution == "squashed" or self._rescale:
             a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
@@ -694,6 +704,12 @@ class PPOAgent:
         self.generator.set_state(state["rng"])
         self.trained_steps = int(state.get("trained_steps", 0))  # checkpoints before the count
         self._snapshot = None
+
+
+def _bounds_text(bound: np.ndarray) -> str:
+    """One number where every dimension shares it, else the list (float32 shown as set)."""
+    values = [float(f"{v:.6g}") for v in bound.tolist()]
+    return f"{values[0]:g}" if len(set(values)) == 1 else str(values)
 
 
 BACKEND = Backend(

@@ -105,3 +105,28 @@ def test_disk_full_is_one_line(monkeypatch, capsys, tmp_path):
     assert ex.value.code == 2
     err = capsys.readouterr().err
     assert err == f"error: {tmp_path / 'checkpoint.pt'}: No space left on device\n"
+
+
+def test_an_agent_param_the_env_cannot_take_is_one_message(tmp_path):
+    """init_action outside Iroko's rate bounds, and on CartPole's Discrete actions: exit 2 and
+    one line naming the field, never a traceback."""
+    cases = [
+        (
+            ["specs/iroko.yaml", "--set", "agent.params.init_action=5.0"],
+            "error: agent.params.init_action: 5.0 is outside the action bounds [0.001, 1]\n",
+        ),
+        (
+            ["specs/tiny.yaml", "--set", "agent.params.init_action=0.0"],
+            "error: agent.params.init_action sets a Gaussian's mean; a Discrete action space "
+            "has none — remove it\n",
+        ),
+    ]
+    for argv, message in cases:
+        out = subprocess.run(
+            [sys.executable, "-m", "metricwrap.cli", "train", *argv, "--steps", "500",
+             "--no-progress", "--out", str(tmp_path / "run")],
+            capture_output=True, text=True, cwd=ROOT,
+        )  # fmt: skip
+        assert out.returncode == 2, out.stderr
+        assert "Traceback" not in out.stderr
+        assert out.stderr.endswith(message), out.stderr
