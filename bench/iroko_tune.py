@@ -47,6 +47,7 @@ STUDIES = {
 }
 TUNE = ROOT / "bench/runs/iroko_tune"
 FIXED = ("train.total_steps", "train.eval_every", "train.method")
+STUDY_COMMIT = "e44362e"  # what the committed studies ran (2026-12-18, 14:18–16:40 UTC)
 
 
 def trials(study: str) -> list[dict]:
@@ -78,16 +79,23 @@ def report() -> None:
         "Iroko fat-tree: the fair search (metricwrap tune) — metricwrap vs PPO-engineered",
         ".venv/bin/python -m bench.iroko_tune --report",
     )
+    lines += [
+        f"The trials ran from a checkout at {STUDY_COMMIT}: the training code of this report's "
+        "commit less the `agent.params` fields added after it (all off by default), beside "
+        "other training runs on the same 2 cores.",
+        "",
+    ]
     for study, (space, title) in STUDIES.items():
         rows = trials(study)
         if not rows:
             continue
         params = [k for k in rows[0]["overrides"] if k not in FIXED]
+        files = "optuna.db, best.yaml" if (TUNE / study / "best.yaml").exists() else "optuna.db"
         lines += [
             f"## {title}",
             "",
-            f"Space `{space}`, study `{(TUNE / study).relative_to(ROOT)}` (optuna.db, "
-            f"best.yaml); {len(rows)} trials, one seed (0) each, "
+            f"Space `{space}`, study `{(TUNE / study).relative_to(ROOT)}` ({files}); "
+            f"{len(rows)} trials, one seed (0) each, "
             f"{rows[0]['overrides'].get('train.total_steps', 0):,} env steps, an evaluation "
             f"every {rows[0]['overrides'].get('train.eval_every', 0):,}. Objective: the mean of "
             "the last 3 evaluations (each 5 sets of 10 fresh episodes).",
@@ -108,6 +116,20 @@ def report() -> None:
                 + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in values)
                 + f" | {o['objective']:.4f} | {o['final']:.4f} | {peak:.4f} ({peak_step:,}) |"
             )
+        stopped = [
+            f"{run.parent.name} ({_curve(run)[-1][0]:,} env steps)"
+            if _curve(run)
+            else run.parent.name
+            for run in sorted((TUNE / study).glob("trial*/seed*"))
+            if not (run / "outcome.json").exists() and (run / "metrics.csv").exists()
+        ]
+        if stopped:
+            lines += [
+                "",
+                "Stopped by hand before they finished, not in the table: "
+                + ", ".join(stopped)
+                + ".",
+            ]
         lines.append("")
     out = ROOT / "bench/results/iroko_tune.md"
     out.write_text("\n".join(lines) + "\n")
@@ -118,6 +140,11 @@ def confirm(seeds: list[int], workers: int) -> None:
     methods = []
     for study, (_, title) in STUDIES.items():
         best = TUNE / study / "best.yaml"
+        if not best.exists():
+            raise SystemExit(
+                f"{best.relative_to(ROOT)} is missing: run the study's `metricwrap tune` command "
+                "again (it completes a stopped study and writes best.yaml)"
+            )
         methods.append(Method(f"{title}, tuned", str(best.relative_to(ROOT))))
     from metricwrap.loader import load_spec
 
