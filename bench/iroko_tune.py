@@ -25,12 +25,13 @@ Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, Method, header, run_matrix, table
+from bench.compare import ROOT, Method, env_steps, header, run_matrix, table
 from bench.iroko_tuned import constant_rate_scores
 from metricwrap.evaluation import evaluate_run
 from metricwrap.plot import plot_runs
@@ -62,12 +63,18 @@ def trials(study: str) -> list[dict]:
 
 
 def _curve(run: Path) -> list[tuple[int, float]]:
-    import csv
-
     with open(run / "metrics.csv") as fh:
         return [
             (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
         ]
+
+
+def _stopped(run: Path) -> str:
+    """A trial stopped before its end, with the env steps its metrics.csv had reached."""
+    try:
+        return f"{run.parent.name} ({env_steps(run):,} env steps)"
+    except (IndexError, KeyError, ValueError):  # stopped before its first logged iteration
+        return run.parent.name
 
 
 def _param(name: str) -> str:
@@ -117,9 +124,7 @@ def report() -> None:
                 + f" | {o['objective']:.4f} | {o['final']:.4f} | {peak:.4f} ({peak_step:,}) |"
             )
         stopped = [
-            f"{run.parent.name} ({_curve(run)[-1][0]:,} env steps)"
-            if _curve(run)
-            else run.parent.name
+            _stopped(run)
             for run in sorted((TUNE / study).glob("trial*/seed*"))
             if not (run / "outcome.json").exists() and (run / "metrics.csv").exists()
         ]
