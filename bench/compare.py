@@ -66,6 +66,30 @@ def env_steps(run: Path) -> int:
         return int(list(csv.DictReader(fh))[-1]["env_steps"])
 
 
+def mean_se(values) -> tuple[float, float]:
+    """Mean and standard error over seeds (s.e. 0 for a single seed)."""
+    v = np.asarray(values, dtype=float)
+    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
+def plot_grouped(
+    grouped: dict[str, list[Path]],
+    path: Path,
+    title: str,
+    references: dict[str, float] | None = None,
+) -> None:
+    """Every run's learning curve, labelled by its method, to ``path``."""
+    from metricwrap.plot import plot_runs
+
+    plot_runs(
+        [r for runs in grouped.values() for r in runs],
+        path,
+        title,
+        labels={r: label for label, runs in grouped.items() for r in runs},
+        references=references,
+    )
+
+
 def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
     lines = [
         "| method | final metric (mean ± s.e.) | s.d. | seeds | env steps (mean) |",
@@ -73,7 +97,7 @@ def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
     ]
     for label, runs in grouped.items():
         v = np.array([final_metrics(r, last) for r in runs])
-        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
+        _, se = mean_se(v)
         sd = v.std(ddof=1) if len(v) > 1 else 0.0
         steps = int(np.mean([env_steps(r) for r in runs]))
         lines.append(f"| {label} | {v.mean():.4f} ± {se:.4f} | {sd:.4f} | {len(v)} | {steps:,} |")

@@ -10,8 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bench.compare import ROOT, Method, header, run_matrix, table
-from metricwrap.plot import plot_runs
+from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 
 
 def main() -> None:
@@ -31,12 +30,7 @@ def main() -> None:
     ]
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     plot = ROOT / "bench/results/driving_comparison.png"
-    plot_runs(
-        [r for runs in grouped.values() for r in runs],
-        plot,
-        "Driving loop: DAI-2020 score",
-        labels={r: k for k, runs in grouped.items() for r in runs},
-    )
+    plot_grouped(grouped, plot, "Driving loop: DAI-2020 score")
     lines = header(
         "Driving loop: LR4GPM vs engineered-reward PPO vs single reward vs REINFORCE",
         f".venv/bin/python -m bench.driving_compare --seeds {args.seeds} --steps {args.steps}",

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, Method, header, run_matrix, table
+from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.envs.iroko import (
@@ -27,7 +27,6 @@ from metricwrap.envs.iroko import (
 from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
-from metricwrap.plot import plot_runs
 
 SPEC = "specs/iroko_paper.yaml"
 
@@ -81,12 +80,11 @@ def main() -> None:
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     refs = reference_scores()
     plot = ROOT / "bench/results/iroko_comparison.png"
-    plot_runs(
-        [r for runs in grouped.values() for r in runs],
+    plot_grouped(
+        grouped,
         plot,
         "Iroko fat-tree: log(throughput) − log(delay)",
-        labels={r: label for label, runs in grouped.items() for r in runs},
-        references={k.split(" (")[0]: v for k, (v, _) in refs.items()},
+        {k.split(" (")[0]: v for k, (v, _) in refs.items()},
     )
     lines = header(
         "Iroko fat-tree: LR4GPM vs PPO on the engineered reward vs reference controllers",

@@ -29,12 +29,10 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
-
-from bench.compare import ROOT, Method, env_steps, header, run_matrix, table
+from bench.compare import ROOT, Method, env_steps, header, mean_se, plot_grouped, run_matrix, table
 from bench.iroko_tuned import constant_rate_scores
 from metricwrap.evaluation import evaluate_run
-from metricwrap.plot import plot_runs
+from metricwrap.loader import load_spec
 
 EXACT = "specs/iroko_exact.yaml"  # the studies' spec and metric
 CATALOG_FORM = "specs/iroko_hybrid.yaml"  # make run's metric on the same env
@@ -151,20 +149,17 @@ def confirm(seeds: list[int], workers: int) -> None:
                 "again (it completes a stopped study and writes best.yaml)"
             )
         methods.append(Method(f"{title}, tuned", str(best.relative_to(ROOT))))
-    from metricwrap.loader import load_spec
-
     steps = load_spec(ROOT / methods[0].spec).train.total_steps
     out = TUNE / "confirm"
     grouped = run_matrix(methods, seeds, steps, out, workers)
     refs = constant_rate_scores(spec_file=EXACT)
     catalog = constant_rate_scores(spec_file=CATALOG_FORM)
     plot = ROOT / "bench/results/iroko_tune_confirm.png"
-    plot_runs(
-        [r for runs in grouped.values() for r in runs],
+    plot_grouped(
+        grouped,
         plot,
         "Iroko fat-tree, each study's best on fresh seeds",
-        labels={r: label for label, runs in grouped.items() for r in runs},
-        references={k: v for k, (v, _) in refs.items()},
+        {k: v for k, (v, _) in refs.items()},
     )
     command = ".venv/bin/python -m bench.iroko_tune --confirm --seeds " + ",".join(map(str, seeds))
     lines = header("Iroko fat-tree: each study's best configuration on fresh seeds", command)
@@ -187,11 +182,9 @@ def confirm(seeds: list[int], workers: int) -> None:
         "|---|---:|---|",
     ]
     for label, runs in grouped.items():
-        v = np.array([evaluate_run(r, metric_spec=ROOT / CATALOG_FORM)[1].score for r in runs])
-        se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0
-        lines.append(
-            f"| {label} | {v.mean():.4f} ± {se:.4f} | {', '.join(f'{x:.3f}' for x in v)} |"
-        )
+        v = [evaluate_run(r, metric_spec=ROOT / CATALOG_FORM)[1].score for r in runs]
+        mean, se = mean_se(v)
+        lines.append(f"| {label} | {mean:.4f} ± {se:.4f} | {', '.join(f'{x:.3f}' for x in v)} |")
     lines += [
         "",
         "| state-independent policy (same protocol) | exact metric | catalog metric |",

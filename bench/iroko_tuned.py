@@ -26,12 +26,20 @@ import argparse
 
 import numpy as np
 
-from bench.compare import ROOT, Method, env_steps, final_metrics, header, run_matrix, table
+from bench.compare import (
+    ROOT,
+    Method,
+    env_steps,
+    final_metrics,
+    header,
+    plot_grouped,
+    run_matrix,
+    table,
+)
 from metricwrap.envs.iroko import Controller
 from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
-from metricwrap.plot import plot_runs
 
 SPEC = "specs/iroko_log.yaml"
 PAPER_SPEC = "specs/iroko_paper.yaml"
@@ -143,12 +151,11 @@ def main() -> None:
         grouped = run_matrix(methods, seeds, steps, out, args.workers)
     refs = constant_rate_scores()
     plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
-    plot_runs(
-        [r for runs in grouped.values() for r in runs],
+    plot_grouped(
+        grouped,
         plot,
         f"Iroko fat-tree ({args.study}): log(throughput) − log(delay)",
-        labels={r: label for label, runs in grouped.items() for r in runs},
-        references={k: v for k, (v, _) in refs.items()},
+        {k: v for k, (v, _) in refs.items()},
     )
     command = f".venv/bin/python -m bench.iroko_tuned --study {args.study} --seeds {args.seeds}"
     command += f" --steps {steps}" if args.steps else ""

@@ -13,13 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, Method, header, run_matrix, table
+from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.evaluation import RandomPolicy, evaluate
 from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
-from metricwrap.plot import plot_runs
 
 SPEC = "specs/reacher.yaml"
 # PPO on the true reward with the paper's standard-PPO table (Reacher column)
@@ -74,13 +73,7 @@ def main() -> None:
     grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
     rand, rand_se = random_score()
     plot = ROOT / "bench/results/reacher_learning.png"
-    plot_runs(
-        [r for runs in grouped.values() for r in runs],
-        plot,
-        "Reacher-v5: discounted return",
-        labels={r: k for k, runs in grouped.items() for r in runs},
-        references={"uniformly random": rand},
-    )
+    plot_grouped(grouped, plot, "Reacher-v5: discounted return", {"uniformly random": rand})
     lines = header(
         "Reacher-v5 learning check: LR4GPM vs PPO on the true reward",
         f".venv/bin/python -m bench.reacher_learning --seeds {args.seeds} --steps {args.steps}"
