@@ -138,6 +138,17 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         description="with final_log_std: the transitions the agent trains on (its updates' "
         "batches, summed) over which log σ goes from init_log_std to final_log_std",
     )
+    state_lr_scale: float = pydantic.Field(
+        1.0,
+        ge=0,
+        le=1,
+        description="the actor's learning rate for its weights that read the observation, as "
+        "a fraction of learning_rate; the state-independent part (the output layer's bias, and "
+        "a learned log σ) keeps learning_rate. Below 1 the policy moves first as a whole "
+        "(e.g. every host's rate) and only slowly by state; 0 keeps the initial policy's small "
+        "state dependence (the output gain 0.01): an open-loop policy, the critic still sees "
+        "the state",
+    )
     distribution: Literal["auto", "gaussian", "squashed", "beta"] = pydantic.Field(
         "auto",
         description="the policy over a Box (agents/networks.py: Actor): gaussian (clipped or "
@@ -240,7 +251,7 @@ class PPOAgent:
         # Two optimisers for the paper's two learning rates (l_a, l_c); fused Adam takes about
         # an eighth off an update of small MLPs on CPU.
         self.actor_optimizer = torch.optim.Adam(
-            self.actor.parameters(), lr=config.learning_rate, eps=1e-5, fused=True
+            self._actor_param_groups(), lr=config.learning_rate, eps=1e-5, fused=True
         )
         self.critic_optimizer = torch.optim.Adam(
             self.critic.parameters(), lr=config.critic_learning_rate, eps=1e-5, fused=True
@@ -610,6 +621,26 @@ class PPOAgent:
         self._schedule_log_std()
         self._after_parameter_change(obs)
         return {"policy_loss": loss.item(), "entropy": entropy.mean().item()}
+
+    def _actor_param_groups(self) -> list[dict]:
+        """Adam's groups for the actor: one at ``learning_rate``, or, with ``state_lr_scale``
+        below 1, the state-independent parameters (output bias, log σ) at ``learning_rate``
+        and the weights that read the observation at ``state_lr_scale × learning_rate``.
+        One group where the scale is 1, so that checkpoints from before the field load."""
+        params = list(self.actor.parameters())
+        scale = self.config.state_lr_scale
+        if scale == 1.0:
+            return [{"params": params}]
+        free = {id(self.actor.net[-1].bias)}
+        if self.actor.log_std is not None:
+            free.add(id(self.actor.log_std))
+        return [
+            {"params": [p for p in params if id(p) in free]},
+            {
+                "params": [p for p in params if id(p) not in free],
+                "lr": scale * self.config.learning_rate,
+            },
+        ]
 
     def _set_initial_action(self, value: float | list[float]) -> None:
         """The mean head's bias b with mode(b) = ``value``: the inverse of `_env_actions` (for a

@@ -179,3 +179,34 @@ def test_concat_cuts_an_open_episode_at_the_seam():
     assert both.truncated[4].all() and not both.truncated[:4].any()
     assert torch.equal(both.bootstrap_values[4], first.next_value)
     assert both.episode_start[5].all()  # the second part starts from a reset
+
+
+# Iroko's episodes last exactly 20 intervals here; its throughput component is exact (it reads
+# info.bytes_delivered per step), its delay is learned (a ratio of sums)
+HYBRID_SPEC = """\
+env: {id: metricwrap/Iroko-v0, max_episode_steps: 20,
+      kwargs: {topology: dumbbell, traffic: incast, interval_s: 0.1, episode_s: 2.0}}
+metric:
+  components:
+    throughput: "1e-6 * mean(info.bytes_delivered)"
+    delay: "1000 * sum(info.delay_bytes) / max(sum(info.bytes_delivered), 1)"
+  aggregator: "throughput - delay"
+  set_size: 2
+reward: {hidden_sizes: [8], updates: 2, decompose: auto}
+outer: {batch_sets: 2, extra_sets: 1, candidates: 4, replay_capacity: 64,
+        initial_trajectories: 4, inner_iterations: 1, selection_budget: 0.5}
+agent: {params: {num_steps: 40, hidden_sizes: [8], update_epochs: 1, minibatch_size: 40}}
+train: {total_steps: 400, eval_every: 100000, eval_sets: 1}
+"""
+
+
+def test_the_reused_selection_episodes_carry_the_info_an_exact_reward_reads(tmp_path):
+    # The kept policy's selection episodes, played on the evaluation runner, open its next
+    # batch; the exact throughput reward reads info.bytes_delivered from them. (It stopped the
+    # run before: "reads info.bytes_delivered, which the env does not provide".)
+    spec = load_spec_text(HYBRID_SPEC)
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert int(rows[-1]["env_steps"]) >= 400
+    assert float(rows[-1]["steps/select_reused"]) > 0  # the reused batches were rewarded

@@ -554,3 +554,28 @@ def test_init_action_is_the_first_policy_s_deterministic_action(distribution, re
         make_agent(runner, distribution=distribution, init_action=[0.1, 0.2])
     with pytest.raises(ValueError, match="agent.params.init_action"):
         make_agent(BanditRunner(), init_action=0.0)
+
+
+@pytest.mark.parametrize("scale", [0.0, 0.25])
+def test_state_lr_scale_slows_only_the_weights_that_read_the_observation(scale):
+    # The same seed and batch give the same gradients, so each step is Adam's at scale 1
+    # times the scale for the weights that read the observation, and equal to it for the
+    # state-independent parameters (the output layer's bias, log σ).
+    runner = TargetRunner()
+    obs = torch.randn(32, 1, generator=torch.Generator().manual_seed(0))
+    steps = {}
+    for s in (scale, 1.0):
+        agent = make_agent(runner, learning_rate=1e-3, state_lr_scale=s)
+        before = {name: p.detach().clone() for name, p in agent.actor.named_parameters()}
+        agent.policy_gradient_update(obs, torch.full((32, 1), 0.5), torch.ones(32))
+        steps[s] = {n: p.detach() - before[n] for n, p in agent.actor.named_parameters()}
+        # one group where the scale is 1: a checkpoint from before the field loads
+        assert len(agent.actor_optimizer.param_groups) == (1 if s == 1.0 else 2)
+    free = {f"net.{len(agent.actor.net) - 1}.bias", "log_std"}
+    assert free <= set(steps[1.0])
+    for name, full in steps[1.0].items():
+        assert full.abs().max() > 0, name  # every parameter moves at scale 1
+        factor = 1.0 if name in free else scale
+        assert torch.allclose(steps[scale][name], factor * full, rtol=1e-3, atol=2e-7), name  # float32 ulps
+    with pytest.raises(ValueError, match="state_lr_scale"):
+        PPOConfig(state_lr_scale=1.5)
