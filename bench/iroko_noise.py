@@ -21,7 +21,7 @@ from bench.compare import ROOT, header
 from bench.iroko_tuned import controller_score
 from metricwrap.envs.iroko import Controller
 
-SPEC = "specs/iroko.yaml"  # make run
+SPEC = "specs/iroko_learned.yaml"  # make run's spec when this table was made
 RESULT = ROOT / "bench/results/iroko_noise.md"
 MEANS = (0.05, 0.1, 0.15, 0.2, 0.25)
 SIGMAS = (0.0, 0.05, 0.1, 0.2)
@@ -57,9 +57,10 @@ def main() -> None:
         ".venv/bin/python -m bench.iroko_noise",
     )
     lines += [
-        f"Spec `{SPEC}` (`make run`): log(Mbit/s) − log(ms), the mean over 5 sets of n_η = 10 "
-        "fresh episodes (stochastic actions). Each host's rate is drawn every interval from "
-        "N(μ, σ) clipped to [0.001, 1]; σ = 0 is a constant rate. Mean ± s.e. over the sets.",
+        f"Spec `{SPEC}` (`make run`'s until 2026-12-18): log(Mbit/s) − log(ms), the mean "
+        "over 5 sets of n_η = 10 fresh episodes (stochastic actions). Each host's rate is "
+        "drawn every interval from N(μ, σ) clipped to [0.001, 1]; σ = 0 is a constant rate. "
+        "Mean ± s.e. over the sets.",
         "",
         "| σ \\ μ | " + " | ".join(f"{m:g}" for m in MEANS) + " |",
         "|---|" + "---:|" * len(MEANS),

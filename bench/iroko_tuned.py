@@ -12,7 +12,8 @@ the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
 engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
-``decompose``: ``make run`` (``specs/iroko.yaml``: r_ψ learns both ν components) against
+``decompose``: ``make run`` as it was (``specs/iroko_learned.yaml``: r_ψ learns both ν
+components) against
 ``specs/iroko_hybrid.yaml`` (the same metric, throughput written as a mean of per-step
 rates: ``reward.decompose: auto`` makes it exact, r_ψ learns the delay) and against
 ``make run`` with metricwrap's default selection (a race within 20 % of the steps, the
@@ -43,9 +44,9 @@ from metricwrap.plan import Plan
 
 SPEC = "specs/iroko_log.yaml"
 PAPER_SPEC = "specs/iroko_paper.yaml"
-MAIN_SPEC = "specs/iroko.yaml"  # make run
+MAIN_SPEC = "specs/iroko_learned.yaml"  # make run's spec when these studies ran
 HYBRID_SPEC = "specs/iroko_hybrid.yaml"  # the same, throughput written to decompose
-# metricwrap's default selection (issue 13), which specs/iroko.yaml sets back to the paper's
+# metricwrap's default selection (issue 13), which specs/iroko_learned.yaml sets back to the paper's
 DEFAULT_SELECTION = (
     "outer.selection_budget=0.2",
     "outer.selection_reuse=true",

@@ -1,11 +1,25 @@
-# The data-centre network (a fluid-level simulation of Iroko's fat-tree scenario, see
-# metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
-# The metric is the paper's log(throughput) − δ·log(delay), δ = 1 (throughput in Mbit/s over
-# the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
-# Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted: the actor's
-# learning rate and initial σ are the measured ones of `make run` (docs/RESULTS.md, Iroko at
-# the tuned settings). The paper's column itself: specs/iroko_paper.yaml; the same method on
-# log-scale rates: specs/iroko_log.yaml.
+# `make run`: the data-centre network (a fluid-level simulation of Iroko's fat-tree scenario,
+# see metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
+#
+# The metric is the paper's log(throughput) − δ·log(delay), δ = 1, written so that every ν
+# component decomposes into per-step terms (`metricwrap check specs/iroko.yaml` prints the
+# split): throughput as the mean of per-step Mbit/s, the delay as the byte-weighted mean per-byte
+# delay over the set, 10 · Σ delay_bytes / Σ bytes (ms). The catalog's form averages each
+# episode's own delay instead; the two agree to 4 digits on a constant rate of 0.2 (1.6868) and
+# on the trained policies (`metricwrap eval RUN --metric specs/iroko_hybrid.yaml`). With every
+# component exact, `reward.decompose: auto` learns nothing and the run is PPO on the exact
+# chain-rule gradient of ρ(J) (no random fill, no reward fit, no candidates).
+#
+# The policy (measured in bench/results/iroko_exact_probe.md, fifth session, 3 seeds):
+# - open-loop first: `state_lr_scale: 0` trains the state-independent part of the actor (every
+#   host's rate) and not the weights that read the observation; with them learning at the full
+#   step the policy grew a state dependence that wandered (peaks ≤ 1.38, then falls);
+# - it starts at 0.1 of capacity (`init_action`): a clipped Gaussian started at the lowest rate
+#   loses hosts whose every sample is clipped;
+# - σ is scheduled 0.1 → 0.03, and updates are KL-bounded (`target_kl`);
+# - γ 0.95 and no bootstrap at the 100-interval time limit (ν is a per-episode sum).
+# The paper's column: specs/iroko_paper.yaml. The previous `make run` (LR4GPM, r_ψ learns both
+# components of the catalog's form): specs/iroko_learned.yaml.
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -13,49 +27,44 @@ env:
     topology: fat_tree
     traffic: stag_prob_0_2_3
     interval_s: 0.1
-    episode_s: 10.0          # 100 control steps (Iroko plays 60 s; shorter episodes let the
-                             # optimistic update evaluate candidates on whole episodes cheaply)
+    episode_s: 10.0          # 100 control steps
   num_envs: 1
+  max_episode_steps: 100     # = episode_s / interval_s: the length a mean() decomposes over
 metric:
-  catalog: networking
+  components:
+    throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)"   # Mbit/s
+    delay_bytes: "1e-4 * sum(info.delay_bytes)"   # byte·s, in units of 10 kB·s
+    bytes: "1e-6 * sum(info.bytes_delivered)"   # MB
+  aggregator: "log(throughput) - delta * log(10 * delay_bytes / max(bytes, 1e-6))"
   params: {delta: 1.0}
   set_size: 10               # n_η
-reward:
-  hidden_sizes: [64, 64]     # NET_r
-  learning_rate: 0.003       # l_r
-  updates: 32                # H
-  diversity: {weight: 0.2, distance: l2}   # λ_RD
 outer:
-  batch_sets: 32             # n_B
-  extra_sets: 10             # K
-  candidates: 4              # m (the paper: 16; every candidate evaluation costs n_η episodes)
-  candidate_data: rollout
-  new_trajectories: 10       # n_E
-  replay_capacity: 1024      # n_𝔅
-  initial_trajectories: 64
-  inner_iterations: 4
-  # the selection these results ran with (metricwrap's defaults race the candidates
-  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
-  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
+  candidates: 0              # nothing is learned, so nothing to select between
+  inner_iterations: 4        # PPO updates per outer iteration (logging granularity)
+  selection_budget: null     # with no candidates, no selection episodes either
   selection_reuse: false
-  candidate_episodes: false
 agent:
   backend: ppo
   params:
-    learning_rate: 0.0003        # l_a (the paper: 8e-5, at which no policy moves in 200k steps)
-    critic_learning_rate: 0.0008 # l_c
+    learning_rate: 0.0003
+    critic_learning_rate: 0.0008
     hidden_sizes: [128, 128]
-    num_steps: 1024              # n_H
+    num_steps: 1024
     update_epochs: 5
     minibatch_size: 64
-    gamma: 0.999
-    gae_lambda: 0.98
+    gamma: 0.95
+    gae_lambda: 0.9
     clip_coef: 0.2
     ent_coef: 0.0001
-    init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
-    distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
-    rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
-                                 # metric) rather than at half capacity (−1.1), see bench/results
+    distribution: gaussian       # clipped to [0.001, 1]
+    rescale_actions: false
+    init_action: 0.1             # every host starts at 0.1 of capacity (metric 1.10)
+    init_log_std: -2.3           # σ = 0.1 ...
+    final_log_std: -3.5          # ... to 0.03 over the first 150k trained transitions
+    log_std_steps: 150000
+    target_kl: 0.1
+    bootstrap_timeouts: false    # the time limit ends the episode ν is summed over
+    state_lr_scale: 0.0          # open-loop: the critic sees the state, the actor's rates don't
 train:
-  total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
-  eval_every: 10000
+  total_steps: 300000        # make run: 300k env steps (README quotes its wall time)
+  eval_every: 25000

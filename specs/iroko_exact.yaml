@@ -1,4 +1,4 @@
-# specs/iroko.yaml (`make run`) with every ν component exact under `reward.decompose: auto`:
+# specs/iroko_learned.yaml (`make run` until 2026-12-18) with every ν component exact under `reward.decompose: auto`:
 # the networking metric log(throughput) − δ·log(delay) with the delay written as the
 # byte-weighted mean over the whole set of episodes, 10 · Σ delay_bytes / Σ bytes (ms, with
 # delay_bytes in units of 10⁻⁴ byte·s and bytes in MB) — a ratio of two sums, each of which

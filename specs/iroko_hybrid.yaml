@@ -1,4 +1,4 @@
-# specs/iroko.yaml (`make run`) with the hybrid reward of `reward.decompose: auto`: the same
+# specs/iroko_learned.yaml (`make run` until 2026-12-18) with the hybrid reward of `reward.decompose: auto`: the same
 # metric, log(throughput) − δ·log(delay), with throughput written as the mean of per-step
 # rates, 8e-6 · mean(bytes_delivered / interval_s) — equal to the catalog's
 # 8e-6 · sum(bytes_delivered) / (length() · interval_s) while the interval is fixed (Iroko's

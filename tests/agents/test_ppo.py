@@ -576,6 +576,7 @@ def test_state_lr_scale_slows_only_the_weights_that_read_the_observation(scale):
     for name, full in steps[1.0].items():
         assert full.abs().max() > 0, name  # every parameter moves at scale 1
         factor = 1.0 if name in free else scale
-        assert torch.allclose(steps[scale][name], factor * full, rtol=1e-3, atol=2e-7), name  # float32 ulps
+        # the tolerance: float32 ulps of the parameters, which the steps are differences of
+        assert torch.allclose(steps[scale][name], factor * full, rtol=1e-3, atol=2e-7), name
     with pytest.raises(ValueError, match="state_lr_scale"):
         PPOConfig(state_lr_scale=1.5)
