@@ -31,10 +31,10 @@ env:
   num_envs: 1
   max_episode_steps: 100     # = episode_s / interval_s: the length a mean() decomposes over
 metric:
-  components:
-    throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)"   # Mbit/s
-    delay_bytes: "1e-4 * sum(info.delay_bytes)"   # byte·s, in units of 10 kB·s
+  components:                # (this order is the critic's output order, as the runs had it)
     bytes: "1e-6 * sum(info.bytes_delivered)"   # MB
+    delay_bytes: "1e-4 * sum(info.delay_bytes)"   # byte·s, in units of 10 kB·s
+    throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)"   # Mbit/s
   aggregator: "log(throughput) - delta * log(10 * delay_bytes / max(bytes, 1e-6))"
   params: {delta: 1.0}
   set_size: 10               # n_η
