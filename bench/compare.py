@@ -54,6 +54,14 @@ def run_matrix(
     return grouped
 
 
+def curve(run: Path) -> list[tuple[int, float]]:
+    """(env steps, metric) at each evaluation of a run."""
+    with open(run / "metrics.csv") as fh:
+        return [
+            (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
+        ]
+
+
 def final_metrics(run: Path, last: int = 1) -> float:
     """Mean of the last ``last`` evaluated metrics of a run."""
     with open(run / "metrics.csv") as fh:

@@ -25,11 +25,20 @@ Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
-from bench.compare import ROOT, Method, env_steps, header, mean_se, plot_grouped, run_matrix, table
+from bench.compare import (
+    ROOT,
+    Method,
+    curve,
+    env_steps,
+    header,
+    mean_se,
+    plot_grouped,
+    run_matrix,
+    table,
+)
 from bench.iroko_tuned import constant_rate_scores
 from metricwrap.evaluation import evaluate_run
 from metricwrap.loader import load_spec
@@ -55,16 +64,9 @@ def trials(study: str) -> list[dict]:
     for outcome in sorted((TUNE / study).glob("trial*/seed*/outcome.json")):
         o = json.loads(outcome.read_text())
         o["trial"] = outcome.parent.parent.name
-        o["curve"] = _curve(outcome.parent)
+        o["curve"] = curve(outcome.parent)
         rows.append(o)
     return sorted(rows, key=lambda o: -(o["objective"] if o["objective"] is not None else -1e9))
-
-
-def _curve(run: Path) -> list[tuple[int, float]]:
-    with open(run / "metrics.csv") as fh:
-        return [
-            (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
-        ]
 
 
 def _stopped(run: Path) -> str:

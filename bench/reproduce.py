@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, final_metrics, header
+from bench.compare import ROOT, curve, final_metrics, header
 
 OUT = ROOT / "bench/runs/reproduce"
 RESULTS = ROOT / "bench/results/reproduce"
@@ -324,14 +324,6 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
             lines += ["", f"![{png.stem}]({png.name})"]
         lines.append("")
     return lines
-
-
-def curve(run: Path) -> list[tuple[int, float]]:
-    """(env steps, metric) at each evaluation of a run."""
-    with open(run / "metrics.csv") as fh:
-        return [
-            (int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(fh) if r["metric"]
-        ]
 
 
 def steps_to(run: Path, target: float) -> int | None:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, header
+from bench.compare import ROOT, header, mean_se
 from bench.reproduce import OUT, budget
 
 ENVS = ("hopper", "halfcheetah", "walker2d", "reacher")
@@ -63,11 +63,6 @@ def curve(run: Path, until: int) -> list[tuple[int, float]]:
         for r in rows(run)
         if r["metric"] and int(r["env_steps"]) <= until
     ]
-
-
-def mean_se(values: list[float]) -> tuple[float, float]:
-    v = np.asarray(values, dtype=float)
-    return float(v.mean()), (float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0)
 
 
 def shares(run: Path, until: int) -> tuple[float, float, float]:
