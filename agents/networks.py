@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from itertools import pairwise
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -130,6 +130,9 @@ class Actor(nn.Module):
         generator: the source of the initial weights.
         distribution: over a Box, see above.
         low, high: ``(act_dim,)`` finite bounds, needed by ``squashed`` and ``beta``.
+        shared: one network for every action dimension (parameter sharing across
+            homogeneous agents): the observation is ``act_dim`` equal blocks and dimension
+            ``i``'s output (its mean, or its (α, β)) is the network of block ``i``.
     """
 
     def __init__(
@@ -144,8 +147,15 @@ class Actor(nn.Module):
         distribution: Distribution = "gaussian",
         low: np.ndarray | None = None,
         high: np.ndarray | None = None,
+        shared: bool = False,
     ) -> None:
         super().__init__()
+        if shared and (discrete or obs_dim % act_dim):
+            raise ValueError(
+                "a shared actor needs a Box action and an observation of act_dim equal blocks; "
+                f"got {'a Discrete action' if discrete else f'{obs_dim} for {act_dim} blocks'}"
+            )
+        self.blocks = act_dim if shared else None
         self.discrete = discrete
         self.distribution = None if discrete else distribution
         bounded = self.distribution in ("squashed", "beta")
@@ -157,6 +167,8 @@ class Actor(nn.Module):
                 f"high={high!r} (use distribution='gaussian' for an unbounded Box)"
             )
         out_dim = 2 * act_dim if self.distribution == "beta" else act_dim
+        if shared:  # one block in, its dimension's outputs out
+            obs_dim, out_dim = obs_dim // act_dim, out_dim // act_dim
         self.net = MLP(obs_dim, hidden_sizes, out_dim, activation, 0.01, generator)
         with_std = self.distribution in ("gaussian", "squashed")
         self.log_std = nn.Parameter(torch.full((act_dim,), init_log_std)) if with_std else None
@@ -176,7 +188,7 @@ class Actor(nn.Module):
         `actions`: the stored samples, ``(B, act_dim)`` float — u for ``gaussian`` and
         ``squashed``, x ∈ (0, 1) for ``beta`` — or ``(B,)`` int64 (categorical).
         """
-        out = self.net(obs)
+        out = shared_forward(self.net, obs, self.blocks)
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             entropy = -(log_p.exp() * log_p).sum(-1)
@@ -203,7 +215,22 @@ class Actor(nn.Module):
     def snapshot(self) -> NumpyActor:
         """A numpy copy of the current policy for per-step acting."""
         std = None if self.log_std is None else self.log_std.detach().exp().numpy().copy()
-        return NumpyActor(self.net.numpy_params(), std, self.net.activation, self.distribution)
+        return NumpyActor(
+            self.net.numpy_params(), std, self.net.activation, self.distribution, self.blocks
+        )
+
+
+def shared_forward(net: Any, obs: Any, blocks: int | None, forward: Any = None) -> Any:
+    """``net`` on ``(B, obs_dim)``, or with ``blocks`` = A on each of the A blocks of every row:
+    ``(B·A, k)`` → ``(B·A, o)``, laid out as ``(B, A·o)`` with output j of every block
+    together (the Beta's α of every dimension, then β), as an unshared actor lays them out.
+    Works on torch tensors and on numpy arrays (``forward``: how to run ``net`` on them)."""
+    run = net if forward is None else forward
+    if blocks is None:
+        return run(obs)
+    rows = obs.shape[0]
+    out = run(obs.reshape(rows * blocks, -1)).reshape(rows, blocks, -1)
+    return out.swapaxes(1, 2).reshape(rows, -1)  # (B, o, A): output j of every block together
 
 
 def beta_concentrations(out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -221,9 +248,15 @@ class NumpyActor:
         std: np.ndarray | None,
         activation: Activation,
         distribution: Distribution | None = "gaussian",
+        blocks: int | None = None,
     ) -> None:
         self.params, self.std, self.activation = params, std, activation
-        self.distribution = distribution
+        self.distribution, self.blocks = distribution, blocks
+
+    def _forward(self, obs: np.ndarray) -> np.ndarray:
+        return shared_forward(
+            self.params, obs, self.blocks, lambda x: numpy_forward(self.params, x, self.activation)
+        )
 
     def _concentrations(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         half = out.shape[1] // 2
@@ -233,7 +266,7 @@ class NumpyActor:
     def mode(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic action's sample: the Gaussian mean μ ``(N, act_dim)`` (u of the
         squashed one), the Beta mean α/(α + β), or the most likely action ``(N,)`` int64."""
-        out = numpy_forward(self.params, obs, self.activation)
+        out = self._forward(obs)
         if self.distribution is None:
             return out.argmax(axis=1)
         if self.distribution == "beta":
@@ -245,7 +278,7 @@ class NumpyActor:
         """A sample per row: μ + σ·ε for standard normal `draws` ε ``(N, act_dim)``; for a
         Beta, x ~ Beta(α, β) from the numpy Generator `draws`, kept in [1e-6, 1 − 1e-6]; the
         inverse-CDF draw ``(N,)`` int64 of the categorical for uniform `draws` ``(N,)``."""
-        out = numpy_forward(self.params, obs, self.activation)
+        out = self._forward(obs)
         if self.distribution == "beta":
             alpha, beta = self._concentrations(out)
             x = draws.beta(alpha, beta)

@@ -138,6 +138,21 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         description="with final_log_std: the transitions the agent trains on (its updates' "
         "batches, summed) over which log σ goes from init_log_std to final_log_std",
     )
+    lr_anneal_steps: int | None = pydantic.Field(
+        None,
+        gt=0,
+        description="decay every learning rate (actor, critic, state_lr_scale's group) "
+        "linearly over this many trained transitions to final_lr_fraction of its value, then "
+        "hold it — CleanRL's anneal_lr, over a horizon you set (e.g. train.total_steps); "
+        "null: constant learning rates",
+    )
+    final_lr_fraction: float = pydantic.Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="with lr_anneal_steps: the share of each learning rate left at the end of "
+        "the decay (0: learning stops there, as CleanRL's does at the end of training)",
+    )
     state_lr_scale: float = pydantic.Field(
         1.0,
         ge=0,
@@ -148,6 +163,13 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         "(e.g. every host's rate) and only slowly by state; 0 keeps the initial policy's small "
         "state dependence (the output gain 0.01): an open-loop policy, the critic still sees "
         "the state",
+    )
+    shared_actor: bool = pydantic.Field(
+        False,
+        description="one actor network for every action dimension (parameter sharing across "
+        "homogeneous agents, e.g. Iroko's hosts with env.kwargs.observation: hosts): the "
+        "observation must be act_dim equal blocks, dimension i's action reads block i; σ stays "
+        "one per dimension; the critic still reads the whole observation",
     )
     distribution: Literal["auto", "gaussian", "squashed", "beta"] = pydantic.Field(
         "auto",
@@ -232,6 +254,19 @@ class PPOAgent:
             if self.discrete
             else {"distribution": self.distribution, "low": self._low, "high": self._high}
         )
+        if config.shared_actor:
+            if self.discrete or self.obs_dim % self.act_dim:
+                raise AgentConfigError(
+                    "agent.params.shared_actor needs a Box action and an observation of "
+                    "act_dim equal blocks (one per action dimension); this env has "
+                    + (
+                        f"a Discrete action ({action_space})"
+                        if self.discrete
+                        else f"{self.obs_dim} observations for {self.act_dim} action dimensions"
+                    )
+                    + " — set shared_actor: false, or give the env a per-dimension view"
+                )
+            box["shared"] = True
         self.actor = Actor(
             self.obs_dim, self.act_dim, self.discrete, hidden, activation,
             float(config.init_log_std), self.generator, **box,
@@ -578,6 +613,7 @@ class PPOAgent:
                     )
         self.trained_steps += B
         self._schedule_log_std()  # for the next rollout: this update's ratios used the old σ
+        self._schedule_learning_rates()
         self._after_parameter_change(rollout.obs.reshape(B, self.obs_dim))
 
         mean_stats = torch.stack(stats).mean(0).tolist()
@@ -619,6 +655,7 @@ class PPOAgent:
         self.actor_optimizer.step()
         self.trained_steps += obs.shape[0]
         self._schedule_log_std()
+        self._schedule_learning_rates()
         self._after_parameter_change(obs)
         return {"policy_loss": loss.item(), "entropy": entropy.mean().item()}
 
@@ -664,6 +701,13 @@ class PPOAgent:
             a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
         if self.distribution == "squashed":
             a = np.arctanh(np.clip(a, -1 + 1e-6, 1 - 1e-6))
+        if self.config.shared_actor:  # one output bias serves every dimension
+            if not np.allclose(a, a[0]):
+                raise AgentConfigError(
+                    f"{field}: a shared actor (agent.params.shared_actor) has one output for "
+                    f"every dimension; {value!r} differs between them — give one number"
+                )
+            a = a[:1]
         with torch.no_grad():
             self.actor.net[-1].bias.copy_(torch.as_tensor(a, dtype=torch.float32))
 
@@ -678,6 +722,22 @@ class PPOAgent:
             self.actor.log_std.fill_(
                 cfg.init_log_std + progress * (cfg.final_log_std - cfg.init_log_std)
             )
+
+    def _schedule_learning_rates(self) -> None:
+        """lr_k = lr · (1 − min(1, k / K)·(1 − f)) after k trained transitions, for each
+        optimiser group (``lr_anneal_steps`` = K, ``final_lr_fraction`` = f); the groups keep
+        their ratios (``state_lr_scale``). Nothing where ``lr_anneal_steps`` is null."""
+        cfg = self.config
+        if cfg.lr_anneal_steps is None:
+            return
+        factor = 1.0 - min(1.0, self.trained_steps / cfg.lr_anneal_steps) * (
+            1.0 - cfg.final_lr_fraction
+        )
+        actor_lrs = [cfg.learning_rate, cfg.state_lr_scale * cfg.learning_rate]
+        for group, lr in zip(self.actor_optimizer.param_groups, actor_lrs):
+            group["lr"] = factor * lr
+        for group in self.critic_optimizer.param_groups:
+            group["lr"] = factor * cfg.critic_learning_rate
 
     def _after_parameter_change(self, trained_obs: torch.Tensor) -> None:
         self._snapshot = None

@@ -152,3 +152,63 @@ def test_ppo_learns_the_target_and_repeats_bit_for_bit(distribution):
     assert np.mean(means[:2]) < -0.8
     assert np.mean(means[-3:]) > np.mean(means[:2]) + 0.2
     assert run(3) == means[:3]
+
+
+@pytest.mark.parametrize("distribution", ["gaussian", "squashed", "beta"])
+def test_a_shared_actor_runs_one_network_on_each_dimension_s_block(distribution):
+    """shared: dimension i's distribution is the network of observation block i — its
+    log-probability is that of the unshared formula with per-block outputs, permuting the
+    blocks permutes the actions, and the numpy snapshot matches torch."""
+    low, high = np.full(3, 0.001, np.float32), np.ones(3, np.float32)
+    actor = Actor(12, 3, False, [8], "tanh", -0.7, torch.Generator().manual_seed(1),
+                  distribution=distribution, low=low, high=high, shared=True)  # fmt: skip
+    actor = actor.double()
+    assert actor.net[0].in_features == 4  # one block of 12 / 3
+    with torch.no_grad():
+        actor.net[-1].weight.mul_(100.0)  # outputs that differ clearly between blocks
+        if actor.log_std is not None:
+            actor.log_std.copy_(torch.tensor([-0.5, 0.0, 0.4]))
+    obs = torch.randn(5, 12, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    per_block = torch.stack([actor.net(obs[:, 4 * i : 4 * i + 4]) for i in range(3)], 1)
+    with torch.no_grad():
+        if distribution == "beta":
+            x = torch.rand(5, 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+            alpha, beta = (1 + torch.nn.functional.softplus(per_block[..., j]) for j in (0, 1))
+            reference = Independent(Beta(alpha, beta), 1).log_prob(x) - math.log(0.999) * 3
+            ours, _ = actor.log_prob_entropy(obs, x)
+        else:
+            u = torch.randn(5, 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+            mean = per_block[..., 0]
+            reference = Normal(mean, actor.log_std.exp()).log_prob(u).sum(-1)
+            if distribution == "squashed":
+                reference = reference - (torch.log1p(-(torch.tanh(u) ** 2))).sum(-1)
+                reference = reference - 3 * math.log(0.999 / 2)
+            ours, _ = actor.log_prob_entropy(obs, u)
+    torch.testing.assert_close(ours, reference, rtol=1e-9, atol=1e-9)
+
+    snapshot = actor.float().snapshot()
+    x = obs.float().numpy()
+    swapped = x.reshape(5, 3, 4)[:, [2, 0, 1]].reshape(5, 12)  # blocks 2, 0, 1
+    mode, mode_swapped = snapshot.mode(x), snapshot.mode(swapped)
+    np.testing.assert_allclose(mode_swapped, mode[:, [2, 0, 1]], rtol=1e-5, atol=1e-6)
+    if distribution != "beta":
+        np.testing.assert_allclose(
+            mode, per_block[..., 0].detach().float().numpy(), rtol=1e-5, atol=1e-6
+        )
+
+
+def test_a_shared_actor_needs_equal_blocks_and_one_initial_action():
+    with pytest.raises(ValueError, match="shared_actor.*10 observations for 3 action"):
+        PPOAgent(Box(-1, 1, (10,)), Box(-1, 1, (3,)), 1, PPOConfig(shared_actor=True), seed=0)
+    from gymnasium.spaces import Discrete
+
+    with pytest.raises(ValueError, match="shared_actor.*Discrete"):
+        PPOAgent(Box(-1, 1, (4,)), Discrete(2), 1, PPOConfig(shared_actor=True), seed=0)
+    box = Box(0.001, 1.0, (3,), np.float32)
+    config = PPOConfig(shared_actor=True, rescale_actions=False, init_action=[0.1, 0.2, 0.1])
+    with pytest.raises(ValueError, match="init_action.*give one number"):
+        PPOAgent(Box(-1, 1, (6,)), box, 1, config, seed=0)
+    agent = PPOAgent(Box(-1, 1, (6,)), box, 1, config.model_copy(update={"init_action": 0.1}), 0)
+    assert agent.actor.net[-1].bias.tolist() == pytest.approx([0.1])
+    acts = agent.act(np.zeros((2, 6), np.float32), deterministic=True)
+    np.testing.assert_allclose(acts, 0.1, atol=1e-6)

@@ -499,6 +499,45 @@ def test_the_scheduled_sigma_follows_its_line_and_each_rollout_is_drawn_at_the_s
     assert learned.actor.log_std.item() != pytest.approx(-1.0)
 
 
+@pytest.mark.parametrize("scale", [1.0, 0.25])
+def test_annealed_learning_rates_follow_their_line_to_the_floor_and_survive_a_checkpoint(scale):
+    """lr_k = lr · (1 − min(1, k/K)(1 − f)) for every group after k trained transitions (the
+    state_lr_scale group keeps its ratio); the update that trains the k-th batch used lr_{k−B}."""
+    runner = TargetRunner(num_envs=4, horizon=8)
+    B, K, f = 32 * 4, 300, 0.2
+    kwargs = dict(
+        learning_rate=1e-3, critic_learning_rate=2e-3, lr_anneal_steps=K, final_lr_fraction=f
+    )
+    agent = make_agent(runner, state_lr_scale=scale, **kwargs)
+    actor_lrs = [1e-3, scale * 1e-3][: len(agent.actor_optimizer.param_groups)]
+    for k in range(1, 5):
+        before = [g["lr"] for g in agent.actor_optimizer.param_groups]
+        assert before == pytest.approx(
+            [lr * (1 - min(1, (k - 1) * B / K) * (1 - f)) for lr in actor_lrs]
+        )
+        train(agent, runner, 1)
+        factor = 1 - min(1.0, k * B / K) * (1 - f)
+        assert [g["lr"] for g in agent.actor_optimizer.param_groups] == pytest.approx(
+            [lr * factor for lr in actor_lrs], rel=1e-12
+        )
+        assert agent.critic_optimizer.param_groups[0]["lr"] == pytest.approx(2e-3 * factor)
+    assert agent.critic_optimizer.param_groups[0]["lr"] == pytest.approx(2e-3 * f)  # held past K
+
+    buf = io.BytesIO()
+    torch.save(agent.state_dict(), buf)
+    buf.seek(0)
+    restored = make_agent(runner, state_lr_scale=scale, **kwargs)
+    restored.load_state_dict(torch.load(buf, weights_only=True))
+    assert restored.critic_optimizer.param_groups[0]["lr"] == pytest.approx(2e-3 * f)
+    assert restored.actor_optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * f)
+
+    constant = make_agent(runner, learning_rate=1e-3)  # null: the rates stay as given
+    train(constant, runner, 2)
+    assert constant.actor_optimizer.param_groups[0]["lr"] == 1e-3
+    with pytest.raises(ValueError, match="final_lr_fraction"):
+        PPOConfig(lr_anneal_steps=10, final_lr_fraction=1.5)
+
+
 def test_a_sigma_schedule_without_a_gaussian_is_refused_naming_the_field():
     with pytest.raises(ValueError, match="agent.params.final_log_std"):
         make_agent(BanditRunner(), final_log_std=-2.0)

@@ -25,6 +25,7 @@ def dumbbell(**kwargs):
             "state_features": ["olimit", "drops"],
             "flow_matrix": True,
         },
+        {"topology": "fat_tree", "observation": "hosts", "state_features": ["backlog", "drops"]},
     ],
 )
 def test_check_env_passes(kwargs):
@@ -160,6 +161,7 @@ def test_same_seed_same_episode_different_seed_different_traffic():
         ({"episode_s": 0.01}, "episode_s"),
         ({"render_mode": "human"}, "render_mode='human'"),
         ({"colour": "red"}, "colour='red'"),
+        ({"observation": "hosts", "flow_matrix": True}, "drop one of the two"),
     ],
 )
 def test_bad_config_names_the_argument(kwargs, named):
@@ -237,3 +239,39 @@ def test_initial_rate_is_where_multiplicative_changes_start():
     _, _, _, _, info = env.step(np.array([-1.0, 1.0, 0.0, 0.0], np.float32))
     assert info["bytes_sent"] == pytest.approx(2 * 0.2 * 1.25e6 * 0.1)  # r_0 was in force
     np.testing.assert_allclose(env.rates_in_force, [0.1, 0.4, 0.2, 0.2])
+
+
+def test_the_hosts_view_is_each_host_s_rate_and_its_paths_port_maxima():
+    """Block h of observation='hosts' is [r_h, max over the ports h's flows cross of each
+    feature], the same quantities as the ports view of the same episode, whose dynamics and
+    info it leaves unchanged."""
+    features = ["backlog", "drops", "bw_tx"]
+    ports = IrokoEnv(traffic="stag_prob_0_2_3", episode_s=2.0, state_features=features)
+    hosts = IrokoEnv(
+        traffic="stag_prob_0_2_3", episode_s=2.0, state_features=features, observation="hosts"
+    )
+    assert hosts.observation_space.shape == (16 * 4,)
+    assert hosts.observation_space.high.reshape(16, 4)[:, 2].tolist() == [np.inf] * 16  # drops
+    po, _ = ports.reset(seed=3)
+    ho, _ = hosts.reset(seed=3)
+    np.testing.assert_array_equal(ho.reshape(16, 4)[:, 0], po[-16:])  # the lowest rate
+    np.testing.assert_array_equal(ho.reshape(16, 4)[:, 1:], 0.0)
+    P = ports.num_ports
+    # host h crosses port p: a flow from h is routed through p (the flows, by hand)
+    crossed = np.zeros((16, P), bool)
+    for (src, _), path in zip(ports.flows, ports.flow_paths):
+        crossed[src, [link for link in path if link < P]] = True
+    rng = np.random.default_rng(0)
+    congested = 0
+    for _ in range(12):
+        a = rng.uniform(0.2, 1.0, 16).astype(np.float32)
+        po, _, _, _, pinfo = ports.step(a)
+        ho, _, _, _, hinfo = hosts.step(a)
+        assert hinfo == pinfo
+        port_view, view = po[: P * 3].reshape(P, 3), ho.reshape(16, 4)
+        np.testing.assert_array_equal(view[:, 0], po[-16:])
+        for h in range(16):
+            want = port_view[crossed[h]].max(axis=0) if crossed[h].any() else np.zeros(3)
+            np.testing.assert_array_equal(view[h, 1:], want)
+        congested += int((view[:, 1] > 0).sum())
+    assert congested > 0  # some path queued: the maxima were not all zero

@@ -23,6 +23,12 @@ then, with ``flow_matrix``, ``2H`` zeros and ones: host ``h`` is the source (fir
 destination (next ``H``) of a flow crossing the port (Iroko's flow collector); last the ``H``
 rates in force ``r_t``.
 
+With ``observation="hosts"`` the same quantities are shown per host instead, host-major, ``H``
+blocks of ``1 + len(state_features)``: host ``h``'s rate in force ``r_t[h]``, then for each
+feature its largest value over the ports that ``h``'s flows cross (0 for a host with no
+flows). Block ``h`` is what a controller at host ``h`` could see of its own paths — the view a
+policy shared by every host reads (``agent.params.shared_actor``).
+
 Actions (``action_mode``): what the controller's action says about the next interval's rates.
 Every mode ends in the same per-host rates r ∈ [low, 1] (low = 10 kbit/s ÷ capacity), so the
 simulation, the observation and the reward do not depend on the mode:
@@ -103,6 +109,11 @@ class IrokoConfig(BaseModel):
         default_factory=lambda: ["backlog", "bw_rx", "bw_tx"]
     )
     flow_matrix: bool = False
+    observation: Literal["ports", "hosts"] = Field(
+        "ports",
+        description="ports: every port's features and every rate (Iroko's); hosts: per host, "
+        "its rate and the largest of each feature over its flows' ports",
+    )
     omega: float = Field(1.0, ge=0)
     action_mode: Literal["absolute", "log", "multiplicative"] = "absolute"
     max_change: float = Field(
@@ -119,6 +130,11 @@ class IrokoConfig(BaseModel):
         if len(set(self.state_features)) != len(self.state_features):
             raise ValueError(
                 f"state_features={self.state_features!r} repeats a feature; list each once"
+            )
+        if self.observation == "hosts" and self.flow_matrix:
+            raise ValueError(
+                "flow_matrix=True shows which hosts use each port; observation='hosts' already "
+                "restricts each host's view to its own flows' ports — drop one of the two"
             )
         if self.episode_s < self.interval_s:
             raise ValueError(
@@ -199,16 +215,26 @@ class IrokoEnv(gym.Env):
         else:
             self.action_space = gym.spaces.Box(-1.0, 1.0, (self.num_hosts,), np.float32)
 
-        width = len(config.state_features) + (2 * self.num_hosts if config.flow_matrix else 0)
+        nf = len(config.state_features)
+        width = nf + (2 * self.num_hosts if config.flow_matrix else 0)
         self._width = width
-        high = np.ones((self.num_ports, width), dtype=np.float32)
+        feature_high = np.ones(nf, dtype=np.float32)
         if "drops" in config.state_features:
-            high[:, config.state_features.index("drops")] = np.inf
-        high = np.concatenate([high.ravel(), np.ones(self.num_hosts, np.float32)])
+            feature_high[config.state_features.index("drops")] = np.inf
+        if config.observation == "hosts":  # H blocks: r_h, then the features' path maxima
+            blocks = np.concatenate([[1.0], feature_high]).astype(np.float32)
+            high = np.tile(blocks, self.num_hosts)
+            self._port_obs = np.zeros((self.num_ports, width), dtype=np.float32)
+        else:
+            port_high = np.ones((self.num_ports, width), dtype=np.float32)
+            port_high[:, :nf] = feature_high
+            high = np.concatenate([port_high.ravel(), np.ones(self.num_hosts, np.float32)])
         self.observation_space = gym.spaces.Box(np.zeros_like(high), high, dtype=np.float32)
         self._obs_high = high
         self._obs = np.zeros(high.shape, dtype=np.float32)
-        self._port_obs = self._obs[: self.num_ports * width].reshape(self.num_ports, width)
+        if config.observation == "ports":
+            self._port_obs = self._obs[: self.num_ports * width].reshape(self.num_ports, width)
+        self._host_ports = np.zeros((self.num_hosts, self.num_ports), dtype=bool)
         self.sim: FluidNetwork | None = None
         self.last_result: StepResult | None = None
 
@@ -237,7 +263,9 @@ class IrokoEnv(gym.Env):
             ports_of_flow = self.routing[:, : topo.num_ports].T  # (P, F)
             self._port_obs[:, nf : nf + h] = ports_of_flow @ np.eye(h)[flows[:, 0]] > 0
             self._port_obs[:, nf + h :] = ports_of_flow @ np.eye(h)[flows[:, 1]] > 0
-        self._obs[-self.num_hosts :] = self.rates_in_force
+        # (H, P): the ports host h's flows cross, for observation="hosts"
+        self._host_ports = (np.eye(self.num_hosts)[src].T @ self.routing[:, : topo.num_ports]) > 0
+        self._show(self.rates_in_force)
         info = dict.fromkeys(INFO_KEYS, 0.0)
         info["interval_s"] = config.interval_s
         return self._obs.copy(), info
@@ -272,6 +300,17 @@ class IrokoEnv(gym.Env):
         rates = self.rates_in_force * np.power(self.config.max_change, y)
         return np.minimum(np.maximum(rates, self._low), 1.0)
 
+    def _show(self, rates: np.ndarray) -> None:
+        """Write the observation of ``rates`` and the port features (``self._port_obs``)."""
+        if self.config.observation == "ports":
+            self._obs[-self.num_hosts :] = rates
+        else:  # host h: r_h, then max over the ports its flows cross of each feature
+            view = self._obs.reshape(self.num_hosts, -1)
+            view[:, 0] = rates
+            crossed = np.where(self._host_ports[:, :, None], self._port_obs[None], 0.0)
+            view[:, 1:] = crossed.max(axis=1) if self.num_ports else 0.0
+        np.minimum(self._obs, self._obs_high, out=self._obs)
+
     # Dynamics --------------------------------------------------------------------------
     def step(self, action):
         if self.sim is None:
@@ -305,8 +344,7 @@ class IrokoEnv(gym.Env):
             else:  # bw_rx: what the opposite link carried into this interface
                 link_tx = np.concatenate([res.port_sent, host_sent])
                 self._port_obs[:, j] = link_tx[topo.reverse[: self.num_ports]] * per_interval
-        self._obs[-self.num_hosts :] = rates
-        np.minimum(self._obs, self._obs_high, out=self._obs)
+        self._show(rates)
 
         # r = Σ_h rx_h/C − ω·(P/H)·Σ_p (q_p/q_max)² − std(a)
         bandwidth = host_sent.sum() * per_interval
