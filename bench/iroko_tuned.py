@@ -5,6 +5,7 @@ runs at equal total env steps (resumable: finished runs are kept).
     .venv/bin/python -m bench.iroko_tuned --study distributions --seeds 3 --steps 60000
     .venv/bin/python -m bench.iroko_tuned --study main --seeds 3
     .venv/bin/python -m bench.iroko_tuned --study decompose --seeds 3
+    .venv/bin/python -m bench.iroko_tuned --study shared --seeds 3
 
 ``distributions``: PPO on the engineered reward in Iroko's own action mode (absolute rates in
 [0.001, 1], finite asymmetric bounds) with each policy of ``agent.params.distribution`` —
@@ -12,6 +13,10 @@ the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
 engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
+``shared``: ``make run`` since the sixth session (``specs/iroko.yaml``: one actor shared by
+every host, on ``observation: hosts``) for the exact gradient, for LR4GPM with r_ψ learning
+every component (metricwrap's default selection) and for PPO on Iroko's engineered reward
+(ω = 1 and 0.25), every method on the same env options and policy.
 ``decompose``: ``make run`` as it was (``specs/iroko_learned.yaml``: r_ψ learns both ν
 components) against
 ``specs/iroko_hybrid.yaml`` (the same metric, throughput written as a mean of per-step
@@ -37,7 +42,7 @@ from bench.compare import (
     run_matrix,
     table,
 )
-from metricwrap.envs.iroko import Controller
+from metricwrap.envs.iroko import AIMDController, Controller
 from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
@@ -51,6 +56,14 @@ DEFAULT_SELECTION = (
     "outer.selection_budget=0.2",
     "outer.selection_reuse=true",
     "outer.candidate_episodes=true",
+)
+RUN_SPEC = "specs/iroko.yaml"  # make run since the sixth session
+# r_ψ learns every component, candidates race within 20 % of the steps (metricwrap's defaults)
+LEARNED_DEFAULT = (
+    "reward.decompose=learned",
+    "outer.candidates=8",
+    "outer.selection_budget=0.2",
+    "outer.selection_reuse=true",
 )
 # the distribution study: the paper's spec with the actor's learning rate of the tuned one
 DIST_BASE = ("train.method=ppo", "agent.params.learning_rate=0.0003")
@@ -110,6 +123,21 @@ def studies() -> dict[str, list[Method]]:
             Method("lr4gpm, auto: throughput exact", HYBRID_SPEC),
             Method("lr4gpm, learned, default selection", MAIN_SPEC, DEFAULT_SELECTION),
         ],
+        # make run's policy (one actor shared by every host on its own view, sixth session)
+        # for each method: the exact gradient (make run), LR4GPM learning r_ψ with
+        # metricwrap's default selection, PPO on Iroko's engineered reward at two ω
+        "shared": [
+            Method("metricwrap, every component exact (make run)", RUN_SPEC),
+            Method("lr4gpm, learned, default selection", RUN_SPEC, LEARNED_DEFAULT),
+            *(
+                Method(
+                    f"ppo (Iroko's engineered reward, ω={w})",
+                    RUN_SPEC,
+                    ("train.method=ppo", f"env.kwargs.omega={w}"),
+                )
+                for w in (1.0, 0.25)
+            ),  # fmt: skip
+        ],
         # the paper takes PPO's best over the engineered reward's queue weight ω; ω = 4 (a
         # heavier queue penalty) is the next value to run
         "omega": [
@@ -151,6 +179,11 @@ def main() -> None:
     else:
         grouped = run_matrix(methods, seeds, steps, out, args.workers)
     refs = constant_rate_scores()
+    if args.study == "shared":  # make run's own metric and protocol, and a closed-loop reference
+        refs = constant_rate_scores(spec_file=RUN_SPEC)
+        refs["AIMD (TCP-like, reads drops and queues)"] = controller_score(
+            RUN_SPEC, AIMDController(), 777
+        )
     plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
     plot_grouped(
         grouped,

@@ -10,16 +10,19 @@
 # component exact, `reward.decompose: auto` learns nothing and the run is PPO on the exact
 # chain-rule gradient of ρ(J) (no random fill, no reward fit, no candidates).
 #
-# The policy (measured in bench/results/iroko_exact_probe.md, fifth session, 3 seeds):
-# - open-loop first: `state_lr_scale: 0` trains the state-independent part of the actor (every
-#   host's rate) and not the weights that read the observation; with them learning at the full
-#   step the policy grew a state dependence that wandered (peaks ≤ 1.38, then falls);
+# The policy (bench/results/iroko_exact_probe.md, sixth session; docs/RESULTS.md):
+# - one actor shared by every host (`shared_actor`, parameter sharing across homogeneous
+#   agents), reading its own block of `observation: hosts` — its rate and the largest backlog
+#   and link loads on its flows' paths — so each host's gradient is averaged over all 16 and
+#   the policy is closed-loop: it backs off where its own paths queue;
 # - it starts at 0.1 of capacity (`init_action`): a clipped Gaussian started at the lowest rate
 #   loses hosts whose every sample is clipped;
-# - σ is scheduled 0.1 → 0.03, and updates are KL-bounded (`target_kl`);
+# - σ is scheduled 0.1 → 0.03, the learning rates decay linearly to 0 over the run
+#   (`lr_anneal_steps`), updates are KL-bounded (`target_kl`), every 256 steps;
 # - γ 0.95 and no bootstrap at the 100-interval time limit (ν is a per-episode sum).
-# The paper's column: specs/iroko_paper.yaml. The previous `make run` (LR4GPM, r_ψ learns both
-# components of the catalog's form): specs/iroko_learned.yaml.
+# The paper's column: specs/iroko_paper.yaml. Earlier `make run`s: specs/iroko_learned.yaml
+# (LR4GPM, r_ψ learns both components of the catalog's form) and the fifth session's
+# open-loop policy (Iroko's port view, one output per host, `state_lr_scale: 0`, 300k steps).
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -28,6 +31,7 @@ env:
     traffic: stag_prob_0_2_3
     interval_s: 0.1
     episode_s: 10.0          # 100 control steps
+    observation: hosts       # per host: its rate, then its paths' largest backlog, bw_rx, bw_tx
   num_envs: 1
   max_episode_steps: 100     # = episode_s / interval_s: the length a mean() decomposes over
 metric:
@@ -49,7 +53,7 @@ agent:
     learning_rate: 0.0003
     critic_learning_rate: 0.0008
     hidden_sizes: [128, 128]
-    num_steps: 1024
+    num_steps: 256
     update_epochs: 5
     minibatch_size: 64
     gamma: 0.95
@@ -63,8 +67,9 @@ agent:
     final_log_std: -3.5          # ... to 0.03 over the first 150k trained transitions
     log_std_steps: 150000
     target_kl: 0.1
+    lr_anneal_steps: 200000      # both learning rates → 0 at train.total_steps
+    shared_actor: true           # one network for every host, on that host's block
     bootstrap_timeouts: false    # the time limit ends the episode ν is summed over
-    state_lr_scale: 0.0          # open-loop: the critic sees the state, the actor's rates don't
 train:
-  total_steps: 300000        # make run: 300k env steps (README quotes its wall time)
+  total_steps: 200000        # make run: 200k env steps (README quotes its wall time)
   eval_every: 25000
