@@ -9,6 +9,7 @@ end of the rollout (critic values, log-probabilities) runs batched in torch.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from itertools import pairwise
 from typing import Any, Literal
 
@@ -220,12 +221,11 @@ class Actor(nn.Module):
         )
 
 
-def shared_forward(net: Any, obs: Any, blocks: int | None, forward: Any = None) -> Any:
-    """``net`` on ``(B, obs_dim)``, or with ``blocks`` = A on each of the A blocks of every row:
-    ``(B·A, k)`` → ``(B·A, o)``, laid out as ``(B, A·o)`` with output j of every block
-    together (the Beta's α of every dimension, then β), as an unshared actor lays them out.
-    Works on torch tensors and on numpy arrays (``forward``: how to run ``net`` on them)."""
-    run = net if forward is None else forward
+def shared_forward(run: Callable[[Any], Any], obs: Any, blocks: int | None) -> Any:
+    """``run(obs)`` on ``(B, obs_dim)``, or with ``blocks`` = A, ``run`` on each of the A blocks
+    of every row: ``(B·A, k)`` → ``(B·A, o)``, laid out as ``(B, A·o)`` with output j of every
+    block together (the Beta's α of every dimension, then β), as an unshared actor lays them
+    out. ``run``: the network on torch tensors, or its numpy forward on arrays."""
     if blocks is None:
         return run(obs)
     rows = obs.shape[0]
@@ -255,7 +255,7 @@ class NumpyActor:
 
     def _forward(self, obs: np.ndarray) -> np.ndarray:
         return shared_forward(
-            self.params, obs, self.blocks, lambda x: numpy_forward(self.params, x, self.activation)
+            lambda x: numpy_forward(self.params, x, self.activation), obs, self.blocks
         )
 
     def _concentrations(self, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
