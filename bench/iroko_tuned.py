@@ -107,6 +107,39 @@ def constant_rate_scores(
     }
 
 
+AIMD = "AIMD (TCP-like, reads drops and queues)"
+# evaluation seeds of the fresh-episode table: the references' 777, `metricwrap eval`'s
+# default 12345, and 2, whose traffic congests a constant 0.2
+FRESH_SEEDS = (777, 12345, 2)
+
+
+def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
+    """Each run's final policy and each reference controller on fresh episodes (5 sets of
+    n_η, make run's protocol) at every seed of ``FRESH_SEEDS``: the traffic draws of one
+    evaluation seed favour some policies, so the comparison is made at three."""
+    from metricwrap.evaluation import evaluate_run
+
+    head = " | ".join(f"seed {seed}" for seed in FRESH_SEEDS)
+    lines = [
+        "Fresh episodes (`metricwrap eval RUN --seed S`; a method's row: the mean over its "
+        "runs, each run's score in brackets; a controller's: its score ± s.e.):",
+        "",
+        f"| policy | {head} | mean over the seeds |",
+        "|---|" + "---:|" * (len(FRESH_SEEDS) + 1),
+    ]
+    for label, runs in grouped.items():
+        scores = [[evaluate_run(r, 5, seed)[1].score for r in runs] for seed in FRESH_SEEDS]
+        cells = [f"{np.mean(v):.3f} ({', '.join(f'{x:.2f}' for x in v)})" for v in scores]
+        lines.append(f"| {label} | {' | '.join(cells)} | {np.mean(scores):.3f} |")
+    controllers = {f"constant rate {r}": ConstantRate(r) for r in (0.2, 0.225, 0.25)}
+    controllers[AIMD] = AIMDController()
+    for name, controller in controllers.items():
+        scores = [controller_score(RUN_SPEC, controller, seed) for seed in FRESH_SEEDS]
+        cells = [f"{v:.3f} ± {se:.3f}" for v, se in scores]
+        lines.append(f"| {name} | {' | '.join(cells)} | {np.mean([v for v, _ in scores]):.3f} |")
+    return lines
+
+
 def studies() -> dict[str, list[Method]]:
     return {
         "distributions": [
@@ -181,9 +214,7 @@ def main() -> None:
     refs = constant_rate_scores()
     if args.study == "shared":  # make run's own metric and protocol, and a closed-loop reference
         refs = constant_rate_scores(spec_file=RUN_SPEC)
-        refs["AIMD (TCP-like, reads drops and queues)"] = controller_score(
-            RUN_SPEC, AIMDController(), 777
-        )
+        refs[AIMD] = controller_score(RUN_SPEC, AIMDController(), 777)
     plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
     plot_grouped(
         grouped,
@@ -214,8 +245,11 @@ def main() -> None:
     ]
     lines += table(grouped, args.last)
     lines += ["", *unfinished] if unfinished else []
-    lines += ["", "| state-independent policy (same protocol) | metric (± s.e.) |", "|---|---:|"]
+    kind = "reference controller" if args.study == "shared" else "state-independent policy"
+    lines += ["", f"| {kind} (same protocol) | metric (± s.e.) |", "|---|---:|"]
     lines += [f"| {k} | {v:.4f} ± {se:.4f} |" for k, (v, se) in refs.items()]
+    if args.study == "shared":
+        lines += ["", *fresh_episode_table(grouped)]
     lines += ["", f"![curves]({plot.name})", ""]
     (ROOT / f"bench/results/iroko_tuned_{args.study}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

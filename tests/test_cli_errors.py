@@ -108,12 +108,24 @@ def test_disk_full_is_one_line(monkeypatch, capsys, tmp_path):
 
 
 def test_an_agent_param_the_env_cannot_take_is_one_message(tmp_path):
-    """init_action outside Iroko's rate bounds, and on CartPole's Discrete actions: exit 2 and
-    one line naming the field, never a traceback."""
+    """init_action outside Iroko's rate bounds and on CartPole's Discrete actions, an env
+    argument Iroko refuses, a shared actor on Discrete actions: exit 2 and one line naming the
+    field, never a traceback."""
     cases = [
         (
             ["specs/iroko.yaml", "--set", "agent.params.init_action=5.0"],
             "error: agent.params.init_action: 5.0 is outside the action bounds [0.001, 1]\n",
+        ),
+        (  # a value the env's own constructor refuses (a ValueError, not a TypeError)
+            ["specs/iroko.yaml", "--set", "env.kwargs.observation=bogus"],
+            "error: env.kwargs: metricwrap/Iroko-v0 rejected its kwargs: IrokoEnv: "
+            "observation='bogus' is invalid: Input should be 'ports' or 'hosts'\n",
+        ),
+        (
+            ["specs/tiny.yaml", "--set", "agent.params.shared_actor=true"],
+            "error: agent.params.shared_actor needs a Box action and an observation of act_dim "
+            "equal blocks (one per action dimension); this env has a Discrete action "
+            "(Discrete(2)) — set shared_actor: false, or give the env a per-dimension view\n",
         ),
         (
             ["specs/tiny.yaml", "--set", "agent.params.init_action=0.0"],

@@ -56,7 +56,7 @@ def make_vector_env(
     cls = gym.vector.SyncVectorEnv if spec.vectorization == "sync" else gym.vector.AsyncVectorEnv
     try:
         envs = cls([thunk] * n, autoreset_mode=autoreset)
-    except TypeError as err:
+    except (TypeError, ValueError) as err:  # an unknown argument, or a value the env refuses
         raise UserError(f"env.kwargs: {spec.id} rejected its kwargs: {err}") from None
     envs.spec = env_spec  # gymnasium leaves a vector env's spec None; errors name the env by it
     return envs
