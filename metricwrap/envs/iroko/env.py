@@ -301,7 +301,8 @@ class IrokoEnv(gym.Env):
         return np.minimum(np.maximum(rates, self._low), 1.0)
 
     def _show(self, rates: np.ndarray) -> None:
-        """Write the observation of ``rates`` and the port features (``self._port_obs``)."""
+        """Write the observation from ``rates`` and the port features in ``self._port_obs``,
+        in the configured view (``observation``), capped at the space's bounds."""
         if self.config.observation == "ports":
             self._obs[-self.num_hosts :] = rates
         else:  # host h: r_h, then max over the ports its flows cross of each feature
