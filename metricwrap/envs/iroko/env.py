@@ -309,7 +309,7 @@ class IrokoEnv(gym.Env):
             view = self._obs.reshape(self.num_hosts, -1)
             view[:, 0] = rates
             crossed = np.where(self._host_ports[:, :, None], self._port_obs[None], 0.0)
-            view[:, 1:] = crossed.max(axis=1) if self.num_ports else 0.0
+            view[:, 1:] = crossed.max(axis=1)
         np.minimum(self._obs, self._obs_high, out=self._obs)
 
     # Dynamics --------------------------------------------------------------------------
