@@ -15,8 +15,10 @@ engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies sco
 the same protocol beside them.
 ``shared``: ``make run`` since the sixth session (``specs/iroko.yaml``: one actor shared by
 every host, on ``observation: hosts``) for the exact gradient, for LR4GPM with r_ψ learning
-every component (metricwrap's default selection) and for PPO on Iroko's engineered reward
-(ω = 1 and 0.25), every method on the same env options and policy.
+every component (metricwrap's default selection), for LR4GPM on the catalog's form of the
+metric (``reward.decompose: auto``: throughput exact, r_ψ learns the delay) and for PPO on
+Iroko's engineered reward (ω = 1 and 0.25), every method on the same env options and policy;
+fresh episodes of every run scored on make run's form of the metric.
 ``decompose``: ``make run`` as it was (``specs/iroko_learned.yaml``: r_ψ learns both ν
 components) against
 ``specs/iroko_hybrid.yaml`` (the same metric, throughput written as a mean of per-step
@@ -64,6 +66,14 @@ LEARNED_DEFAULT = (
     "outer.candidates=8",
     "outer.selection_budget=0.2",
     "outer.selection_reuse=true",
+)
+# the catalog's form of the metric (the delay a ratio of sums, which does not decompose):
+# reward.decompose auto makes the throughput exact and r_ψ learns the delay (item 4)
+HYBRID_METRIC = (
+    'metric.components={throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)", '
+    'delay: "1000 * sum(info.delay_bytes) / max(sum(info.bytes_delivered), 1)"}',
+    "metric.aggregator=log(throughput) - delta * log(delay)",
+    *LEARNED_DEFAULT[1:],
 )
 # the distribution study: the paper's spec with the actor's learning rate of the tuned one
 DIST_BASE = ("train.method=ppo", "agent.params.learning_rate=0.0003")
@@ -128,7 +138,10 @@ def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
         "|---|" + "---:|" * (len(FRESH_SEEDS) + 1),
     ]
     for label, runs in grouped.items():
-        scores = [[evaluate_run(r, 5, seed)[1].score for r in runs] for seed in FRESH_SEEDS]
+        scores = [  # on make run's form of the metric, whichever form a run trained on
+            [evaluate_run(r, 5, seed, ROOT / RUN_SPEC)[1].score for r in runs]
+            for seed in FRESH_SEEDS
+        ]
         cells = [f"{np.mean(v):.3f} ({', '.join(f'{x:.2f}' for x in v)})" for v in scores]
         lines.append(f"| {label} | {' | '.join(cells)} | {np.mean(scores):.3f} |")
     controllers = {f"constant rate {r}": ConstantRate(r) for r in (0.2, 0.225, 0.25)}
@@ -162,6 +175,7 @@ def studies() -> dict[str, list[Method]]:
         "shared": [
             Method("metricwrap, every component exact (make run)", RUN_SPEC),
             Method("lr4gpm, learned, default selection", RUN_SPEC, LEARNED_DEFAULT),
+            Method("lr4gpm, auto: throughput exact, delay learned", RUN_SPEC, HYBRID_METRIC),
             *(
                 Method(
                     f"ppo (Iroko's engineered reward, ω={w})",
