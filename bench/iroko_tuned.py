@@ -31,6 +31,7 @@ Results: ``bench/results/iroko_tuned_<study>.md``; runs under ``bench/runs/iroko
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -123,6 +124,13 @@ AIMD = "AIMD (TCP-like, reads drops and queues)"
 FRESH_SEEDS = (777, 12345, 2)
 
 
+def scorer(run: Path) -> Path | None:
+    """make run's spec where ``run`` trained on another form of its metric (scored on make
+    run's form then), else None (the run's own metric, which is make run's)."""
+    mine = load_spec(run / "spec.yaml").metric
+    return None if mine == load_spec(ROOT / RUN_SPEC).metric else ROOT / RUN_SPEC
+
+
 def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
     """Each run's final policy and each reference controller on fresh episodes (5 sets of
     n_η, make run's protocol) at every seed of ``FRESH_SEEDS``: the traffic draws of one
@@ -138,9 +146,8 @@ def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
         "|---|" + "---:|" * (len(FRESH_SEEDS) + 1),
     ]
     for label, runs in grouped.items():
-        scores = [  # on make run's form of the metric, whichever form a run trained on
-            [evaluate_run(r, 5, seed, ROOT / RUN_SPEC)[1].score for r in runs]
-            for seed in FRESH_SEEDS
+        scores = [
+            [evaluate_run(r, 5, seed, scorer(r))[1].score for r in runs] for seed in FRESH_SEEDS
         ]
         cells = [f"{np.mean(v):.3f} ({', '.join(f'{x:.2f}' for x in v)})" for v in scores]
         lines.append(f"| {label} | {' | '.join(cells)} | {np.mean(scores):.3f} |")
