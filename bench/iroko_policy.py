@@ -15,27 +15,22 @@ from pathlib import Path
 import numpy as np
 
 from metricwrap.envs.iroko import IrokoEnv
+from metricwrap.evaluation import load_run_agent
 from metricwrap.loader import load_spec
 from metricwrap.plan import Plan
-from metricwrap.seeding import AGENT, derive_seed
-from metricwrap.train import checkpoint
 
 WARM_UP = 10  # intervals left out at the start of each episode
 
 
 def rollout(run: Path, episodes: int) -> dict[str, np.ndarray]:
-    """Per host-step: rate, its paths' largest backlog and bw_tx (``observation: hosts``
-    runs; the port view's maxima otherwise), and the host's number of flows."""
+    """Per host-step: rate, and its paths' largest backlog and bw_tx (read from a second env
+    with the hosts view, fed the same actions)."""
     plan = Plan.of(load_spec(run / "spec.yaml"))
     env = IrokoEnv(**plan.spec.env.kwargs)
-    agent = plan.backend.create(
-        env.observation_space, env.action_space, plan.reward_dim, plan.agent_config,
-        derive_seed(plan.spec.train.seed, AGENT),
-    )  # fmt: skip
-    agent.load_state_dict(checkpoint.load(run / "policy.pt")["agent"])
+    agent = load_run_agent(run, plan, env.observation_space, env.action_space)
     hosts = IrokoEnv(**{**plan.spec.env.kwargs, "observation": "hosts", "flow_matrix": False})
     features = list(env.config.state_features)
-    out: dict[str, list] = {"rate": [], "backlog": [], "bw_tx": [], "flows": []}
+    out: dict[str, list] = {"rate": [], "backlog": [], "bw_tx": []}
     for episode in range(episodes):
         obs, _ = env.reset(seed=100 + episode)
         view, _ = hosts.reset(seed=100 + episode)
@@ -49,7 +44,6 @@ def rollout(run: Path, episodes: int) -> dict[str, np.ndarray]:
                     out[name].append(
                         blocks[:, column] if column else np.full(env.num_hosts, np.nan)
                     )
-                out["flows"].append(env.host_num_flows.copy())
             obs, *_ = env.step(action)
             view, *_ = hosts.step(action)
     return {key: np.asarray(value).ravel() for key, value in out.items()}

@@ -124,11 +124,10 @@ AIMD = "AIMD (TCP-like, reads drops and queues)"
 FRESH_SEEDS = (777, 12345, 2)
 
 
-def scorer(run: Path) -> Path | None:
-    """make run's spec where ``run`` trained on another form of its metric (scored on make
-    run's form then), else None (the run's own metric, which is make run's)."""
-    mine = load_spec(run / "spec.yaml").metric
-    return None if mine == load_spec(ROOT / RUN_SPEC).metric else ROOT / RUN_SPEC
+def scorer(run: Path, reference: object) -> Path | None:
+    """make run's spec where ``run`` trained on another form of its metric than ``reference``
+    (make run's metric spec; the run is scored on make run's form then), else None (its own)."""
+    return None if load_spec(run / "spec.yaml").metric == reference else ROOT / RUN_SPEC
 
 
 def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
@@ -145,9 +144,12 @@ def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
         f"| policy | {head} | mean over the seeds |",
         "|---|" + "---:|" * (len(FRESH_SEEDS) + 1),
     ]
+    reference = load_spec(ROOT / RUN_SPEC).metric
     for label, runs in grouped.items():
+        metric_specs = [scorer(r, reference) for r in runs]
         scores = [
-            [evaluate_run(r, 5, seed, scorer(r))[1].score for r in runs] for seed in FRESH_SEEDS
+            [evaluate_run(r, 5, seed, m)[1].score for r, m in zip(runs, metric_specs)]
+            for seed in FRESH_SEEDS
         ]
         cells = [f"{np.mean(v):.3f} ({', '.join(f'{x:.2f}' for x in v)})" for v in scores]
         lines.append(f"| {label} | {' | '.join(cells)} | {np.mean(scores):.3f} |")

@@ -163,8 +163,6 @@ def evaluate_run(
     """
     from .loader import load_spec
     from .plan import Plan
-    from .seeding import AGENT, derive_seed
-    from .train import checkpoint
 
     run = Path(run)
     spec_file = run / "spec.yaml"
@@ -182,19 +180,32 @@ def evaluate_run(
                 f"{', '.join('env.' + k for k in differ)}; a metric compares policies only on "
                 "the env they were trained on"
             )
-    source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
-    if not source.exists():
-        raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
     runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), scorer.metric.info_keys)
     try:
-        agent = plan.backend.create(
-            runner.single_observation_space,
-            runner.single_action_space,
-            plan.reward_dim,
-            plan.agent_config,
-            derive_seed(plan.spec.train.seed, AGENT),
+        agent = load_run_agent(
+            run, plan, runner.single_observation_space, runner.single_action_space
         )
-        agent.load_state_dict(checkpoint.load(source)["agent"])
         return scorer, evaluate(agent, runner, scorer.metric, sets, "eval", seed)
     finally:
         runner.envs.close()
+
+
+def load_run_agent(run: str | Path, plan: Any, observation_space: Any, action_space: Any) -> Any:
+    """RUN's final policy (or its last checkpoint) as an agent of ``plan``'s backend, for the
+    given single-env spaces."""
+    from .seeding import AGENT, derive_seed
+    from .train import checkpoint
+
+    run = Path(run)
+    source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
+    if not source.exists():
+        raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
+    agent = plan.backend.create(
+        observation_space,
+        action_space,
+        plan.reward_dim,
+        plan.agent_config,
+        derive_seed(plan.spec.train.seed, AGENT),
+    )
+    agent.load_state_dict(checkpoint.load(source)["agent"])
+    return agent
