@@ -3,6 +3,13 @@ reward, PPO on two engineered rewards (ours, in the competition teams' style), `
 and `reinforce`, at equal total env steps (every step counted).
 
     .venv/bin/python -m bench.driving_compare --seeds 3 --steps 100000
+    .venv/bin/python -m bench.driving_compare --study defaults --seeds 3 --steps 300000
+
+``--study paper`` (the default) is the paper's LR4GPM (`specs/driving.yaml`: every component
+learned, n_η fresh episodes per candidate); ``--study defaults`` is metricwrap's LR4GPM
+(`specs/driving_hybrid.yaml`: time and distance exact, safe and lane learned, the candidates
+raced within 20 % of the steps) against the same baselines, in its own run folder and results
+file.
 """
 
 from __future__ import annotations
@@ -17,23 +24,35 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=100_000)
-    ap.add_argument("--out", type=Path, default=ROOT / "bench/runs/driving")
+    ap.add_argument("--study", choices=["paper", "defaults"], default="paper")
+    ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    methods = [
-        Method("lr4gpm", "specs/driving.yaml"),
-        Method("ppo_default_reward", "specs/driving_default_reward.yaml"),
+    baselines = [
         Method("ppo_rg1", "specs/driving_rg1.yaml"),
         Method("ppo_rg2", "specs/driving_rg2.yaml"),
         Method("single_reward", "specs/driving.yaml", ("train.method=single_reward",)),
         Method("reinforce", "specs/driving.yaml", ("train.method=reinforce",)),
     ]
-    grouped = run_matrix(methods, list(range(args.seeds)), args.steps, args.out, args.workers)
-    plot = ROOT / "bench/results/driving_comparison.png"
+    if args.study == "paper":
+        methods = [
+            Method("lr4gpm", "specs/driving.yaml"),
+            Method("ppo_default_reward", "specs/driving_default_reward.yaml"),
+            *baselines,
+        ]
+        out, stem = ROOT / "bench/runs/driving", "driving_comparison"
+    else:
+        methods = [Method("lr4gpm_hybrid", "specs/driving_hybrid.yaml"), *baselines]
+        out, stem = ROOT / f"bench/runs/driving-{args.steps // 1000}k", "driving_defaults"
+    seeds = list(range(args.seeds))
+    grouped = run_matrix(methods, seeds, args.steps, args.out or out, args.workers)
+    plot = ROOT / f"bench/results/{stem}.png"
     plot_grouped(grouped, plot, "Driving loop: DAI-2020 score")
+    study = "" if args.study == "paper" else f" --study {args.study}"
     lines = header(
         "Driving loop: LR4GPM vs engineered-reward PPO vs single reward vs REINFORCE",
-        f".venv/bin/python -m bench.driving_compare --seeds {args.seeds} --steps {args.steps}",
+        f".venv/bin/python -m bench.driving_compare{study} --seeds {args.seeds} "
+        f"--steps {args.steps}",
     )
     lines += [
         "Metric: 0.4·A·(1 − B/B_max) + 0.1·(1 − C/W_road) + 0.5·D/L_route over sets of "
@@ -44,7 +63,7 @@ def main() -> None:
     ]
     lines += table(grouped)
     lines += ["", f"![curves]({plot.name})", ""]
-    (ROOT / "bench/results/driving_comparison.md").write_text("\n".join(lines) + "\n")
+    (ROOT / f"bench/results/{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
