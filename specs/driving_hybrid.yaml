@@ -2,7 +2,7 @@
 # the same DAI-2020 score, with the distance written as a sum of per-step increments,
 # 100 · sum(info.progress_delta / info.route_length) (in % of the route) — equal to 100 · the catalog's
 # last(info.progress) / last(info.route_length), because the env's progress is the running sum
-# of its progress_delta and route_length is fixed per env (tests/envs/test_driving_hybrid_spec.py)
+# of its progress_delta and route_length is fixed per env (tests/envs/test_driving.py)
 # — so that it decomposes: its per-step reward is exact, as time = length() is (r_t = 1), and
 # r_ψ learns only safe and lane (a product of indicators and a mean over episodes of varying
 # length, which do not). `metricwrap check specs/driving_hybrid.yaml` prints the split.

@@ -373,3 +373,41 @@ def test_missing_highway_env_raises_an_import_error_naming_the_extra():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "pip install 'metricwrap[driving]'" in out.stdout
+
+
+def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving):
+    """specs/driving_hybrid.yaml writes the distance as 100 · Σ progress_delta / route_length so
+    that it decomposes: on whole episodes (a lap, a crash into traffic, random ones) its ν is
+    the catalog's, the distance in % of the route, and its ρ is the catalog's to rounding."""
+    from metricwrap.data.runner import EnvRunner, StepCounter
+    from metricwrap.envs import make_vector_env
+    from metricwrap.evaluation import RandomPolicy, _SingleObsPolicy, collect_episodes
+    from metricwrap.loader import load_spec
+    from metricwrap.plan import Plan
+    from metricwrap.reward.exact import decompositions
+
+    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving", "driving_hybrid"))
+    assert paper.spec.env == hybrid.spec.env
+    runner = EnvRunner(make_vector_env(hybrid.spec.env, num_envs=1), StepCounter(), None)
+    try:
+        episodes = [
+            *collect_episodes(_SingleObsPolicy(lambda o: follow(o, 5.0)), runner, 2, "eval", 3),
+            *collect_episodes(_SingleObsPolicy(follow), runner, 2, "eval", seed=3),  # crashes
+            *collect_episodes(RandomPolicy(runner), runner, 6, "random", seed=5),
+        ]
+    finally:
+        runner.envs.close()
+    a = np.stack([paper.metric.nu(t.fields) for t in episodes])
+    b = np.stack([hybrid.metric.nu(t.fields) for t in episodes])
+    assert paper.metric.names == hybrid.metric.names == ["safe", "time", "lane", "distance"]
+    assert a[:2, 0].tolist() == [1.0, 1.0] and a[2:, 0].max() == 0.0  # laps, then crashes
+    assert min(t.length for t in episodes[:2]) > 300
+    np.testing.assert_array_equal(b[:, :3], a[:, :3])
+    np.testing.assert_allclose(b[:, 3], 100 * a[:, 3], rtol=1e-9)
+    np.testing.assert_allclose(hybrid.metric.rho(b), paper.metric.rho(a), rtol=1e-9)
+    np.testing.assert_allclose(
+        hybrid.metric.rho(b.reshape(2, 5, 4).mean(1)), paper.metric.rho(a.reshape(2, 5, 4).mean(1))
+    )
+    split = [d.decomposes for d in decompositions(hybrid.metric, hybrid.spec.env.max_episode_steps)]
+    assert split == [False, True, False, True]  # time and distance exact, safe and lane learned
+    assert hybrid.spec.reward.decompose == "auto" and paper.spec.reward.decompose == "learned"
