@@ -95,6 +95,31 @@ def test_fit_logs_the_rrd_term_and_adds_it_to_the_loss(family, expected):
     assert stats.as_dict()["reward/rrd"] == stats.rrd
 
 
+def test_rrd_beside_exact_components_decomposes_only_the_learned_ones():
+    # ν = (a exact, b learned): r_ψ has one output, pinned to ν_b = 10, 4 (not to ν_a, and not
+    # refused as D' = 1 of D = 2 was): the same R_ψ = 3.25, 5 and s = 3 as above
+    from metricwrap.reward.exact import ExactTerms, decompositions
+
+    metric = Metric(
+        MetricSpec(components={"a": "sum(reward)", "b": "max(reward)"}, aggregator="a + b", set_size=2)
+    )
+    exact = ExactTerms(metric, decompositions(metric, None), None, gamma=0.5)
+    assert (exact.index, exact.learned) == ([0], [1])
+    spec = RewardSpec(
+        hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-6, fit_loss="rrd",
+        rrd={"subsequence": 8, "weight": 0.5},
+    )  # fmt: skip
+    learner = RewardLearner(1, 1, metric, spec, gamma=0.5, dim=1, exact=exact)
+    with torch.no_grad():
+        learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+        learner.net.body[0].bias.zero_()
+    buf = TrajectoryBuffer(4)
+    buf.add(traj([1.0, 2.0, 3.0, 4.0], [-7.0, 10.0]))
+    buf.add(traj([2.0, 6.0], [100.0, 4.0]))
+    stats = learner.fit(buf, np.random.default_rng(0), batch_sets=3, extra_sets=0)
+    assert stats.rrd == pytest.approx((5.0625 + 1 / 9) / 2, rel=1e-6)
+
+
 def test_subsequence_draw_is_uniform_sized_and_seeded():
     lengths = np.array([5, 2, 7])
     a, scale = subsequence_mask(lengths, 3, np.random.default_rng(7))

@@ -107,8 +107,11 @@ class RewardLearner:
         self.optimizer = torch.optim.Adam(params, lr=spec.learning_rate)
         self._numpy: NumpyReward | None = None  # numpy copy of `rewards`, made on demand
         self.fitted_added = 0  # 𝔅's count of additions at the last fit
-        if spec.fit_loss == "rrd" and self.dim not in (1, metric.dim):  # the loader says so
-            raise ValueError(f"RRD needs D' = D ({metric.dim}) or D' = 1, got D' = {self.dim}")
+        # RRD's targets: each learned output decomposes its own ν component (D′ = D, or the
+        # D − k learned ones beside k exact components), or one scalar reward ρ(ν) (D′ = 1)
+        rrd_dims = (1, metric.dim) if exact is None else (exact.learned_dim,)
+        if spec.fit_loss == "rrd" and self.dim not in rrd_dims:  # the loader says so
+            raise ValueError(f"RRD needs D' in {rrd_dims}, got D' = {self.dim}")
 
     def observe(self, obs: torch.Tensor, action: torch.Tensor) -> None:
         self.net.observe(obs, action)
