@@ -25,6 +25,12 @@ metric:
   set_size: 5                  # n_η (the paper: 20; every candidate evaluation costs n_η episodes)
 reward:
   decompose: auto              # time and distance exact, r_ψ learns safe and lane
+  aggregator: {family: known_form}   # ρ̂ = ρ(a ⊙ y + b): the declared ρ, not a polynomial — over
+                               # episodes time and distance are nearly collinear (distance ≈
+                               # speed · time), and a fitted polynomial put their weights where
+                               # crashing sooner paid: 0.33 → 0.12 in 100k steps (RESULTS)
+  fit_loss: rrd                # each learned output pinned to its own ν component, episode by
+                               # episode (randomized return decomposition), so that ρ reads it
   hidden_sizes: [256, 256]     # NET_r
   learning_rate: 0.0051        # l_r
   updates: 50                  # H
