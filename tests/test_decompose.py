@@ -251,9 +251,20 @@ def test_describe_names_each_component():
         "  peak: learned — max() over time has no per-step reward",
         "  note: upright: ν is a sum but the agent discounts its rewards with γ = 0.99 "
         "(reward.gamma, else the agent's gamma)",
+        "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's returns, so "
+        "∇ρ̂ on the exact components is fitted, not ρ's: where they move together over "
+        "episodes (time and distance of a drive) the fit cannot split their weights; "
+        "reward.aggregator.family: known_form keeps the declared ρ (specs/driving_hybrid.yaml)",
         "  warning: upright divide by L = 20, but episodes here lasted 17 steps: a run stops at "
         "such an episode (set reward.decompose: learned)",
     ]
+
+
+def test_describe_says_nothing_of_a_polynomial_under_the_declared_rho():
+    text = TWO.replace("reward: {", "reward: {aggregator: {family: known_form}, ")
+    lines = describe(Plan.of(load_spec_text(text)), [20, 20])
+    assert lines[0].endswith("r_ψ learns the other 1")
+    assert not [line for line in lines if "polynomial" in line]
 
 
 def test_describe_warns_where_exact_rewards_differ_a_hundredfold_in_scale():

@@ -233,7 +233,8 @@ def describe(
 ) -> list[str]:
     """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
     per-step reward or why it has none; the discount mismatches; ``lengths``, the episode
-    lengths check saw, against a mean's fixed L; and, from ``nu_means`` (ν's mean over those
+    lengths check saw, against a mean's fixed L; the fitted polynomial ρ̂ beside exact
+    components; and, from ``nu_means`` (ν's mean over those
     episodes), exact components whose per-step rewards differ by more than 100× in scale.
 
     Example:
@@ -292,6 +293,14 @@ def describe(
             out.append(f"  {name}: learned — {d.reason}")
     if applied:
         out += [f"  note: {n}" for n in plan.exact.notes()]
+        if plan.exact.learns and spec.reward.aggregator.family == "polynomial":
+            out.append(
+                "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's "
+                "returns, so ∇ρ̂ on the exact components is fitted, not ρ's: where they move "
+                "together over episodes (time and distance of a drive) the fit cannot split "
+                "their weights; reward.aggregator.family: known_form keeps the declared ρ "
+                "(specs/driving_hybrid.yaml)"
+            )
         if nu_means is not None and lengths:
             out += _scale_warning(metric.names, parts, nu_means, float(np.mean(lengths)))
         means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
