@@ -17,7 +17,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
+from bench.reproduce import shares
 
 
 def main() -> None:
@@ -62,9 +65,25 @@ def main() -> None:
         "",
     ]
     lines += table(grouped)
-    lines += ["", f"![curves]({plot.name})", ""]
+    lines += ["", "The mean of each run's last three evaluations (the curves are noisy):", ""]
+    lines += table(grouped, last=3)
+    lines += ["", *step_shares(grouped), "", f"![curves]({plot.name})", ""]
     (ROOT / f"bench/results/{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+def step_shares(grouped: dict[str, list[Path]]) -> list[str]:
+    """Where each LR4GPM-family run's env steps went: the random fill and the selection
+    (candidate rollouts and evaluations), and how much of the selection also trained."""
+    lines = [
+        "| method | random fill | selection | of which reused for training |",
+        "|---|---:|---:|---:|",
+    ]
+    for label, runs in grouped.items():
+        fill, select, reused = (np.mean(v) for v in zip(*(shares(r) for r in runs)))
+        if fill or select:
+            lines.append(f"| {label} | {fill:.1%} | {select:.1%} | {reused:.1%} |")
+    return lines
 
 
 if __name__ == "__main__":
