@@ -16,8 +16,9 @@ is, in expectation over I, the return-decomposition regression plus the variance
 estimate (R̂ is unbiased: E_I[(y − R̂)²] = (y − R_ψ(η))² + Var_I R̂), a regulariser against
 per-step rewards that swing within a trajectory.
 
-The targets are the trajectory's own ν (D′ = D: component d of r_ψ decomposes ν_d), or its
-score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own units for
+The targets are the trajectory's own ν (D′ = D: component d of r_ψ decomposes ν_d; beside k
+exact components of ``reward.decompose: auto``, D′ = D − k and y is ν's learned components), or
+its score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own units for
 either ρ̂ family (standardising them for the polynomial ρ̂, whose input starts in standardised
 units, measured worse on Hopper: bench/results/reward_fit_hopper.md); s_d is the spread of y_d
 over 𝔅 (floored like σ of the set scores) so that L_RRD is scale-free.
