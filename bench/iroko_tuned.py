@@ -180,11 +180,17 @@ def studies() -> dict[str, list[Method]]:
         ],
         # make run's policy (one actor shared by every host on its own view, sixth session)
         # for each method: the exact gradient (make run), LR4GPM learning r_ψ with
-        # metricwrap's default selection, PPO on Iroko's engineered reward at two ω
+        # metricwrap's default selection, the hybrid reward under a fitted polynomial ρ̂ and
+        # under the declared ρ (seventh session), PPO on Iroko's engineered reward at two ω
         "shared": [
             Method("metricwrap, every component exact (make run)", RUN_SPEC),
             Method("lr4gpm, learned, default selection", RUN_SPEC, LEARNED_DEFAULT),
             Method("lr4gpm, auto: throughput exact, delay learned", RUN_SPEC, HYBRID_METRIC),
+            Method(
+                "lr4gpm, auto, ρ̂ of the declared ρ (known form, RRD)",
+                RUN_SPEC,
+                (*HYBRID_METRIC, "reward.aggregator.family=known_form", "reward.fit_loss=rrd"),
+            ),
             *(
                 Method(
                     f"ppo (Iroko's engineered reward, ω={w})",
