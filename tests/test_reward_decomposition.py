@@ -10,7 +10,7 @@ import torch
 
 from metricwrap.data.replay import TrajectoryBuffer
 from metricwrap.data.trajectory import Trajectory
-from metricwrap.errors import SpecError
+from metricwrap.errors import RunError, SpecError
 from metricwrap.loader import load_spec_text
 from metricwrap.metrics import Metric
 from metricwrap.reward import RewardLearner
@@ -101,7 +101,9 @@ def test_rrd_beside_exact_components_decomposes_only_the_learned_ones():
     from metricwrap.reward.exact import ExactTerms, decompositions
 
     metric = Metric(
-        MetricSpec(components={"a": "sum(reward)", "b": "max(reward)"}, aggregator="a + b", set_size=2)
+        MetricSpec(
+            components={"a": "sum(reward)", "b": "max(reward)"}, aggregator="a + b", set_size=2
+        )
     )
     exact = ExactTerms(metric, decompositions(metric, None), None, gamma=0.5)
     assert (exact.index, exact.learned) == ([0], [1])
@@ -118,6 +120,40 @@ def test_rrd_beside_exact_components_decomposes_only_the_learned_ones():
     buf.add(traj([2.0, 6.0], [100.0, 4.0]))
     stats = learner.fit(buf, np.random.default_rng(0), batch_sets=3, extra_sets=0)
     assert stats.rrd == pytest.approx((5.0625 + 1 / 9) / 2, rel=1e-6)
+
+
+def test_known_form_starts_inside_rhos_domain(monkeypatch):
+    """ρ = log(ret): with r_ψ = s on negative states R_ψ < 0 and ρ(a·R̄ + b) is NaN at the
+    identity start; the first fit moves b to mean ν − mean R_ψ (ν = 3, 5: b = 4 − R̄), and the
+    loss is finite. Where ρ is finite at the identity, b stays 0 until the optimizer moves it."""
+    metric = Metric(
+        MetricSpec(components={"ret": "sum(reward)"}, aggregator="log(ret)", set_size=2)
+    )
+    spec = RewardSpec(
+        hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-9,
+        aggregator={"family": "known_form"},
+    )  # fmt: skip
+
+    def fitted(states):
+        learner = RewardLearner(1, 1, metric, spec, gamma=0.5)
+        with torch.no_grad():
+            learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
+            learner.net.body[0].bias.zero_()
+        buf = TrajectoryBuffer(4)
+        buf.add(traj(states[0], [3.0]))
+        buf.add(traj(states[1], [5.0]))
+        stats = learner.fit(buf, np.random.default_rng(0), batch_sets=2, extra_sets=0)
+        return learner.rho_hat.b.item(), stats
+
+    # R_A = −1 − 0.5·2 = −2, R_B = −4: R̄ = −3, b = 4 − (−3) = 7
+    b, stats = fitted([[-1.0, -2.0], [-4.0]])
+    assert b == pytest.approx(7.0, abs=1e-6) and np.isfinite(stats.loss)
+    b, _ = fitted([[1.0, 2.0], [4.0]])  # R̄ = 3 > 0: ρ is finite, no anchoring
+    assert b == pytest.approx(0.0, abs=1e-6)
+    # should ρ̂ leave the domain all the same, the run stops naming the field and the fix
+    monkeypatch.setattr(RewardLearner, "_anchor_known_form", lambda self, buffer: None)
+    with pytest.raises(RunError, match="reward.aggregator: the known form .* left ρ's domain"):
+        fitted([[-1.0, -2.0], [-4.0]])
 
 
 def test_subsequence_draw_is_uniform_sized_and_seeded():

@@ -178,6 +178,8 @@ class RewardLearner:
         self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int, extra_sets: int
     ) -> FitStats:
         """H gradient steps on the reward loss; then soft-update the target."""
+        if self.fitted_added == 0 and isinstance(self.rho_hat, KnownFormRhoHat):
+            self._anchor_known_form(buffer)
         spread = metric_spread(buffer, self.metric, rng)
         set_scale(self.rho_hat, *spread)
         sigma = spread[1]
@@ -210,6 +212,12 @@ class RewardLearner:
                 y = torch.as_tensor(y_all[unique], dtype=torch.float32)
                 rrd_term = decomposition.rrd_loss(rows, batch.row_traj, mask, scale, y, s)
                 loss = loss + self.spec.rrd.weight * rrd_term
+            if not torch.isfinite(pred).all() and isinstance(self.rho_hat, KnownFormRhoHat):
+                raise RunError(
+                    "reward.aggregator: the known form ρ(a ⊙ y + b) left ρ's domain (ρ̂ is not "
+                    "finite on a set of 𝔅, e.g. a log of a learned return ≤ 0); use "
+                    "reward.aggregator.family: polynomial, or lower reward.learning_rate"
+                )
             if not torch.isfinite(loss):
                 raise RunError(
                     f"the reward network diverged (reward loss {loss.item()}); "
@@ -229,6 +237,25 @@ class RewardLearner:
         self._numpy = None
         means = np.mean(np.array(stats), axis=0).tolist()
         return FitStats(*means[:5], heldout=heldout, rrd=means[5] if rrd else None)
+
+    @torch.no_grad()
+    def _anchor_known_form(self, buffer: TrajectoryBuffer) -> None:
+        """Start ρ̂ = ρ(a ⊙ y + b) inside ρ's domain. Its identity start (a = 1, b = 0) reads
+        the untrained R_ψ as ν; where ρ is not finite at their mean over 𝔅 (a log of a return
+        ≤ 0), the learned components' b is set to
+
+            b = mean_𝔅 ν − mean_𝔅 R_ψ,
+
+        so that ρ̂ reads ν's mean at the start, where ρ is finite (the set scores are). Once,
+        before the first fit; where ρ is finite at the identity nothing changes."""
+        every = np.arange(len(buffer))[None, :]
+        batch = buffer.gather(every, self.gamma)
+        y = self.learned_returns(batch)[batch.sets].mean(dim=1)
+        if torch.isfinite(self.rho_hat(self._rho_input(y, batch))).all():
+            return
+        learned = list(range(self.dim)) if self.exact is None else self.exact.learned
+        nu = torch.as_tensor(buffer.nus[every[0]].mean(axis=0)[learned], dtype=y.dtype)
+        self.rho_hat.b[learned] = nu - self.rho_hat.a[learned] * y[0]
 
     @torch.no_grad()
     def rewards(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
