@@ -30,6 +30,12 @@ def main() -> None:
     ap.add_argument("--study", choices=["paper", "defaults"], default="paper")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--only",
+        default=None,
+        help="comma-separated method labels to run (the table still lists every method with a "
+        "finished run in the folder, with its seed count)",
+    )
     args = ap.parse_args()
     baselines = [
         Method("ppo_rg1", "specs/driving_rg1.yaml"),
@@ -47,11 +53,19 @@ def main() -> None:
     else:
         methods = [Method("lr4gpm_hybrid", "specs/driving_hybrid.yaml"), *baselines]
         out, stem = ROOT / f"bench/runs/driving-{args.steps // 1000}k", "driving_defaults"
-    seeds = list(range(args.seeds))
-    grouped = run_matrix(methods, seeds, args.steps, args.out or out, args.workers)
+    seeds, out = list(range(args.seeds)), args.out or out
+    chosen = [m for m in methods if args.only is None or m.label in args.only.split(",")]
+    run_matrix(chosen, seeds, args.steps, out, args.workers)
+    finished = {m.label: [out / m.label / f"seed{s}" for s in seeds] for m in methods}
+    grouped = {
+        label: done
+        for label, runs in finished.items()
+        if (done := [r for r in runs if (r / "policy.pt").exists()])
+    }
     plot = ROOT / f"bench/results/{stem}.png"
     plot_grouped(grouped, plot, "Driving loop: DAI-2020 score")
     study = "" if args.study == "paper" else f" --study {args.study}"
+    study += f" --only {args.only}" if args.only else ""
     lines = header(
         "Driving loop: LR4GPM vs engineered-reward PPO vs single reward vs REINFORCE",
         f".venv/bin/python -m bench.driving_compare{study} --seeds {args.seeds} "
