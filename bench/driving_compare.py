@@ -36,6 +36,7 @@ def main() -> None:
         help="comma-separated method labels to run (the table still lists every method with a "
         "finished run in the folder, with its seed count)",
     )
+    ap.add_argument("--aggregate", action="store_true", help="only tabulate the runs there")
     args = ap.parse_args()
     baselines = [
         Method("ppo_rg1", "specs/driving_rg1.yaml"),
@@ -55,6 +56,7 @@ def main() -> None:
         out, stem = ROOT / f"bench/runs/driving-{args.steps // 1000}k", "driving_defaults"
     seeds, out = list(range(args.seeds)), args.out or out
     chosen = [m for m in methods if args.only is None or m.label in args.only.split(",")]
+    chosen = [] if args.aggregate else chosen
     run_matrix(chosen, seeds, args.steps, out, args.workers)
     finished = {m.label: [out / m.label / f"seed{s}" for s in seeds] for m in methods}
     grouped = {
@@ -66,6 +68,7 @@ def main() -> None:
     plot_grouped(grouped, plot, "Driving loop: DAI-2020 score")
     study = "" if args.study == "paper" else f" --study {args.study}"
     study += f" --only {args.only}" if args.only else ""
+    study += " --aggregate" if args.aggregate else ""
     lines = header(
         "Driving loop: LR4GPM vs engineered-reward PPO vs single reward vs REINFORCE",
         f".venv/bin/python -m bench.driving_compare{study} --seeds {args.seeds} "
