@@ -32,9 +32,9 @@ def ret_metric(set_size=2):
     )
 
 
-def linear_learner(spec: RewardSpec, gamma=0.5) -> RewardLearner:
+def linear_learner(spec: RewardSpec, gamma=0.5, metric=None, **kwargs) -> RewardLearner:
     """r_ψ(s, a) = s exactly: no hidden layer, unit weight on s, no input statistics."""
-    learner = RewardLearner(1, 1, ret_metric(), spec, gamma=gamma)
+    learner = RewardLearner(1, 1, metric or ret_metric(), spec, gamma=gamma, **kwargs)
     with torch.no_grad():
         learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
         learner.net.body[0].bias.zero_()
@@ -111,10 +111,7 @@ def test_rrd_beside_exact_components_decomposes_only_the_learned_ones():
         hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-6, fit_loss="rrd",
         rrd={"subsequence": 8, "weight": 0.5},
     )  # fmt: skip
-    learner = RewardLearner(1, 1, metric, spec, gamma=0.5, dim=1, exact=exact)
-    with torch.no_grad():
-        learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
-        learner.net.body[0].bias.zero_()
+    learner = linear_learner(spec, metric=metric, dim=1, exact=exact)
     buf = TrajectoryBuffer(4)
     buf.add(traj([1.0, 2.0, 3.0, 4.0], [-7.0, 10.0]))
     buf.add(traj([2.0, 6.0], [100.0, 4.0]))
@@ -135,10 +132,7 @@ def test_known_form_starts_inside_rhos_domain(monkeypatch):
     )  # fmt: skip
 
     def fitted(states):
-        learner = RewardLearner(1, 1, metric, spec, gamma=0.5)
-        with torch.no_grad():
-            learner.net.body[0].weight.copy_(torch.tensor([[1.0, 0.0]]))
-            learner.net.body[0].bias.zero_()
+        learner = linear_learner(spec, metric=metric)
         buf = TrajectoryBuffer(4)
         buf.add(traj(states[0], [3.0]))
         buf.add(traj(states[1], [5.0]))

@@ -212,7 +212,7 @@ class RewardLearner:
                 y = torch.as_tensor(y_all[unique], dtype=torch.float32)
                 rrd_term = decomposition.rrd_loss(rows, batch.row_traj, mask, scale, y, s)
                 loss = loss + self.spec.rrd.weight * rrd_term
-            if not torch.isfinite(pred).all() and isinstance(self.rho_hat, KnownFormRhoHat):
+            if isinstance(self.rho_hat, KnownFormRhoHat) and not torch.isfinite(pred).all():
                 raise RunError(
                     "reward.aggregator: the known form ρ(a ⊙ y + b) left ρ's domain (ρ̂ is not "
                     "finite on a set of 𝔅, e.g. a log of a learned return ≤ 0); use "
