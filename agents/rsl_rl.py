@@ -41,7 +41,7 @@ import numpy as np
 import pydantic
 import torch
 
-from ..errors import UserError
+from ..errors import MissingExtraError, UserError
 from ..reward import chain_rule
 from ..reward.source import RewardSource
 from .protocol import Backend, Learned
@@ -104,10 +104,6 @@ class RslRlConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         if self.schedule == "adaptive" and self.desired_kl is None:
             raise ValueError("schedule 'adaptive' needs desired_kl (set it, or schedule: fixed)")
         return self
-
-
-class MissingExtraError(ImportError, UserError):
-    """rsl-rl is not installed: an ImportError that the CLI prints as one line."""
 
 
 def _rsl_rl() -> types.SimpleNamespace:

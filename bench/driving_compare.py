@@ -8,8 +8,9 @@ and `reinforce`, at equal total env steps (every step counted).
 ``--study paper`` (the default) is the paper's LR4GPM (`specs/driving.yaml`: every component
 learned, n_η fresh episodes per candidate); ``--study defaults`` is metricwrap's LR4GPM
 (`specs/driving_hybrid.yaml`: time and distance exact, safe and lane learned, the candidates
-raced within 20 % of the steps) against the same baselines, in its own run folder and results
-file.
+raced within 20 % of the steps; `specs/driving_decomposed.yaml`: the same with safe written as
+a sum too, so that only lane is learned) against the same baselines, in its own run folder and
+results file.
 """
 
 from __future__ import annotations
@@ -52,7 +53,11 @@ def main() -> None:
         ]
         out, stem = ROOT / "bench/runs/driving", "driving_comparison"
     else:
-        methods = [Method("lr4gpm_hybrid", "specs/driving_hybrid.yaml"), *baselines]
+        methods = [
+            Method("lr4gpm_hybrid", "specs/driving_hybrid.yaml"),
+            Method("lr4gpm_decomposed", "specs/driving_decomposed.yaml"),
+            *baselines,
+        ]
         out, stem = ROOT / f"bench/runs/driving-{args.steps // 1000}k", "driving_defaults"
     seeds, out = list(range(args.seeds)), args.out or out
     chosen = [m for m in methods if args.only is None or m.label in args.only.split(",")]

@@ -57,3 +57,9 @@ class SpecError(UserError):
 class RunError(UserError):
     """A training run stopped because of bad data at run time (NaN observations, a diverging
     reward network, a NaN metric component); the last good checkpoint is left intact."""
+
+
+class MissingExtraError(ImportError, UserError):
+    """An optional extra (``metricwrap[driving]``, ``[smarts]``, ``[rsl-rl]``, ...) is not
+    installed: an ImportError, so callers may catch it as one, that the CLI prints as one line
+    naming the install command (exit status 2)."""

@@ -127,3 +127,12 @@ def test_a_missing_extra_names_the_install_command(fresh):
     bin_dir, work = fresh
     line = _one_line_error(_run(bin_dir, work, "sweep", "tiny.yaml", "--seeds", "2"))
     assert "pip install 'metricwrap[sweep]'" in line
+
+
+def test_a_driving_spec_without_its_extra_names_the_install_command(fresh):
+    # the env is built by check's rollout, after the spec validated: highway-env is missing
+    bin_dir, work = fresh
+    shutil.copy(ROOT / "specs" / "driving.yaml", work / "driving.yaml")
+    line = _one_line_error(_run(bin_dir, work, "check", "driving.yaml", "--episodes", "1"))
+    assert line.startswith("error: metricwrap/DrivingLoop-v0 needs highway-env")
+    assert line.endswith("pip install 'metricwrap[driving]'")

@@ -375,10 +375,19 @@ def test_missing_highway_env_raises_an_import_error_naming_the_extra():
     assert "pip install 'metricwrap[driving]'" in out.stdout
 
 
-def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving):
+@pytest.mark.parametrize(
+    "name, split",
+    [
+        ("driving_hybrid", [False, True, False, True]),  # time and distance exact
+        ("driving_decomposed", [True, True, False, True]),  # safe too: only lane learned
+    ],
+)
+def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving, name, split):
     """specs/driving_hybrid.yaml writes the distance as 100 · Σ progress_delta / route_length so
-    that it decomposes: on whole episodes (a lap, a crash into traffic, random ones) its ν is
-    the catalog's, the distance in % of the route, and its ρ is the catalog's to rounding."""
+    that it decomposes, and specs/driving_decomposed.yaml also safe, as Σ lap_complete · (1 −
+    crashed) · on_road (the episode ends at each of these events): on whole episodes (a lap, a
+    crash into traffic, random ones) their ν is the catalog's, the distance in % of the route,
+    and their ρ is the catalog's to rounding."""
     from metricwrap.data.runner import EnvRunner, StepCounter
     from metricwrap.envs import make_vector_env
     from metricwrap.evaluation import RandomPolicy, _SingleObsPolicy, collect_episodes
@@ -386,7 +395,7 @@ def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving):
     from metricwrap.plan import Plan
     from metricwrap.reward.exact import decompositions
 
-    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving", "driving_hybrid"))
+    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving", name))
     assert paper.spec.env == hybrid.spec.env
     runner = EnvRunner(make_vector_env(hybrid.spec.env, num_envs=1), StepCounter(), None)
     try:
@@ -408,6 +417,6 @@ def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving):
     np.testing.assert_allclose(
         hybrid.metric.rho(b.reshape(2, 5, 4).mean(1)), paper.metric.rho(a.reshape(2, 5, 4).mean(1))
     )
-    split = [d.decomposes for d in decompositions(hybrid.metric, hybrid.spec.env.max_episode_steps)]
-    assert split == [False, True, False, True]  # time and distance exact, safe and lane learned
+    found = [d.decomposes for d in decompositions(hybrid.metric, hybrid.spec.env.max_episode_steps)]
+    assert found == split
     assert hybrid.spec.reward.decompose == "auto" and paper.spec.reward.decompose == "learned"

@@ -24,6 +24,7 @@ import numpy as np
 
 from metricwrap.envs.driving.observation import Observer
 from metricwrap.envs.driving.route import LoopRoute, ProgressTracker, check_laps
+from metricwrap.errors import MissingExtraError
 
 SECONDS_PER_LAP = 120.0  # default time limit per lap: a lap is 361 m, 36 s at 10 m/s
 RENDER_MODES = ("rgb_array", "human")
@@ -34,9 +35,9 @@ def _racetrack_class() -> type:
         from metricwrap.envs.driving.track import Racetrack
     except ImportError as err:
         if (err.name or "").split(".")[0] in ("highway_env", "pygame"):
-            raise ImportError(
-                "DrivingLoopEnv needs highway-env, an optional extra: "
-                "pip install 'metricwrap[driving]'"
+            raise MissingExtraError(
+                f"metricwrap/DrivingLoop-v0 needs highway-env, which is not installed (no module "
+                f"named {err.name!r}); install it with: pip install 'metricwrap[driving]'"
             ) from err
         raise
     return Racetrack

@@ -10,16 +10,12 @@ from __future__ import annotations
 import importlib
 import types
 
-from metricwrap.errors import UserError
+from metricwrap.errors import MissingExtraError
 
 EXTRA_HINT = "pip install 'metricwrap[smarts]'"
 # Top-level modules of the extra's distributions: smarts, eclipse-sumo (sumo, sumolib, traci),
 # pybullet. A ModuleNotFoundError naming any other module is a bug, not a missing extra.
 EXTRA_MODULES = ("smarts", "envision", "sumo", "sumolib", "traci", "pybullet")
-
-
-class MissingExtraError(ImportError, UserError):
-    """SMARTS is not installed: an ImportError that the CLI prints as one line (exit status 2)."""
 
 
 def import_smarts(module: str = "smarts") -> types.ModuleType:
