@@ -25,9 +25,17 @@ class Method:
     sets: tuple[str, ...] = ()
 
 
+def finished(run: Path) -> bool:
+    """Whether ``run`` is a finished run: its policy.pt, or (a clone holds no policy.pt: it is
+    not committed) a log.txt that says done — `metricwrap train` refuses to start over either."""
+    from metricwrap.train.rundir import RunDir
+
+    return RunDir(run).finished()
+
+
 def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:
     run = out / method.label / f"seed{seed}"
-    if (run / "policy.pt").exists():
+    if finished(run):
         return run
     cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", method.spec, "--no-progress"]
     if (run / "checkpoint.pt").exists():

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
+from bench.compare import ROOT, Method, finished, header, plot_grouped, run_matrix, table
 from bench.reproduce import shares
 
 
@@ -63,12 +63,8 @@ def main() -> None:
     chosen = [m for m in methods if args.only is None or m.label in args.only.split(",")]
     chosen = [] if args.aggregate else chosen
     run_matrix(chosen, seeds, args.steps, out, args.workers)
-    finished = {m.label: [out / m.label / f"seed{s}" for s in seeds] for m in methods}
-    grouped = {
-        label: done
-        for label, runs in finished.items()
-        if (done := [r for r in runs if (r / "policy.pt").exists()])
-    }
+    runs = {m.label: [out / m.label / f"seed{s}" for s in seeds] for m in methods}
+    grouped = {label: ok for label, rs in runs.items() if (ok := [r for r in rs if finished(r)])}
     plot = ROOT / f"bench/results/{stem}.png"
     plot_grouped(grouped, plot, "Driving loop: DAI-2020 score")
     study = "" if args.study == "paper" else f" --study {args.study}"

@@ -40,6 +40,7 @@ from bench.compare import (
     Method,
     env_steps,
     final_metrics,
+    finished,
     header,
     plot_grouped,
     run_matrix,
@@ -231,12 +232,12 @@ def main() -> None:
         grouped = {}
         for m in methods:
             runs = [out / m.label / f"seed{s}" for s in seeds]
-            grouped[m.label] = [r for r in runs if (r / "policy.pt").exists()]
+            grouped[m.label] = [r for r in runs if finished(r)]
             unfinished += [
                 f"- unfinished, not in the table: `{m.label}` {r.name}, last evaluation "
                 f"{final_metrics(r):.4f}, {env_steps(r):,} env steps done"
                 for r in runs
-                if (r / "metrics.csv").exists() and not (r / "policy.pt").exists()
+                if (r / "metrics.csv").exists() and not finished(r)
             ]
     else:
         grouped = run_matrix(methods, seeds, steps, out, args.workers)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
+from bench.compare import ROOT, Method, finished, header, plot_grouped, run_matrix, table
 
 
 def main() -> None:
@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument(
         "--report-only",
         action="store_true",
-        help="start no run: tabulate the finished ones (with a policy.pt) and say which are not",
+        help="start no run: tabulate the finished ones and say which are not",
     )
     args = ap.parse_args()
     # Fewer evaluation sets than the specs' 5, for every method alike: a driving policy's
@@ -42,7 +42,7 @@ def main() -> None:
         for m in methods:
             for seed in seeds:
                 run = args.out / m.label / f"seed{seed}"
-                if (run / "policy.pt").exists():
+                if finished(run):
                     grouped.setdefault(m.label, []).append(run)
                 else:
                     missing.append(f"{m.label} seed {seed}")

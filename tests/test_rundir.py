@@ -221,6 +221,22 @@ def test_a_fresh_train_over_a_finished_run_is_refused(runs, tmp_path):
         train(tiny(512), run_dir=run, progress=False)
 
 
+def test_a_finished_run_without_its_heavy_files_keeps_its_record(runs, tmp_path, capsys):
+    # as a clone of bench/runs/ holds it: metrics.csv, log.txt, spec.yaml, no policy.pt or
+    # checkpoint.pt. A fresh start would have cleared its metrics.csv; a resume would have
+    # started from scratch over it.
+    run = tmp_path / "run"
+    shutil.copytree(runs / "short", run, ignore=shutil.ignore_patterns("*.pt", "*.prev", "tb"))
+    before = (run / "metrics.csv").read_bytes()
+    assert not (run / "policy.pt").exists() and RunDir(run).finished()
+    assert not RunDir(tmp_path / "elsewhere").finished()
+    assert cli("train", str(TINY), "--out", str(run), "--no-progress") == 2
+    assert "already holds a finished run" in capsys.readouterr().err
+    assert cli("train", str(TINY), "--resume", str(run), "--no-progress") == 2
+    assert "holds a finished run without its checkpoint" in capsys.readouterr().err
+    assert (run / "metrics.csv").read_bytes() == before
+
+
 class RaiseAfter(gym.Wrapper):
     def __init__(self, env, after):
         super().__init__(env)

@@ -169,7 +169,9 @@ class RunDir:
         - a fresh start (no checkpoint): spec.yaml and run.json are written now, before the
           first env step, and a metrics.csv left by an earlier attempt is cleared (the same
           seed writes the same rows again: kept, they would be duplicated);
-        - a fresh start over a directory that has a checkpoint is refused (use --resume).
+        - a fresh start over a directory that has a checkpoint is refused (use --resume), and
+          so is any start without a checkpoint over a finished run (:meth:`finished`): its
+          metrics.csv is the run's record, not an earlier attempt's.
         """
         self.lock()
         if resume:
@@ -187,16 +189,38 @@ class RunDir:
                 for problem in problems:
                     self.log(f"skipped a damaged checkpoint: {problem}; resuming from {used}")
                 return state
+            if self.finished():
+                raise UserError(
+                    f"{self.path} holds a finished run without its checkpoint (checkpoint.pt), "
+                    f"so it cannot be continued; its files are kept — choose another --out"
+                )
             self.log("no checkpoint found: starting from scratch")
         elif checkpoint.exists(self.checkpoint_file):
             raise UserError(
                 f"{self.path} already holds a run with a checkpoint; continue it with "
                 f"--resume {self.path}, or choose another --out"
             )
+        elif self.finished():
+            raise UserError(
+                f"{self.path} already holds a finished run; choose another --out, or remove "
+                f"the directory to run it again"
+            )
         if self.metrics_file.exists():
             self.metrics_file.unlink()
         self.write_spec(spec, seed)
         return None
+
+    def finished(self) -> bool:
+        """Whether the directory holds a finished run: its policy.pt, or a log.txt that says
+        ``done:`` (a copy without the heavy files, as bench/runs/ commits them)."""
+        if self.policy_file.exists():
+            return True
+        try:
+            lines = self.log_file.read_text().splitlines()
+        except FileNotFoundError:
+            return False
+        # "YYYY-MM-DD HH:MM:SS message"
+        return any(line.split(" ", 2)[-1].startswith("done: ") for line in lines)
 
     def lock(self) -> None:
         """An exclusive, non-blocking lock on RUN/.lock for the life of this RunDir."""
