@@ -150,6 +150,38 @@ def test_known_form_starts_inside_rhos_domain(monkeypatch):
         fitted([[-1.0, -2.0], [-4.0]])
 
 
+def test_known_form_fits_on_the_sets_inside_rhos_domain(monkeypatch):
+    """ρ = log(ret), sets of one episode, no anchoring: R_A = 1 + 0.5·2 = 2 (ν = 3) is inside
+    log's domain, R_B = −4 (ν = 5) outside. The fit term is ((log 3 − log 2) / σ)² on A's sets
+    alone, the share of B's sets is reported, and no NaN reaches a parameter (a mask on ρ̂'s
+    output would have put 0 · NaN in the gradient)."""
+    from metricwrap.reward.learner import metric_spread
+
+    metric = Metric(
+        MetricSpec(components={"ret": "sum(reward)"}, aggregator="log(ret)", set_size=1)
+    )
+    spec = RewardSpec(
+        hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-3,
+        aggregator={"family": "known_form"},
+    )  # fmt: skip
+    monkeypatch.setattr(RewardLearner, "_anchor_known_form", lambda self, buffer: None)
+    learner = linear_learner(spec, metric=metric)
+    buf = TrajectoryBuffer(4)
+    buf.add(traj([1.0, 2.0], [3.0]))
+    buf.add(traj([-4.0], [5.0]))
+    sigma = metric_spread(buf, metric, np.random.default_rng(0))[1]  # fit's first draw
+    error = ((np.log(3.0) - np.log(2.0)) / sigma) ** 2
+    # the held-out error, like the fit, reads the set inside the domain only
+    assert learner.set_error(buf, np.array([[0], [1]]), sigma) == pytest.approx(error, rel=1e-5)
+    assert np.isnan(learner.set_error(buf, np.array([[1]]), sigma))
+    stats = learner.fit(buf, np.random.default_rng(0), batch_sets=8, extra_sets=0)
+    assert stats.fit == pytest.approx(error, rel=1e-5)
+    assert stats.outside in {k / 8 for k in range(1, 8)}
+    assert stats.as_dict()["reward/outside"] == stats.outside
+    assert all(torch.isfinite(p).all() for p in learner.net.parameters())
+    assert all(torch.isfinite(p).all() for p in learner.rho_hat.parameters())
+
+
 def test_subsequence_draw_is_uniform_sized_and_seeded():
     lengths = np.array([5, 2, 7])
     a, scale = subsequence_mask(lengths, 3, np.random.default_rng(7))

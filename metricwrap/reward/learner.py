@@ -57,6 +57,7 @@ class FitStats:
     all_score: float  # mean true score of all drawn sets (kept ≥ all: optimism)
     heldout: float  # the fit term on sets of episodes no gradient step has seen (NaN: none)
     rrd: float | None = None  # L_RRD, with reward.fit_loss: rrd
+    outside: float | None = None  # known form: share of the drawn sets outside ρ's domain
 
     def as_dict(self) -> dict[str, float]:
         return {f"reward/{k}": v for k, v in self.__dict__.items() if v is not None}
@@ -143,13 +144,17 @@ class RewardLearner:
     @torch.no_grad()
     def set_error(self, buffer: TrajectoryBuffer, sets: np.ndarray, sigma: float) -> float:
         """The fit term on given sets ``(S, n_η)`` of 𝔅's positions, no gradients:
-        1/S Σ_B ((ρ(mean_B ν) − ρ̂(mean_B R_ψ)) / σ)²."""
+        1/S Σ_B ((ρ(mean_B ν) − ρ̂(mean_B R_ψ)) / σ)²; with the known form over the sets
+        inside ρ's domain only, as in the fit (NaN if none is)."""
         scores = self.metric.rho(buffer.nus[sets].mean(axis=1))
         batch = buffer.gather(sets, self.gamma)
         y = self.learned_returns(batch)[batch.sets].mean(dim=1)
         pred = self.rho_hat(self._rho_input(y, batch))
         # a copy: ρ may return a read-only view, which torch warns about
         target = torch.as_tensor(np.array(scores), dtype=pred.dtype)
+        if isinstance(self.rho_hat, KnownFormRhoHat):  # the sets inside ρ's domain (fit)
+            inside = torch.isfinite(pred)
+            pred, target = pred[inside], target[inside]
         return float((((target - pred) / sigma) ** 2).mean())
 
     def _rho_input(self, y: torch.Tensor, batch) -> torch.Tensor:
@@ -186,6 +191,7 @@ class RewardLearner:
         heldout = self.heldout_error(buffer, batch_sets, sigma)
         self.fitted_added = buffer.added
         rrd = self.spec.fit_loss == "rrd"
+        known = isinstance(self.rho_hat, KnownFormRhoHat)
         if rrd:  # the targets y of every trajectory of 𝔅 and their spreads s (decomposition)
             nus = buffer.nus if self.exact is None else buffer.nus[:, self.exact.learned]
             y_all = decomposition.targets(self.metric, nus, self.dim)
@@ -198,8 +204,11 @@ class RewardLearner:
             batch = buffer.gather(sets, self.gamma)
             rows = self._discounted(batch)
             returns = self._returns(rows, batch)
-            pred = self.rho_hat(self._rho_input(returns[batch.sets].mean(dim=1), batch))
+            x = self._rho_input(returns[batch.sets].mean(dim=1), batch)
+            pred = self.rho_hat(x)
             target = torch.as_tensor(scores, dtype=pred.dtype)
+            if known:
+                pred, target, outside = self._inside_domain(x, pred, target)
             fit = (((target - pred) / sigma) ** 2).mean()
             div = diversity(returns, self.spec.diversity.distance)
             loss = fit - self.spec.diversity.weight * div
@@ -212,12 +221,6 @@ class RewardLearner:
                 y = torch.as_tensor(y_all[unique], dtype=torch.float32)
                 rrd_term = decomposition.rrd_loss(rows, batch.row_traj, mask, scale, y, s)
                 loss = loss + self.spec.rrd.weight * rrd_term
-            if isinstance(self.rho_hat, KnownFormRhoHat) and not torch.isfinite(pred).all():
-                raise RunError(
-                    "reward.aggregator: the known form ρ(a ⊙ y + b) left ρ's domain (ρ̂ is not "
-                    "finite on a set of 𝔅, e.g. a log of a learned return ≤ 0); use "
-                    "reward.aggregator.family: polynomial, or lower reward.learning_rate"
-                )
             if not torch.isfinite(loss):
                 raise RunError(
                     f"the reward network diverged (reward loss {loss.item()}); "
@@ -229,6 +232,7 @@ class RewardLearner:
             stats.append(
                 (loss.item(), fit.item(), div.item(), scores.mean(), all_scores.mean())
                 + ((rrd_term.item(),) if rrd else ())
+                + ((outside,) if known else ())
             )
         if self.spec.use_target:
             soft_update(self.target, self.net, self.spec.target_rate)
@@ -236,7 +240,31 @@ class RewardLearner:
             self.target.load_state_dict(self.net.state_dict())
         self._numpy = None
         means = np.mean(np.array(stats), axis=0).tolist()
-        return FitStats(*means[:5], heldout=heldout, rrd=means[5] if rrd else None)
+        return FitStats(
+            *means[:5],
+            heldout=heldout,
+            rrd=means[5] if rrd else None,
+            outside=means[-1] if known else None,
+        )
+
+    def _inside_domain(
+        self, x: torch.Tensor, pred: torch.Tensor, target: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """The known form's fit on the sets where ρ̂ = ρ(a ⊙ y + b) is finite, and the share
+        of sets left out. A learned return can leave ρ's domain on some sets (a log of a
+        return ≤ 0): those sets give no fit term, and ρ̂ is evaluated again on the others only,
+        so that no NaN reaches the gradient (0 · NaN is NaN: a mask on ``pred`` would not do).
+        The RRD and diversity terms still see every trajectory. No set inside: a RunError."""
+        inside = torch.isfinite(pred)
+        if bool(inside.all()):
+            return pred, target, 0.0
+        if not bool(inside.any()):
+            raise RunError(
+                "reward.aggregator: the known form ρ(a ⊙ y + b) left ρ's domain on every set "
+                "of the batch (ρ̂ is not finite, e.g. a log of a learned return ≤ 0); use "
+                "reward.aggregator.family: polynomial, or lower reward.learning_rate"
+            )
+        return self.rho_hat(x[inside]), target[inside], 1.0 - float(inside.float().mean())
 
     @torch.no_grad()
     def _anchor_known_form(self, buffer: TrajectoryBuffer) -> None:
