@@ -119,17 +119,23 @@ def test_rrd_beside_exact_components_decomposes_only_the_learned_ones():
     assert stats.rrd == pytest.approx((5.0625 + 1 / 9) / 2, rel=1e-6)
 
 
+def log_known_form(set_size: int, learning_rate: float) -> tuple[Metric, RewardSpec]:
+    """ρ = log(ret) and a one-update fit of ρ̂ in its known form."""
+    metric = Metric(
+        MetricSpec(components={"ret": "sum(reward)"}, aggregator="log(ret)", set_size=set_size)
+    )
+    spec = RewardSpec(
+        hidden_sizes=[], updates=1, use_target=False, learning_rate=learning_rate,
+        aggregator={"family": "known_form"},
+    )  # fmt: skip
+    return metric, spec
+
+
 def test_known_form_starts_inside_rhos_domain(monkeypatch):
     """ρ = log(ret): with r_ψ = s on negative states R_ψ < 0 and ρ(a·R̄ + b) is NaN at the
     identity start; the first fit moves b to mean ν − mean R_ψ (ν = 3, 5: b = 4 − R̄), and the
     loss is finite. Where ρ is finite at the identity, b stays 0 until the optimizer moves it."""
-    metric = Metric(
-        MetricSpec(components={"ret": "sum(reward)"}, aggregator="log(ret)", set_size=2)
-    )
-    spec = RewardSpec(
-        hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-9,
-        aggregator={"family": "known_form"},
-    )  # fmt: skip
+    metric, spec = log_known_form(set_size=2, learning_rate=1e-9)
 
     def fitted(states):
         learner = linear_learner(spec, metric=metric)
@@ -157,13 +163,7 @@ def test_known_form_fits_on_the_sets_inside_rhos_domain(monkeypatch):
     output would have put 0 · NaN in the gradient)."""
     from metricwrap.reward.learner import metric_spread
 
-    metric = Metric(
-        MetricSpec(components={"ret": "sum(reward)"}, aggregator="log(ret)", set_size=1)
-    )
-    spec = RewardSpec(
-        hidden_sizes=[], updates=1, use_target=False, learning_rate=1e-3,
-        aggregator={"family": "known_form"},
-    )  # fmt: skip
+    metric, spec = log_known_form(set_size=1, learning_rate=1e-3)
     monkeypatch.setattr(RewardLearner, "_anchor_known_form", lambda self, buffer: None)
     learner = linear_learner(spec, metric=metric)
     buf = TrajectoryBuffer(4)
