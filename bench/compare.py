@@ -28,9 +28,9 @@ class Method:
 def finished(run: Path) -> bool:
     """Whether ``run`` is a finished run: its policy.pt, or (a clone holds no policy.pt: it is
     not committed) a log.txt that says done — `metricwrap train` refuses to start over either."""
-    from metricwrap.train.rundir import RunDir
+    from metricwrap.train.rundir import is_finished
 
-    return RunDir(run).finished()
+    return is_finished(run)
 
 
 def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:

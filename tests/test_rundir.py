@@ -16,7 +16,7 @@ from metricwrap.cli import main
 from metricwrap.errors import RunError, UserError
 from metricwrap.loader import load_spec
 from metricwrap.train import checkpoint, train
-from metricwrap.train.rundir import RunDir
+from metricwrap.train.rundir import RunDir, is_finished
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "specs" / "tiny.yaml"  # 256 steps per iteration; eval every 512
@@ -229,7 +229,7 @@ def test_a_finished_run_without_its_heavy_files_keeps_its_record(runs, tmp_path,
     shutil.copytree(runs / "short", run, ignore=shutil.ignore_patterns("*.pt", "*.prev", "tb"))
     before = (run / "metrics.csv").read_bytes()
     assert not (run / "policy.pt").exists() and RunDir(run).finished()
-    assert not RunDir(tmp_path / "elsewhere").finished()
+    assert not is_finished(tmp_path / "elsewhere") and not (tmp_path / "elsewhere").exists()
     assert cli("train", str(TINY), "--out", str(run), "--no-progress") == 2
     assert "already holds a finished run" in capsys.readouterr().err
     assert cli("train", str(TINY), "--resume", str(run), "--no-progress") == 2

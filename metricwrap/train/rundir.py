@@ -111,6 +111,20 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def is_finished(path: Path) -> bool:
+    """Whether ``path`` holds a finished run: its policy.pt, or a log.txt that says ``done:``
+    (a copy without the heavy files, as bench/runs/ commits them). Creates nothing."""
+    path = Path(path)
+    if (path / "policy.pt").exists():
+        return True
+    try:
+        lines = (path / "log.txt").read_text().splitlines()
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+    # "YYYY-MM-DD HH:MM:SS message"
+    return any(line.split(" ", 2)[-1].startswith("done: ") for line in lines)
+
+
 class RunDir:
     def __init__(self, path: Path):
         self.path = Path(path)
@@ -211,16 +225,8 @@ class RunDir:
         return None
 
     def finished(self) -> bool:
-        """Whether the directory holds a finished run: its policy.pt, or a log.txt that says
-        ``done:`` (a copy without the heavy files, as bench/runs/ commits them)."""
-        if self.policy_file.exists():
-            return True
-        try:
-            lines = self.log_file.read_text().splitlines()
-        except FileNotFoundError:
-            return False
-        # "YYYY-MM-DD HH:MM:SS message"
-        return any(line.split(" ", 2)[-1].startswith("done: ") for line in lines)
+        """:func:`is_finished` of this directory."""
+        return is_finished(self.path)
 
     def lock(self) -> None:
         """An exclusive, non-blocking lock on RUN/.lock for the life of this RunDir."""
