@@ -17,20 +17,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+# a run is finished when it has its policy.pt or its log says done (a clone has no policy.pt)
+from metricwrap.train.rundir import is_finished as finished  # noqa: E402
+
 
 @dataclass(frozen=True)
 class Method:
     label: str
     spec: str
     sets: tuple[str, ...] = ()
-
-
-def finished(run: Path) -> bool:
-    """Whether ``run`` is a finished run: its policy.pt, or (a clone holds no policy.pt: it is
-    not committed) a log.txt that says done — `metricwrap train` refuses to start over either."""
-    from metricwrap.train.rundir import is_finished
-
-    return is_finished(run)
 
 
 def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:
