@@ -183,7 +183,8 @@ class RewardLearner:
         self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int, extra_sets: int
     ) -> FitStats:
         """H gradient steps on the reward loss; then soft-update the target."""
-        if self.fitted_added == 0 and isinstance(self.rho_hat, KnownFormRhoHat):
+        known = isinstance(self.rho_hat, KnownFormRhoHat)
+        if self.fitted_added == 0 and known:
             self._anchor_known_form(buffer)
         spread = metric_spread(buffer, self.metric, rng)
         set_scale(self.rho_hat, *spread)
@@ -191,7 +192,6 @@ class RewardLearner:
         heldout = self.heldout_error(buffer, batch_sets, sigma)
         self.fitted_added = buffer.added
         rrd = self.spec.fit_loss == "rrd"
-        known = isinstance(self.rho_hat, KnownFormRhoHat)
         if rrd:  # the targets y of every trajectory of 𝔅 and their spreads s (decomposition)
             nus = buffer.nus if self.exact is None else buffer.nus[:, self.exact.learned]
             y_all = decomposition.targets(self.metric, nus, self.dim)
