@@ -3,9 +3,11 @@ summed reward, through `metricwrap sweep` (resumable), then a results table.
 
     .venv/bin/python -m bench.decompose_study            # run (or resume) the sweeps, aggregate
     .venv/bin/python -m bench.decompose_study --aggregate
+    .venv/bin/python -m bench.decompose_study --only ppo   # one sweep (two drivers, two cores)
 
 Each arm is one sweep folder under `bench/runs/reacher_fairness_decompose/` (one trial at a
-time, `nice -n 10`); the table is the final evaluation's ρ (mean ± s.e. over the seeds that
+time, `nice -n 10`; the commit, date and machine each sweep started at go to its
+`provenance.jsonl`); the table is the final evaluation's ρ (mean ± s.e. over the seeds that
 finished), with each arm's ν components and env steps by phase, every env step counted.
 """
 
@@ -18,6 +20,7 @@ import subprocess
 import numpy as np
 
 from bench.compare import ROOT, header
+from bench.reproduce import record_start
 
 SPEC = "specs/reacher_fairness.yaml"
 OUT = ROOT / "bench/runs/reacher_fairness_decompose"
@@ -85,11 +88,13 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--aggregate", action="store_true", help="only write the table")
+    parser.add_argument("--only", choices=sorted(SWEEPS), help="run this sweep only")
     args = parser.parse_args()
     if not args.aggregate:
-        for name in SWEEPS:
+        for name in [args.only] if args.only else SWEEPS:
             folder = OUT / f"{name}-{args.steps // 1000}k"
             cmd = sweep_command(name, args.steps, args.seeds, folder.exists())
+            record_start(folder, cmd)
             subprocess.run(cmd, cwd=ROOT, check=True)
     lines = header(
         f"reward.decompose on Reacher fairness (GGF of two decomposable components), "
