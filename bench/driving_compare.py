@@ -5,12 +5,12 @@ and `reinforce`, at equal total env steps (every step counted).
     .venv/bin/python -m bench.driving_compare --seeds 3 --steps 100000
     .venv/bin/python -m bench.driving_compare --study defaults --seeds 3 --steps 300000
 
-``--study paper`` (the default) is the paper's LR4GPM (`specs/driving.yaml`: every component
+``--study paper`` (the default) is the paper's LR4GPM (`specs/driving_paper.yaml`: every component
 learned, n_η fresh episodes per candidate); ``--study defaults`` is metricwrap's LR4GPM
 (`specs/driving_hybrid.yaml`: time and distance exact, safe and lane learned, the candidates
-raced within 20 % of the steps; `specs/driving_decomposed.yaml`: the same with safe written as
-a sum too, so that only lane is learned) against the same baselines, in its own run folder and
-results file.
+raced within 20 % of the steps; `specs/driving.yaml`, the arm `lr4gpm_decomposed`: the same
+with safe written as a sum too, so that only lane is learned) against the same baselines, in
+its own run folder and results file.
 """
 
 from __future__ import annotations
@@ -42,12 +42,12 @@ def main() -> None:
     baselines = [
         Method("ppo_rg1", "specs/driving_rg1.yaml"),
         Method("ppo_rg2", "specs/driving_rg2.yaml"),
-        Method("single_reward", "specs/driving.yaml", ("train.method=single_reward",)),
-        Method("reinforce", "specs/driving.yaml", ("train.method=reinforce",)),
+        Method("single_reward", "specs/driving_paper.yaml", ("train.method=single_reward",)),
+        Method("reinforce", "specs/driving_paper.yaml", ("train.method=reinforce",)),
     ]
     if args.study == "paper":
         methods = [
-            Method("lr4gpm", "specs/driving.yaml"),
+            Method("lr4gpm", "specs/driving_paper.yaml"),
             Method("ppo_default_reward", "specs/driving_default_reward.yaml"),
             *baselines,
         ]
@@ -55,7 +55,7 @@ def main() -> None:
     else:
         methods = [
             Method("lr4gpm_hybrid", "specs/driving_hybrid.yaml"),
-            Method("lr4gpm_decomposed", "specs/driving_decomposed.yaml"),
+            Method("lr4gpm_decomposed", "specs/driving.yaml"),
             *baselines,
         ]
         out, stem = ROOT / f"bench/runs/driving-{args.steps // 1000}k", "driving_defaults"

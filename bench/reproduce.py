@@ -152,7 +152,7 @@ ESTIMATOR_STUDIES = {
         "iroko-lr3e-4-lr4gpm",
         ("agent.params.learning_rate=0.0003", "agent.params.init_log_std=-1.6"),
     ),
-    "driving": ("driving", "driving-lr4gpm", ()),
+    "driving": ("driving_paper", "driving-lr4gpm", ()),
 }
 ESTIMATOR_SPECS = tuple(ESTIMATOR_STUDIES)
 
@@ -178,7 +178,7 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
         return [
             Sweep(
                 "driving-lr4gpm" if k == "full" else f"driving-{k}",
-                "specs/driving.yaml",
+                "specs/driving_paper.yaml",
                 v,
                 "driving-ablation",
                 k,

@@ -1,20 +1,40 @@
-# The driving loop (metricwrap/DrivingLoop-v0 over highway-env's racetrack, with traffic) and the
-# DAI-2020 competition score: 0.4·A·(1 − B/B_max) + 0.1·(1 − C/W_road) + 0.5·D/L_route
-# (A: lap finished without crash or leaving the road; B: steps; C: mean distance to the lane
-# centre; D: distance along the route) from the catalog's driving metric.
-# Hyperparameters: the paper's LR4GPM table (SMARTS column), except where noted.
+# The driving loop at metricwrap's settings: specs/driving_hybrid.yaml with safe written as a sum
+# too, so that r_ψ learns only lane (specs/driving_decomposed.yaml until the ninth session;
+# specs/driving_paper.yaml is the paper's LR4GPM).
+# The driving loop ends an episode at its first crash, at its first step off the road, and when
+# the route is complete (metricwrap/envs/driving/env.py), so each of those indicators can be true
+# only on an episode's last step: there
+#     last(lap_complete) · (1 − any(crashed)) · all(on_road) = sum(lap_complete · (1 − crashed) · on_road)
+# on every episode (tests/envs/test_driving.py checks it on laps, crashes and random episodes),
+# and the sum decomposes: its per-step reward is exact (1 on the step that completes the lap
+# safely, 0 elsewhere). The same DAI-2020 score as specs/driving_paper.yaml, component by component;
+# time, distance and safe exact, r_ψ learns lane (a mean over episodes of varying length).
+# `metricwrap check specs/driving.yaml` prints the split.
 name: driving
 env:
   id: metricwrap/DrivingLoop-v0
   kwargs: {longitudinal: true, vehicles_count: 3, laps: 1}
   num_envs: 1
 metric:
-  catalog: driving
-  params: {max_steps: 600}     # B_max: the env's time limit (120 s at 5 Hz)
+  components:                  # the catalog's driving entry, distance as a sum of increments
+    safe: "sum(info.lap_complete * (1 - info.crashed) * info.on_road)"   # = the catalog's
+                               # last(lap_complete) · (1 − any(crashed)) · all(on_road): the
+                               # episode ends at each of these events (header)
+    time: "length()"
+    lane: "mean(info.lane_offset) / last(info.half_road_width)"
+    distance: "100 * sum(info.progress_delta / info.route_length)"   # % of the route, so that
+                               # its per-step reward (~0.5) is on time's scale (1) for the critic
+  aggregator: "alpha * safe * (1 - time / max_steps) + beta * (1 - lane) + gamma * distance / 100"
+  params: {max_steps: 600, alpha: 0.4, beta: 0.1, gamma: 0.5}   # B_max: the env's time limit
   set_size: 5                  # n_η (the paper: 20; every candidate evaluation costs n_η episodes)
 reward:
-  decompose: learned           # the paper's LR4GPM: r_ψ learns every component (under the
-                               # default auto, time = length() gets r_t = 1 exactly)
+  decompose: auto              # time, distance and safe exact, r_ψ learns lane
+  aggregator: {family: known_form}   # ρ̂ = ρ(a ⊙ y + b): the declared ρ, not a polynomial — over
+                               # episodes time and distance are nearly collinear (distance ≈
+                               # speed · time), and a fitted polynomial put their weights where
+                               # crashing sooner paid: 0.33 → 0.12 in 100k steps (RESULTS)
+  fit_loss: rrd                # each learned output pinned to its own ν component, episode by
+                               # episode (randomized return decomposition), so that ρ reads it
   hidden_sizes: [256, 256]     # NET_r
   learning_rate: 0.0051        # l_r
   updates: 50                  # H
@@ -27,13 +47,7 @@ outer:
   new_trajectories: 5          # n_E (the paper: 20; = n_η: the winner's evaluation episodes,
                                # and the training rollouts' episodes also go to 𝔅)
   replay_capacity: 2048        # n_𝔅
-  initial_trajectories: 64
   inner_iterations: 2
-  # the selection these results ran with (metricwrap's defaults race the candidates
-  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
-  selection_budget: null      # n_η fresh episodes per candidate, n_E of the winner
-  selection_reuse: false
-  candidate_episodes: false
 agent:
   backend: ppo
   params:

@@ -1,4 +1,4 @@
-# specs/driving.yaml with metricwrap's defaults and the hybrid reward of `reward.decompose: auto`:
+# specs/driving_paper.yaml with metricwrap's defaults and the hybrid reward of `reward.decompose: auto`:
 # the same DAI-2020 score, with the distance written as a sum of per-step increments,
 # 100 · sum(info.progress_delta / info.route_length) (in % of the route) — equal to 100 · the catalog's
 # last(info.progress) / last(info.route_length), because the env's progress is the running sum

@@ -379,12 +379,12 @@ def test_missing_highway_env_raises_an_import_error_naming_the_extra():
     "name, split",
     [
         ("driving_hybrid", [False, True, False, True]),  # time and distance exact
-        ("driving_decomposed", [True, True, False, True]),  # safe too: only lane learned
+        ("driving", [True, True, False, True]),  # safe too: only lane learned
     ],
 )
 def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving, name, split):
     """specs/driving_hybrid.yaml writes the distance as 100 · Σ progress_delta / route_length so
-    that it decomposes, and specs/driving_decomposed.yaml also safe, as Σ lap_complete · (1 −
+    that it decomposes, and specs/driving.yaml also safe, as Σ lap_complete · (1 −
     crashed) · on_road (the episode ends at each of these events): on whole episodes (a lap, a
     crash into traffic, random ones) their ν is the catalog's, the distance in % of the route,
     and their ρ is the catalog's to rounding."""
@@ -395,7 +395,7 @@ def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving, na
     from metricwrap.plan import Plan
     from metricwrap.reward.exact import decompositions
 
-    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving", name))
+    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving_paper", name))
     assert paper.spec.env == hybrid.spec.env
     runner = EnvRunner(make_vector_env(hybrid.spec.env, num_envs=1), StepCounter(), None)
     try:
