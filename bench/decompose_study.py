@@ -25,15 +25,17 @@ from bench.reproduce import record_start
 SPEC = "specs/reacher_fairness.yaml"
 OUT = ROOT / "bench/runs/reacher_fairness_decompose"
 RESULT = ROOT / "bench/results/reacher_fairness_decompose.md"
-#: arm → (sweep folder, its --set grid); the lr4gpm sweep holds two arms
+#: sweep folder → its fixed --set values (one value each: no grid, the trials' label is "base"),
+#: one sweep per arm so that two drivers (`--only`) keep two cores busy
 SWEEPS = {
-    "lr4gpm": ["reward.decompose=auto,learned"],
+    "auto": ["reward.decompose=auto"],
+    "learned": ["reward.decompose=learned"],
     "ppo": ["train.method=ppo"],
 }
 ARMS = {
-    "lr4gpm, decompose: auto": "lr4gpm/reward.decompose=auto",
-    "lr4gpm, decompose: learned": "lr4gpm/reward.decompose=learned",
-    "ppo (env's summed reward)": "ppo/base",  # one --set value: a fixed override, no grid
+    "lr4gpm, decompose: auto": "auto",
+    "lr4gpm, decompose: learned": "learned",
+    "ppo (env's summed reward)": "ppo",
 }
 
 
@@ -53,9 +55,8 @@ def aggregate(steps: int) -> list[str]:
         "(train / candidate / select / random) |",
         "|---|---:|---:|---:|---:|---|",
     ]
-    for arm, folder in ARMS.items():
-        name, grid = folder.split("/")
-        runs = sorted((OUT / f"{name}-{steps // 1000}k" / grid).glob("seed*/metrics.csv"))
+    for arm, name in ARMS.items():
+        runs = sorted((OUT / f"{name}-{steps // 1000}k" / "base").glob("seed*/metrics.csv"))
         finals, partial = [], []
         for path in runs:
             with open(path) as fh:
