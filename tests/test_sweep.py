@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from metricwrap.cli import main
-from metricwrap.errors import SpecError
+from metricwrap.errors import SpecError, UserError
 from metricwrap.loader import load_spec
 from metricwrap.sweep.grid import configurations, parse_grid_override
 from metricwrap.sweep.space import check_against_spec, load_space, load_space_text
@@ -184,7 +184,8 @@ def test_resume_refuses_trials_run_with_other_overrides(tmp_path, capsys):
     assert ex.value.code == 2
     err = " ".join(capsys.readouterr().err.split())
     assert "train.total_steps=100" in err and "train.total_steps=200" in err
-    assert "(train.total_steps differ)" in err and "another --out" in err
+    assert "(train.total_steps differ: train.total_steps: 100 → 200)" in err
+    assert "another --out" in err
     assert TrialOutcome.load(run).final == 1.0  # the finished trial is untouched
 
 
@@ -204,6 +205,37 @@ def test_resume_accepts_an_explicit_default(tmp_path):
     _check_same_trials(*trials_and_specs(steps))  # no error
     with pytest.raises(Exception, match="train.total_steps differ"):
         _check_same_trials(*trials_and_specs(steps + 1))
+
+
+def test_resume_refuses_trials_run_under_other_defaults_or_an_edited_spec(tmp_path):
+    """Settings no --set names count too: a field the finished run's spec lacks (an older
+    metricwrap, before the field existed) and a value the spec file no longer holds."""
+    from ruamel.yaml import YAML
+
+    from metricwrap.sweep.commands import _check_same_trials
+    from metricwrap.sweep.grid import expand_grid
+
+    out = tmp_path / "sweep"
+    run = out / "base" / "seed0"
+    _finished_trial(run, {})
+    trials, specs = expand_grid({}, range(1), out), {"base": load_spec(TINY)}
+    _check_same_trials(trials, specs)  # the same settings: resumable
+
+    yaml = YAML(typ="safe")
+    doc = yaml.load((run / "spec.yaml").read_text())
+    del doc["reward"]["decompose"]
+    with open(run / "spec.yaml", "w") as fh:
+        yaml.dump(doc, fh)
+    with pytest.raises(UserError) as err:
+        _check_same_trials(trials, specs)
+    decompose = json.dumps(load_spec(TINY).reward.decompose)
+    assert f"(reward.decompose differ: reward.decompose: (absent) → {decompose})" in str(err.value)
+    assert "another --out" in str(err.value)
+
+    _finished_trial(run, {})
+    edited = {"base": load_spec(TINY, {"reward.learning_rate": 0.5})}
+    with pytest.raises(UserError, match=r"reward.learning_rate: [0-9.e-]+ → 0.5"):
+        _check_same_trials(trials, edited)
 
 
 # ---- on Ray --------------------------------------------------------------------------------

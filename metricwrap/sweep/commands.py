@@ -5,6 +5,7 @@ the command says how to install it (one line, exit status 2)."""
 from __future__ import annotations
 
 import importlib
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -153,36 +154,38 @@ def sweep(
 
 
 def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
-    """Refuse to resume into trials that finished under other settings (another
-    ``--set train.total_steps=...``, say): keeping them would mix two experiments in one
-    summary. Every key either sweep sets is compared between the finished run's resolved
-    ``spec.yaml`` and this sweep's resolved spec of its configuration (``resolved``, by label;
-    rejected configurations are absent), so an explicit default matches its omission."""
-    import json
-
+    """Refuse to resume into trials that finished under other settings: another ``--set
+    train.total_steps=...``, an edited spec file, or a metricwrap whose defaults differ —
+    keeping them would mix two experiments in one summary. The finished run's resolved
+    ``spec.yaml`` is compared key by key with this sweep's resolved spec of its configuration
+    (``resolved``, by label; rejected configurations are absent), every key but ``train.seed``
+    (each trial's own) and ``train.out``, so an explicit default matches its omission. A key the
+    finished run lacks is a difference: it ran before the field existed, and what that code did
+    in its place is not recorded (a sweep once mixed seeds with and without the reward fit so)."""
     from ruamel.yaml import YAML
 
+    from ..train.rundir import differences
+    from ..train.rundir import resolved as resolved_doc
     from .summary import TrialOutcome
 
-    def at(doc: Any, key: str) -> str:
-        for part in key.split("."):
-            doc = doc.get(part) if isinstance(doc, dict) else None
-        return json.dumps(doc, sort_keys=True, default=str)
+    def show(value: Any) -> str:
+        return "(absent)" if value is None else json.dumps(value, default=str)
 
-    docs = {label: json.loads(spec.model_dump_json()) for label, spec in resolved.items()}
     for t in trials:
         previous = TrialOutcome.load(t.run_dir)
         ran = Path(t.run_dir) / "spec.yaml"
-        if previous is None or not ran.exists() or t.label not in docs:
+        if previous is None or not ran.exists() or t.label not in resolved:
             continue
         before = YAML(typ="safe").load(ran.read_text())
-        keys = sorted({*previous.overrides, *t.overrides} - {"train.seed"})
-        changed = [k for k in keys if at(before, k) != at(docs[t.label], k)]
+        now = resolved_doc(resolved[t.label], t.seed)
+        changed = [d for d in differences(before, now) if d[0] not in ("train.seed", "train.out")]
         if changed:
+            keys = ", ".join(k for k, _, _ in changed[:6]) + (", ..." if len(changed) > 6 else "")
+            first = "; ".join(f"{k}: {show(a)} → {show(b)}" for k, a, b in changed[:3])
             raise UserError(
                 f"{t.run_dir} was run with --set {_show_overrides(previous.overrides)}; this "
-                f"sweep asks for {_show_overrides(t.overrides)} ({', '.join(changed)} "
-                f"differ): resume with the same --set values, or choose another --out"
+                f"sweep asks for {_show_overrides(t.overrides)} ({keys} differ: {first}): "
+                f"resume with the same settings, or choose another --out"
             )
 
 
