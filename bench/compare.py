@@ -101,13 +101,35 @@ def plot_grouped(
     )
 
 
+def one_experiment(runs: list[Path]) -> list[Path]:
+    """The runs, once checked to be seeds of one experiment: their resolved specs agree on
+    every key but ``train.seed`` and ``train.out`` (a field a run predates reads as what the
+    code did before it, :data:`metricwrap.train.rundir.ABSENT_MEANS`). A table must never
+    average two methods: a difference stops the aggregation, naming the runs and keys."""
+    from ruamel.yaml import YAML
+
+    from metricwrap.train.rundir import completed, differences
+
+    docs = [completed(YAML(typ="safe").load((r / "spec.yaml").read_text())) for r in runs]
+    for run, doc in zip(runs[1:], docs[1:]):
+        changed = [
+            k for k, _, _ in differences(docs[0], doc) if k not in ("train.seed", "train.out")
+        ]
+        if changed:
+            raise SystemExit(
+                f"{runs[0]} and {run} ran with different settings ({', '.join(changed[:6])}): "
+                "they are not seeds of one experiment — move one to its own folder"
+            )
+    return runs
+
+
 def table(grouped: dict[str, list[Path]], last: int = 1) -> list[str]:
     lines = [
         "| method | final metric (mean ± s.e.) | s.d. | seeds | env steps (mean) |",
         "|---|---:|---:|---:|---:|",
     ]
     for label, runs in grouped.items():
-        v = np.array([final_metrics(r, last) for r in runs])
+        v = np.array([final_metrics(r, last) for r in one_experiment(runs)])
         _, se = mean_se(v)
         sd = v.std(ddof=1) if len(v) > 1 else 0.0
         steps = int(np.mean([env_steps(r) for r in runs]))

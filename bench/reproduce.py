@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, curve, final_metrics, header
+from bench.compare import ROOT, curve, final_metrics, header, one_experiment
 
 OUT = ROOT / "bench/runs/reproduce"
 RESULTS = ROOT / "bench/results/reproduce"
@@ -253,7 +253,7 @@ def provenance(sweep: Sweep, steps: int) -> list[dict]:
 def seed_runs(sweep: Sweep, steps: int) -> list[Path]:
     """The sweep's finished seeds (those with an outcome), in seed order."""
     done = sweep.out(steps).glob("base/seed*/outcome.json")
-    return sorted((p.parent for p in done), key=lambda p: int(p.name[4:]))
+    return one_experiment(sorted((p.parent for p in done), key=lambda p: int(p.name[4:])))
 
 
 def mean_se(values: list[float]) -> tuple[float, float]:

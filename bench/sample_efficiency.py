@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.compare import ROOT, header, mean_se
+from bench.compare import ROOT, header, mean_se, one_experiment
 from bench.reproduce import OUT, budget
 
 ENVS = ("hopper", "halfcheetah", "walker2d", "reacher")
@@ -31,7 +31,10 @@ ARMS = (
     ("ppo (true reward)", "ppo"),
     ("lr4gpm (paper selection)", "lr4gpm"),
     ("lr4gpm (metricwrap default)", "lr4gpm-default"),
+    ("metricwrap default, decompose: auto (exact reward)", "lr4gpm-default-auto"),
 )
+#: arms shown only where run: seeds that ran with the exact reward by accident (their NOTE.md)
+OPTIONAL = {"lr4gpm-default-auto"}
 RESULT = ROOT / "bench/results/sample_efficiency.md"
 
 
@@ -42,7 +45,9 @@ def runs_of(env: str, arm: str, at: int) -> list[Path]:
     folders = [
         p for p in OUT.glob(f"{env}-{arm}-*") if p.name[len(env) + len(arm) + 2 :][:1].isdigit()
     ]
-    sweeps = [sorted(p.parent for p in f.glob("base/seed*/outcome.json")) for f in folders]
+    sweeps = [
+        one_experiment(sorted(p.parent for p in f.glob("base/seed*/outcome.json"))) for f in folders
+    ]
     sweeps = [done for done in sweeps if done]
     reaching = [done for done in sweeps if steps_of(done[0]) >= at] or sweeps
     return max(reaching, key=lambda done: (len(done), steps_of(done[0])), default=[])
@@ -76,6 +81,11 @@ def shares(run: Path, until: int) -> tuple[float, float, float]:
 
 def table(env: str, at: int) -> list[str]:
     arms = {label: runs_of(env, arm, at) for label, arm in ARMS}
+    arms = {  # an optional arm only where its runs reach the budget
+        k: v
+        for (k, v), (_, arm) in zip(arms.items(), ARMS)
+        if arm not in OPTIONAL or (v and steps_of(v[0]) >= at)
+    }
     ppo = arms["ppo (true reward)"]
     if not ppo or not any(arms.values()):
         return []

@@ -208,8 +208,9 @@ def test_resume_accepts_an_explicit_default(tmp_path):
 
 
 def test_resume_refuses_trials_run_under_other_defaults_or_an_edited_spec(tmp_path):
-    """Settings no --set names count too: a field the finished run's spec lacks (an older
-    metricwrap, before the field existed) and a value the spec file no longer holds."""
+    """Settings no --set names count too: a value the spec file no longer holds, and a field
+    the finished run's spec lacks (an older metricwrap, before the field existed), which reads
+    as what the code did then (ABSENT_MEANS) or, for a field not listed there, as a difference."""
     from ruamel.yaml import YAML
 
     from metricwrap.sweep.commands import _check_same_trials
@@ -217,20 +218,33 @@ def test_resume_refuses_trials_run_under_other_defaults_or_an_edited_spec(tmp_pa
 
     out = tmp_path / "sweep"
     run = out / "base" / "seed0"
-    _finished_trial(run, {})
     trials, specs = expand_grid({}, range(1), out), {"base": load_spec(TINY)}
-    _check_same_trials(trials, specs)  # the same settings: resumable
-
     yaml = YAML(typ="safe")
-    doc = yaml.load((run / "spec.yaml").read_text())
-    del doc["reward"]["decompose"]
-    with open(run / "spec.yaml", "w") as fh:
-        yaml.dump(doc, fh)
+
+    def finished_without(*keys):
+        _finished_trial(run, {})
+        doc = yaml.load((run / "spec.yaml").read_text())
+        for key in keys:
+            section, field = key.split(".")
+            del doc[section][field]
+        with open(run / "spec.yaml", "w") as fh:
+            yaml.dump(doc, fh)
+
+    finished_without()
+    _check_same_trials(trials, specs)  # the same settings: resumable
+    finished_without("reward.fit_loss")  # absent meant the paper's loss, today's default
+    _check_same_trials(trials, specs)
+
+    assert load_spec(TINY).reward.decompose == "auto"
+    finished_without("reward.decompose")  # absent meant the reward learned: not auto
     with pytest.raises(UserError) as err:
         _check_same_trials(trials, specs)
-    decompose = json.dumps(load_spec(TINY).reward.decompose)
-    assert f"(reward.decompose differ: reward.decompose: (absent) → {decompose})" in str(err.value)
+    assert '(reward.decompose differ: reward.decompose: "learned" → "auto")' in str(err.value)
     assert "another --out" in str(err.value)
+
+    finished_without("train.eval_sets")  # not a field added later: what it meant is unknown
+    with pytest.raises(UserError, match=r"train.eval_sets: \(absent\) → 1"):
+        _check_same_trials(trials, specs)
 
     _finished_trial(run, {})
     edited = {"base": load_spec(TINY, {"reward.learning_rate": 0.5})}

@@ -160,11 +160,13 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
     ``spec.yaml`` is compared key by key with this sweep's resolved spec of its configuration
     (``resolved``, by label; rejected configurations are absent), every key but ``train.seed``
     (each trial's own) and ``train.out``, so an explicit default matches its omission. A key the
-    finished run lacks is a difference: it ran before the field existed, and what that code did
-    in its place is not recorded (a sweep once mixed seeds with and without the reward fit so)."""
+    finished run lacks (it ran before the field existed) reads as what the code did before it
+    (:data:`~metricwrap.train.rundir.ABSENT_MEANS`), else as a difference: a sweep once mixed
+    seeds with and without the reward fit so, when ``reward.decompose`` arrived defaulting to
+    ``auto``."""
     from ruamel.yaml import YAML
 
-    from ..train.rundir import differences
+    from ..train.rundir import completed, differences
     from ..train.rundir import resolved as resolved_doc
     from .summary import TrialOutcome
 
@@ -176,7 +178,7 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
         ran = Path(t.run_dir) / "spec.yaml"
         if previous is None or not ran.exists() or t.label not in resolved:
             continue
-        before = YAML(typ="safe").load(ran.read_text())
+        before = completed(YAML(typ="safe").load(ran.read_text()))
         now = resolved_doc(resolved[t.label], t.seed)
         changed = [d for d in differences(before, now) if d[0] not in ("train.seed", "train.out")]
         if changed:

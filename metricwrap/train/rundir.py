@@ -281,6 +281,41 @@ def resolved(spec: Spec, seed: int) -> dict[str, Any]:
     return doc
 
 
+#: Fields added to the spec after runs were recorded without them, each with the value that
+#: reproduces what the code did before the field existed. A recorded spec that lacks one is
+#: read as if it held this value (:func:`completed`); any other absent key is a difference,
+#: since what older code did in its place is not known.
+ABSENT_MEANS: dict[str, Any] = {
+    "code": [],
+    "env.wrappers": [],
+    "outer.selection_budget": None,  # n_η fresh episodes per candidate (Algorithm 1)
+    "outer.selection_reuse": False,
+    "outer.candidate_episodes": False,
+    "reward.decompose": "learned",  # r_ψ learned every component, as in the paper
+    "reward.fit_loss": "sets",
+    "reward.rrd": {"subsequence": 32, "weight": 1.0},  # unread under fit_loss: sets
+}
+
+
+def completed(doc: dict[str, Any]) -> dict[str, Any]:
+    """A recorded resolved spec with the fields it predates filled in from
+    :data:`ABSENT_MEANS`, so that it compares with today's resolution of the same settings.
+
+    Example:
+        >>> completed({"reward": {"learning_rate": 0.01}})["reward"]["decompose"]
+        'learned'
+    """
+    out = json.loads(json.dumps(doc))
+    for key, value in ABSENT_MEANS.items():
+        *parents, leaf = key.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {}) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf not in node:
+            node[leaf] = json.loads(json.dumps(value))
+    return out
+
+
 def differences(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
     """Dotted keys where two resolved specs differ, with both values.
 
@@ -300,8 +335,9 @@ def differences(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
 def check_resumable(
     started: dict[str, Any], now: dict[str, Any], where: Path | str, what: str = ""
 ) -> None:
-    """Refuse a resume whose spec differs from the one the run started with (UserError)."""
-    changed = [d for d in differences(started, now) if d[0] not in RESUMABLE]
+    """Refuse a resume whose spec differs from the one the run started with (UserError); a
+    field the run predates counts as what the code did before it (:data:`ABSENT_MEANS`)."""
+    changed = [d for d in differences(completed(started), now) if d[0] not in RESUMABLE]
     if not changed:
         return
     shown = ", ".join(f"{k} ({a!r} → {b!r})" for k, a, b in changed[:6])
