@@ -108,13 +108,11 @@ def one_experiment(runs: list[Path]) -> list[Path]:
     average two methods: a difference stops the aggregation, naming the runs and keys."""
     from ruamel.yaml import YAML
 
-    from metricwrap.train.rundir import completed, differences
+    from metricwrap.train.rundir import changed_settings, completed
 
     docs = [completed(YAML(typ="safe").load((r / "spec.yaml").read_text())) for r in runs]
     for run, doc in zip(runs[1:], docs[1:]):
-        changed = [
-            k for k, _, _ in differences(docs[0], doc) if k not in ("train.seed", "train.out")
-        ]
+        changed = [k for k, _, _ in changed_settings(docs[0], doc)]
         if changed:
             raise SystemExit(
                 f"{runs[0]} and {run} ran with different settings ({', '.join(changed[:6])}): "

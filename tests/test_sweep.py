@@ -252,6 +252,31 @@ def test_resume_refuses_trials_run_under_other_defaults_or_an_edited_spec(tmp_pa
         _check_same_trials(trials, edited)
 
 
+def test_a_trial_that_resolves_otherwise_than_the_driver_fails_before_training(tmp_path):
+    """The accident this guards against: a sweep ran while a commit changed a default in the
+    editable install, and its later seeds trained another method. The trial resolves the spec
+    again where it runs and compares with the driver's resolution."""
+    from metricwrap.sweep.grid import Trial
+    from metricwrap.sweep.ray_runner import run_trial
+    from metricwrap.sweep.summary import DONE, FAILED
+    from metricwrap.train.rundir import resolved
+
+    overrides = {"train.total_steps": 200, "train.eval_every": 100}
+    spec = load_spec(TINY, overrides)
+    trial = Trial("base", overrides, 0, str(tmp_path / "drift"))
+    driver = resolved(spec, 0)
+    driver["reward"]["decompose"] = "learned"  # what an older metricwrap resolved
+    outcome = run_trial(trial, TINY.read_text(), str(TINY), expected=driver)
+    assert outcome.status == FAILED
+    assert "reward.decompose: 'learned' → 'auto'" in outcome.error
+    assert "changed under the running sweep" in outcome.error
+    assert not (tmp_path / "drift" / "metrics.csv").exists()  # nothing trained
+
+    same = Trial("base", overrides, 1, str(tmp_path / "same"))
+    outcome = run_trial(same, TINY.read_text(), str(TINY), expected=resolved(spec, 0))
+    assert outcome.status == DONE and outcome.env_steps >= 200  # the seed is each trial's own
+
+
 # ---- on Ray --------------------------------------------------------------------------------
 
 

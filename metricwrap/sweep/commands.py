@@ -87,6 +87,7 @@ def sweep(
     """Run SPEC over a grid of --set values × seeds on Ray Tune; summarise per configuration."""
     require_extra("sweep", ("ray.tune",))
     from ..loader import load_spec_text
+    from ..train.rundir import resolved as resolved_doc
     from .grid import configurations, expand_grid
     from .ray_runner import ray_session, run_sweep
     from .summary import FAILED, INTERRUPTED, TrialOutcome
@@ -136,6 +137,7 @@ def sweep(
                 max_failures=max_failures,
                 last=last,
                 console=console,
+                expected={label: resolved_doc(s, 0) for label, s in resolved.items()},
             )
         }
     outcomes = [
@@ -166,7 +168,7 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
     ``auto``."""
     from ruamel.yaml import YAML
 
-    from ..train.rundir import completed, differences
+    from ..train.rundir import changed_settings
     from ..train.rundir import resolved as resolved_doc
     from .summary import TrialOutcome
 
@@ -178,9 +180,8 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
         ran = Path(t.run_dir) / "spec.yaml"
         if previous is None or not ran.exists() or t.label not in resolved:
             continue
-        before = completed(YAML(typ="safe").load(ran.read_text()))
-        now = resolved_doc(resolved[t.label], t.seed)
-        changed = [d for d in differences(before, now) if d[0] not in ("train.seed", "train.out")]
+        before = YAML(typ="safe").load(ran.read_text())
+        changed = changed_settings(before, resolved_doc(resolved[t.label], t.seed))
         if changed:
             keys = ", ".join(k for k, _, _ in changed[:6]) + (", ..." if len(changed) > 6 else "")
             first = "; ".join(f"{k}: {show(a)} → {show(b)}" for k, a, b in changed[:3])

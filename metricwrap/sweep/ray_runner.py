@@ -35,14 +35,26 @@ from .summary import DONE, FAILED, INTERRUPTED, TrialOutcome, objective_of, read
 LOCK_FILE = ".sweep.lock"
 
 
-def run_trial(trial: Trial, spec_text: str, spec_file: str, last: int = 3) -> TrialOutcome:
+def run_trial(
+    trial: Trial,
+    spec_text: str,
+    spec_file: str,
+    last: int = 3,
+    expected: dict[str, Any] | None = None,
+) -> TrialOutcome:
     """Train one trial here, resuming from its run directory; a user error (the spec rejects
     an override, a :class:`RunError`) is returned as a failed outcome, anything else raises
-    (a bug or a crash: the caller retries)."""
+    (a bug or a crash: the caller retries).
+
+    ``expected`` is the driver's resolution of the trial's configuration (JSON data): the
+    trial resolves the spec again where it runs, and one that resolves otherwise — metricwrap
+    upgraded or edited under a running sweep, another version on a node — fails before it
+    trains, so that no sweep mixes two versions' defaults in one summary."""
     import torch
 
     from ..loader import load_spec_text
     from ..train import train
+    from ..train.rundir import changed_settings, resolved
 
     run_dir = Path(trial.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -64,6 +76,16 @@ def run_trial(trial: Trial, spec_text: str, spec_file: str, last: int = 3) -> Tr
                 spec = load_spec_text(spec_text, spec_file, trial.overrides)
         except SpecError as err:
             return failed(err)
+        drift = [] if expected is None else changed_settings(expected, resolved(spec, trial.seed))
+        if drift:
+            shown = "; ".join(f"{k}: {a!r} → {b!r}" for k, a, b in drift[:3])
+            return failed(
+                UserError(
+                    f"{spec_file} resolves here otherwise than when the sweep started "
+                    f"({shown}): metricwrap changed under the running sweep; rerun the sweep "
+                    f"(with --resume) so that every trial runs one version"
+                )
+            )
         torch.set_num_threads(spec.train.torch_threads)  # 1 by default: one core per trial
         resume = checkpoint.exists(run_dir / "checkpoint.pt")  # or its .prev copy
         try:
@@ -123,10 +145,19 @@ def cluster_cpus() -> int:
     return max(1, int(ray.cluster_resources().get("CPU", 1)))
 
 
-def _tune_trainable(config: dict[str, Any], spec_text: str, spec_file: str, last: int) -> None:
+def _tune_trainable(
+    config: dict[str, Any],
+    spec_text: str,
+    spec_file: str,
+    last: int,
+    expected: dict[str, dict[str, Any]] | None = None,
+) -> None:
     from ray import tune
 
-    outcome = run_trial(Trial(**config["trial"]), spec_text, spec_file, last)
+    trial = Trial(**config["trial"])
+    outcome = run_trial(
+        trial, spec_text, spec_file, last, expected=(expected or {}).get(trial.label)
+    )
     tune.report(
         {
             "status": outcome.status,
@@ -147,9 +178,12 @@ def run_sweep(
     max_failures: int = 2,
     last: int = 3,
     console: Any = None,
+    expected: dict[str, dict[str, Any]] | None = None,
 ) -> list[TrialOutcome]:
     """Run every trial not already done (per its ``outcome.json``) with Ray Tune; return
-    the outcomes of all of them, in order. Needs a Ray session (:func:`ray_session`)."""
+    the outcomes of all of them, in order. Needs a Ray session (:func:`ray_session`).
+    ``expected``: the driver's resolved spec of each configuration, by label (see
+    :func:`run_trial`)."""
     from ray import tune
 
     outcomes: dict[tuple[str, int], TrialOutcome] = {}
@@ -163,7 +197,11 @@ def run_sweep(
         concurrency = max_concurrent or max(1, cluster_cpus() // cpus_per_trial)
         trainable = tune.with_resources(
             tune.with_parameters(
-                _tune_trainable, spec_text=spec_text, spec_file=spec_file, last=last
+                _tune_trainable,
+                spec_text=spec_text,
+                spec_file=spec_file,
+                last=last,
+                expected=expected,
             ),
             {"cpu": cpus_per_trial},
         )

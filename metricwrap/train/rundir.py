@@ -332,6 +332,20 @@ def differences(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
     return [] if a == b else [(prefix.rstrip("."), a, b)]
 
 
+def changed_settings(before: dict[str, Any], now: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """Where a recorded run's resolved spec (``before``, completed from :data:`ABSENT_MEANS`)
+    and another resolution differ as experiments: every key but ``train.seed`` and
+    ``train.out``, which differ between the seeds of one experiment.
+
+    Example:
+        >>> changed_settings({"train": {"seed": 0, "out": "a"}, "reward": {"decompose": "auto"}},
+        ...                  {"train": {"seed": 1, "out": "b"}, "reward": {"decompose": "auto"}})
+        []
+    """
+    ignored = ("train.seed", "train.out")
+    return [d for d in differences(completed(before), now) if d[0] not in ignored]
+
+
 def check_resumable(
     started: dict[str, Any], now: dict[str, Any], where: Path | str, what: str = ""
 ) -> None:
