@@ -106,11 +106,9 @@ def one_experiment(runs: list[Path]) -> list[Path]:
     every key but ``train.seed`` and ``train.out`` (a field a run predates reads as what the
     code did before it, :data:`metricwrap.train.rundir.ABSENT_MEANS`). A table must never
     average two methods: a difference stops the aggregation, naming the runs and keys."""
-    from ruamel.yaml import YAML
+    from metricwrap.train.rundir import changed_settings, completed, recorded_spec
 
-    from metricwrap.train.rundir import changed_settings, completed
-
-    docs = [completed(YAML(typ="safe").load((r / "spec.yaml").read_text())) for r in runs]
+    docs = [completed(recorded_spec(r)) for r in runs]
     for run, doc in zip(runs[1:], docs[1:]):
         changed = [k for k, _, _ in changed_settings(docs[0], doc)]
         if changed:

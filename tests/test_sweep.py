@@ -251,6 +251,11 @@ def test_resume_refuses_trials_run_under_other_defaults_or_an_edited_spec(tmp_pa
     with pytest.raises(UserError, match=r"reward.learning_rate: [0-9.e-]+ → 0.5"):
         _check_same_trials(trials, edited)
 
+    for broken in ("reward: [unclosed\n", "just a string\n"):  # a hand edit, a bad copy
+        (run / "spec.yaml").write_text(broken)
+        with pytest.raises(UserError, match=r"seed0/spec\.yaml (is unreadable|does not hold)"):
+            _check_same_trials(trials, specs)
+
 
 def test_a_trial_that_resolves_otherwise_than_the_driver_fails_before_training(tmp_path):
     """The accident this guards against: a sweep ran while a commit changed a default in the

@@ -166,9 +166,7 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
     (:data:`~metricwrap.train.rundir.ABSENT_MEANS`), else as a difference: a sweep once mixed
     seeds with and without the reward fit so, when ``reward.decompose`` arrived defaulting to
     ``auto``."""
-    from ruamel.yaml import YAML
-
-    from ..train.rundir import changed_settings
+    from ..train.rundir import changed_settings, recorded_spec
     from ..train.rundir import resolved as resolved_doc
     from .summary import TrialOutcome
 
@@ -180,8 +178,9 @@ def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
         ran = Path(t.run_dir) / "spec.yaml"
         if previous is None or not ran.exists() or t.label not in resolved:
             continue
-        before = YAML(typ="safe").load(ran.read_text())
-        changed = changed_settings(before, resolved_doc(resolved[t.label], t.seed))
+        changed = changed_settings(
+            recorded_spec(ran.parent), resolved_doc(resolved[t.label], t.seed)
+        )
         if changed:
             keys = ", ".join(k for k, _, _ in changed[:6]) + (", ..." if len(changed) > 6 else "")
             first = "; ".join(f"{k}: {show(a)} → {show(b)}" for k, a, b in changed[:3])

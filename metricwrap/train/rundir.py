@@ -297,6 +297,22 @@ ABSENT_MEANS: dict[str, Any] = {
 }
 
 
+def recorded_spec(run_dir: Path | str) -> dict[str, Any]:
+    """The resolved spec a run recorded (its ``spec.yaml``) as plain data; RunError naming
+    the file when it is unreadable or not a mapping (a hand edit, a truncated copy)."""
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    path = Path(run_dir) / "spec.yaml"
+    try:
+        doc = YAML(typ="safe").load(path.read_text())
+    except (OSError, UnicodeDecodeError, YAMLError) as err:
+        raise RunError(f"{path} is unreadable ({type(err).__name__}: {err})") from None
+    if not isinstance(doc, dict):
+        raise RunError(f"{path} does not hold a resolved spec (a mapping); it holds {doc!r:.60}")
+    return doc
+
+
 def completed(doc: dict[str, Any]) -> dict[str, Any]:
     """A recorded resolved spec with the fields it predates filled in from
     :data:`ABSENT_MEANS`, so that it compares with today's resolution of the same settings.
