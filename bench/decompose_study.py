@@ -19,12 +19,13 @@ import subprocess
 
 import numpy as np
 
-from bench.compare import ROOT, header
+from bench.compare import ROOT, final_metrics, header, mean_se, one_experiment, plot_grouped
 from bench.reproduce import record_start
 
 SPEC = "specs/reacher_fairness.yaml"
 OUT = ROOT / "bench/runs/reacher_fairness_decompose"
 RESULT = ROOT / "bench/results/reacher_fairness_decompose.md"
+CURVES = RESULT.with_suffix(".png")
 #: sweep folder → its fixed --set values (one value each: no grid, the trials' label is "base"),
 #: one sweep per arm so that two drivers (`--only`) keep two cores busy
 SWEEPS = {
@@ -50,38 +51,48 @@ def sweep_command(name: str, steps: int, seeds: int, resume: bool) -> list[str]:
 
 
 def aggregate(steps: int) -> list[str]:
+    """The table (final ρ and the mean of the last 3 evaluations, mean ± s.e. over the finished
+    seeds; each arm's ν components and env steps by phase at its last row) and the learning
+    curves (``reacher_fairness_decompose.png``); unfinished seeds are named with their last ρ."""
     rows = [
-        "| arm | seeds done | final ρ (mean ± s.e.) | ν distance | ν control | env steps by phase "
-        "(train / candidate / select / random) |",
-        "|---|---:|---:|---:|---:|---|",
+        "| arm | seeds done | final ρ (mean ± s.e.) | last 3 | per seed (final) | ν distance | "
+        "ν control | env steps by phase (train / candidate / select / random) |",
+        "|---|---:|---:|---:|---|---:|---:|---|",
     ]
+    grouped = {}
     for arm, name in ARMS.items():
         runs = sorted((OUT / f"{name}-{steps // 1000}k" / "base").glob("seed*/metrics.csv"))
-        finals, partial = [], []
+        done, finals, partial = [], [], []
         for path in runs:
             with open(path) as fh:
                 last = [r for r in csv.DictReader(fh) if r["metric"]][-1]
             if int(last["env_steps"]) >= steps:
+                done.append(path.parent)
                 finals.append(last)
             else:
                 at, rho = int(last["env_steps"]), float(last["metric"])
                 partial.append(f"{path.parent.name} at {at:,}: ρ {rho:.3f}")
         more = f" (unfinished: {'; '.join(partial)})" if partial else ""
         if not finals:
-            rows.append(f"| {arm} | 0{more} | – | – | – | – |")
+            rows.append(f"| {arm} | 0{more} | – | – | – | – | – | – |")
             continue
-        rho = np.array([float(r["metric"]) for r in finals])
-        se = f"{rho.std(ddof=1) / np.sqrt(len(rho)):.3f}" if len(rho) > 1 else "– (1 seed)"
+        grouped[arm] = one_experiment(done)
+        final = mean_se([float(r["metric"]) for r in finals])
+        last3 = mean_se([final_metrics(r, last=3) for r in done])
+        seeds = ", ".join(f"{float(r['metric']):.3f}" for r in finals)
         nu = {k: np.mean([float(r[f"nu/{k}"]) for r in finals]) for k in ("distance", "control")}
         phases = " / ".join(
             f"{np.mean([int(r[f'steps/{p}']) for r in finals]):,.0f}"
             for p in ("train", "candidate", "select", "random")
         )
         rows.append(
-            f"| {arm} | {len(finals)}{more} | {rho.mean():.3f} ± {se} | {nu['distance']:.3f} | "
+            f"| {arm} | {len(finals)}{more} | {final[0]:.3f} ± {final[1]:.3f} | "
+            f"{last3[0]:.3f} ± {last3[1]:.3f} | {seeds} | {nu['distance']:.3f} | "
             f"{nu['control']:.3f} | {phases} |"
         )
-    return rows
+    if grouped:
+        plot_grouped(grouped, CURVES, f"Reacher fairness (GGF), {steps:,} env steps")
+    return rows + ["", f"![curves]({CURVES.name})"]
 
 
 def main() -> None:
