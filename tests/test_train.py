@@ -167,7 +167,13 @@ def test_kill_9_then_resume_continues_exactly(tmp_path):
         capture_output=True,
         timeout=300,
     )
-    assert "resumed at iteration" in (run / "log.txt").read_text()
+    log = (run / "log.txt").read_text()
+    assert "resumed at iteration" in log
+    # the code each segment ran is in the log: the start's and the resume's
+    code = [line for line in log.splitlines() if " code: metricwrap " in line]
+    assert len(code) == 2 and f"torch {torch.__version__}" in code[1]
+    software = json.loads((run / "run.json").read_text())["software"]
+    assert software["numpy"] == np.__version__ and software["metricwrap"] in code[0]
     assert killed_at >= 3
     assert rows(run) == rows(reference)
 

@@ -22,6 +22,7 @@ from ..spec import Spec
 from . import checkpoint
 from .loop import Trainer
 from .rundir import MetricsLog, RunDir
+from .software import describe, software
 
 #: the columns every run has, first; after them each ν component, then every key the method and
 #: backend return (new keys add columns as they appear: see MetricsLog)
@@ -86,11 +87,13 @@ def train(
         trainer.load_state_dict(state)
         log.truncate_after(trainer.iteration)
         rd.log(f"resumed at iteration {trainer.iteration}, {trainer.counter.method} env steps")
+        rd.log(f"code: {describe(software())}")
         tb = rd.tensorboard(purge_step=trainer.counter.method)
     else:
         rd.log(
             f"start: method={spec.train.method} seed={seed} total_steps={spec.train.total_steps}"
         )
+        rd.log(f"code: {describe(software())}")
         tb = rd.tensorboard()
     try:
         _loop(trainer, spec, rd, log, tb, progress)

@@ -1,13 +1,15 @@
 """The run directory: resolved spec, metrics.csv, TensorBoard events, checkpoints, policy.
 
 RUN/spec.yaml        the resolved spec (every default filled in); --resume reloads it
-RUN/run.json         the manifest: the resolved spec the run started with, its seed, when
+RUN/run.json         the manifest: the resolved spec the run started with, its seed, when,
+                     and the software it started on (:func:`.software.software`)
 RUN/metrics.csv      one row per outer iteration; never a torn row, never a repeated one
 RUN/tb/              TensorBoard events
 RUN/checkpoint.pt    the last checkpoint (atomic, with a checksum); checkpoint.pt.prev the one
                      before it, used when the last is damaged
 RUN/policy.pt        the final policy
-RUN/log.txt          a readable log, including why a run stopped
+RUN/log.txt          a readable log, including why a run stopped and, at every start and
+                     resume, the code it ran (metricwrap's version and git commit)
 RUN/.lock            held (flock) by the one `train` writing the directory
 
 Integrity (see :meth:`RunDir.begin`): spec.yaml and run.json are written before the trainer
@@ -30,6 +32,7 @@ from typing import Any
 from ..errors import RunError, UserError
 from ..spec import Spec
 from . import checkpoint
+from .software import software
 
 # The keys a resume may change: how far to go and how to run, never what is learned.
 RESUMABLE = ("train.total_steps", "train.torch_threads", "train.out", "description")
@@ -161,6 +164,7 @@ class RunDir:
             "format": MANIFEST_FORMAT,
             "seed": seed,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "software": software(),
             "resolved": doc,
         }
         _write_atomic(self.manifest_file, json.dumps(manifest, indent=1) + "\n")
@@ -353,10 +357,10 @@ def changed_settings(before: dict[str, Any], now: dict[str, Any]) -> list[tuple[
     and another resolution differ as experiments: every key but ``train.seed`` and
     ``train.out``, which differ between the seeds of one experiment.
 
-    Example:
-        >>> changed_settings({"train": {"seed": 0, "out": "a"}, "reward": {"decompose": "auto"}},
-        ...                  {"train": {"seed": 1, "out": "b"}, "reward": {"decompose": "auto"}})
-        []
+    Example (a run recorded before ``reward.decompose`` existed learned its reward):
+        >>> now = completed({"train": {"seed": 1, "out": "b"}, "reward": {"decompose": "auto"}})
+        >>> changed_settings({"train": {"seed": 0, "out": "a"}, "reward": {}}, now)
+        [('reward.decompose', 'learned', 'auto')]
     """
     ignored = ("train.seed", "train.out")
     return [d for d in differences(completed(before), now) if d[0] not in ignored]
