@@ -8,17 +8,9 @@ import platform
 import subprocess
 from pathlib import Path
 
+from metricwrap.train.software import cpu_model  # the benches' machine line names the CPU
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def git_commit(*paths: str) -> str:

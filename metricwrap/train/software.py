@@ -33,7 +33,7 @@ def software() -> dict[str, str]:
         "numpy": of("numpy"),
         "torch": of("torch"),
         "gymnasium": of("gymnasium"),
-        "cpu": _cpu(),
+        "cpu": cpu_model(),
     }
 
 
@@ -73,7 +73,8 @@ def _source_commit() -> str:
 
 
 @cache
-def _cpu() -> str:
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``, else what :mod:`platform` says)."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
