@@ -108,9 +108,9 @@ def one_experiment(runs: list[Path]) -> list[Path]:
     average two methods: a difference stops the aggregation, naming the runs and keys."""
     from metricwrap.train.rundir import changed_settings, completed, recorded_spec
 
-    docs = [completed(recorded_spec(r)) for r in runs]
-    for run, doc in zip(runs[1:], docs[1:]):
-        changed = [k for k, _, _ in changed_settings(docs[0], doc)]
+    first = recorded_spec(runs[0]) if runs else {}
+    for run in runs[1:]:
+        changed = [k for k, _, _ in changed_settings(first, completed(recorded_spec(run)))]
         if changed:
             raise SystemExit(
                 f"{runs[0]} and {run} ran with different settings ({', '.join(changed[:6])}): "

@@ -80,12 +80,12 @@ def shares(run: Path, until: int) -> tuple[float, float, float]:
 
 
 def table(env: str, at: int) -> list[str]:
-    arms = {label: runs_of(env, arm, at) for label, arm in ARMS}
-    arms = {  # an optional arm only where its runs reach the budget
-        k: v
-        for (k, v), (_, arm) in zip(arms.items(), ARMS)
-        if arm not in OPTIONAL or (v and steps_of(v[0]) >= at)
-    }
+    arms = {}
+    for label, arm in ARMS:
+        runs = runs_of(env, arm, at)
+        if arm in OPTIONAL and not (runs and steps_of(runs[0]) >= at):
+            continue  # an optional arm only where its runs reach the budget
+        arms[label] = runs
     ppo = arms["ppo (true reward)"]
     if not ppo or not any(arms.values()):
         return []
