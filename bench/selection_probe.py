@@ -44,7 +44,7 @@ BASE = (*default_selection_sets(), "reward.decompose=auto")
 ARMS = {
     "default": ("metricwrap default (race, half-window candidates, reuse)", ()),
     "cand1": ("outer.candidates=1 (the half-window update kept, no race)", ("outer.candidates=1",)),
-    "cand0": ("outer.candidates=0 (no candidates: PPO on the exact reward)", ("outer.candidates=0",)),
+    "cand0": ("outer.candidates=0 (PPO on the exact reward)", ("outer.candidates=0",)),
     "noreuse": ("outer.selection_reuse=false (the race, episodes not reused)",
                 ("outer.selection_reuse=false",)),
 }  # fmt: skip
