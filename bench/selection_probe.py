@@ -1,10 +1,13 @@
-"""Where metricwrap's default selection costs HalfCheetah its progress (issue 13): one
-``outer`` field at a time away from the default, under ``reward.decompose: auto`` (ν is the
-discounted return, so every arm trains on the exact reward and only the selection machinery
-differs), then a results table.
+"""What metricwrap's default selection costs or gives a MuJoCo env (issue 13): one ``outer``
+field at a time away from the default, then a results table. Under ``reward.decompose: auto``
+(the default here: ν is the discounted return, so every arm trains on the exact reward) only the
+selection machinery differs between the arms; ``--decompose learned`` runs them as the
+"metricwrap default" column does.
 
-    .venv/bin/python -m bench.selection_probe                # run (or resume) the arms, aggregate
+    .venv/bin/python -m bench.selection_probe                # HalfCheetah, auto, seeds 1-2
     .venv/bin/python -m bench.selection_probe --only cand1   # one arm (two drivers, two cores)
+    .venv/bin/python -m bench.selection_probe --env hopper --decompose learned --seeds 0,1,2 \
+        --arms default,noreuse
     .venv/bin/python -m bench.selection_probe --aggregate
 
 The arms, each differing from the default in the one field named:
@@ -18,12 +21,11 @@ The arms, each differing from the default in the one field named:
 - ``noreuse``: ``outer.selection_reuse=false`` — the race as the default runs it, its episodes
   collected for the choice only.
 
-Each run is ``metricwrap train specs/halfcheetah.yaml`` under
-``bench/runs/selection_probe/<arm>-<budget>/seed<k>`` (resumed when interrupted; the commit,
-date and machine each run started at go to the arm's ``provenance.jsonl``), every arm at one
-commit (the ``default`` arm re-runs ``bench/runs/reproduce/halfcheetah-lr4gpm-default-auto-300k``'s
-settings at it). Every env step is counted (training, selection; no random fill: nothing is
-learned).
+Each run is ``metricwrap train specs/<env>.yaml`` under
+``bench/runs/selection_probe/<env>-<decompose>-<arm>-<budget>/seed<k>`` (resumed when
+interrupted; the commit, date and machine each run started at go to the arm's
+``provenance.jsonl``), the arms of one table at one commit. Every env step is counted: the
+random fill (none under ``auto``: nothing is learned), training and selection.
 """
 
 from __future__ import annotations
@@ -31,16 +33,14 @@ from __future__ import annotations
 import argparse
 import csv
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 from bench.compare import ROOT, final_metrics, header, mean_se, one_experiment, plot_grouped
 from bench.reproduce import budget, default_selection_sets, record_start
 
-SPEC = "specs/halfcheetah.yaml"
 OUT = ROOT / "bench/runs/selection_probe"
-RESULT = ROOT / "bench/results/selection_probe_halfcheetah.md"
-CURVES = RESULT.with_suffix(".png")
-BASE = (*default_selection_sets(), "reward.decompose=auto")
+RESULTS = ROOT / "bench/results"
 ARMS = {
     "default": ("metricwrap default (race, half-window candidates, reuse)", ()),
     "cand1": ("outer.candidates=1 (the half-window update kept, no race)", ("outer.candidates=1",)),
@@ -50,8 +50,25 @@ ARMS = {
 }  # fmt: skip
 
 
-def run_dir(arm: str, seed: int, steps: int) -> Path:
-    return OUT / f"{arm}-{budget(steps)}" / f"seed{seed}"
+@dataclass(frozen=True)
+class Probe:
+    env: str
+    decompose: str
+    steps: int
+
+    def run_dir(self, arm: str, seed: int) -> Path:
+        return OUT / f"{self.env}-{self.decompose}-{arm}-{budget(self.steps)}" / f"seed{seed}"
+
+    def sets(self, arm: str) -> tuple[str, ...]:
+        """The arm's ``--set`` values: metricwrap's default selection, ``reward.decompose``,
+        the arm's one field, the budget."""
+        given = (*default_selection_sets(), f"reward.decompose={self.decompose}", *ARMS[arm][1])
+        keyed = dict(s.split("=", 1) for s in given)  # the arm's field replaces the default's
+        return (*(f"{k}={v}" for k, v in keyed.items()), f"train.total_steps={self.steps}")
+
+    @property
+    def result(self) -> Path:
+        return RESULTS / f"selection_probe_{self.env}_{self.decompose}.md"
 
 
 def reached(run: Path) -> int:
@@ -63,16 +80,17 @@ def reached(run: Path) -> int:
     return int(rows[-1]["env_steps"]) if rows else 0
 
 
-def train(arm: str, seed: int, steps: int) -> None:
-    run = run_dir(arm, seed, steps)
+def train(probe: Probe, arm: str, seed: int) -> None:
+    run, steps = probe.run_dir(arm, seed), probe.steps
     if reached(run) >= steps:
         return
-    cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", SPEC, "--no-progress"]
+    spec = f"specs/{probe.env}.yaml"
+    cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", spec, "--no-progress"]
     if (run / "checkpoint.pt").exists():  # the run's recorded spec holds its settings
         cmd += ["--resume", str(run)]
     else:
         cmd += ["--seed", str(seed), "--out", str(run)]
-        for s in (*BASE, *ARMS[arm][1], f"train.total_steps={steps}"):
+        for s in probe.sets(arm):
             cmd += ["--set", s]
     record_start(run.parent, cmd)
     subprocess.run(cmd, cwd=ROOT, check=True)
@@ -83,62 +101,75 @@ def row(run: Path) -> dict[str, str]:
         return [r for r in csv.DictReader(fh) if r["metric"]][-1]
 
 
-def aggregate(seeds: list[int], steps: int) -> list[str]:
+def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
     rows = [
         "| arm | seeds done | final metric (mean ± s.e.) | last 3 | per seed (final) | "
-        "train | select (reused) | selection share |",
-        "|---|---:|---:|---:|---|---:|---:|---:|",
+        "random fill | train | select (reused) | selection share |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|",
     ]
     grouped = {}
-    for arm, (label, _) in ARMS.items():
-        done = [run_dir(arm, s, steps) for s in seeds if reached(run_dir(arm, s, steps)) >= steps]
+    for arm in arms:
+        label, runs = ARMS[arm][0], {s: probe.run_dir(arm, s) for s in seeds}
+        done = [run for run in runs.values() if reached(run) >= probe.steps]
         partial = [
-            f"seed {s} at {reached(run_dir(arm, s, steps)):,}"
-            for s in seeds
-            if 0 < reached(run_dir(arm, s, steps)) < steps
+            f"seed {s} at {reached(run):,}"
+            for s, run in runs.items()
+            if 0 < reached(run) < probe.steps
         ]
         more = f" (unfinished: {'; '.join(partial)})" if partial else ""
         if not done:
-            rows.append(f"| {label} | 0{more} | – | – | – | – | – | – |")
+            rows.append(f"| {label} | 0{more} | – | – | – | – | – | – | – |")
             continue
         grouped[label] = one_experiment(done)
         last = [row(r) for r in done]
         final = mean_se([float(r["metric"]) for r in last])
         last3 = mean_se([final_metrics(r, last=3) for r in done])
-        per_seed = ", ".join(f"{float(r['metric']):.0f}" for r in last)
+        per_seed = ", ".join(f"{float(r['metric']):.1f}" for r in last)
+        fill = mean_se([int(r["steps/random"]) for r in last])[0]
         train_steps = mean_se([int(r["steps/train"]) for r in last])[0]
         select = mean_se([int(r["steps/select"]) for r in last])[0]
         reused = mean_se([float(r.get("steps/select_reused") or 0) for r in last])[0]
         share = select / mean_se([int(r["env_steps"]) for r in last])[0]
         rows.append(
-            f"| {label} | {len(done)}{more} | {final[0]:.0f} ± {final[1]:.0f} | "
-            f"{last3[0]:.0f} ± {last3[1]:.0f} | {per_seed} | {train_steps:,.0f} | "
+            f"| {label} | {len(done)}{more} | {final[0]:.1f} ± {final[1]:.1f} | "
+            f"{last3[0]:.1f} ± {last3[1]:.1f} | {per_seed} | {fill:,.0f} | {train_steps:,.0f} | "
             f"{select:,.0f} ({reused:,.0f}) | {share:.1%} |"
         )
+    curves = probe.result.with_suffix(".png")
     if grouped:
-        plot_grouped(grouped, CURVES, f"HalfCheetah, decompose: auto, {steps:,} env steps")
-    return rows + ["", f"![curves]({CURVES.name})"]
+        title = f"{probe.env}, decompose: {probe.decompose}, {probe.steps:,} env steps"
+        plot_grouped(grouped, curves, title)
+    return rows + ["", f"![curves]({curves.name})"]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="halfcheetah", help="specs/<env>.yaml")
+    parser.add_argument("--decompose", choices=("auto", "learned"), default="auto")
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--seeds", default="1,2", help="comma-separated seeds")
+    parser.add_argument("--arms", default=",".join(ARMS), help="comma-separated arms")
     parser.add_argument("--aggregate", action="store_true", help="only write the table")
     parser.add_argument("--only", choices=sorted(ARMS), help="run this arm only")
     args = parser.parse_args()
+    probe = Probe(args.env, args.decompose, args.steps)
     seeds = [int(s) for s in args.seeds.split(",")]
+    arms = args.arms.split(",")
+    unknown = sorted(set(arms) - set(ARMS))
+    if unknown:
+        raise SystemExit(f"--arms: no arm {', '.join(unknown)} ({', '.join(ARMS)})")
     if not args.aggregate:
-        for arm in [args.only] if args.only else ARMS:
+        for arm in [args.only] if args.only else arms:
             for seed in seeds:
-                train(arm, seed, args.steps)
+                train(probe, arm, seed)
     lines = header(
-        f"HalfCheetah: what metricwrap's default selection costs, decompose: auto, "
+        f"{args.env}: what metricwrap's default selection costs, decompose: {args.decompose}, "
         f"{args.steps:,} env steps",
-        f"python -m bench.selection_probe --steps {args.steps} --seeds {args.seeds}",
+        f"python -m bench.selection_probe --env {args.env} --decompose {args.decompose} "
+        f"--steps {args.steps} --seeds {args.seeds} --arms {args.arms}",
     )
-    RESULT.write_text("\n".join(lines + aggregate(seeds, args.steps)) + "\n")
-    print(RESULT.read_text())
+    probe.result.write_text("\n".join(lines + aggregate(probe, arms, seeds)) + "\n")
+    print(probe.result.read_text())
 
 
 if __name__ == "__main__":

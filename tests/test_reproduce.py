@@ -58,3 +58,29 @@ def test_estimator_arms_differ_only_in_the_advantage():
         assert a == b
         # a non-affine ρ̂: where the two estimators are one function the study says nothing
         assert a["reward"]["aggregator"]["family"] == "polynomial"
+
+
+def test_selection_probe_arms_differ_from_the_default_in_their_one_field():
+    from bench.selection_probe import ARMS, Probe
+    from metricwrap.spec import OuterSpec
+
+    def resolved(probe, arm):
+        (config,) = configurations(_grid(list(probe.sets(arm))))
+        return load_spec(f"specs/{probe.env}.yaml", config.overrides).model_dump()
+
+    probe = Probe("halfcheetah", "auto", 1000)
+    default = resolved(probe, "default")
+    fields = OuterSpec.model_fields
+    for name in ("candidate_data", "selection_budget", "selection_reuse", "candidate_episodes"):
+        assert default["outer"][name] == fields[name].default  # the spec's Algorithm 1 undone
+    assert default["reward"]["decompose"] == "auto" and default["train"]["total_steps"] == 1000
+    changed = {"cand1": ("candidates", 1), "cand0": ("candidates", 0),
+               "noreuse": ("selection_reuse", False)}  # fmt: skip
+    assert set(changed) == set(ARMS) - {"default"}
+    for arm, (field, value) in changed.items():
+        doc = resolved(probe, arm)
+        assert doc["outer"][field] == value != default["outer"][field]
+        doc["outer"][field] = default["outer"][field]
+        assert doc == default, arm
+    learned = resolved(Probe("hopper", "learned", 1000), "default")
+    assert learned["reward"]["decompose"] == "learned"
