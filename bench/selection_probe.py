@@ -153,6 +153,9 @@ def main() -> None:
     parser.add_argument("--only", choices=sorted(ARMS), help="run this arm only")
     args = parser.parse_args()
     probe = Probe(args.env, args.decompose, args.steps)
+    if not (ROOT / f"specs/{args.env}.yaml").exists():
+        found = ", ".join(sorted(p.stem for p in (ROOT / "specs").glob("*.yaml")))
+        raise SystemExit(f"--env: no specs/{args.env}.yaml (there are: {found})")
     seeds = [int(s) for s in args.seeds.split(",")]
     arms = args.arms.split(",")
     unknown = sorted(set(arms) - set(ARMS))
