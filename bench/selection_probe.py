@@ -36,7 +36,15 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.compare import ROOT, final_metrics, header, mean_se, one_experiment, plot_grouped
+from bench.compare import (
+    ROOT,
+    final_metrics,
+    finished,
+    header,
+    mean_se,
+    one_experiment,
+    plot_grouped,
+)
 from bench.reproduce import budget, default_selection_sets, record_start
 
 OUT = ROOT / "bench/runs/selection_probe"
@@ -72,7 +80,7 @@ class Probe:
 
 
 def reached(run: Path) -> int:
-    """Env steps at the run's last metrics row (0 when it has none)."""
+    """Env steps at an unfinished run's last metrics row (0 when it has none)."""
     if not (run / "metrics.csv").exists():
         return 0
     with open(run / "metrics.csv") as fh:
@@ -81,8 +89,8 @@ def reached(run: Path) -> int:
 
 
 def train(probe: Probe, arm: str, seed: int) -> None:
-    run, steps = probe.run_dir(arm, seed), probe.steps
-    if reached(run) >= steps:
+    run = probe.run_dir(arm, seed)
+    if finished(run):
         return
     spec = f"specs/{probe.env}.yaml"
     cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", spec, "--no-progress"]
@@ -110,11 +118,11 @@ def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
     grouped = {}
     for arm in arms:
         label, runs = ARMS[arm][0], {s: probe.run_dir(arm, s) for s in seeds}
-        done = [run for run in runs.values() if reached(run) >= probe.steps]
+        done = [run for run in runs.values() if finished(run)]
         partial = [
             f"seed {s} at {reached(run):,}"
             for s, run in runs.items()
-            if 0 < reached(run) < probe.steps
+            if not finished(run) and reached(run)
         ]
         more = f" (unfinished: {'; '.join(partial)})" if partial else ""
         if not done:
