@@ -189,6 +189,23 @@ def test_resume_refuses_trials_run_with_other_overrides(tmp_path, capsys):
     assert TrialOutcome.load(run).final == 1.0  # the finished trial is untouched
 
 
+def test_an_outcome_is_where_it_was_read(tmp_path):
+    """A sweep folder moved or cloned elsewhere keeps its trials: the recorded run_dir (the path
+    the trial was written at) gives way to the folder the outcome is read from."""
+    import shutil
+
+    from metricwrap.sweep.summary import TrialOutcome
+
+    _finished_trial(tmp_path / "old" / "base" / "seed0", {})
+    shutil.move(tmp_path / "old", tmp_path / "new")
+    moved = tmp_path / "new" / "base" / "seed0"
+    recorded = json.loads((moved / "outcome.json").read_text())
+    assert recorded["run_dir"] == str(tmp_path / "old" / "base" / "seed0")
+    outcome = TrialOutcome.load(moved)
+    assert outcome.run_dir == str(moved) and outcome.final == 1.0 and outcome.status == "done"
+    assert TrialOutcome.load(tmp_path / "old" / "base" / "seed0") is None
+
+
 def test_resume_accepts_an_explicit_default(tmp_path):
     """--set of the value the trial already ran with (here the spec's own) is the same trial."""
     from metricwrap.sweep.commands import _check_same_trials
@@ -355,6 +372,26 @@ def test_kill_and_resume(ray_address, tmp_path):
         assert (run / "metrics.csv").stat().st_mtime_ns == mtime
         log = (run / "log.txt").read_text()
         assert log.count("start:") == 1 and "resumed" not in log
+
+
+def test_a_moved_sweep_resumes_and_summarises(ray_address, tmp_path):
+    """A finished sweep moved to another folder (a clone of a repository that commits its runs)
+    resumes there: nothing is trained again and the summary reads every trial where it now is
+    (the trials' outcome.json name the old path; this stopped with KeyError: 'base')."""
+    import shutil
+
+    old, new = tmp_path / "old", tmp_path / "new"
+    args = ["sweep", str(TINY), "--seeds", "1", "--max-concurrent", "1"]
+    _cli(*args, "--out", str(old))
+    outcome = (old / "base" / "seed0" / "outcome.json").read_text()
+    shutil.move(old, new)
+    (new / "summary.json").unlink()
+    _cli(*args, "--out", str(new), "--resume")
+    (row,) = _summary(new)["configurations"]
+    assert row["n"] == 1 and row["failed"] == 0 and math.isfinite(row["mean"])
+    assert (new / "base" / "seed0" / "outcome.json").read_text() == outcome  # untouched
+    log = (new / "base" / "seed0" / "log.txt").read_text()
+    assert log.count("start:") == 1 and "resumed" not in log
 
 
 def test_crashed_trial_is_retried_from_its_checkpoint(ray_address, user_code, tmp_path):

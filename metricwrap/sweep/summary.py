@@ -46,9 +46,12 @@ class TrialOutcome:
 
     @classmethod
     def load(cls, run_dir: str | Path) -> TrialOutcome | None:
+        """The outcome a trial left in ``run_dir`` (None if it left none), its ``run_dir`` the
+        folder it was read from: a sweep folder moved or cloned elsewhere keeps its trials,
+        whatever path they were written at."""
         path = Path(run_dir) / OUTCOME_FILE
         try:
-            return cls(**json.loads(path.read_text()))
+            return cls(**{**json.loads(path.read_text()), "run_dir": str(run_dir)})
         except (OSError, ValueError, TypeError):
             return None
 
