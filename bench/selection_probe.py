@@ -36,6 +36,8 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from bench.compare import (
     ROOT,
     final_metrics,
@@ -133,11 +135,12 @@ def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
         final = mean_se([float(r["metric"]) for r in last])
         last3 = mean_se([final_metrics(r, last=3) for r in done])
         per_seed = ", ".join(f"{float(r['metric']):.1f}" for r in last)
-        fill = mean_se([int(r["steps/random"]) for r in last])[0]
-        train_steps = mean_se([int(r["steps/train"]) for r in last])[0]
-        select = mean_se([int(r["steps/select"]) for r in last])[0]
-        reused = mean_se([float(r.get("steps/select_reused") or 0) for r in last])[0]
-        share = select / mean_se([int(r["env_steps"]) for r in last])[0]
+        fill, train_steps, select, reused, total = (
+            float(np.mean([float(r.get(k) or 0) for r in last]))
+            for k in ("steps/random", "steps/train", "steps/select", "steps/select_reused",
+                      "env_steps")
+        )  # fmt: skip
+        share = select / total
         rows.append(
             f"| {label} | {len(done)}{more} | {final[0]:.1f} ± {final[1]:.1f} | "
             f"{last3[0]:.1f} ± {last3[1]:.1f} | {per_seed} | {fill:,.0f} | {train_steps:,.0f} | "
