@@ -1,13 +1,15 @@
-"""What metricwrap's default selection costs or gives a MuJoCo env (issue 13): one ``outer``
-field at a time away from the default, then a results table. Under ``reward.decompose: auto``
-(the default here: ν is the discounted return, so every arm trains on the exact reward) only the
-selection machinery differs between the arms; ``--decompose learned`` runs them as the
-"metricwrap default" column does.
+"""What metricwrap's default selection costs or gives a MuJoCo env (issue 13): one field at a
+time away from the default (the selection's, or the reward fit's loss), then a results table.
+Under ``reward.decompose: auto`` (the default here: ν is the discounted return, so every arm
+trains on the exact reward) only the selection machinery differs between the arms;
+``--decompose learned`` runs them as the "metricwrap default" column does.
 
     .venv/bin/python -m bench.selection_probe                # HalfCheetah, auto, seeds 1-2
     .venv/bin/python -m bench.selection_probe --only cand1   # one arm (two drivers, two cores)
     .venv/bin/python -m bench.selection_probe --env hopper --decompose learned --seeds 0,1,2 \
         --arms default,noreuse
+    .venv/bin/python -m bench.selection_probe --env reacher --decompose learned --seeds 0,1 \
+        --arms default,rrd --only rrd
     .venv/bin/python -m bench.selection_probe --aggregate
 
 The arms, each differing from the default in the one field named:
@@ -19,7 +21,10 @@ The arms, each differing from the default in the one field named:
 - ``cand0``: ``outer.candidates=0`` — no candidates at all: PPO on the exact reward, step for
   step (``tests/test_decompose.py`` pins that equality);
 - ``noreuse``: ``outer.selection_reuse=false`` — the race as the default runs it, its episodes
-  collected for the choice only.
+  collected for the choice only;
+- ``rrd``: ``reward.fit_loss=rrd`` — randomized return decomposition (Ren et al. 2022) beside the
+  paper's set loss in every reward fit; it differs from ``default`` only under
+  ``--decompose learned`` (under ``auto`` a fully decomposable ν fits nothing).
 
 Each run is ``metricwrap train specs/<env>.yaml`` under
 ``bench/runs/selection_probe/<env>-<decompose>-<arm>-<budget>/seed<k>`` (resumed when
@@ -57,6 +62,7 @@ ARMS = {
     "cand0": ("outer.candidates=0 (PPO on the exact reward)", ("outer.candidates=0",)),
     "noreuse": ("outer.selection_reuse=false (the race, episodes not reused)",
                 ("outer.selection_reuse=false",)),
+    "rrd": ("reward.fit_loss=rrd (RRD beside the set loss)", ("reward.fit_loss=rrd",)),
 }  # fmt: skip
 
 

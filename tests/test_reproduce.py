@@ -74,13 +74,14 @@ def test_selection_probe_arms_differ_from_the_default_in_their_one_field():
     for name in ("candidate_data", "selection_budget", "selection_reuse", "candidate_episodes"):
         assert default["outer"][name] == fields[name].default  # the spec's Algorithm 1 undone
     assert default["reward"]["decompose"] == "auto" and default["train"]["total_steps"] == 1000
-    changed = {"cand1": ("candidates", 1), "cand0": ("candidates", 0),
-               "noreuse": ("selection_reuse", False)}  # fmt: skip
+    changed = {"cand1": ("outer", "candidates", 1), "cand0": ("outer", "candidates", 0),
+               "noreuse": ("outer", "selection_reuse", False),
+               "rrd": ("reward", "fit_loss", "rrd")}  # fmt: skip
     assert set(changed) == set(ARMS) - {"default"}
-    for arm, (field, value) in changed.items():
+    for arm, (section, field, value) in changed.items():
         doc = resolved(probe, arm)
-        assert doc["outer"][field] == value != default["outer"][field]
-        doc["outer"][field] = default["outer"][field]
+        assert doc[section][field] == value != default[section][field]
+        doc[section][field] = default[section][field]
         assert doc == default, arm
     learned = resolved(Probe("hopper", "learned", 1000), "default")
     assert learned["reward"]["decompose"] == "learned"
