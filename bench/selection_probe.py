@@ -117,11 +117,19 @@ def row(run: Path) -> dict[str, str]:
         return [r for r in csv.DictReader(fh) if r["metric"]][-1]
 
 
+def heldout(run: Path, last: int = 10) -> float | None:
+    """The reward fit's error on held-out sets, the mean of the run's last ``last`` fits (None
+    where nothing is learned)."""
+    with open(run / "metrics.csv") as fh:
+        errors = [float(r["reward/heldout"]) for r in csv.DictReader(fh) if r.get("reward/heldout")]
+    return float(np.mean(errors[-last:])) if errors else None
+
+
 def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
     rows = [
         "| arm | seeds done | final metric (mean ± s.e.) | last 3 | per seed (final) | "
-        "random fill | train | select (reused) | selection share |",
-        "|---|---:|---:|---:|---|---:|---:|---:|---:|",
+        "random fill | train | select (reused) | selection share | held-out fit error |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|",
     ]
     grouped = {}
     for arm in arms:
@@ -134,13 +142,16 @@ def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
         ]
         more = f" (unfinished: {'; '.join(partial)})" if partial else ""
         if not done:
-            rows.append(f"| {label} | 0{more} | – | – | – | – | – | – | – |")
+            rows.append(f"| {label} | 0{more} | – | – | – | – | – | – | – | – |")
             continue
         grouped[label] = one_experiment(done)
         last = [row(r) for r in done]
         final = mean_se([float(r["metric"]) for r in last])
         last3 = mean_se([final_metrics(r, last=3) for r in done])
-        per_seed = ", ".join(f"{float(r['metric']):.1f}" for r in last)
+        d = 1 if abs(final[0]) >= 100 else 3  # Reacher's scores need more digits than HalfCheetah's
+        per_seed = ", ".join(f"{float(r['metric']):.{d}f}" for r in last)
+        errors = [e for e in map(heldout, done) if e is not None]
+        fit = f"{np.mean(errors):.4f}" if errors else "–"
         fill, train_steps, select, reused, total = (
             float(np.mean([float(r.get(k) or 0) for r in last]))
             for k in ("steps/random", "steps/train", "steps/select", "steps/select_reused",
@@ -148,9 +159,9 @@ def aggregate(probe: Probe, arms: list[str], seeds: list[int]) -> list[str]:
         )  # fmt: skip
         share = select / total
         rows.append(
-            f"| {label} | {len(done)}{more} | {final[0]:.1f} ± {final[1]:.1f} | "
-            f"{last3[0]:.1f} ± {last3[1]:.1f} | {per_seed} | {fill:,.0f} | {train_steps:,.0f} | "
-            f"{select:,.0f} ({reused:,.0f}) | {share:.1%} |"
+            f"| {label} | {len(done)}{more} | {final[0]:.{d}f} ± {final[1]:.{d}f} | "
+            f"{last3[0]:.{d}f} ± {last3[1]:.{d}f} | {per_seed} | {fill:,.0f} | "
+            f"{train_steps:,.0f} | {select:,.0f} ({reused:,.0f}) | {share:.1%} | {fit} |"
         )
     curves = probe.result.with_suffix(".png")
     if grouped:
@@ -165,7 +176,10 @@ def main() -> None:
     parser.add_argument("--decompose", choices=("auto", "learned"), default="auto")
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--seeds", default="1,2", help="comma-separated seeds")
-    parser.add_argument("--arms", default=",".join(ARMS), help="comma-separated arms")
+    parser.add_argument(
+        "--arms",
+        help="comma-separated arms (default: all; under auto all but rrd, which fits nothing)",
+    )
     parser.add_argument("--aggregate", action="store_true", help="only write the table")
     parser.add_argument("--only", choices=sorted(ARMS), help="run this arm only")
     args = parser.parse_args()
@@ -174,6 +188,8 @@ def main() -> None:
         found = ", ".join(sorted(p.stem for p in (ROOT / "specs").glob("*.yaml")))
         raise SystemExit(f"--env: no specs/{args.env}.yaml (there are: {found})")
     seeds = [int(s) for s in args.seeds.split(",")]
+    if args.arms is None:
+        args.arms = ",".join(a for a in ARMS if a != "rrd" or args.decompose == "learned")
     arms = args.arms.split(",")
     unknown = sorted(set(arms) - set(ARMS))
     if unknown:

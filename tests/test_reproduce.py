@@ -85,3 +85,15 @@ def test_selection_probe_arms_differ_from_the_default_in_their_one_field():
         assert doc == default, arm
     learned = resolved(Probe("hopper", "learned", 1000), "default")
     assert learned["reward"]["decompose"] == "learned"
+
+
+def test_selection_probe_heldout_is_the_mean_of_the_last_fits(tmp_path):
+    from bench.selection_probe import heldout
+
+    rows = ["iteration,reward/heldout"] + [f"{i},{'' if i % 2 else i / 100}" for i in range(30)]
+    (tmp_path / "metrics.csv").write_text("\n".join(rows) + "\n")
+    # the fits at even iterations 0.00 ... 0.28; the last 10 of them are 0.10 ... 0.28
+    assert heldout(tmp_path) == pytest.approx(0.19)
+    assert heldout(tmp_path, last=2) == pytest.approx(0.27)
+    (tmp_path / "metrics.csv").write_text("iteration,reward/heldout\n0,\n1,\n")
+    assert heldout(tmp_path) is None  # nothing learned (decompose: auto on a decomposable ν)
