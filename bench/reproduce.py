@@ -5,6 +5,7 @@
     .venv/bin/python -m bench.reproduce --suite estimators --envs iroko --seeds 3 --steps 100000
     .venv/bin/python -m bench.reproduce --suite mujoco --envs walker2d --only walker2d-ppo ...
     .venv/bin/python -m bench.reproduce --suite ablation --steps 60000 --aggregate
+    .venv/bin/python -m bench.reproduce --suite ablation-defaults --seeds 8 --steps 75000
 
 Every suite is a list of sweeps (a spec, fixed `--set` values, seeds); each sweep's folder is
 `bench/runs/reproduce/<name>-<budget>`; re-running a suite resumes it (finished trials are
@@ -84,13 +85,21 @@ ABLATIONS = {
     "diversity-js": ("reward.diversity.distance=js",),
 }
 
+# The same eight variants at metricwrap's settings (specs/driving.yaml: time, distance and safe
+# exact, r_ψ learns the lane offset; candidates raced within 20 % of the steps). Its runs plateau
+# from ~75k steps (0.75-0.77 at 75-79k, 0.67-0.82 after, in its 300k runs), and its seeds spread
+# little enough (s.d. 0.036 over its 300k finals) that 8 seeds resolve 0.05. Evaluations every
+# 25k steps: the table reads the final one, at the plateau, and the others cost steps of time.
+DEFAULTS_ABLATION_SETS = ("train.eval_every=25000",)
+
 # the ablation figure's panels, as in the paper (full LR4GPM, L2 diversity, in each)
 PANELS = {
-    "driving-ablation": {
+    group: {
         "optimistic": ["full", "no-optimistic-update", "no-optimistic-sampling"],
         "diversity-target": ["full", "no-reward-diversity", "no-target-network"],
         "distances": ["full", "diversity-wasserstein", "diversity-kl", "diversity-js"],
     }
+    for group in ("driving-ablation", "driving-defaults-ablation")
 }
 
 
@@ -185,6 +194,17 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             )
             for k, v in ABLATIONS.items()
         ]
+    if name == "ablation-defaults":
+        return [
+            Sweep(
+                f"driving-defaults-{k}",
+                "specs/driving.yaml",
+                DEFAULTS_ABLATION_SETS + v,
+                "driving-defaults-ablation",
+                k,
+            )
+            for k, v in ABLATIONS.items()
+        ]
     if name == "estimators":
         # chain_rule is the default advantage: its arm is the plain LR4GPM sweep
         sweeps = []
@@ -200,7 +220,7 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
                 Sweep(f"{base}-paper", path, (*sets, PAPER), group, "paper"),
             ]
         return sweeps
-    raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, estimators)")
+    raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, ablation-defaults, estimators)")
 
 
 def run(sweep: Sweep, seeds: int, steps: int, concurrent: int) -> None:
@@ -261,14 +281,23 @@ def mean_se(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else 0.0
 
 
+def difference(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    """a − b of two (mean, s.e.) of independent samples, ± √(s.e.ₐ² + s.e.ᵦ²).
+
+    >>> difference((0.75, 0.03), (0.5, 0.04))
+    (0.25, 0.05)
+    """
+    return a[0] - b[0], float(np.hypot(a[1], b[1]))
+
+
 def show(m: tuple[float, float]) -> str:
     return f"{m[0]:.3f} ± {m[1]:.3f}"
 
 
 def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
     """One table per group (final evaluation and mean of the last 3, mean ± s.e. over seeds;
-    the difference of the last-3 means from the group's first sweep, ± the s.e. of a
-    difference, √(s.e.₁² + s.e.₂²); env steps and wall time per run) and learning-curve PNGs
+    the differences of both from the group's first sweep, ± the s.e. of a difference,
+    √(s.e.₁² + s.e.₂²); env steps and wall time per run) and learning-curve PNGs
     (one per panel of :data:`PANELS`, else one per group) under ``bench/results/reproduce/``;
     returns the markdown."""
     from bench.compare import env_steps, final_metrics
@@ -283,29 +312,31 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
         lines += [
             f"### {name}",
             "",
-            "| sweep | label | final (mean ± s.e.) | last 3 (mean ± s.e.) | Δ last 3 vs "
-            f"{members[0].label} | seeds | per seed (final) | env steps (mean) | wall s (mean) |",
-            "|---|---|---:|---:|---:|---:|---|---:|---:|",
+            f"| sweep | label | final (mean ± s.e.) | Δ final vs {members[0].label} "
+            f"| last 3 (mean ± s.e.) | Δ last 3 vs {members[0].label} | seeds "
+            "| per seed (final) | env steps (mean) | wall s (mean) |",
+            "|---|---|---:|---:|---:|---:|---:|---|---:|---:|",
         ]
         runs: dict[str, list[Path]] = {}
-        reference: tuple[float, float] | None = None
+        reference: tuple[tuple[float, float], tuple[float, float]] | None = None
         for sw in members:
             done = seed_runs(sw, steps)
             if not done:
-                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | | 0 | | | |")
+                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | | | 0 | | | |")
                 continue
             runs[sw.label] = done
             finals = [final_metrics(r) for r in done]
-            last3 = mean_se([final_metrics(r, last=3) for r in done])
+            final, last3 = mean_se(finals), mean_se([final_metrics(r, last=3) for r in done])
             if sw is members[0]:
-                reference, delta = last3, ""
+                reference, deltas = (final, last3), ("", "")
             elif reference is None:
-                delta = ""
+                deltas = ("", "")
             else:
-                delta = show((last3[0] - reference[0], float(np.hypot(last3[1], reference[1]))))
+                deltas = tuple(show(difference(a, b)) for a, b in zip((final, last3), reference))
             lines.append(
-                f"| {sw.out(steps).name} | {sw.label} | {show(mean_se(finals))} | {show(last3)} "
-                f"| {delta} | {len(done)} | {', '.join(f'{v:.3f}' for v in finals)} "
+                f"| {sw.out(steps).name} | {sw.label} | {show(final)} | {deltas[0]} "
+                f"| {show(last3)} | {deltas[1]} | {len(done)} "
+                f"| {', '.join(f'{v:.3f}' for v in finals)} "
                 f"| {int(np.mean([env_steps(r) for r in done])):,} "
                 f"| {np.mean([wall_time(r) for r in done]):.0f} |"
             )

@@ -22,7 +22,12 @@ def test_budget_names():
 
 @pytest.mark.parametrize(
     "name,envs",
-    [("mujoco", list(PPO_TABLE)), ("ablation", []), ("estimators", list(ESTIMATOR_SPECS))],
+    [
+        ("mujoco", list(PPO_TABLE)),
+        ("ablation", []),
+        ("ablation-defaults", []),
+        ("estimators", list(ESTIMATOR_SPECS)),
+    ],
 )
 def test_every_sweep_resolves(name, envs):
     sweeps = suite(name, envs)
@@ -31,17 +36,41 @@ def test_every_sweep_resolves(name, envs):
         assert _resolved(s).train.total_steps == 1000
 
 
-def test_switches_do_what_they_say():
-    ab = {s.label: _resolved(s) for s in suite("ablation", [])}
+@pytest.mark.parametrize("name", ["ablation", "ablation-defaults"])
+def test_switches_do_what_they_say(name):
+    ab = {s.label: _resolved(s).model_dump() for s in suite(name, [])}
     full = ab["full"]
-    assert full.outer.candidates > 0 and full.outer.extra_sets > 0
-    assert full.reward.diversity.weight > 0 and full.reward.use_target
-    assert ab["no-optimistic-update"].outer.candidates == 0
-    assert ab["no-optimistic-sampling"].outer.extra_sets == 0
-    assert ab["no-reward-diversity"].reward.diversity.weight == 0
-    assert not ab["no-target-network"].reward.use_target
-    for d in ("wasserstein", "kl", "js"):
-        assert ab[f"diversity-{d}"].reward.diversity.distance == d
+    assert full["outer"]["candidates"] > 0 and full["outer"]["extra_sets"] > 0
+    assert full["reward"]["diversity"]["weight"] > 0 and full["reward"]["use_target"]
+    assert full["reward"]["diversity"]["distance"] == "l2"
+    diversity = full["reward"]["diversity"]
+    switched = {
+        "no-optimistic-update": ("outer", "candidates", 0),
+        "no-optimistic-sampling": ("outer", "extra_sets", 0),
+        "no-reward-diversity": ("reward", "diversity", {**diversity, "weight": 0}),
+        "no-target-network": ("reward", "use_target", False),
+        **{
+            f"diversity-{d}": ("reward", "diversity", {**diversity, "distance": d})
+            for d in ("wasserstein", "kl", "js")
+        },
+    }
+    assert set(switched) == set(ab) - {"full"}
+    for label, (section, field, value) in switched.items():
+        doc = ab[label]
+        assert doc[section][field] == value != full[section][field], label
+        doc[section][field] = full[section][field]
+        assert doc == full, label  # nothing else differs from the full method
+
+
+def test_defaults_ablation_is_metricwrap_driving_spec():
+    full = _resolved(suite("ablation-defaults", [])[0])
+    assert full.reward.decompose == "auto" and full.outer.selection_budget is not None
+    assert full.train.eval_every == 25000
+    paper = _resolved(suite("ablation", [])[0])
+    assert paper.outer.selection_budget is None  # the paper's selection: every candidate in full
+
+
+def test_switches_mujoco():
     mujoco = {s.name: _resolved(s) for s in suite("mujoco", ["hopper"])}
     assert mujoco["hopper-lr4gpm"].train.method == "lr4gpm"
     assert mujoco["hopper-ppo"].train.method == "ppo"
