@@ -4,6 +4,7 @@ name: pendulum_upright
 env:
   id: Pendulum-v1
   num_envs: 4
+  max_episode_steps: 200   # Pendulum never terminates: every episode lasts exactly 200 steps
 metric:
   params: {weights: [0.7, 0.3]}
   components:

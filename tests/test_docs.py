@@ -2,6 +2,8 @@
 
 import re
 
+import pytest
+
 from metricwrap.check import run_check
 from metricwrap.loader import load_spec_text
 from metricwrap.reference import DOC, render
@@ -42,3 +44,27 @@ def test_check_shows_a_catalog_metric_expressions():
     metric = resolved_config(spec)["metric"]
     assert metric["components"] == {"ret": "discounted_sum(reward, gamma)"}
     assert metric["aggregator"] == "ret" and metric["params"] == {"gamma": 0.99}
+
+
+def test_worked_example_error_line_is_what_check_prints():
+    """The guide's sample error (a typo in the worked example) is the loader's message, to the
+    line and column."""
+    text = DOC.read_text()
+    example = re.search(r"```yaml\n(name: pendulum_upright.*?)```", text, re.S).group(1)
+    shown = re.search(r"\n    (pendulum_upright\.yaml:\d+:\d+: .*?)\n", text).group(1)
+    typo = example.replace("1 - mean(abs", "1 - mena(abs")
+    assert typo != example
+    with pytest.raises(Exception) as err:
+        load_spec_text(typo, "pendulum_upright.yaml")
+    assert str(err.value).startswith(shown)
+
+
+def test_worked_example_spec_file_is_the_guide_example():
+    """specs/pendulum_upright.yaml is the guide's example (plus comments): the same spec."""
+    from metricwrap.loader import load_spec
+
+    text = DOC.read_text()
+    example = re.search(r"```yaml\n(name: pendulum_upright.*?)```", text, re.S).group(1)
+    guide = load_spec_text(example, "pendulum_upright.yaml")
+    assert load_spec("specs/pendulum_upright.yaml").model_dump() == guide.model_dump()
+    assert guide.env.max_episode_steps == 200  # so that upright's mean decomposes
