@@ -25,21 +25,10 @@ Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
-from bench.compare import (
-    ROOT,
-    Method,
-    curve,
-    env_steps,
-    header,
-    mean_se,
-    plot_grouped,
-    run_matrix,
-    table,
-)
+from bench.compare import ROOT, Method, header, mean_se, plot_grouped, run_matrix, table
 from bench.iroko_tuned import constant_rate_scores
+from bench.tune_report import study_table
 from metricwrap.evaluation import evaluate_run
 from metricwrap.loader import load_spec
 
@@ -54,31 +43,7 @@ STUDIES = {
     ),
 }
 TUNE = ROOT / "bench/runs/iroko_tune"
-FIXED = ("train.total_steps", "train.eval_every", "train.method")
 STUDY_COMMIT = "e44362e"  # what the committed studies ran (2026-12-18, 14:18–16:40 UTC)
-
-
-def trials(study: str) -> list[dict]:
-    """Every trial's outcome (one seed each), best objective first."""
-    rows = []
-    for outcome in sorted((TUNE / study).glob("trial*/seed*/outcome.json")):
-        o = json.loads(outcome.read_text())
-        o["trial"] = outcome.parent.parent.name
-        o["curve"] = curve(outcome.parent)
-        rows.append(o)
-    return sorted(rows, key=lambda o: -(o["objective"] if o["objective"] is not None else -1e9))
-
-
-def _stopped(run: Path) -> str:
-    """A trial stopped before its end, with the env steps its metrics.csv had reached."""
-    try:
-        return f"{run.parent.name} ({env_steps(run):,} env steps)"
-    except (IndexError, KeyError, ValueError):  # stopped before its first logged iteration
-        return run.parent.name
-
-
-def _param(name: str) -> str:
-    return name.rsplit(".", 1)[-1]
 
 
 def report() -> None:
@@ -89,53 +54,11 @@ def report() -> None:
     lines += [
         f"The trials ran from a checkout at {STUDY_COMMIT}: the training code of this report's "
         "commit less the `agent.params` fields added after it (all off by default), beside "
-        "other training runs on the same 2 cores.",
+        "other training runs on the same 2 cores. Each evaluation: 5 sets of 10 fresh episodes.",
         "",
     ]
     for study, (space, title) in STUDIES.items():
-        rows = trials(study)
-        if not rows:
-            continue
-        params = [k for k in rows[0]["overrides"] if k not in FIXED]
-        files = "optuna.db, best.yaml" if (TUNE / study / "best.yaml").exists() else "optuna.db"
-        lines += [
-            f"## {title}",
-            "",
-            f"Space `{space}`, study `{(TUNE / study).relative_to(ROOT)}` ({files}); "
-            f"{len(rows)} trials, one seed (0) each, "
-            f"{rows[0]['overrides'].get('train.total_steps', 0):,} env steps, an evaluation "
-            f"every {rows[0]['overrides'].get('train.eval_every', 0):,}. Objective: the mean of "
-            "the last 3 evaluations (each 5 sets of 10 fresh episodes).",
-            "",
-            "| trial | "
-            + " | ".join(_param(p) for p in params)
-            + " | objective | final | peak (at steps) |",
-            "|---|" + "---:|" * (len(params) + 3),
-        ]
-        for o in rows:
-            if o["status"] != "done":
-                lines.append(f"| {o['trial']} | {o['status']}: {o.get('error')} |")
-                continue
-            peak_step, peak = max(o["curve"], key=lambda c: c[1])
-            values = [o["overrides"][p] for p in params]
-            lines.append(
-                f"| {o['trial']} | "
-                + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in values)
-                + f" | {o['objective']:.4f} | {o['final']:.4f} | {peak:.4f} ({peak_step:,}) |"
-            )
-        stopped = [
-            _stopped(run)
-            for run in sorted((TUNE / study).glob("trial*/seed*"))
-            if not (run / "outcome.json").exists() and (run / "metrics.csv").exists()
-        ]
-        if stopped:
-            lines += [
-                "",
-                "Stopped by hand before they finished, not in the table: "
-                + ", ".join(stopped)
-                + ".",
-            ]
-        lines.append("")
+        lines += study_table(TUNE / study, space, title)
     out = ROOT / "bench/results/iroko_tune.md"
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -126,3 +126,44 @@ def test_selection_probe_heldout_is_the_mean_of_the_last_fits(tmp_path):
     assert heldout(tmp_path, last=2) == pytest.approx(0.27)
     (tmp_path / "metrics.csv").write_text("iteration,reward/heldout\n0,\n1,\n")
     assert heldout(tmp_path) is None  # nothing learned (decompose: auto on a decomposable ν)
+
+
+@pytest.mark.parametrize("module", ["bench.reproduce", "bench.driving_tune", "bench.tune_report"])
+def test_bench_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.attempted > 0 and result.failed == 0
+
+
+def _trial(folder, name, objective, values, curve, status="done"):
+    import json
+
+    run = folder / name / "seed0"
+    run.mkdir(parents=True)
+    rows = ["iteration,env_steps,metric"] + [f"{i},{s},{m}" for i, (s, m) in enumerate(curve)]
+    (run / "metrics.csv").write_text("\n".join(rows) + "\n")
+    overrides = {"train.total_steps": 1000, "train.eval_every": 500, **values}
+    outcome = {"status": status, "overrides": overrides, "objective": objective,
+               "final": curve[-1][1], "error": None if status == "done" else "boom"}  # fmt: skip
+    (run / "outcome.json").write_text(json.dumps(outcome))
+
+
+def test_study_table_ranks_trials_and_names_the_stopped(tmp_path):
+    from bench.tune_report import study_table
+
+    _trial(tmp_path, "trial0000", 0.25, {"agent.params.learning_rate": 1e-4},
+           [(0, 0.1), (500, 0.5), (1000, 0.2)])  # fmt: skip
+    _trial(tmp_path, "trial0001", 0.75, {"agent.params.learning_rate": 3e-4},
+           [(0, 0.1), (500, 0.7), (1000, 0.8)])  # fmt: skip
+    stopped = tmp_path / "trial0002" / "seed0"
+    stopped.mkdir(parents=True)
+    (stopped / "metrics.csv").write_text("iteration,env_steps,metric\n0,0,0.1\n1,256,\n")
+    lines = study_table(tmp_path, "s.yaml", "a study")
+    assert lines[0] == "## a study"
+    assert "2 trials, one seed (0) each, 1,000 env steps, an evaluation every 500" in lines[2]
+    assert lines[4] == "| trial | learning_rate | objective | final | peak (at steps) |"
+    assert lines[6] == "| trial0001 | 0.0003 | 0.7500 | 0.8000 | 0.8000 (1,000) |"
+    assert lines[7] == "| trial0000 | 0.0001 | 0.2500 | 0.2000 | 0.5000 (500) |"
+    assert lines[9] == "Stopped before they finished, not in the table: trial0002 (256 env steps)."

@@ -137,21 +137,23 @@ def test_space_errors_are_located(tmp_path):
 
 # every shipped search space, with the spec and fixed overrides its header's command names
 SHIPPED_SPACES = {
-    "tiny_space.yaml": ("tiny.yaml", {}),
-    "iroko_space.yaml": ("iroko_exact.yaml", {}),
-    "iroko_engineered_space.yaml": ("iroko_exact.yaml", {"train.method": "ppo"}),
+    "tiny_space.yaml": [("tiny.yaml", {})],
+    "iroko_space.yaml": [("iroko_exact.yaml", {})],
+    "iroko_engineered_space.yaml": [("iroko_exact.yaml", {"train.method": "ppo"})],
+    "driving_space.yaml": [("driving.yaml", {}), ("driving_rg2.yaml", {})],
 }
 
 
 def test_every_shipped_space_is_accepted_by_its_spec():
     assert sorted(SHIPPED_SPACES) == sorted(p.name for p in SPACE.parent.glob("*.yaml"))
-    for space, (spec, fixed) in SHIPPED_SPACES.items():
-        spec_file = ROOT / "specs" / spec
-        text = (SPACE.parent / space).read_text()
-        assert f"specs/{spec}" in text  # the header's command names this spec
-        check_against_spec(
-            load_space(SPACE.parent / space), spec_file.read_text(), str(spec_file), fixed
-        )
+    for space, specs in SHIPPED_SPACES.items():
+        for spec, fixed in specs:
+            spec_file = ROOT / "specs" / spec
+            text = (SPACE.parent / space).read_text()
+            assert f"specs/{spec}" in text  # the header's command names this spec
+            check_against_spec(
+                load_space(SPACE.parent / space), spec_file.read_text(), str(spec_file), fixed
+            )
 
 
 def test_missing_extra_is_one_line(monkeypatch, capsys):

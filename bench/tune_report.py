@@ -1,0 +1,87 @@
+"""The table of one `metricwrap tune` study, for the fair searches (bench/iroko_tune.py,
+bench/driving_tune.py): every trial's searched values, objective, final evaluation and peak,
+best first, and the trials stopped before their end.
+
+    >>> from pathlib import Path
+    >>> study_table(Path("/nonexistent"), "space.yaml", "a study")
+    []
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bench.compare import ROOT, curve, env_steps
+
+FIXED = ("train.total_steps", "train.eval_every", "train.method")
+
+
+def trials(folder: Path) -> list[dict]:
+    """Every finished trial's outcome (``trial*/seed*/outcome.json``), best objective first,
+    with its ``trial`` name and evaluation ``curve``."""
+    rows = []
+    for outcome in sorted(folder.glob("trial*/seed*/outcome.json")):
+        o = json.loads(outcome.read_text())
+        o["trial"] = outcome.parent.parent.name
+        o["curve"] = curve(outcome.parent)
+        rows.append(o)
+    return sorted(rows, key=lambda o: -(o["objective"] if o["objective"] is not None else -1e9))
+
+
+def stopped(folder: Path) -> list[str]:
+    """Trials begun and not finished (no outcome), with the env steps each had reached."""
+    out = []
+    for run in sorted(folder.glob("trial*/seed*")):
+        if (run / "outcome.json").exists() or not (run / "metrics.csv").exists():
+            continue
+        try:
+            out.append(f"{run.parent.name} ({env_steps(run):,} env steps)")
+        except (IndexError, KeyError, ValueError):  # stopped before its first logged iteration
+            out.append(run.parent.name)
+    return out
+
+
+def _param(name: str) -> str:
+    return name.rsplit(".", 1)[-1]
+
+
+def _value(v: object) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def study_table(folder: Path, space: str, title: str, fixed: tuple[str, ...] = FIXED) -> list[str]:
+    """Markdown: the study's trials (one seed each) with the values searched (every override
+    not in ``fixed``), best objective first; [] where no trial has finished."""
+    rows = trials(folder)
+    if not rows:
+        return []
+    params = [k for k in rows[0]["overrides"] if k not in fixed]
+    files = "optuna.db, best.yaml" if (folder / "best.yaml").exists() else "optuna.db"
+    where = folder.relative_to(ROOT) if folder.is_relative_to(ROOT) else folder
+    first = rows[0]["overrides"]
+    lines = [
+        f"## {title}",
+        "",
+        f"Space `{space}`, study `{where}` ({files}); {len(rows)} trials, one seed (0) each, "
+        f"{first.get('train.total_steps', 0):,} env steps, an evaluation every "
+        f"{first.get('train.eval_every', 0):,}. Objective: the mean of the last 3 evaluations.",
+        "",
+        "| trial | "
+        + " | ".join(_param(p) for p in params)
+        + " | objective | final | peak (at steps) |",
+        "|---|" + "---:|" * (len(params) + 3),
+    ]
+    for o in rows:
+        if o["status"] != "done":
+            lines.append(f"| {o['trial']} | {o['status']}: {o.get('error')} |")
+            continue
+        peak_step, peak = max(o["curve"], key=lambda c: c[1])
+        values = " | ".join(_value(o["overrides"][p]) for p in params)
+        lines.append(
+            f"| {o['trial']} | {values} | {o['objective']:.4f} | {o['final']:.4f} "
+            f"| {peak:.4f} ({peak_step:,}) |"
+        )
+    if gone := stopped(folder):
+        lines += ["", "Stopped before they finished, not in the table: " + ", ".join(gone) + "."]
+    return lines + [""]
