@@ -290,6 +290,23 @@ def difference(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, f
     return a[0] - b[0], float(np.hypot(a[1], b[1]))
 
 
+def paired(a: dict[str, float], b: dict[str, float]) -> tuple[float, float, int] | None:
+    """The mean of a − b over the seeds both have, ± its s.e., and how many seeds: runs of one
+    seed share their initial networks, random fill and first episodes, so their difference
+    carries less of the seed's luck than two independent means do. None under 2 seeds.
+
+    >>> paired({"seed0": 0.5, "seed1": 0.75, "seed2": 0.25}, {"seed0": 0.25, "seed1": 0.5})
+    (0.25, 0.0, 2)
+    >>> paired({"seed0": 0.5}, {"seed0": 0.25}) is None
+    True
+    """
+    common = sorted(set(a) & set(b))
+    if len(common) < 2:
+        return None
+    m, se = mean_se([a[k] - b[k] for k in common])
+    return m, se, len(common)
+
+
 def show(m: tuple[float, float]) -> str:
     return f"{m[0]:.3f} ± {m[1]:.3f}"
 
@@ -297,9 +314,9 @@ def show(m: tuple[float, float]) -> str:
 def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
     """One table per group (final evaluation and mean of the last 3, mean ± s.e. over seeds;
     the differences of both from the group's first sweep, ± the s.e. of a difference,
-    √(s.e.₁² + s.e.₂²); env steps and wall time per run) and learning-curve PNGs
-    (one per panel of :data:`PANELS`, else one per group) under ``bench/results/reproduce/``;
-    returns the markdown."""
+    √(s.e.₁² + s.e.₂²), and of the final paired by seed (:func:`paired`); env steps and wall
+    time per run) and learning-curve PNGs (one per panel of :data:`PANELS`, else one per
+    group) under ``bench/results/reproduce/``; returns the markdown."""
     from bench.compare import env_steps, final_metrics
     from metricwrap.plot import plot_runs
 
@@ -313,29 +330,34 @@ def aggregate(sweeps: list[Sweep], steps: int) -> list[str]:
             f"### {name}",
             "",
             f"| sweep | label | final (mean ± s.e.) | Δ final vs {members[0].label} "
+            "| Δ final, paired by seed (seeds) "
             f"| last 3 (mean ± s.e.) | Δ last 3 vs {members[0].label} | seeds "
             "| per seed (final) | env steps (mean) | wall s (mean) |",
-            "|---|---|---:|---:|---:|---:|---:|---|---:|---:|",
+            "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|",
         ]
         runs: dict[str, list[Path]] = {}
         reference: tuple[tuple[float, float], tuple[float, float]] | None = None
+        reference_seeds: dict[str, float] = {}
         for sw in members:
             done = seed_runs(sw, steps)
             if not done:
-                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | | | 0 | | | |")
+                lines.append(f"| {sw.out(steps).name} | {sw.label} | not run | | | | | 0 | | | |")
                 continue
             runs[sw.label] = done
             finals = [final_metrics(r) for r in done]
+            by_seed = {r.name: v for r, v in zip(done, finals)}
             final, last3 = mean_se(finals), mean_se([final_metrics(r, last=3) for r in done])
             if sw is members[0]:
-                reference, deltas = (final, last3), ("", "")
+                reference, deltas, reference_seeds = (final, last3), ("", ""), by_seed
             elif reference is None:
                 deltas = ("", "")
             else:
                 deltas = tuple(show(difference(a, b)) for a, b in zip((final, last3), reference))
+            pair = paired(by_seed, reference_seeds) if sw is not members[0] else None
+            shown_pair = f"{show(pair[:2])} ({pair[2]})" if pair else ""
             lines.append(
                 f"| {sw.out(steps).name} | {sw.label} | {show(final)} | {deltas[0]} "
-                f"| {show(last3)} | {deltas[1]} | {len(done)} "
+                f"| {shown_pair} | {show(last3)} | {deltas[1]} | {len(done)} "
                 f"| {', '.join(f'{v:.3f}' for v in finals)} "
                 f"| {int(np.mean([env_steps(r) for r in done])):,} "
                 f"| {np.mean([wall_time(r) for r in done]):.0f} |"
