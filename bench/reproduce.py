@@ -6,6 +6,7 @@
     .venv/bin/python -m bench.reproduce --suite mujoco --envs walker2d --only walker2d-ppo ...
     .venv/bin/python -m bench.reproduce --suite ablation --steps 60000 --aggregate
     .venv/bin/python -m bench.reproduce --suite ablation-defaults --seeds 8 --steps 75000
+    .venv/bin/python -m bench.reproduce --suite ablation-diversity --seeds 8 --steps 75000
 
 Every suite is a list of sweeps (a spec, fixed `--set` values, seeds); each sweep's folder is
 `bench/runs/reproduce/<name>-<budget>`; re-running a suite resumes it (finished trials are
@@ -85,21 +86,33 @@ ABLATIONS = {
     "diversity-js": ("reward.diversity.distance=js",),
 }
 
-# The same eight variants at metricwrap's settings (specs/driving.yaml: time, distance and safe
-# exact, r_ψ learns the lane offset; candidates raced within 20 % of the steps). Its runs plateau
-# from ~75k steps (0.75-0.77 at 75-79k, 0.67-0.82 after, in its 300k runs), and its seeds spread
-# little enough (s.d. 0.036 over its 300k finals) that 8 seeds resolve 0.05. Evaluations every
-# 25k steps: the table reads the final one, at the plateau, and the others cost steps of time.
+# The ablation at metricwrap's settings (specs/driving.yaml: time, distance and safe exact, r_ψ
+# learns the lane offset; candidates raced within 20 % of the steps). Its runs plateau from ~75k
+# steps (0.75-0.77 at 75-79k, 0.67-0.82 after, in its 300k runs). Evaluations every 25k steps:
+# the tables read the final one, at the plateau; the others cost time.
 DEFAULTS_ABLATION_SETS = ("train.eval_every=25000",)
+# Reward diversity acts between r_ψ's learned components, and is 0 where it learns one
+# (metricwrap.reward.diversity): on specs/driving.yaml its four variants are the full method bit
+# for bit (no-reward-diversity is run there to show it). They are run on specs/driving_hybrid.yaml,
+# the same settings with safe left to r_ψ too (two learned components).
+DIVERSITY = ("no-reward-diversity", "diversity-wasserstein", "diversity-kl", "diversity-js")
+ACTING = ("full", "no-optimistic-update", "no-optimistic-sampling", "no-target-network")
 
 # the ablation figure's panels, as in the paper (full LR4GPM, L2 diversity, in each)
 PANELS = {
-    group: {
+    "driving-ablation": {
         "optimistic": ["full", "no-optimistic-update", "no-optimistic-sampling"],
         "diversity-target": ["full", "no-reward-diversity", "no-target-network"],
         "distances": ["full", "diversity-wasserstein", "diversity-kl", "diversity-js"],
-    }
-    for group in ("driving-ablation", "driving-defaults-ablation")
+    },
+    "driving-defaults-ablation": {
+        "optimistic": ["full", "no-optimistic-update", "no-optimistic-sampling"],
+        "diversity-target": ["full", "no-reward-diversity", "no-target-network"],
+    },
+    "driving-hybrid-diversity": {
+        "diversity": ["full", "no-reward-diversity"],
+        "distances": ["full", "diversity-wasserstein", "diversity-kl", "diversity-js"],
+    },
 }
 
 
@@ -199,11 +212,22 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
             Sweep(
                 f"driving-defaults-{k}",
                 "specs/driving.yaml",
-                DEFAULTS_ABLATION_SETS + v,
+                DEFAULTS_ABLATION_SETS + ABLATIONS[k],
                 "driving-defaults-ablation",
                 k,
             )
-            for k, v in ABLATIONS.items()
+            for k in (*ACTING, "no-reward-diversity")
+        ]
+    if name == "ablation-diversity":
+        return [
+            Sweep(
+                f"driving-hybrid-{k}",
+                "specs/driving_hybrid.yaml",
+                DEFAULTS_ABLATION_SETS + ABLATIONS[k],
+                "driving-hybrid-diversity",
+                k,
+            )
+            for k in ("full", *DIVERSITY)
         ]
     if name == "estimators":
         # chain_rule is the default advantage: its arm is the plain LR4GPM sweep
@@ -220,7 +244,10 @@ def suite(name: str, envs: list[str]) -> list[Sweep]:
                 Sweep(f"{base}-paper", path, (*sets, PAPER), group, "paper"),
             ]
         return sweeps
-    raise SystemExit(f"unknown suite {name!r} (mujoco, ablation, ablation-defaults, estimators)")
+    raise SystemExit(
+        f"unknown suite {name!r} (mujoco, ablation, ablation-defaults, ablation-diversity, "
+        "estimators)"
+    )
 
 
 def run(sweep: Sweep, seeds: int, steps: int, concurrent: int) -> None:

@@ -300,3 +300,28 @@ def test_a_hybrid_run_trains_end_to_end(tmp_path):
     assert np.isfinite(result.final_metric)
     assert last["steps/random"] == "80"  # 4 random episodes of 20 steps: r_ψ still learns peak
     assert float(last["steps/select"]) > 0 and np.isfinite(float(last["reward/loss"]))
+
+
+def test_check_notes_diversity_without_effect(tmp_path):
+    """reward.diversity is a distance between r_ψ's learned components: where r_ψ learns one,
+    check says its weight does nothing; where it learns two, or the weight is 0, it says
+    nothing."""
+    from metricwrap.loader import load_spec
+    from metricwrap.plan import Plan
+    from metricwrap.reward.exact import describe
+
+    def notes(path, *sets):
+        return [
+            line
+            for line in describe(Plan.of(load_spec(path, dict(s.split("=") for s in sets))))
+            if "reward.diversity" in line
+        ]
+
+    (note,) = notes("specs/driving.yaml")
+    assert "learns one component (lane)" in note and "weight 0.43 has no effect" in note
+    assert notes("specs/driving_hybrid.yaml") == []  # safe and lane: two
+    assert notes("specs/driving.yaml", "reward.diversity.weight=0") == []
+    assert notes("specs/driving_paper.yaml") == []  # learned: four components
+    (single,) = notes("specs/driving_paper.yaml", "train.method=single_reward")
+    assert "(a single reward)" in single
+    assert notes("specs/driving_rg2.yaml") == []  # ppo learns no reward

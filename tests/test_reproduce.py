@@ -26,6 +26,7 @@ def test_budget_names():
         ("mujoco", list(PPO_TABLE)),
         ("ablation", []),
         ("ablation-defaults", []),
+        ("ablation-diversity", []),
         ("estimators", list(ESTIMATOR_SPECS)),
     ],
 )
@@ -36,7 +37,7 @@ def test_every_sweep_resolves(name, envs):
         assert _resolved(s).train.total_steps == 1000
 
 
-@pytest.mark.parametrize("name", ["ablation", "ablation-defaults"])
+@pytest.mark.parametrize("name", ["ablation", "ablation-defaults", "ablation-diversity"])
 def test_switches_do_what_they_say(name):
     ab = {s.label: _resolved(s).model_dump() for s in suite(name, [])}
     full = ab["full"]
@@ -54,20 +55,46 @@ def test_switches_do_what_they_say(name):
             for d in ("wasserstein", "kl", "js")
         },
     }
-    assert set(switched) == set(ab) - {"full"}
-    for label, (section, field, value) in switched.items():
+    assert set(ab) - {"full"} <= set(switched)
+    if name == "ablation":
+        assert set(ab) - {"full"} == set(switched)  # the paper's eight
+    for label in set(ab) - {"full"}:
+        section, field, value = switched[label]
         doc = ab[label]
         assert doc[section][field] == value != full[section][field], label
         doc[section][field] = full[section][field]
         assert doc == full, label  # nothing else differs from the full method
 
 
-def test_defaults_ablation_is_metricwrap_driving_spec():
-    full = _resolved(suite("ablation-defaults", [])[0])
-    assert full.reward.decompose == "auto" and full.outer.selection_budget is not None
-    assert full.train.eval_every == 25000
-    paper = _resolved(suite("ablation", [])[0])
-    assert paper.outer.selection_budget is None  # the paper's selection: every candidate in full
+def test_defaults_ablations_split_the_variants_by_what_r_psi_learns():
+    """At metricwrap's settings: the variants that act through the selection, the sampling and
+    the target network on specs/driving.yaml (r_ψ learns one component, where diversity is 0:
+    no-reward-diversity is run to show it), the diversity variants on specs/driving_hybrid.yaml
+    (two learned components); all eight, each at the default selection."""
+    from bench.reproduce import ABLATIONS
+    from metricwrap.plan import Plan
+
+    defaults, diversity = suite("ablation-defaults", []), suite("ablation-diversity", [])
+    assert {s.label for s in defaults} | {s.label for s in diversity} == set(ABLATIONS)
+    for sweeps, learned in ((defaults, ["lane"]), (diversity, ["safe", "lane"])):
+        spec = _resolved(sweeps[0])
+        assert spec.reward.decompose == "auto" and spec.outer.selection_budget is not None
+        assert spec.train.eval_every == 25000
+        plan = Plan.of(spec)
+        assert [plan.metric.names[i] for i in plan.exact.learned] == learned
+    assert _resolved(suite("ablation", [])[0]).outer.selection_budget is None  # the paper's
+
+
+def test_diversity_is_zero_for_one_learned_component():
+    import torch
+
+    from metricwrap.reward import diversity
+
+    one = torch.randn(16, 1, requires_grad=True)
+    for distance in ("l2", "wasserstein", "kl", "js"):
+        assert float(diversity(one, distance)) == 0.0
+    two = torch.tensor([[0.0, 1.0], [1.0, 3.0]])
+    assert float(diversity(two, "l2")) == pytest.approx(((1 + 4) / 2) / (0.5 + 5))
 
 
 def test_switches_mujoco():

@@ -311,7 +311,41 @@ def describe(
                 f"{', '.join(map(str, odd))} steps: a run stops at such an episode (set "
                 "reward.decompose: learned)"
             )
+    out += _diversity_note(plan)
     return out
+
+
+def _diversity_note(plan: Any) -> list[str]:
+    """A note where ``reward.diversity`` has no effect: it is a distance between r_ψ's learned
+    components (:mod:`metricwrap.reward.diversity`), 0 where r_ψ learns one.
+
+    Example:
+        >>> from metricwrap.loader import load_spec
+        >>> from metricwrap.plan import Plan
+        >>> (note,) = _diversity_note(Plan.of(load_spec("specs/driving.yaml")))
+        >>> print(note[:60])
+          note: r_ψ learns one component (lane): reward.diversity, a
+        >>> _diversity_note(Plan.of(load_spec("specs/driving_hybrid.yaml")))
+        []
+    """
+    from ..methods.lr4gpm import LR4GPM
+
+    spec = plan.spec
+    if not issubclass(plan.method, LR4GPM):
+        return []  # no learned reward (ppo, reinforce)
+    if plan.exact is not None:
+        if not plan.exact.learns:
+            return []
+        learned = [plan.metric.names[i] for i in plan.exact.learned]
+    else:
+        learned = ["a single reward"] if plan.reward_dim == 1 else []
+    if len(learned) != 1 or spec.reward.diversity.weight == 0:
+        return []
+    return [
+        f"  note: r_ψ learns one component ({learned[0]}): reward.diversity, a distance between "
+        f"learned components, is 0, and its weight {spec.reward.diversity.weight:g} has no "
+        "effect"
+    ]
 
 
 def _scale_warning(
