@@ -53,6 +53,12 @@ class Plan:
     engineered: StepExpr | None
     exact: ExactTerms | None = None
 
+    @property
+    def learned_dim(self) -> int:
+        """The dimension of r_ψ's output: D′ less the components with an exact reward (0 where
+        ``reward.decompose: auto`` leaves nothing to learn)."""
+        return self.reward_dim - (self.exact.dim if self.exact is not None else 0)
+
     @staticmethod
     def of(spec: Spec) -> Plan:
         """The plan that loading resolved for ``spec``; resolved now for a spec built in code

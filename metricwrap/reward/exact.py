@@ -331,18 +331,14 @@ def _diversity_note(plan: Any) -> list[str]:
     from ..methods.lr4gpm import LR4GPM
 
     spec = plan.spec
-    if not issubclass(plan.method, LR4GPM):
-        return []  # no learned reward (ppo, reinforce)
-    if plan.exact is not None:
-        if not plan.exact.learns:
-            return []
-        learned = [plan.metric.names[i] for i in plan.exact.learned]
-    else:
-        learned = ["a single reward"] if plan.reward_dim == 1 else []
-    if len(learned) != 1 or spec.reward.diversity.weight == 0:
+    if not issubclass(plan.method, LR4GPM) or plan.learned_dim != 1:
+        return []  # no learned reward (ppo, reinforce, nothing left to learn), or several
+    if spec.reward.diversity.weight == 0:
         return []
+    exact = plan.exact
+    which = plan.metric.names[exact.learned[0]] if exact is not None else "a single reward"
     return [
-        f"  note: r_ψ learns one component ({learned[0]}): reward.diversity, a distance between "
+        f"  note: r_ψ learns one component ({which}): reward.diversity, a distance between "
         f"learned components, is 0, and its weight {spec.reward.diversity.weight:g} has no "
         "effect"
     ]

@@ -98,7 +98,7 @@ class RewardLoop:
                 self.metric,
                 plan.reward,
                 plan.gamma,
-                dim=plan.reward_dim - (exact.dim if exact is not None else 0),
+                dim=plan.learned_dim,
                 seed=learner_seed,
                 exact=exact,
             )
