@@ -13,6 +13,11 @@ so that a stopped search leaves the two with as many trials each; rerunning comp
 (`metricwrap tune` resumes a study). Studies under ``bench/runs/driving_tune/<study>-<budget>``
 (each with a ``provenance.jsonl``: commit, date, machine, command); results
 ``bench/results/driving_tune_<budget>.md`` and ``bench/results/driving_tune_confirm.md``.
+
+Each study holds the spec's own values as one trial: `metricwrap tune` runs them first in a
+new study, and a study begun before it did (the 100k studies of 2026-12-22) gets them as its
+next trial, so both studies have the same number of trials and their tables show how far each
+search moved from the spec.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from pathlib import Path
 from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 from bench.reproduce import budget, record_start
 from bench.tune_report import study_table
+from metricwrap.sweep.space import load_space, spec_point
 
 SPACE = "specs/spaces/driving_space.yaml"
 STUDIES = {
@@ -47,7 +53,32 @@ def stages(trials: int, stage: int) -> list[int]:
     return sorted({*range(stage, trials, stage), trials})
 
 
+def start(spec: str) -> dict:
+    """The spec's own values in the space (the trial `metricwrap tune` runs first).
+
+    >>> start("specs/driving_rg2.yaml")["agent.params.clip_coef"]
+    0.4
+    """
+    point, why = spec_point(load_space(ROOT / SPACE), (ROOT / spec).read_text(), spec)
+    if point is None:
+        raise SystemExit(f"{spec} lies outside {SPACE}: {why}")
+    return point
+
+
+def add_spec_trial(out: Path, spec: str) -> None:
+    """Queue the spec's own values in a study begun without them (as its next trial)."""
+    if not (out / "optuna.db").exists():
+        return  # a new study: `metricwrap tune` runs them first
+    import optuna
+
+    study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
+    if not any(t.user_attrs.get("origin") == "spec" for t in study.trials):
+        study.enqueue_trial(start(spec), user_attrs={"origin": "spec"})
+
+
 def search(trials: int, stage: int, steps: int, concurrent: int) -> None:
+    for study, (spec, _) in STUDIES.items():
+        add_spec_trial(folder(study, steps), spec)
     for upto in stages(trials, stage):
         for study, (spec, _) in STUDIES.items():
             out = folder(study, steps)
@@ -84,8 +115,8 @@ def report(steps: int) -> None:
         "Each evaluation: the spec's 5 sets of 5 fresh episodes.",
         "",
     ]
-    for study, (_, title) in STUDIES.items():
-        lines += study_table(folder(study, steps), SPACE, title)
+    for study, (spec, title) in STUDIES.items():
+        lines += study_table(folder(study, steps), SPACE, title, start=start(spec))
     out = ROOT / f"bench/results/driving_tune_{budget(steps)}.md"
     out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

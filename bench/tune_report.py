@@ -50,9 +50,16 @@ def _value(v: object) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def study_table(folder: Path, space: str, title: str, fixed: tuple[str, ...] = FIXED) -> list[str]:
+def study_table(
+    folder: Path,
+    space: str,
+    title: str,
+    fixed: tuple[str, ...] = FIXED,
+    start: dict | None = None,
+) -> list[str]:
     """Markdown: the study's trials (one seed each) with the values searched (every override
-    not in ``fixed``), best objective first; [] where no trial has finished."""
+    not in ``fixed``), best objective first; [] where no trial has finished. The trial at
+    ``start`` (the spec's own values, :func:`metricwrap.sweep.space.spec_point`) is named so."""
     rows = trials(folder)
     if not rows:
         return []
@@ -78,8 +85,10 @@ def study_table(folder: Path, space: str, title: str, fixed: tuple[str, ...] = F
             continue
         peak_step, peak = max(o["curve"], key=lambda c: c[1])
         values = " | ".join(_value(o["overrides"][p]) for p in params)
+        own = start and all(o["overrides"].get(p) == v for p, v in start.items())
+        name = f"{o['trial']} (the spec)" if own else o["trial"]
         lines.append(
-            f"| {o['trial']} | {values} | {o['objective']:.4f} | {o['final']:.4f} "
+            f"| {name} | {values} | {o['objective']:.4f} | {o['final']:.4f} "
             f"| {peak:.4f} ({peak_step:,}) |"
         )
     if gone := stopped(folder):

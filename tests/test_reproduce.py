@@ -194,3 +194,7 @@ def test_study_table_ranks_trials_and_names_the_stopped(tmp_path):
     assert lines[6] == "| trial0001 | 0.0003 | 0.7500 | 0.8000 | 0.8000 (1,000) |"
     assert lines[7] == "| trial0000 | 0.0001 | 0.2500 | 0.2000 | 0.5000 (500) |"
     assert lines[9] == "Stopped before they finished, not in the table: trial0002 (256 env steps)."
+    start = {"agent.params.learning_rate": 1e-4}  # the spec's own values name their trial
+    marked = study_table(tmp_path, "s.yaml", "a study", start=start)
+    assert marked[7] == "| trial0000 (the spec) | 0.0001 | 0.2500 | 0.2000 | 0.5000 (500) |"
+    assert marked[6] == lines[6]

@@ -23,7 +23,7 @@ from metricwrap.cli import main
 from metricwrap.errors import SpecError, UserError
 from metricwrap.loader import load_spec
 from metricwrap.sweep.grid import configurations, parse_grid_override
-from metricwrap.sweep.space import check_against_spec, load_space, load_space_text
+from metricwrap.sweep.space import check_against_spec, load_space, load_space_text, spec_point
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "specs" / "tiny.yaml"
@@ -133,6 +133,38 @@ def test_space_errors_are_located(tmp_path):
     )
     assert "greater than 0" in str(err.value)
     check_against_spec(load_space(SPACE), TINY.read_text(), str(TINY))  # the shipped one is fine
+
+
+def test_the_spec_own_point_in_its_space():
+    space = load_space_text(
+        "params:\n"
+        "  agent.params.learning_rate: {type: loguniform, low: 1.0e-4, high: 1.0e-3}\n"
+        "  agent.params.update_epochs: {type: int, low: 1, high: 9, step: 2}\n"
+        "  agent.params.gae_lambda: {type: categorical, choices: [0.9, 0.95]}\n"
+        "  train.total_steps: {type: int, low: 512, high: 4096}\n",
+        "s.yaml",
+    )
+    text = TINY.read_text()
+    point, why = spec_point(space, text, str(TINY))
+    assert point is None and why == (
+        "agent.params.update_epochs = 2 is outside the space (int from 1 to 9 in steps of 2)"
+    )
+    point, why = spec_point(space, text, str(TINY), {"agent.params.update_epochs": 3})
+    # gae_lambda is not in the spec: its value is the backend's default, 0.95
+    assert why == "" and point == {
+        LR: 0.0003,
+        "agent.params.update_epochs": 3,
+        "agent.params.gae_lambda": 0.95,
+        "train.total_steps": 1024,
+    }
+    point, why = spec_point(space, text, str(TINY), {"agent.params.update_epochs": 3, LR: 3e-3})
+    assert (
+        point is None
+        and why == f"{LR} = 0.003 is outside the space (loguniform from 0.0001 to 0.001)"
+    )
+    flags = load_space_text("params:\n  x: {type: categorical, choices: [1, 0.5]}\n", "f.yaml")
+    assert flags.params["x"].contains(1.0) and not flags.params["x"].contains(True)
+    assert not flags.params["x"].contains(None)
 
 
 # every shipped search space, with the spec and fixed overrides its header's command names
@@ -428,6 +460,15 @@ def test_optuna_search_writes_best_spec(ray_address, tmp_path):
     study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(study.trials) == 3 and len(complete) == 3
+    # the first trial is the spec's own settings; TPE proposes the others
+    assert study.trials[0].params == {
+        LR: 0.0003,
+        "agent.params.clip_coef": 0.2,
+        "agent.params.update_epochs": 2,
+        "agent.params.activation": "tanh",
+    }
+    assert study.trials[0].user_attrs == {"origin": "spec"}
+    assert study.trials[1].params != study.trials[0].params
     best = load_spec(out / "best.yaml")
     for path, value in study.best_trial.params.items():
         assert best.agent.params[path.split(".")[-1]] == value

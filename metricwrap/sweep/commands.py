@@ -212,6 +212,9 @@ def tune(
     max_failures: int = typer.Option(2, min=0, help="retries of a crashed run"),
     last: int = typer.Option(3, min=1, help="evaluations averaged for the objective"),
     sampler_seed: int = typer.Option(0, help="seed of Optuna's TPE sampler"),
+    start_at_spec: bool = typer.Option(
+        True, help="a new study's first trial is the spec's own values (where in the space)"
+    ),
 ):
     """Search SPEC's hyperparameters over SPACE with Optuna (TPE), each run on Ray; writes the
     best configuration to OUT/best.yaml."""
@@ -241,6 +244,7 @@ def tune(
             max_failures=max_failures,
             last=last,
             sampler_seed=sampler_seed,
+            start_at_spec=start_at_spec,
             console=console,
         )
     _report(result.outcomes, out, "tune", last)

@@ -46,6 +46,9 @@ class LogUniform(Strict):
     def suggest(self, trial: Any, name: str) -> float:
         return trial.suggest_float(name, self.low, self.high, log=True)
 
+    def contains(self, value: Any) -> bool:
+        return _number(value) and self.low <= value <= self.high
+
     def probes(self) -> dict[str, Any]:
         return {"low": self.low, "high": self.high}
 
@@ -60,6 +63,9 @@ class Uniform(Strict):
 
     def suggest(self, trial: Any, name: str) -> float:
         return trial.suggest_float(name, self.low, self.high)
+
+    def contains(self, value: Any) -> bool:
+        return _number(value) and self.low <= value <= self.high
 
     def probes(self) -> dict[str, Any]:
         return {"low": self.low, "high": self.high}
@@ -84,6 +90,14 @@ class IntRange(Strict):
     def suggest(self, trial: Any, name: str) -> int:
         return trial.suggest_int(name, self.low, self.high, step=self.step, log=self.log)
 
+    def contains(self, value: Any) -> bool:
+        return (
+            _number(value)
+            and float(value).is_integer()
+            and self.low <= value <= self.high
+            and (int(value) - self.low) % self.step == 0
+        )
+
     def probes(self) -> dict[str, Any]:
         return {"low": self.low, "high": self.high}
 
@@ -96,6 +110,10 @@ class Categorical(Strict):
 
     def suggest(self, trial: Any, name: str) -> Any:
         return trial.suggest_categorical(name, self.choices)
+
+    def contains(self, value: Any) -> bool:
+        # a flag is not a number here: True == 1 in Python, not in a spec
+        return any(value == c and (type(value) is bool) == (type(c) is bool) for c in self.choices)
 
     def probes(self) -> dict[str | int, Any]:
         return dict(enumerate(self.choices))
@@ -119,6 +137,10 @@ class SearchSpace(Strict):
     def suggest(self, trial: Any) -> dict[str, Any]:
         """Ask an Optuna trial for one value per path: the overrides of one trial."""
         return {path: dist.suggest(trial, path) for path, dist in self.params.items()}
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def load_space(path: str | Path) -> SearchSpace:
@@ -192,3 +214,50 @@ def check_against_spec(
                 raise src.error(
                     ["params", path, *field], f"{path}={value!r} is rejected by the spec: {err}"
                 ) from None
+
+
+def spec_point(
+    space: SearchSpace, spec_text: str, spec_file: str, fixed: dict[str, Any] | None = None
+) -> tuple[dict[str, Any] | None, str]:
+    """Where the spec itself lies in the space: its value at every path (``agent.params.*`` as
+    the backend resolves them, its defaults included), or ``None`` and why where one of them
+    lies outside its distribution. ``metricwrap tune`` runs this point first, so a search
+    never reports a best worse, on its own seeds, than the spec it started from.
+
+    >>> space = load_space("specs/spaces/tiny_space.yaml")
+    >>> text = open("specs/tiny.yaml").read()
+    >>> spec_point(space, text, "specs/tiny.yaml")[0]["agent.params.clip_coef"]
+    0.2
+    >>> spec_point(space, text, "specs/tiny.yaml", {"agent.params.update_epochs": 5})[1]
+    'agent.params.update_epochs = 5 is outside the space (int from 1 to 3)'
+    """
+    from ..plan import Plan
+
+    spec = load_spec_text(spec_text, spec_file, fixed)
+    config = Plan.of(spec).agent_config
+    point: dict[str, Any] = {}
+    for path, dist in space.params.items():
+        if path.startswith("agent.params."):
+            value = getattr(config, path.removeprefix("agent.params."), None)
+        else:
+            value = _value_at(spec, path.split("."))
+        if not dist.contains(value):
+            return None, f"{path} = {value!r} is outside the space ({_describe(dist)})"
+        point[path] = value
+    return point, ""
+
+
+def _value_at(node: Any, parts: list[str]) -> Any:
+    for part in parts:
+        node = node.get(part) if isinstance(node, dict) else getattr(node, part, None)
+    return node
+
+
+def _describe(dist: Distribution) -> str:
+    if isinstance(dist, Categorical):
+        return f"one of {dist.choices}"
+    if isinstance(dist, IntRange):
+        return f"int from {dist.low} to {dist.high}" + (
+            f" in steps of {dist.step}" if dist.step > 1 else ""
+        )
+    return f"{dist.type} from {dist.low:g} to {dist.high:g}"

@@ -9,7 +9,9 @@ directories (where :func:`.ray_runner.run_trial` resumes their checkpoints). Ray
 the runs (one task per trial × seed, retried on a crash); it holds no state of the search.
 
 Objective of a trial: the mean over its seeds of the mean of the last ``last`` evaluations of
-the spec's metric (``metrics.csv``), maximised.
+the spec's metric (``metrics.csv``), maximised. A new study's first trial is the spec's own
+values (:func:`.space.spec_point`) where they lie in the space, so the best found is at
+least the starting point on the study's seeds; TPE proposes the rest.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Any
 from ..errors import UserError
 from .grid import Trial
 from .ray_runner import TrialView, cluster_cpus, run_trial
-from .space import SearchSpace
+from .space import SearchSpace, spec_point
 from .summary import DONE, FAILED, TrialOutcome
 
 STUDY = "metricwrap"
@@ -59,6 +61,7 @@ def run_search(
     max_failures: int = 2,
     last: int = 3,
     sampler_seed: int = 0,
+    start_at_spec: bool = True,
     console: Any = None,
 ) -> SearchResult:
     """Run (or continue) the study in ``out`` until it has ``trials`` finished trials; write
@@ -79,6 +82,7 @@ def run_search(
             max_failures,
             last,
             sampler_seed,
+            start_at_spec,
             console,
         )
 
@@ -107,6 +111,7 @@ def _search(
     max_failures: int,
     last: int,
     sampler_seed: int,
+    start_at_spec: bool,
     console: Any,
 ) -> SearchResult:
     import optuna
@@ -126,6 +131,12 @@ def _search(
         seed=sampler_seed + len(study.trials), constant_liar=True
     )
     _check_same_search(study, space, fixed, seeds, out)
+    if start_at_spec and not study.trials:
+        point, why = spec_point(space, spec_text, spec_file, fixed)
+        if point is not None:
+            study.enqueue_trial(point, user_attrs={"origin": "spec"})
+        elif console is not None:
+            console.print(f"the spec's own settings are not trial 0: {why}", highlight=False)
 
     def run_dir(number: int, seed: int) -> str:
         return str(out / trial_label(number) / f"seed{seed}")
