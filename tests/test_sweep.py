@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -183,9 +184,11 @@ def test_every_shipped_space_is_accepted_by_its_spec():
             spec_file = ROOT / "specs" / spec
             text = (SPACE.parent / space).read_text()
             assert f"specs/{spec}" in text  # the header's command names this spec
-            check_against_spec(
-                load_space(SPACE.parent / space), spec_file.read_text(), str(spec_file), fixed
-            )
+            with warnings.catch_warnings():  # a probe (lr 1e-3 > the critic's) warns nothing
+                warnings.simplefilter("error")
+                check_against_spec(
+                    load_space(SPACE.parent / space), spec_file.read_text(), str(spec_file), fixed
+                )
 
 
 def test_missing_extra_is_one_line(monkeypatch, capsys):

@@ -15,6 +15,7 @@ error located in the space file before any trial runs.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -208,7 +209,9 @@ def check_against_spec(
     for path, dist in space.params.items():
         for where, value in dist.probes().items():
             try:
-                load_spec_text(spec_text, spec_file, {**(fixed or {}), path: value})
+                with warnings.catch_warnings():  # a probe's advice is not the spec's own
+                    warnings.simplefilter("ignore")
+                    load_spec_text(spec_text, spec_file, {**(fixed or {}), path: value})
             except SpecError as err:
                 field = ["choices", where] if isinstance(where, int) else [where]
                 raise src.error(
