@@ -8,11 +8,12 @@ target's budget — the tuned seed (0) is not among them.
     .venv/bin/python -m bench.driving_tune --report                       # their tables
     .venv/bin/python -m bench.driving_tune --confirm --seeds 1,2,3 --confirm-steps 300000
 
-The studies run in turn, ``--stage`` trials at a time (both studies to 2, then both to 4, …),
-so that a stopped search leaves the two with as many trials each; rerunning completes them
-(`metricwrap tune` resumes a study). Studies under ``bench/runs/driving_tune/<study>-<budget>``
-(each with a ``provenance.jsonl``: commit, date, machine, command); results
-``bench/results/driving_tune_<budget>.md`` and ``bench/results/driving_tune_confirm.md``.
+The studies run side by side, each on its share of the cores (``--cpus``, one each on 2), so a
+stopped search leaves the two with about as many trials each; rerunning completes them
+(`metricwrap tune` resumes a study). The 100k studies' first trials ran in turns of 2 trials a
+study at 2 at once (2026-12-22; each folder's ``provenance.jsonl`` lists every command with
+its commit, date and machine). Studies under ``bench/runs/driving_tune/<study>-<budget>``;
+results ``bench/results/driving_tune_<budget>.md`` and ``bench/results/driving_tune_confirm.md``.
 
 Each study holds the spec's own values as one trial: `metricwrap tune` runs them first in a
 new study, and a study begun before it did (the 100k studies of 2026-12-22) gets them as its
@@ -23,12 +24,11 @@ search moved from the spec.
 from __future__ import annotations
 
 import argparse
-import subprocess
 from pathlib import Path
 
 from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
-from bench.reproduce import budget, record_start
-from bench.tune_report import study_table
+from bench.reproduce import budget
+from bench.tune_report import add_spec_trial, run_side_by_side, study_table
 from metricwrap.sweep.space import load_space, spec_point
 
 SPACE = "specs/spaces/driving_space.yaml"
@@ -44,15 +44,6 @@ def folder(study: str, steps: int) -> Path:
     return TUNE / f"{study}-{budget(steps)}"
 
 
-def stages(trials: int, stage: int) -> list[int]:
-    """The trial counts the studies are brought to in turn.
-
-    >>> stages(8, 2), stages(5, 2), stages(3, 8)
-    ([2, 4, 6, 8], [2, 4, 5], [3])
-    """
-    return sorted({*range(stage, trials, stage), trials})
-
-
 def start(spec: str) -> dict:
     """The spec's own values in the space (the trial `metricwrap tune` runs first).
 
@@ -65,44 +56,33 @@ def start(spec: str) -> dict:
     return point
 
 
-def add_spec_trial(out: Path, spec: str) -> None:
-    """Queue the spec's own values in a study begun without them (as its next trial)."""
-    if not (out / "optuna.db").exists():
-        return  # a new study: `metricwrap tune` runs them first
-    import optuna
-
-    study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
-    if not any(t.user_attrs.get("origin") == "spec" for t in study.trials):
-        study.enqueue_trial(start(spec), user_attrs={"origin": "spec"})
-
-
-def search(trials: int, stage: int, steps: int, concurrent: int) -> None:
+def search(trials: int, steps: int, cpus: int) -> None:
+    each = max(1, cpus // len(STUDIES))
+    commands = {}
     for study, (spec, _) in STUDIES.items():
-        add_spec_trial(folder(study, steps), spec)
-    for upto in stages(trials, stage):
-        for study, (spec, _) in STUDIES.items():
-            out = folder(study, steps)
-            cmd = [
-                str(ROOT / ".venv/bin/metricwrap"),
-                "tune",
-                spec,
-                "--space",
-                SPACE,
-                "--trials",
-                str(upto),
-                "--max-concurrent",
-                str(concurrent),
-                "--num-cpus",
-                str(concurrent),
-                "--out",
-                str(out),
-                "--set",
-                f"train.total_steps={steps}",
-                "--set",
-                f"train.eval_every={EVAL_EVERY}",
-            ]
-            record_start(out, cmd)
-            subprocess.run(cmd, cwd=ROOT, check=True)
+        out = folder(study, steps)
+        if (out / "optuna.db").exists():  # begun before `metricwrap tune` ran the spec first
+            add_spec_trial(out, start(spec))
+        commands[out] = [
+            str(ROOT / ".venv/bin/metricwrap"),
+            "tune",
+            spec,
+            "--space",
+            SPACE,
+            "--trials",
+            str(trials),
+            "--max-concurrent",
+            str(each),
+            "--num-cpus",
+            str(each),
+            "--out",
+            str(out),
+            "--set",
+            f"train.total_steps={steps}",
+            "--set",
+            f"train.eval_every={EVAL_EVERY}",
+        ]
+    run_side_by_side(commands)
 
 
 def report(steps: int) -> None:
@@ -165,9 +145,8 @@ def confirm(steps: int, seeds: list[int], confirm_steps: int, workers: int) -> N
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=8, help="trials per study")
-    ap.add_argument("--stage", type=int, default=2, help="trials per study per turn")
     ap.add_argument("--steps", type=int, default=100_000, help="env steps per trial")
-    ap.add_argument("--max-concurrent", type=int, default=2)
+    ap.add_argument("--cpus", type=int, default=2, help="cores shared by the studies' runs")
     ap.add_argument("--report", action="store_true", help="only tabulate the studies")
     ap.add_argument("--confirm", action="store_true", help="run each best on fresh seeds")
     ap.add_argument("--seeds", default="1,2,3")
@@ -175,10 +154,10 @@ def main() -> None:
     args = ap.parse_args()
     if args.confirm:
         seeds = [int(s) for s in args.seeds.split(",")]
-        confirm(args.steps, seeds, args.confirm_steps, args.max_concurrent)
+        confirm(args.steps, seeds, args.confirm_steps, args.cpus)
         return
     if not args.report:
-        search(args.trials, args.stage, args.steps, args.max_concurrent)
+        search(args.trials, args.steps, args.cpus)
     report(args.steps)
 
 

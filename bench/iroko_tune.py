@@ -20,6 +20,20 @@ then:
     .venv/bin/python -m bench.iroko_tune --confirm --seeds 1,2,3
 
 Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune_confirm.md``.
+
+Those studies predate make run's policy (one actor shared by every host). ``--shared`` runs
+the search again on ``specs/iroko.yaml`` itself, where the target is: LR4GPM with the hybrid
+reward (throughput exact, r_ψ learns the delay, ρ̂ of the declared ρ — the method closest to
+the 2.04 target) against PPO on the engineered reward (ω searched too), over one set of policy
+knobs (``specs/spaces/iroko_shared_space.yaml``, and ``iroko_shared_engineered_space.yaml``
+with ω), side by side on the cores, trial 0 of each the spec's own values:
+
+    .venv/bin/python -m bench.iroko_tune --shared --trials 5        # the studies, then the report
+    .venv/bin/python -m bench.iroko_tune --shared --report
+    .venv/bin/python -m bench.iroko_tune --shared --confirm --seeds 1,2,3
+
+Studies under ``bench/runs/iroko_tune/shared-200k/``; results
+``bench/results/iroko_tune_shared.md`` and ``bench/results/iroko_tune_shared_confirm.md``.
 """
 
 from __future__ import annotations
@@ -27,10 +41,11 @@ from __future__ import annotations
 import argparse
 
 from bench.compare import ROOT, Method, header, mean_se, plot_grouped, run_matrix, table
-from bench.iroko_tuned import constant_rate_scores
-from bench.tune_report import study_table
+from bench.iroko_tuned import HYBRID_METRIC, RUN_SPEC, constant_rate_scores
+from bench.tune_report import FIXED, add_spec_trial, run_side_by_side, study_table
 from metricwrap.evaluation import evaluate_run
-from metricwrap.loader import load_spec
+from metricwrap.loader import load_spec, parse_override
+from metricwrap.sweep.space import load_space, spec_point
 
 EXACT = "specs/iroko_exact.yaml"  # the studies' spec and metric
 CATALOG_FORM = "specs/iroko_hybrid.yaml"  # make run's metric on the same env
@@ -44,6 +59,93 @@ STUDIES = {
 }
 TUNE = ROOT / "bench/runs/iroko_tune"
 STUDY_COMMIT = "e44362e"  # what the committed studies ran (2026-12-18, 14:18–16:40 UTC)
+
+
+# make run's spec (the shared actor), LR4GPM's hybrid: the sixth session's best LR4GPM arm
+HYBRID_KNOWN_FORM = (*HYBRID_METRIC, "reward.aggregator.family=known_form", "reward.fit_loss=rrd")
+SHARED_STEPS = 200_000  # make run's budget, the horizon of its schedules
+SHARED = {
+    "lr4gpm": (
+        "specs/spaces/iroko_shared_space.yaml",
+        "LR4GPM, throughput exact, delay learned (known form, RRD)",
+        HYBRID_KNOWN_FORM,
+    ),
+    "ppo_engineered": (
+        "specs/spaces/iroko_shared_engineered_space.yaml",
+        "PPO, Iroko's engineered reward",
+        ("train.method=ppo",),
+    ),
+}
+SHARED_TUNE = TUNE / "shared-200k"
+ENV_DEFAULTS = {"env.kwargs.omega": 1.0}  # IrokoConfig's, where the spec leaves it out
+
+
+def shared_start(study: str) -> dict:
+    """Trial 0 of a shared study: the spec's own values, the env's defaults where it has none.
+
+    >>> shared_start("ppo_engineered")["env.kwargs.omega"]
+    1.0
+    >>> shared_start("lr4gpm")["agent.params.learning_rate"]
+    0.0003
+    """
+    space_file, _, sets = SHARED[study]
+    space = load_space(ROOT / space_file)
+    fixed = dict(parse_override(s) for s in sets)
+    missing = {p: v for p, v in ENV_DEFAULTS.items() if p in space.params}
+    text = (ROOT / RUN_SPEC).read_text()
+    point, why = spec_point(space, text, RUN_SPEC, {**fixed, **missing})
+    if point is None:
+        raise SystemExit(f"{RUN_SPEC} lies outside {space_file}: {why}")
+    return point
+
+
+def shared_search(trials: int, cpus: int) -> None:
+    each = max(1, cpus // len(SHARED))
+    commands = {}
+    for study, (space, _, sets) in SHARED.items():
+        out = SHARED_TUNE / study
+        add_spec_trial(out, shared_start(study))
+        commands[out] = [
+            str(ROOT / ".venv/bin/metricwrap"),
+            "tune",
+            RUN_SPEC,
+            "--space",
+            space,
+            "--trials",
+            str(trials),
+            "--max-concurrent",
+            str(each),
+            "--num-cpus",
+            str(each),
+            "--out",
+            str(out),
+            *(a for s in (*sets, f"train.total_steps={SHARED_STEPS}") for a in ("--set", s)),
+        ]
+    run_side_by_side(commands)
+
+
+def shared_report() -> None:
+    lines = header(
+        "Iroko fat-tree on make run's policy: the fair search (metricwrap tune) — "
+        "LR4GPM's hybrid vs PPO-engineered",
+        ".venv/bin/python -m bench.iroko_tune --shared --report",
+    )
+    lines += [
+        f"Both studies on `{RUN_SPEC}` (one actor shared by every host), {SHARED_STEPS:,} env "
+        "steps a trial (every step counted), one seed (0), objective the mean of the last 3 "
+        "evaluations (every 25k, 5 sets of 10 fresh episodes). LR4GPM's fixed overrides: "
+        + ", ".join(f"`{s}`" for s in HYBRID_KNOWN_FORM)
+        + ".",
+        "",
+    ]
+    for study, (space, title, sets) in SHARED.items():
+        fixed = (*FIXED, *(parse_override(s)[0] for s in sets))
+        lines += study_table(
+            SHARED_TUNE / study, space, title, fixed=fixed, start=shared_start(study)
+        )
+    out = ROOT / "bench/results/iroko_tune_shared.md"
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def report() -> None:
@@ -64,10 +166,15 @@ def report() -> None:
     print("\n".join(lines))
 
 
-def confirm(seeds: list[int], workers: int) -> None:
+def confirm(seeds: list[int], workers: int, shared: bool = False) -> None:
+    """Each study's best on fresh seeds (the shared studies' with ``shared``)."""
+    base, spec, name = (SHARED_TUNE, RUN_SPEC, "_shared") if shared else (TUNE, EXACT, "")
+    titles = (
+        {k: v[1] for k, v in SHARED.items()} if shared else {k: v[1] for k, v in STUDIES.items()}
+    )
     methods = []
-    for study, (_, title) in STUDIES.items():
-        best = TUNE / study / "best.yaml"
+    for study, title in titles.items():
+        best = base / study / "best.yaml"
         if not best.exists():
             raise SystemExit(
                 f"{best.relative_to(ROOT)} is missing: run the study's `metricwrap tune` command "
@@ -75,18 +182,19 @@ def confirm(seeds: list[int], workers: int) -> None:
             )
         methods.append(Method(f"{title}, tuned", str(best.relative_to(ROOT))))
     steps = load_spec(ROOT / methods[0].spec).train.total_steps
-    out = TUNE / "confirm"
+    out = base / "confirm"
     grouped = run_matrix(methods, seeds, steps, out, workers)
-    refs = constant_rate_scores(spec_file=EXACT)
+    refs = constant_rate_scores(spec_file=spec)
     catalog = constant_rate_scores(spec_file=CATALOG_FORM)
-    plot = ROOT / "bench/results/iroko_tune_confirm.png"
+    plot = ROOT / f"bench/results/iroko_tune{name}_confirm.png"
     plot_grouped(
         grouped,
         plot,
         "Iroko fat-tree, each study's best on fresh seeds",
         {k: v for k, (v, _) in refs.items()},
     )
-    command = ".venv/bin/python -m bench.iroko_tune --confirm --seeds " + ",".join(map(str, seeds))
+    command = ".venv/bin/python -m bench.iroko_tune " + ("--shared " if shared else "")
+    command += "--confirm --seeds " + ",".join(map(str, seeds))
     lines = header("Iroko fat-tree: each study's best configuration on fresh seeds", command)
     lines += [
         f"Runs: `{out.relative_to(ROOT)}`; seeds {seeds} (the studies tuned on seed 0). Every "
@@ -120,21 +228,27 @@ def confirm(seeds: list[int], workers: int) -> None:
         for k, (v, se) in refs.items()
     ]
     lines += ["", f"![curves]({plot.name})", ""]
-    (ROOT / "bench/results/iroko_tune_confirm.md").write_text("\n".join(lines) + "\n")
+    (ROOT / f"bench/results/iroko_tune{name}_confirm.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--shared", action="store_true", help="the studies on make run's policy")
+    ap.add_argument("--trials", type=int, default=None, help="run the shared studies to N trials")
     ap.add_argument("--report", action="store_true", help="tabulate the studies")
     ap.add_argument("--confirm", action="store_true", help="run each best on fresh seeds")
     ap.add_argument("--seeds", default="1,2,3")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="cores for the runs")
     args = ap.parse_args()
-    if args.report:
-        report()
+    if args.trials is not None and not args.shared:
+        ap.error("--trials runs the shared studies: add --shared")
+    if args.shared and args.trials is not None:
+        shared_search(args.trials, args.workers)
+    if args.report or (args.shared and args.trials is not None):
+        shared_report() if args.shared else report()
     if args.confirm:
-        confirm([int(s) for s in args.seeds.split(",")], args.workers)
+        confirm([int(s) for s in args.seeds.split(",")], args.workers, args.shared)
 
 
 if __name__ == "__main__":

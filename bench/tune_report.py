@@ -1,6 +1,7 @@
-"""The table of one `metricwrap tune` study, for the fair searches (bench/iroko_tune.py,
-bench/driving_tune.py): every trial's searched values, objective, final evaluation and peak,
-best first, and the trials stopped before their end.
+"""The fair searches' shared pieces (bench/iroko_tune.py, bench/driving_tune.py): running
+their `metricwrap tune` studies side by side, and the table of one study (every trial's searched
+values, objective, final evaluation and peak, best first, and the trials stopped before their
+end).
 
     >>> from pathlib import Path
     >>> study_table(Path("/nonexistent"), "space.yaml", "a study")
@@ -10,11 +11,47 @@ best first, and the trials stopped before their end.
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 from bench.compare import ROOT, curve, env_steps
+from bench.reproduce import record_start
 
 FIXED = ("train.total_steps", "train.eval_every", "train.method")
+
+
+def add_spec_trial(out: Path, point: dict) -> None:
+    """Queue ``point`` (the spec's own values) in the study at ``out`` unless it has one: a study
+    begun before `metricwrap tune` ran the spec first gets it as its next trial, and a new one
+    where the spec leaves a searched value to a default (an env's ``omega``) gets it with that
+    default. It is marked ``origin: spec``, as `metricwrap tune`'s own."""
+    import optuna
+
+    out.mkdir(parents=True, exist_ok=True)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        study_name="metricwrap",
+        storage=f"sqlite:///{out / 'optuna.db'}",
+        direction="maximize",
+        load_if_exists=True,
+    )
+    if not any(t.user_attrs.get("origin") == "spec" for t in study.trials):
+        study.enqueue_trial(point, user_attrs={"origin": "spec"})
+
+
+def run_side_by_side(commands: dict[Path, list[str]]) -> None:
+    """Run one `metricwrap tune` command per study folder at once (each on its share of the
+    cores, so a stopped search leaves the studies with about as many trials each); provenance
+    in each folder, output in its ``tune.log``."""
+    procs = []
+    for out, cmd in commands.items():
+        record_start(out, cmd)
+        log = open(out / "tune.log", "a")  # noqa: SIM115 (held until the run ends)
+        procs.append((out, subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)))
+        print(f"{out.relative_to(ROOT)}: {' '.join(cmd[1:4])} … (log: tune.log)")
+    failed = [out for out, proc in procs if proc.wait() != 0]
+    if failed:
+        raise SystemExit(f"a search stopped with an error: see {failed[0] / 'tune.log'}")
 
 
 def trials(folder: Path) -> list[dict]:
