@@ -64,6 +64,7 @@ STUDY_COMMIT = "e44362e"  # what the committed studies ran (2026-12-18, 14:18–
 # make run's spec (the shared actor), LR4GPM's hybrid: the sixth session's best LR4GPM arm
 HYBRID_KNOWN_FORM = (*HYBRID_METRIC, "reward.aggregator.family=known_form", "reward.fit_loss=rrd")
 SHARED_STEPS = 200_000  # make run's budget, the horizon of its schedules
+SHARED_BUDGET = (f"train.total_steps={SHARED_STEPS}", "train.eval_every=25000")
 SHARED = {
     "lr4gpm": (
         "specs/spaces/iroko_shared_space.yaml",
@@ -119,7 +120,7 @@ def shared_search(trials: int, cpus: int) -> None:
             str(each),
             "--out",
             str(out),
-            *(a for s in (*sets, f"train.total_steps={SHARED_STEPS}") for a in ("--set", s)),
+            *(a for s in (*sets, *SHARED_BUDGET) for a in ("--set", s)),
         ]
     run_side_by_side(commands)
 

@@ -79,6 +79,20 @@ def stopped(folder: Path) -> list[str]:
     return out
 
 
+def _provenance(folder: Path) -> str:
+    """' Run at <commit> (<first date>), …' from the study's ``provenance.jsonl``, or ''."""
+    path = folder / "provenance.jsonl"
+    if not path.exists():
+        return ""
+    first: dict[str, str] = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            entry = json.loads(line)
+            first.setdefault(entry["commit"], entry["date"])
+    runs = ", ".join(f"{commit} ({date})" for commit, date in first.items())
+    return f" Run at {runs}: each command in `provenance.jsonl`."
+
+
 def _param(name: str) -> str:
     return name.rsplit(".", 1)[-1]
 
@@ -109,7 +123,8 @@ def study_table(
         "",
         f"Space `{space}`, study `{where}` ({files}); {len(rows)} trials, one seed (0) each, "
         f"{first.get('train.total_steps', 0):,} env steps, an evaluation every "
-        f"{first.get('train.eval_every', 0):,}. Objective: the mean of the last 3 evaluations.",
+        f"{first.get('train.eval_every', 0):,}. Objective: the mean of the last 3 evaluations."
+        + _provenance(folder),
         "",
         "| trial | "
         + " | ".join(_param(p) for p in params)

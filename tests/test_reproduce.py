@@ -3,6 +3,8 @@ switches exactly what its name says, and budgets name their folders."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from bench.reproduce import ESTIMATOR_SPECS, PPO_TABLE, budget, suite
@@ -198,3 +200,13 @@ def test_study_table_ranks_trials_and_names_the_stopped(tmp_path):
     marked = study_table(tmp_path, "s.yaml", "a study", start=start)
     assert marked[7] == "| trial0000 (the spec) | 0.0001 | 0.2500 | 0.2000 | 0.5000 (500) |"
     assert marked[6] == lines[6]
+    assert lines[2].endswith("Objective: the mean of the last 3 evaluations.")  # no provenance
+    entries = [("b4c6e93", "2026-12-22 15:05 UTC"), ("b4c6e93", "2026-12-22 15:15 UTC"),
+               ("5c82522", "2026-12-24 10:06 UTC")]  # fmt: skip
+    (tmp_path / "provenance.jsonl").write_text(
+        "".join(json.dumps({"commit": c, "date": d, "command": "tune"}) + "\n" for c, d in entries)
+    )
+    assert study_table(tmp_path, "s.yaml", "a study")[2].endswith(
+        "evaluations. Run at b4c6e93 (2026-12-22 15:05 UTC), 5c82522 (2026-12-24 10:06 UTC): "
+        "each command in `provenance.jsonl`."
+    )

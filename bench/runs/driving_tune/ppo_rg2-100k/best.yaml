@@ -1,0 +1,50 @@
+# best of 9 trials of /work/main/bench/runs/driving_tune/ppo_rg2-100k/optuna.db: trial 4, objective 0.742441
+# set by metricwrap tune: train.total_steps=100000, train.eval_every=25000, agent.params.learning_rate=0.0001, agent.params.clip_coef=0.4, agent.params.ent_coef=1e-05, agent.params.update_epochs=5, agent.params.gae_lambda=0.99
+name: driving_rg2
+env:
+  id: metricwrap/DrivingLoop-v0
+  kwargs: {longitudinal: true, vehicles_count: 3, laps: 1}
+  num_envs: 1
+metric:
+  catalog: driving
+  params: {max_steps: 600}     # B_max: the env's time limit (120 s at 5 Hz)
+  set_size: 5                  # n_η (the paper: 20; every candidate evaluation costs n_η episodes)
+reward:
+  hidden_sizes: [256, 256]     # NET_r
+  learning_rate: 0.0051        # l_r
+  updates: 50                  # H
+  diversity: {weight: 0.43, distance: l2}   # λ_RD
+outer:
+  batch_sets: 64               # n_B
+  extra_sets: 20               # K
+  candidates: 3                # m (the paper: 16; each candidate evaluation costs n_η episodes)
+  candidate_data: rollout
+  new_trajectories: 5          # n_E (the paper: 20; = n_η: the winner's evaluation episodes,
+                               # and the training rollouts' episodes also go to 𝔅)
+  replay_capacity: 2048        # n_𝔅
+  initial_trajectories: 64
+  inner_iterations: 2
+  # the selection these results ran with (metricwrap's defaults race the candidates
+  # within 20 % of the steps and reuse the winner's episodes: docs/authoring-specs.md)
+  selection_budget:           # n_η fresh episodes per candidate, n_E of the winner
+  selection_reuse: false
+  candidate_episodes: false
+agent:
+  backend: ppo
+  params:
+    learning_rate: 0.0001          # l_a
+    critic_learning_rate: 0.0003   # l_c
+    hidden_sizes: [128, 128]
+    num_steps: 2048                # n_H (the paper: 4096)
+    update_epochs: 5
+    minibatch_size: 128
+    gamma: 0.99
+    gae_lambda: 0.99
+    clip_coef: 0.4
+    ent_coef: 1e-05
+train:
+  method: ppo
+  engineered_reward: "0.1 * info.speed * cos(info.heading_error) - 0.5 * (info.lane_offset
+    / info.half_lane_width) ** 2 - 10 * max(info.crashed, 1 - info.on_road)"
+  total_steps: 100000
+  eval_every: 25000
