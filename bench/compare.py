@@ -23,9 +23,13 @@ from metricwrap.train.rundir import is_finished as finished  # noqa: E402
 
 @dataclass(frozen=True)
 class Method:
-    label: str
+    label: str  # also its runs' folder name
     spec: str
     sets: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if "/" in self.label:
+            raise ValueError(f"method label {self.label!r}: a folder name, it cannot hold '/'")
 
 
 def run_one(method: Method, seed: int, steps: int, out: Path) -> Path:

@@ -104,14 +104,15 @@ def report(steps: int) -> None:
 
 def confirm(steps: int, seeds: list[int], confirm_steps: int, workers: int) -> None:
     methods = []
-    for study, (_, title) in STUDIES.items():
+    for study, (spec, title) in STUDIES.items():
         best = folder(study, steps) / "best.yaml"
         if not best.exists():
             raise SystemExit(
                 f"{best.relative_to(ROOT)} is missing: run the search first "
                 "(`python -m bench.driving_tune --trials N --steps S` completes a stopped one)"
             )
-        methods.append(Method(f"{title}, tuned", str(best.relative_to(ROOT))))
+        label = f"{title.split(' (')[0]}, tuned ({Path(spec).name})"
+        methods.append(Method(label, str(best.relative_to(ROOT))))
     out = TUNE / f"confirm-{budget(confirm_steps)}"
     grouped = run_matrix(methods, seeds, confirm_steps, out, workers)
     plot = ROOT / "bench/results/driving_tune_confirm.png"
