@@ -28,7 +28,7 @@ from pathlib import Path
 
 from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 from bench.reproduce import budget
-from bench.tune_report import add_spec_trial, run_side_by_side, study_table
+from bench.tune_report import add_spec_trial, run_side_by_side, study_table, tune_command
 from metricwrap.sweep.space import load_space, spec_point
 
 SPACE = "specs/spaces/driving_space.yaml"
@@ -63,25 +63,8 @@ def search(trials: int, steps: int, cpus: int) -> None:
         out = folder(study, steps)
         if (out / "optuna.db").exists():  # begun before `metricwrap tune` ran the spec first
             add_spec_trial(out, start(spec))
-        commands[out] = [
-            str(ROOT / ".venv/bin/metricwrap"),
-            "tune",
-            spec,
-            "--space",
-            SPACE,
-            "--trials",
-            str(trials),
-            "--max-concurrent",
-            str(each),
-            "--num-cpus",
-            str(each),
-            "--out",
-            str(out),
-            "--set",
-            f"train.total_steps={steps}",
-            "--set",
-            f"train.eval_every={EVAL_EVERY}",
-        ]
+        sets = (f"train.total_steps={steps}", f"train.eval_every={EVAL_EVERY}")
+        commands[out] = tune_command(spec, SPACE, trials, each, out, sets)
     run_side_by_side(commands)
 
 

@@ -42,7 +42,7 @@ import argparse
 
 from bench.compare import ROOT, Method, header, mean_se, plot_grouped, run_matrix, table
 from bench.iroko_tuned import HYBRID_METRIC, RUN_SPEC, constant_rate_scores
-from bench.tune_report import FIXED, add_spec_trial, run_side_by_side, study_table
+from bench.tune_report import FIXED, add_spec_trial, run_side_by_side, study_table, tune_command
 from metricwrap.evaluation import evaluate_run
 from metricwrap.loader import load_spec, parse_override
 from metricwrap.sweep.space import load_space, spec_point
@@ -106,22 +106,7 @@ def shared_search(trials: int, cpus: int) -> None:
     for study, (space, _, sets) in SHARED.items():
         out = SHARED_TUNE / study
         add_spec_trial(out, shared_start(study))
-        commands[out] = [
-            str(ROOT / ".venv/bin/metricwrap"),
-            "tune",
-            RUN_SPEC,
-            "--space",
-            space,
-            "--trials",
-            str(trials),
-            "--max-concurrent",
-            str(each),
-            "--num-cpus",
-            str(each),
-            "--out",
-            str(out),
-            *(a for s in (*sets, *SHARED_BUDGET) for a in ("--set", s)),
-        ]
+        commands[out] = tune_command(RUN_SPEC, space, trials, each, out, (*sets, *SHARED_BUDGET))
     run_side_by_side(commands)
 
 

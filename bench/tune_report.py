@@ -39,6 +39,32 @@ def add_spec_trial(out: Path, point: dict) -> None:
         study.enqueue_trial(point, user_attrs={"origin": "spec"})
 
 
+def tune_command(
+    spec: str, space: str, trials: int, cpus: int, out: Path, sets: tuple[str, ...]
+) -> list[str]:
+    """The `metricwrap tune` command of one study: ``trials`` trials, ``cpus`` at once.
+
+    >>> " ".join(tune_command("s.yaml", "sp.yaml", 3, 1, Path("/o"), ("a=1",))[1:])
+    'tune s.yaml --space sp.yaml --trials 3 --max-concurrent 1 --num-cpus 1 --out /o --set a=1'
+    """
+    return [
+        str(ROOT / ".venv/bin/metricwrap"),
+        "tune",
+        spec,
+        "--space",
+        space,
+        "--trials",
+        str(trials),
+        "--max-concurrent",
+        str(cpus),
+        "--num-cpus",
+        str(cpus),
+        "--out",
+        str(out),
+        *(a for s in sets for a in ("--set", s)),
+    ]
+
+
 def run_side_by_side(commands: dict[Path, list[str]]) -> None:
     """Run one `metricwrap tune` command per study folder at once (each on its share of the
     cores, so a stopped search leaves the studies with about as many trials each); provenance
