@@ -171,7 +171,6 @@ def confirm(seeds: list[int], workers: int, shared: bool = False) -> None:
     out = base / "confirm"
     grouped = run_matrix(methods, seeds, steps, out, workers)
     refs = constant_rate_scores(spec_file=spec)
-    catalog = constant_rate_scores(spec_file=CATALOG_FORM)
     plot = ROOT / f"bench/results/iroko_tune{name}_confirm.png"
     plot_grouped(
         grouped,
@@ -191,27 +190,47 @@ def confirm(seeds: list[int], workers: int, shared: bool = False) -> None:
         "",
     ]
     lines += table(grouped, last=3)
+    # every row's final policy on one form of the metric: the shared LR4GPM trains and is
+    # evaluated above on the catalog's form, PPO on make run's; the old studies on the exact one
+    score_spec = RUN_SPEC if shared else CATALOG_FORM
+    what = (
+        "make run's form of the metric (`specs/iroko.yaml`; the LR4GPM rows above are on their "
+        "own, the catalog's, form: the delay a per-episode mean, averaged over the set)"
+        if shared
+        else "the catalog's form of the metric (`specs/iroko_hybrid.yaml`: the delay a "
+        "per-episode mean, averaged over the set)"
+    )
     lines += [
         "",
-        "The final policies on the catalog's form of the metric (`specs/iroko_hybrid.yaml`: the "
-        "delay a per-episode mean, averaged over the set; `metricwrap eval RUN --metric "
-        "specs/iroko_hybrid.yaml`, 5 sets of 10 fresh episodes):",
+        f"The final policies on {what}; `metricwrap eval RUN --metric {score_spec}`, 5 sets of "
+        "10 fresh episodes:",
         "",
-        "| method | catalog metric (mean ± s.e. over seeds) | per seed |",
+        "| method | metric (mean ± s.e. over seeds) | per seed |",
         "|---|---:|---|",
     ]
+    scoring = load_spec(ROOT / score_spec).metric
+
+    def score(run) -> float:  # its own metric where that is the one (ω is not the env's)
+        own = load_spec(run / "spec.yaml").metric == scoring
+        return evaluate_run(run, metric_spec=None if own else ROOT / score_spec)[1].score
+
     for label, runs in grouped.items():
-        v = [evaluate_run(r, metric_spec=ROOT / CATALOG_FORM)[1].score for r in runs]
+        v = [score(r) for r in runs]
         mean, se = mean_se(v)
         lines.append(f"| {label} | {mean:.4f} ± {se:.4f} | {', '.join(f'{x:.3f}' for x in v)} |")
+    forms = {spec: refs}
+    if not shared:
+        forms[CATALOG_FORM] = constant_rate_scores(spec_file=CATALOG_FORM)
     lines += [
         "",
-        "| state-independent policy (same protocol) | exact metric | catalog metric |",
-        "|---|---:|---:|",
+        "| state-independent policy (same protocol) | "
+        + " | ".join(f"`{f}`" for f in forms)
+        + " |",
+        "|---|" + "---:|" * len(forms),
     ]
     lines += [
-        f"| {k} | {v:.4f} ± {se:.4f} | {catalog[k][0]:.4f} ± {catalog[k][1]:.4f} |"
-        for k, (v, se) in refs.items()
+        f"| {k} | " + " | ".join(f"{f[k][0]:.4f} ± {f[k][1]:.4f}" for f in forms.values()) + " |"
+        for k in refs
     ]
     lines += ["", f"![curves]({plot.name})", ""]
     (ROOT / f"bench/results/iroko_tune{name}_confirm.md").write_text("\n".join(lines) + "\n")
