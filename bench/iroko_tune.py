@@ -28,7 +28,7 @@ seeds agreed best) against PPO on the engineered reward (ω searched too), over 
 knobs (``specs/spaces/iroko_shared_space.yaml``, and ``iroko_shared_engineered_space.yaml``
 with ω), side by side on the cores, trial 0 of each the spec's own values:
 
-    .venv/bin/python -m bench.iroko_tune --shared --trials 5        # the studies, then the report
+    .venv/bin/python -m bench.iroko_tune --shared --trials 6        # the studies, then the report
     .venv/bin/python -m bench.iroko_tune --shared --report
     .venv/bin/python -m bench.iroko_tune --shared --confirm --seeds 1,2,3
 
@@ -43,6 +43,7 @@ import argparse
 from bench.compare import ROOT, Method, header, mean_se, plot_grouped, run_matrix, table
 from bench.iroko_tuned import HYBRID_METRIC, RUN_SPEC, constant_rate_scores
 from bench.tune_report import FIXED, add_spec_trial, run_side_by_side, study_table, tune_command
+from metricwrap.envs.iroko.env import IrokoConfig
 from metricwrap.evaluation import evaluate_run
 from metricwrap.loader import load_spec, parse_override
 from metricwrap.sweep.space import load_space, spec_point
@@ -78,7 +79,8 @@ SHARED = {
     ),
 }
 SHARED_TUNE = TUNE / "shared-200k"
-ENV_DEFAULTS = {"env.kwargs.omega": 1.0}  # IrokoConfig's, where the spec leaves it out
+# the env's own values of the kwargs a space searches and the spec leaves out (ω)
+ENV_DEFAULTS = {f"env.kwargs.{k}": f.default for k, f in IrokoConfig.model_fields.items()}
 
 
 def shared_start(study: str) -> dict:
