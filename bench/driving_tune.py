@@ -4,7 +4,7 @@ metricwrap's LR4GPM (``specs/driving.yaml``) and for PPO on the best engineered 
 (RG2, ``specs/driving_rg2.yaml``), then each study's best configuration on fresh seeds at the
 target's budget — the tuned seed (0) is not among them.
 
-    .venv/bin/python -m bench.driving_tune --trials 8 --steps 100000      # the studies
+    .venv/bin/python -m bench.driving_tune --trials 9 --steps 100000      # the studies
     .venv/bin/python -m bench.driving_tune --report                       # their tables
     .venv/bin/python -m bench.driving_tune --confirm --seeds 1,2,3 --confirm-steps 300000
 
