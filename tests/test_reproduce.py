@@ -157,7 +157,9 @@ def test_selection_probe_heldout_is_the_mean_of_the_last_fits(tmp_path):
     assert heldout(tmp_path) is None  # nothing learned (decompose: auto on a decomposable ν)
 
 
-@pytest.mark.parametrize("module", ["bench.reproduce", "bench.driving_tune", "bench.tune_report"])
+@pytest.mark.parametrize(
+    "module", ["bench.reproduce", "bench.driving_tune", "bench.tune_report", "bench.iroko_tune"]
+)
 def test_bench_docstring_examples_run(module):
     import doctest
     import importlib
