@@ -163,6 +163,17 @@ def test_the_spec_own_point_in_its_space():
         point is None
         and why == f"{LR} = 0.003 is outside the space (loguniform from 0.0001 to 0.001)"
     )
+    omega = load_space_text(
+        "params:\n  env.kwargs.omega: {type: categorical, choices: [0.5, 1.0]}\n", "o.yaml"
+    )
+    iroko = ROOT / "specs" / "iroko.yaml"  # leaves ω to the env
+    assert spec_point(omega, iroko.read_text(), str(iroko)) == (
+        None,
+        "env.kwargs.omega is not set in the spec, and its default is the env's: set it in the "
+        "spec or with --set to start the search there",
+    )
+    point, _ = spec_point(omega, iroko.read_text(), str(iroko), {"env.kwargs.omega": 1.0})
+    assert point == {"env.kwargs.omega": 1.0}
     flags = load_space_text("params:\n  x: {type: categorical, choices: [1, 0.5]}\n", "f.yaml")
     assert flags.params["x"].contains(1.0) and not flags.params["x"].contains(True)
     assert not flags.params["x"].contains(None)

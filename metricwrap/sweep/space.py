@@ -244,15 +244,28 @@ def spec_point(
             value = getattr(config, path.removeprefix("agent.params."), None)
         else:
             value = _value_at(spec, path.split("."))
+        if value is _MISSING:
+            return None, (
+                f"{path} is not set in the spec, and its default is the env's: set it in the "
+                "spec or with --set to start the search there"
+            )
         if not dist.contains(value):
             return None, f"{path} = {value!r} is outside the space ({_describe(dist)})"
         point[path] = value
     return point, ""
 
 
+_MISSING = object()
+
+
 def _value_at(node: Any, parts: list[str]) -> Any:
     for part in parts:
-        node = node.get(part) if isinstance(node, dict) else getattr(node, part, None)
+        if isinstance(node, dict):
+            node = node.get(part, _MISSING)
+        else:
+            node = getattr(node, part, _MISSING)
+        if node is _MISSING:
+            return _MISSING
     return node
 
 
