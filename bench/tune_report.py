@@ -24,19 +24,11 @@ def add_spec_trial(out: Path, point: dict) -> None:
     """Queue ``point`` (the spec's own values) in the study at ``out`` unless it has one: a study
     begun before `metricwrap tune` ran the spec first gets it as its next trial, and a new one
     where the spec leaves a searched value to a default (an env's ``omega``) gets it with that
-    default. It is marked ``origin: spec``, as `metricwrap tune`'s own."""
-    import optuna
+    default."""
+    from metricwrap.sweep.tune import open_study, queue_start
 
     out.mkdir(parents=True, exist_ok=True)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name="metricwrap",
-        storage=f"sqlite:///{out / 'optuna.db'}",
-        direction="maximize",
-        load_if_exists=True,
-    )
-    if not any(t.user_attrs.get("origin") == "spec" for t in study.trials):
-        study.enqueue_trial(point, user_attrs={"origin": "spec"})
+    queue_start(open_study(out), point)
 
 
 def tune_command(
@@ -72,8 +64,10 @@ def run_side_by_side(commands: dict[Path, list[str]]) -> None:
     procs = []
     for out, cmd in commands.items():
         record_start(out, cmd)
-        log = open(out / "tune.log", "a")  # noqa: SIM115 (held until the run ends)
-        procs.append((out, subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)))
+        with open(out / "tune.log", "a") as log:  # the child keeps its own descriptor
+            procs.append(
+                (out, subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT))
+            )
         print(f"{out.relative_to(ROOT)}: {' '.join(cmd[1:4])} … (log: tune.log)")
     failed = [out for out, proc in procs if proc.wait() != 0]
     if failed:

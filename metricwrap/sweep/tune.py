@@ -117,13 +117,7 @@ def _search(
     import optuna
     import ray
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name=STUDY,
-        storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
-        direction="maximize",
-        load_if_exists=True,
-    )
+    study = open_study(out)
     # constant_liar: runs in flight count as bad guesses, so parallel asks spread out. The
     # seed moves on by the trials already in the study, so a resumed search does not draw
     # its first proposals again.
@@ -134,7 +128,7 @@ def _search(
     if start_at_spec and not study.trials:
         point, why = spec_point(space, spec_text, spec_file, fixed)
         if point is not None:
-            study.enqueue_trial(point, user_attrs={"origin": "spec"})
+            queue_start(study, point)
         elif console is not None:
             console.print(f"the spec's own settings are not trial 0: {why}", highlight=False)
 
@@ -197,6 +191,26 @@ def _search(
             if len(results[number]) == seeds:
                 _tell(study, number, results.pop(number))
     return _result(study, seeds, run_dir, crashed, spec_text, fixed, out)
+
+
+def open_study(out: Path) -> Any:
+    """The Optuna study of the search in ``out`` (``optuna.db``), created where there is none."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna.create_study(
+        study_name=STUDY,
+        storage=f"sqlite:///{(out / 'optuna.db').resolve()}",
+        direction="maximize",
+        load_if_exists=True,
+    )
+
+
+def queue_start(study: Any, point: dict[str, Any]) -> None:
+    """Queue ``point``, the spec's own values, as the study's next trial (marked ``origin:
+    spec``), unless the study holds such a trial already."""
+    if not any(t.user_attrs.get("origin") == "spec" for t in study.trials):
+        study.enqueue_trial(point, user_attrs={"origin": "spec"})
 
 
 def _tell(study: Any, number: int, outcomes: list[TrialOutcome]) -> None:
