@@ -493,7 +493,8 @@ def main() -> None:
     report = RESULTS / f"{args.suite}-{envs}-{budget(args.steps)}.md"
     note = [
         "The commit above is this page's (the same command with `--aggregate` rebuilds it from",
-        "the committed runs); each group names the commit its runs were started at.",
+        "the runs under `bench/runs/reproduce/`); each group names the commit its runs were",
+        "started at.",
         "",
     ]
     report.write_text("\n".join(header(f"reproduce: {args.suite} suite", command) + note + lines))

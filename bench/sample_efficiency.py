@@ -1,7 +1,7 @@
 """Sample efficiency of LR4GPM, every env step counted: the paper-faithful selection against
 metricwrap's default (a race within 20 % of the steps, the winner's episodes reused, every
-episode in 𝔅), beside PPO on the true reward, read off the committed runs of
-``bench.reproduce --suite mujoco``.
+episode in 𝔅), beside PPO on the true reward, read off the runs that
+``bench.reproduce --suite mujoco`` writes under ``bench/runs/reproduce/``.
 
     .venv/bin/python -m bench.sample_efficiency --budget 300000
 
@@ -33,9 +33,18 @@ ARMS = (
     ("lr4gpm (metricwrap default)", "lr4gpm-default"),
     ("metricwrap default, decompose: auto (exact reward)", "lr4gpm-default-auto"),
 )
-#: arms shown only where run: seeds that ran with the exact reward by accident (their NOTE.md)
+#: arms shown only where run: seeds of the default arm run with ``reward.decompose: auto``
 OPTIONAL = {"lr4gpm-default-auto"}
 RESULT = ROOT / "bench/results/sample_efficiency.md"
+SOURCES = [
+    "## Curves and raw runs",
+    "",
+    "The runs are the mujoco suite's (not committed): `.venv/bin/python -m bench.reproduce "
+    "--suite mujoco --envs <env> --seeds 3 --steps <budget>` writes them under "
+    "`bench/runs/reproduce/<env>-<arm>-<budget>`. Their curves, mean ± s.e. over seeds at each "
+    "evaluation: `bench/results/reproduce/mujoco-<env>-<budget>.curves.csv`.",
+    "",
+]
 
 
 def runs_of(env: str, arm: str, at: int) -> list[Path]:
@@ -141,7 +150,7 @@ def main() -> None:
         f".venv/bin/python -m bench.sample_efficiency --budget {args.budget} --envs {args.envs}"
     )
     command += f" --out {args.out}" if args.out != RESULT else ""
-    args.out.write_text("\n".join(header("LR4GPM sample efficiency", command) + lines))
+    args.out.write_text("\n".join(header("LR4GPM sample efficiency", command) + lines + SOURCES))
     print("\n".join(lines))
     print(f"→ {args.out} ({budget(args.budget)})")
 
