@@ -68,3 +68,37 @@ def test_worked_example_spec_file_is_the_guide_example():
     guide = load_spec_text(example, "pendulum_upright.yaml")
     assert load_spec("specs/pendulum_upright.yaml").model_dump() == guide.model_dump()
     assert guide.env.max_episode_steps == 200  # so that upright's mean decomposes
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation and symbols dropped, spaces → '-'."""
+    import unicodedata
+
+    text = heading.strip().lower().replace("`", "")
+    kept = (c for c in text if c in " -_" or unicodedata.category(c)[0] in "LMN")
+    return "".join(kept).replace(" ", "-")
+
+
+def test_relative_links_resolve():
+    """Every relative link of the README, docs/ and bench/ pages names a file that exists, and
+    every #anchor into a markdown file names one of its headings."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    pages += sorted((root / "bench").rglob("*.md"))
+    broken = []
+    for page in pages:
+        text = re.sub(r"```.*?```", "", page.read_text(), flags=re.S)
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+:", target):
+                continue  # http:, https:, mailto:
+            path, _, anchor = target.partition("#")
+            file = (page.parent / path).resolve() if path else page
+            if not file.exists():
+                broken.append(f"{page.relative_to(root)}: {target}")
+            elif anchor and file.suffix == ".md":
+                headings = re.findall(r"^#+ (.*)$", file.read_text(), flags=re.M)
+                if anchor not in {_slug(h) for h in headings}:
+                    broken.append(f"{page.relative_to(root)}: {target} (no such heading)")
+    assert not broken, "\n".join(broken)
