@@ -57,7 +57,7 @@ def main() -> None:
         ".venv/bin/python -m bench.iroko_noise",
     )
     lines += [
-        f"Spec `{SPEC}` (`make run`'s until 2026-12-18): log(Mbit/s) − log(ms), the mean "
+        f"Spec `{SPEC}` (LR4GPM, both components learned): log(Mbit/s) − log(ms), the mean "
         "over 5 sets of n_η = 10 fresh episodes (stochastic actions). Each host's rate is "
         "drawn every interval from N(μ, σ) clipped to [0.001, 1]; σ = 0 is a constant rate. "
         "Mean ± s.e. over the sets.",

@@ -13,13 +13,13 @@ the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
 engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
-``shared``: ``make run`` since the sixth session (``specs/iroko.yaml``: one actor shared by
+``shared``: ``make run`` (``specs/iroko.yaml``: one actor shared by
 every host, on ``observation: hosts``) for the exact gradient, for LR4GPM with r_ψ learning
 every component (metricwrap's default selection), for LR4GPM on the catalog's form of the
 metric (``reward.decompose: auto``: throughput exact, r_ψ learns the delay) and for PPO on
 Iroko's engineered reward (ω = 1 and 0.25), every method on the same env options and policy;
 fresh episodes of every run scored on make run's form of the metric.
-``decompose``: ``make run`` as it was (``specs/iroko_learned.yaml``: r_ψ learns both ν
+``decompose``: ``specs/iroko_learned.yaml`` (r_ψ learns both ν
 components) against
 ``specs/iroko_hybrid.yaml`` (the same metric, throughput written as a mean of per-step
 rates: ``reward.decompose: auto`` makes it exact, r_ψ learns the delay) and against
@@ -61,7 +61,7 @@ DEFAULT_SELECTION = (
     "outer.selection_reuse=true",
     "outer.candidate_episodes=true",
 )
-RUN_SPEC = "specs/iroko.yaml"  # make run since the sixth session
+RUN_SPEC = "specs/iroko.yaml"  # make run
 # r_ψ learns every component, candidates race within 20 % of the steps (metricwrap's defaults)
 LEARNED_DEFAULT = (
     "reward.decompose=learned",
@@ -179,10 +179,10 @@ def studies() -> dict[str, list[Method]]:
             Method("lr4gpm, auto: throughput exact", HYBRID_SPEC),
             Method("lr4gpm, learned, default selection", MAIN_SPEC, DEFAULT_SELECTION),
         ],
-        # make run's policy (one actor shared by every host on its own view, sixth session)
+        # make run's policy (one actor shared by every host on its own view)
         # for each method: the exact gradient (make run), LR4GPM learning r_ψ with
         # metricwrap's default selection, the hybrid reward under a fitted polynomial ρ̂ and
-        # under the declared ρ (seventh session), PPO on Iroko's engineered reward at two ω
+        # under the declared ρ, PPO on Iroko's engineered reward at two ω
         "shared": [
             Method("metricwrap, every component exact (make run)", RUN_SPEC),
             Method("lr4gpm, learned, default selection", RUN_SPEC, LEARNED_DEFAULT),

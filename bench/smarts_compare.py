@@ -65,7 +65,7 @@ def main() -> None:
     ]
     lines += table(grouped)
     if missing:
-        lines += ["", "Not finished within the session (not in the table): " + ", ".join(missing)]
+        lines += ["", "Not finished (not in the table): " + ", ".join(missing)]
     lines += ["", f"![curves]({plot.name})", ""]
     (ROOT / "bench/results/smarts_comparison.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -1,6 +1,5 @@
 # The driving loop at metricwrap's settings: specs/driving_hybrid.yaml with safe written as a sum
-# too, so that r_ψ learns only lane (specs/driving_decomposed.yaml until the ninth session;
-# specs/driving_paper.yaml is the paper's LR4GPM).
+# too, so that r_ψ learns only lane (specs/driving_paper.yaml is the paper's LR4GPM).
 # The driving loop ends an episode at its first crash, at its first step off the road, and when
 # the route is complete (metricwrap/envs/driving/env.py), so each of those indicators can be true
 # only on an episode's last step: there

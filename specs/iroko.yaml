@@ -10,7 +10,7 @@
 # component exact, `reward.decompose: auto` learns nothing and the run is PPO on the exact
 # chain-rule gradient of ρ(J) (no random fill, no reward fit, no candidates).
 #
-# The policy (bench/results/iroko_exact_probe.md, sixth session; docs/RESULTS.md):
+# The policy (measured in docs/RESULTS.md, Iroko):
 # - one actor shared by every host (`shared_actor`, parameter sharing across homogeneous
 #   agents), reading its own block of `observation: hosts` — its rate and the largest backlog
 #   and link loads on its flows' paths — so each host's gradient is averaged over all 16 and
@@ -20,8 +20,8 @@
 # - σ is scheduled 0.1 → 0.03, the learning rates decay linearly to 0 over the run
 #   (`lr_anneal_steps`), updates are KL-bounded (`target_kl`), every 256 steps;
 # - γ 0.95 and no bootstrap at the 100-interval time limit (ν is a per-episode sum).
-# The paper's column: specs/iroko_paper.yaml. Earlier `make run`s: specs/iroko_learned.yaml
-# (LR4GPM, r_ψ learns both components of the catalog's form) and the fifth session's
+# The paper's column: specs/iroko_paper.yaml. LR4GPM with r_ψ learning both components of the
+# catalog's form: specs/iroko_learned.yaml. It scores below this spec, and so does an
 # open-loop policy (Iroko's port view, one output per host, `state_lr_scale: 0`, 300k steps).
 name: iroko
 env:

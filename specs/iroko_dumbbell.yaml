@@ -50,7 +50,7 @@ agent:
     clip_coef: 0.2
     ent_coef: 0.0001
     rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
-                                 # metric) rather than at half capacity (−1.1), see bench/results
+                                 # metric) rather than at half capacity (−1.1)
 train:
   total_steps: 50000
   eval_every: 5000

@@ -1,4 +1,4 @@
-# specs/iroko_learned.yaml (`make run` until 2026-12-18) with every ν component exact under `reward.decompose: auto`:
+# specs/iroko_learned.yaml with every ν component exact under `reward.decompose: auto`:
 # the networking metric log(throughput) − δ·log(delay) with the delay written as the
 # byte-weighted mean over the whole set of episodes, 10 · Σ delay_bytes / Σ bytes (ms, with
 # delay_bytes in units of 10⁻⁴ byte·s and bytes in MB) — a ratio of two sums, each of which
@@ -8,7 +8,7 @@
 # learned: with `outer.candidates: 0` this is PPO with a 3-output critic and the chain-rule
 # advantage ∇ρ(Ĵ)·A^GAE, the exact policy gradient of ρ(J). The components are scaled so that
 # their per-step rewards are of the same order (~0.1): the critic regresses all three with one
-# summed loss. Measured in bench/results/iroko_exact_probe.md.
+# summed loss. Measured in docs/RESULTS.md (Iroko, appendix).
 name: iroko_exact
 env:
   id: metricwrap/Iroko-v0
@@ -49,7 +49,7 @@ agent:
     init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
     distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
     rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
-                                 # metric) rather than at half capacity (−1.1), see bench/results
+                                 # metric) rather than at half capacity (−1.1)
 train:
   total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
   eval_every: 10000

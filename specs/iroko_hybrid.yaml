@@ -1,11 +1,11 @@
-# specs/iroko_learned.yaml (`make run` until 2026-12-18) with the hybrid reward of `reward.decompose: auto`: the same
+# specs/iroko_learned.yaml with the hybrid reward of `reward.decompose: auto`: the same
 # metric, log(throughput) − δ·log(delay), with throughput written as the mean of per-step
 # rates, 8e-6 · mean(bytes_delivered / interval_s) — equal to the catalog's
 # 8e-6 · sum(bytes_delivered) / (length() · interval_s) while the interval is fixed (Iroko's
 # is) — so that it decomposes over the episode's fixed 100 steps (env.max_episode_steps):
 # its per-step reward is exact, and r_ψ learns only the delay, a ratio of sums that does not
 # decompose. `metricwrap check specs/iroko_hybrid.yaml` prints the split. Measured beside
-# `make run` in docs/RESULTS.md (Iroko at tuned settings).
+# specs/iroko_learned.yaml in docs/RESULTS.md (Iroko, appendix).
 name: iroko_hybrid
 env:
   id: metricwrap/Iroko-v0
@@ -59,7 +59,7 @@ agent:
     init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
     distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
     rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
-                                 # metric) rather than at half capacity (−1.1), see bench/results
+                                 # metric) rather than at half capacity (−1.1)
 train:
   total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
   eval_every: 10000

@@ -1,14 +1,14 @@
-# `make run`'s spec until 2026-12-18 (fifth session), kept so that the results that ran as
-# specs/iroko.yaml stay reproducible (docs/RESULTS.md, bench/results/iroko_tuned_*.md,
-# iroko_noise.md): LR4GPM with r_ψ learning both ν components of the catalog's metric.
+# LR4GPM with r_ψ learning both ν components of the catalog's metric: the spec of the
+# measurements that ran it as specs/iroko.yaml (docs/RESULTS.md, appendix), kept so that they
+# stay reproducible.
 #
 # The data-centre network (a fluid-level simulation of Iroko's fat-tree scenario, see
 # metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
 # The metric is the paper's log(throughput) − δ·log(delay), δ = 1 (throughput in Mbit/s over
 # the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
 # Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted: the actor's
-# learning rate and initial σ are the measured ones of `make run` (docs/RESULTS.md, Iroko at
-# the tuned settings). The paper's column itself: specs/iroko_paper.yaml; the same method on
+# learning rate and initial σ are the measured ones (docs/RESULTS.md, Iroko at tuned settings,
+# appendix). The paper's column itself: specs/iroko_paper.yaml; the same method on
 # log-scale rates: specs/iroko_log.yaml.
 name: iroko_learned
 env:
@@ -59,7 +59,7 @@ agent:
     init_log_std: -1.6           # σ = 0.2 (the paper: 1): most hosts start near the low rates
     distribution: gaussian       # clipped to [0.001, 1] (the measured default for these bounds)
     rescale_actions: false       # clip N(μ, σ) to [0.001, 1]: starts at low rates (−0.5 on the
-                                 # metric) rather than at half capacity (−1.1), see bench/results
+                                 # metric) rather than at half capacity (−1.1)
 train:
-  total_steps: 100000         # 100k env steps (make run's budget until 2026-12-18)
+  total_steps: 100000         # 100k env steps
   eval_every: 10000

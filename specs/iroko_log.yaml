@@ -4,8 +4,8 @@
 # the delivery time, delay the mean per-byte delay in ms), from the catalog's networking entry.
 # Hyperparameters: the paper's LR4GPM table (Iroko column), except where noted — the action
 # on a log scale of rate, a small initial σ, a larger actor step: the best of the log-mode
-# probes listed in docs/RESULTS.md (Iroko at the tuned settings), measured with 3 seeds in
-# bench/results/iroko_tuned_main.md. It learns faster than specs/iroko.yaml early and is less
+# probes listed in docs/RESULTS.md (Iroko at tuned settings, appendix), measured there with
+# 3 seeds. It learns faster than specs/iroko.yaml early and is less
 # stable. The paper's column, with Iroko's absolute rates: specs/iroko_paper.yaml.
 name: iroko_log
 env:

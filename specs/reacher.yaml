@@ -1,8 +1,7 @@
 # Reacher-v5, standard RL as a metric: ν = discounted return, ρ = identity.
 # Hyperparameters: the paper's LR4GPM table (Reacher column), except the reward-learning and
-# outer-loop settings marked "tuned", chosen with every env step counted (see
-# bench/results/reacher_learning.md for why: the reward fit needs more gradient steps than the
-# paper's H, and fresh candidate rollouts cost 4× the training steps).
+# outer-loop settings marked "tuned", chosen with every env step counted: the reward fit needs more gradient steps than the
+# paper's H, and fresh candidate rollouts cost 4× the training steps (docs/RESULTS.md, MuJoCo).
 name: reacher
 env:
   id: Reacher-v5

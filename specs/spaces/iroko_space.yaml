@@ -4,9 +4,9 @@
 # engineered reward with as many trials and steps (a fair search):
 #   metricwrap tune specs/iroko_exact.yaml --space specs/spaces/iroko_space.yaml --trials 10 \
 #     --set train.total_steps=200000 --set train.eval_every=25000
-# σ₀ from 0.03 to 0.2 (the noise caps the metric at 1.43 for σ = 0.2 and 1.68 for σ = 0.1,
-# bench/results/iroko_noise.md), the actor's step, and a bound on each update's KL (a small
-# σ makes the same change of the mean a far larger step: bench/results/iroko_exact_probe.md).
+# σ₀ from 0.03 to 0.2 (the noise caps the metric at 1.43 for σ = 0.2 and 1.68 for σ = 0.1),
+# the actor's step, and a bound on each update's KL (a small σ makes the same change of the
+# mean a far larger step); the measurements are in docs/RESULTS.md (Iroko, appendix).
 description: Iroko, metricwrap on the exact metric — the policy's initial noise and step size
 params:
   agent.params.init_log_std: {type: uniform, low: -3.5, high: -1.6}
