@@ -13,7 +13,7 @@ from metricwrap.plan import Plan
     [
         ("specs/iroko_paper.yaml", None, 8e-5),  # the paper's LR4GPM table, Iroko column
         ("specs/iroko.yaml", None, 3e-4),  # make run
-        ("specs/iroko_learned.yaml", None, 3e-4),  # make run until 2026-12-18
+        ("specs/iroko_learned.yaml", None, 3e-4),  # LR4GPM, both components learned
         ("specs/iroko_log.yaml", "log", 1e-3),
     ],
 )
@@ -27,7 +27,7 @@ def test_iroko_specs(path, action_mode, actor_lr):
 def test_make_run_is_the_exact_gradient_of_one_policy_shared_by_every_host():
     # every ν component of make run's metric decomposes: nothing is learned or selected; one
     # actor network serves the 16 hosts, each on its own block of the hosts view (docs/RESULTS.md,
-    # sixth session), with its learning rates decaying to 0 at the end of the run
+    # Iroko), with its learning rates decaying to 0 at the end of the run
     plan = Plan.of(load_spec("specs/iroko.yaml"))
     assert plan.exact is not None and plan.exact.learned == [] and plan.reward_dim == 3
     assert plan.spec.outer.candidates == 0
