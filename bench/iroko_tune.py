@@ -62,7 +62,7 @@ TUNE = ROOT / "bench/runs/iroko_tune"
 STUDY_COMMIT = "e44362e"  # the commit the trials of bench/results/iroko_tune.md ran at
 
 
-# make run's spec (the shared actor), LR4GPM's hybrid: the best LR4GPM arm of iroko_tuned's shared study
+# make run's spec (the shared actor), LR4GPM's hybrid: iroko_tuned's best LR4GPM arm
 HYBRID_KNOWN_FORM = (*HYBRID_METRIC, "reward.aggregator.family=known_form", "reward.fit_loss=rrd")
 SHARED_STEPS = 200_000  # make run's budget, the horizon of its schedules
 SHARED_BUDGET = (f"train.total_steps={SHARED_STEPS}", "train.eval_every=25000")
