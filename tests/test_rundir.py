@@ -222,8 +222,8 @@ def test_a_fresh_train_over_a_finished_run_is_refused(runs, tmp_path):
 
 
 def test_a_finished_run_without_its_heavy_files_keeps_its_record(runs, tmp_path, capsys):
-    # as a clone of bench/runs/ holds it: metrics.csv, log.txt, spec.yaml, no policy.pt or
-    # checkpoint.pt. A fresh start would have cleared its metrics.csv; a resume would have
+    # as a copy without its heavy files holds it: metrics.csv, log.txt, spec.yaml, no policy.pt
+    # or checkpoint.pt. A fresh start would have cleared its metrics.csv; a resume would have
     # started from scratch over it.
     run = tmp_path / "run"
     shutil.copytree(runs / "short", run, ignore=shutil.ignore_patterns("*.pt", "*.prev", "tb"))
