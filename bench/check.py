@@ -90,7 +90,7 @@ def check_defaults_ablations_split_the_variants_by_what_r_psi_learns():
     the target network on specs/driving.yaml (r_ψ learns one component, where diversity is 0:
     no-reward-diversity is run to show it), the diversity variants on specs/driving_hybrid.yaml
     (two learned components); all eight, each at the default selection."""
-    from metricwrap.plan import Plan
+    from metricwrap.loader import resolve
 
     defaults, diversity = suite("ablation-defaults", []), suite("ablation-diversity", [])
     assert {s.label for s in defaults} | {s.label for s in diversity} == set(ABLATIONS)
@@ -98,8 +98,8 @@ def check_defaults_ablations_split_the_variants_by_what_r_psi_learns():
         spec = _resolved(sweeps[0])
         assert spec.reward.decompose == "auto" and spec.outer.selection_budget is not None
         assert spec.train.eval_every == 25000
-        plan = Plan.of(spec)
-        assert [plan.metric.names[i] for i in plan.exact.learned] == learned
+        plan = resolve(spec)
+        assert [plan.metric.names[i] for i in plan.reward.exact.learned] == learned
     assert _resolved(suite("ablation", [])[0]).outer.selection_budget is None  # the paper's
 
 

@@ -25,8 +25,7 @@ from metricwrap.envs.iroko import (
     UniformController,
 )
 from metricwrap.evaluation import evaluate
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_spec, resolve
 
 SPEC = "specs/iroko_paper.yaml"
 
@@ -46,7 +45,7 @@ class ControllerPolicy:
 
 def reference_scores(seed: int = 777) -> dict[str, tuple[float, float]]:
     spec = load_spec(ROOT / SPEC, {"env.num_envs": 1})
-    metric = Plan.of(spec).metric
+    metric = resolve(spec).metric
     out = {}
     for name, ctrl in [
         ("oracle (max metric, knows flows)", OracleController(delta=1.0)),

@@ -16,8 +16,7 @@ import numpy as np
 
 from metricwrap.envs.iroko import IrokoEnv
 from metricwrap.evaluation import load_run_agent
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_plan
 
 WARM_UP = 10  # intervals left out at the start of each episode
 
@@ -25,7 +24,7 @@ WARM_UP = 10  # intervals left out at the start of each episode
 def rollout(run: Path, episodes: int) -> dict[str, np.ndarray]:
     """Per host-step: rate, and its paths' largest backlog and bw_tx (read from a second env
     with the hosts view, fed the same actions)."""
-    plan = Plan.of(load_spec(run / "spec.yaml"))
+    plan = load_plan(run / "spec.yaml")
     env = IrokoEnv(**plan.spec.env.kwargs)
     agent = load_run_agent(run, plan, env.observation_space, env.action_space)
     hosts = IrokoEnv(**{**plan.spec.env.kwargs, "observation": "hosts", "flow_matrix": False})

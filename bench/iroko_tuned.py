@@ -48,8 +48,7 @@ from bench.compare import (
 )
 from metricwrap.envs.iroko import AIMDController, Controller
 from metricwrap.evaluation import evaluate
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_spec, resolve
 
 SPEC = "specs/iroko_log.yaml"
 PAPER_SPEC = "specs/iroko_paper.yaml"
@@ -98,7 +97,7 @@ def controller_score(spec_file: str, controller: Controller, seed: int) -> tuple
     from metricwrap.envs import make_vector_env
 
     spec = load_spec(ROOT / spec_file, {"env.num_envs": 1})
-    metric = Plan.of(spec).metric
+    metric = resolve(spec).metric
     runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
     try:
         policy = ControllerPolicy(controller, runner)

@@ -17,8 +17,7 @@ from bench.compare import ROOT, Method, header, plot_grouped, run_matrix, table
 from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.evaluation import RandomPolicy, evaluate
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_spec, resolve
 
 SPEC = "specs/reacher.yaml"
 # PPO on the true reward with the paper's standard-PPO table (Reacher column)
@@ -36,7 +35,7 @@ PPO_SETS = (
 
 def random_score(seed: int = 999) -> tuple[float, float]:
     spec = load_spec(ROOT / SPEC)
-    metric = Plan.of(spec).metric
+    metric = resolve(spec).metric
     runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)
     ev = evaluate(RandomPolicy(runner), runner, metric, 20, "eval", seed)
     runner.envs.close()

@@ -29,8 +29,7 @@ import torch
 from bench.provenance import ROOT, git_commit, machine
 from metricwrap.data.replay import TrajectoryBuffer
 from metricwrap.data.trajectory import Trajectory
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_spec, resolve
 from metricwrap.reward.loop import RewardLoop
 from metricwrap.spec import Spec
 
@@ -81,7 +80,7 @@ def episodes(env_id: str, count: int, seed: int) -> list[Trajectory]:
 def plan_with(path: str, reward: dict) -> Plan:
     data = load_spec(ROOT / path).model_dump()
     data["reward"].update(reward)
-    return Plan.of(Spec.model_validate(data))
+    return resolve(Spec.model_validate(data))
 
 
 def set_errors(loop: RewardLoop, buffer: TrajectoryBuffer, seed: int, num_sets: int = 256):

@@ -38,8 +38,10 @@ import torch  # noqa: E402
 from bench.provenance import git_commit, machine  # noqa: E402
 from metricwrap.data.runner import EnvRunner, StepCounter  # noqa: E402
 from metricwrap.envs import make_vector_env  # noqa: E402
-from metricwrap.loader import load_spec  # noqa: E402
-from metricwrap.plan import Plan  # noqa: E402
+from metricwrap.loader import (
+    load_spec,  # noqa: E402
+    resolve,
+)
 from metricwrap.reward.loop import RewardLoop  # noqa: E402
 from metricwrap.reward.source import EnvReward  # noqa: E402
 
@@ -107,12 +109,12 @@ def minimal_iterations(agent, env, iterations: int) -> float:
 
 
 def ours(spec, n: int, iterations: int, learned: bool) -> float:
-    plan = Plan.of(spec)
+    plan = resolve(spec)
     # the info fields the metric reads, as the trainer records them (none for standard_rl)
     runner = EnvRunner(make_vector_env(spec.env, num_envs=n), StepCounter(), plan.metric.info_keys)
     runner.reset(0)
-    agent = plan.backend.create(
-        runner.single_observation_space, runner.single_action_space, 1, plan.agent_config, 0
+    agent = plan.training.backend.create(
+        runner.single_observation_space, runner.single_action_space, 1, plan.training.agent_config, 0
     )
     reward, rho_hat = EnvReward(), (lambda v: v[..., 0])
     if learned:
@@ -153,8 +155,8 @@ def main() -> None:
             ROOT / "specs/hopper_rsl_rl.yaml",
             {"env.num_envs": n, "agent.params.num_steps_per_env": SAMPLES // n},
         )
-        agent = Plan.of(spec).backend.create(
-            gym.spaces.Box(-1, 1, (11,)), gym.spaces.Box(-1, 1, (3,)), 1, Plan.of(spec).agent_config
+        agent = resolve(spec).backend.create(
+            gym.spaces.Box(-1, 1, (11,)), gym.spaces.Box(-1, 1, (3,)), 1, resolve(spec).agent_config
         )
         mins, ppos, lrs = [], [], []
         for _ in range(args.repeats):

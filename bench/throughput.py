@@ -56,12 +56,11 @@ def run_sb3(steps: int, seed: int) -> dict:
 
 
 def run_ours(method: str, steps: int, seed: int) -> dict:
-    from metricwrap.loader import load_spec
-    from metricwrap.plan import Plan
+    from metricwrap.loader import load_spec, resolve
     from metricwrap.train.loop import Trainer
 
     spec = load_spec(ROOT / "specs/hopper.yaml", {**COMMON, "train.method": method})
-    trainer = Trainer(Plan.of(spec), seed)
+    trainer = Trainer(resolve(spec), seed)
     parts: dict[str, float] = defaultdict(float)
     t0 = time.perf_counter()
     trainer.start()

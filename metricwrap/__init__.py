@@ -6,7 +6,7 @@ The public API; everything else is an implementation detail.
 from . import envs as _envs  # noqa: F401  (registers metricwrap/Iroko-v0, metricwrap/DrivingLoop-v0)
 from .errors import ExprError, RunError, SpecError, UserError
 from .evaluation import score_policy
-from .loader import load_spec
+from .loader import load_plan, load_spec
 from .metrics import Metric, certify
 from .spec import Spec
 from .trust import spec_function
@@ -22,6 +22,7 @@ __all__ = [
     "SpecError",
     "UserError",
     "certify",
+    "load_plan",
     "load_spec",
     "score_policy",
     "spec_function",

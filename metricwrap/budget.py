@@ -21,9 +21,8 @@ update (candidates and their evaluation) runs only when its estimated cost fits 
 remains — otherwise the iteration ends with the policy it has.
 
 Example:
-    >>> from metricwrap.loader import load_spec
-    >>> from metricwrap.plan import Plan
-    >>> b = estimate(Plan.of(load_spec("specs/reacher.yaml")), episode_length=50)
+    >>> from metricwrap.loader import load_plan
+    >>> b = estimate(load_plan("specs/reacher.yaml"), episode_length=50)
     >>> b.iteration, b.random_fill
     ({'train': 4096, 'candidate': 0, 'select': 1250}, 3200)
 """
@@ -84,9 +83,11 @@ class Budget:
 
 def estimate(plan: Plan, episode_length: float | None) -> Budget:
     """The budget of ``plan`` with episodes of ``episode_length`` steps (None: unknown)."""
-    spec = plan.spec
+    spec, training = plan.spec, plan.training
     rollout = None
-    if plan.backend.rollout_steps is not None:
-        rollout = int(plan.backend.rollout_steps(plan.agent_config)) * spec.env.num_envs
-    fill, phases = plan.method.budget(spec, rollout or 0, episode_length or 0.0)
+    if training.backend.rollout_steps is not None:
+        rollout = int(training.backend.rollout_steps(training.agent_config)) * spec.env.num_envs
+    fill, phases = training.method.budget(
+        spec, rollout or 0, episode_length or 0.0, plan.reward.learns
+    )
     return Budget(spec.train.total_steps, rollout, episode_length, fill, phases)

@@ -1,24 +1,28 @@
 """``metricwrap check``: is the metric wired to real fields before hours of training?
 
 Runs a few episodes of a uniformly random policy in the real env and evaluates every ν
-component and ρ on them.
+component and ρ on them (:func:`run_check`), and words what the plan decided about the reward
+(:func:`describe_reward`: which components have an exact per-step reward, and why not).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from .data.collection import RandomPolicy, collect_episodes
 from .data.runner import EnvRunner, StepCounter
 from .data.trajectory import Trajectory
 from .envs import make_vector_env
-from .errors import UserError
-from .evaluation import RandomPolicy, collect_episodes
+from .expr.decompose import Decomposition
+from .methods import LR4GPM
 from .metrics import Certificate, Metric
 from .metrics.metric import ComponentError
 from .plan import Plan
+from .reward.exact import decompositions, fixed_length
 from .spec import Spec
 
 
@@ -67,16 +71,14 @@ def random_episodes(
         runner.envs.close()
 
 
-def run_check(spec: Spec, episodes: int = 3, seed: int | None = None) -> CheckReport:
-    metric = Plan.of(spec).metric
+def run_check(plan: Plan, episodes: int = 3, seed: int | None = None) -> CheckReport:
+    spec, metric = plan.spec, plan.metric
     cert = metric.certificate()
     trajs = random_episodes(spec, metric, episodes, spec.train.seed if seed is None else seed)
-    src = spec.source
+    src = plan.source
     try:
         nus = np.stack([metric.nu(t.fields) for t in trajs])
     except ComponentError as err:
-        if src is None:
-            raise
         prefix = f"metric.components.{err.component}: "
         raise src.error(
             ["metric", "components", err.component], str(err).removeprefix(prefix)
@@ -88,8 +90,143 @@ def run_check(spec: Spec, episodes: int = 3, seed: int | None = None) -> CheckRe
             f"ρ = {rho} on the random policy's mean ν ({means}); a metric must be finite "
             f"where a policy can go (guard a log, a division or a root)"
         )
-        if src is None:
-            raise UserError(f"metric.aggregator: {message}")
         where = ["metric", "aggregator" if spec.metric.aggregator else "catalog"]
         raise src.error(where, message)
     return CheckReport(metric, cert, trajs, nus, rho)
+
+
+def describe_reward(
+    plan: Plan, lengths: Sequence[int] = (), nu_means: Sequence[float] | None = None
+) -> list[str]:
+    """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
+    per-step reward or why it has none; the discount mismatches; ``lengths``, the episode
+    lengths check saw, against a mean's fixed L; the fitted polynomial ρ̂ beside exact
+    components; and, from ``nu_means`` (ν's mean over those
+    episodes), exact components whose per-step rewards differ by more than 100× in scale.
+
+    Example:
+        >>> from metricwrap.loader import load_plan
+        >>> lines = describe_reward(load_plan("specs/reacher_fairness.yaml"))
+        >>> lines[0].split(": ", 2)[2]
+        '2 of 2 ν components exact — nothing is learned (no random fill, no reward fit; ρ̂ = ρ)'
+        >>> for line in lines[1:]:
+        ...     print(line)
+          distance: exact, r_t = info.reward_dist, discount 0.99
+          control: exact, r_t = info.reward_ctrl, discount 0.99
+    """
+    spec, metric, exact = plan.spec, plan.metric, plan.reward.exact
+    length = fixed_length(spec.env)
+    parts = decompositions(metric, length)
+    applied = exact is not None
+    out = [_decompose_head(plan, sum(d.decomposes for d in parts))]
+    for name, d in zip(metric.names, parts):
+        if d.decomposes:
+            disc = "none (a sum)" if d.gamma == 1.0 else f"{d.gamma:g}"
+            per = f" (L = {length})" if d.per_length else ""
+            word = "exact" if applied else "decomposes"
+            out.append(f"  {name}: {word}, r_t = {d.step_source()}{per}, discount {disc}")
+        else:
+            out.append(f"  {name}: learned — {d.reason}")
+    if applied:
+        out += [f"  note: {n}" for n in exact.notes()]
+        if exact.learns and spec.reward.aggregator.family == "polynomial":
+            out.append(
+                "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's "
+                "returns, so ∇ρ̂ on the exact components is fitted, not ρ's: where they move "
+                "together over episodes (time and distance of a drive) the fit cannot split "
+                "their weights; reward.aggregator.family: known_form keeps the declared ρ "
+                "(specs/driving_hybrid.yaml)"
+            )
+        if nu_means is not None and lengths:
+            out += _scale_warning(metric.names, parts, nu_means, float(np.mean(lengths)))
+        means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
+        odd = sorted({n for n in lengths if n != length})
+        if means and odd:
+            out.append(
+                f"  warning: {', '.join(means)} divide by L = {length}, but episodes here lasted "
+                f"{', '.join(map(str, odd))} steps: a run stops at such an episode (set "
+                "reward.decompose: learned)"
+            )
+    out += _diversity_note(plan)
+    return out
+
+
+def _decompose_head(plan: Plan, k: int) -> str:
+    """The first line: what ``reward.decompose`` did with the ``k`` components that decompose."""
+    metric, exact = plan.metric, plan.reward.exact
+    method, backend = plan.training.method, plan.training.backend
+    if exact is not None:
+        rest = (
+            "nothing is learned (no random fill, no reward fit; ρ̂ = ρ)"
+            if not exact.learns
+            else f"r_ψ learns the other {metric.dim - k}"
+        )
+        return (
+            f"reward.decompose: auto (train.method {method.name}): {k} of {metric.dim} ν "
+            f"components exact — {rest}"
+        )
+    if plan.spec.reward.decompose == "learned":
+        return (
+            f"reward.decompose: learned: r_ψ learns every ν component ({k} of {metric.dim} "
+            "would be exact under auto)"
+        )
+    if method.exact_rewards and not backend.rollouts:
+        return (
+            f"reward.decompose: auto needs the built-in ppo backend (agent.backend "
+            f"{backend.name!r}): r_ψ learns every ν component ({k} of {metric.dim} would "
+            "be exact)"
+        )
+    if not method.exact_rewards:
+        return (
+            f"reward.decompose: applies to train.method lr4gpm only (this spec: "
+            f"{method.name}); {k} of {metric.dim} ν components decompose"
+        )
+    return f"reward.decompose: auto: no ν component decomposes; r_ψ learns all {metric.dim}"
+
+
+def _diversity_note(plan: Plan) -> list[str]:
+    """A note where ``reward.diversity`` has no effect: it is a distance between r_ψ's learned
+    components (:mod:`metricwrap.reward.diversity`), 0 where r_ψ learns one.
+
+    Example:
+        >>> from metricwrap.loader import load_plan
+        >>> (note,) = _diversity_note(load_plan("specs/driving.yaml"))
+        >>> print(note[:60])
+          note: r_ψ learns one component (lane): reward.diversity, a
+        >>> _diversity_note(load_plan("specs/driving_hybrid.yaml"))
+        []
+    """
+    spec = plan.spec
+    if not issubclass(plan.training.method, LR4GPM) or plan.reward.learned_dim != 1:
+        return []  # no learned reward (ppo, reinforce, nothing left to learn), or several
+    if spec.reward.diversity.weight == 0:
+        return []
+    exact = plan.reward.exact
+    which = plan.metric.names[exact.learned[0]] if exact is not None else "a single reward"
+    return [
+        f"  note: r_ψ learns one component ({which}): reward.diversity, a distance between "
+        f"learned components, is 0, and its weight {spec.reward.diversity.weight:g} has no "
+        "effect"
+    ]
+
+
+def _scale_warning(
+    names: Sequence[str], parts: Sequence[Decomposition], nu_means: Sequence[float], steps: float
+) -> list[str]:
+    """A warning where exact per-step rewards (≈ |ν| / episode length) differ > 100× in scale:
+    the built-in PPO's critic fits every component with one summed squared error, so the small
+    ones — and Ĵ = V(s_0) with them, where ∇ρ is taken — come out as noise."""
+    scale = {
+        n: abs(float(v)) / max(steps, 1.0)
+        for n, d, v in zip(names, parts, nu_means)
+        if d.decomposes and abs(float(v)) > 0
+    }
+    if len(scale) < 2 or max(scale.values()) <= 100 * min(scale.values()):
+        return []
+    sizes = ", ".join(f"{n} ~{v:.2g}" for n, v in scale.items())
+    return [
+        f"  warning: the exact per-step rewards differ more than 100× in scale ({sizes} per "
+        "step): the critic fits all of them with one summed squared error, so the small ones "
+        "are fitted poorly; multiply components by constants and divide them out in "
+        "metric.aggregator (as specs/iroko_exact.yaml does)"
+    ]

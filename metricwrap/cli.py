@@ -34,9 +34,10 @@ def _overrides(sets: list[str] | None) -> dict:
 
 
 def _load(path: Path, sets: list[str] | None = None, extra: dict | None = None):
-    from .loader import load_spec
+    """The resolved plan of the spec at ``path`` with ``--set`` and ``extra`` applied."""
+    from .loader import load_plan
 
-    return load_spec(path, {**_overrides(sets), **(extra or {})})
+    return load_plan(path, {**_overrides(sets), **(extra or {})})
 
 
 @app.command()
@@ -51,7 +52,7 @@ def check(
 
     loaded = _load(spec, set)
     _print_resolved(loaded)
-    _print_code(loaded)
+    _print_code(loaded.spec)
     report = run_check(loaded, episodes=episodes, seed=seed)
     m = report.metric
     console.rule("[bold]metric")
@@ -74,17 +75,16 @@ def check(
     console.print(table)
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
     from .budget import estimate
-    from .plan import Plan
-    from .reward.exact import describe
+    from .check import describe_reward
 
     console.rule("[bold]reward")
     lengths = [t.length for t in report.trajectories]
-    for line in describe(Plan.of(loaded), lengths, report.nus.mean(0)):
+    for line in describe_reward(loaded, lengths, report.nus.mean(0)):
         console.print(line, highlight=False, markup=False)
 
     console.rule("[bold]budget")
     lengths = [t.length for t in report.trajectories]
-    for line in estimate(Plan.of(loaded), sum(lengths) / len(lengths)).lines():
+    for line in estimate(loaded, sum(lengths) / len(lengths)).lines():
         console.print(line, highlight=False, markup=False)
 
 
@@ -101,15 +101,15 @@ def _print_code(spec) -> None:
         console.print(f"  {line}", highlight=False, markup=False)
 
 
-def _print_resolved(spec) -> None:
+def _print_resolved(plan) -> None:
     from ruamel.yaml import YAML
+
+    from .check import resolved_config
 
     y = YAML()
     y.default_flow_style = None
-    console.rule(f"[bold]{spec.source.file if spec.source else 'spec'}[/] (resolved)")
-    from .check import resolved_config
-
-    y.dump(resolved_config(spec), sys.stdout)
+    console.rule(f"[bold]{plan.source.file}[/] (resolved)")
+    y.dump(resolved_config(plan.spec), sys.stdout)
 
 
 @app.command()
@@ -134,7 +134,7 @@ def train(
         run_dir = out
     result = run_training(
         loaded,
-        seed=seed if resume is None else loaded.train.seed,
+        seed=seed if resume is None else loaded.spec.train.seed,
         run_dir=run_dir,
         resume=resume is not None,
         progress=progress,
@@ -160,8 +160,8 @@ def _resume_spec(spec: Path, run: Path, sets: list[str] | None, extra: dict):
         )
     loaded = _load(stored, sets, extra)
     given = _load(spec, sets, extra)
-    seed = loaded.train.seed
-    check_resumable(resolved(loaded, seed), resolved(given, seed), spec, "this spec")
+    seed = loaded.spec.train.seed
+    check_resumable(resolved(loaded.spec, seed), resolved(given.spec, seed), spec, "this spec")
     return loaded
 
 

@@ -30,12 +30,16 @@ from __future__ import annotations
 
 import codecs
 import unicodedata
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 from ruamel.yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
 
 from .errors import SpecError
 
@@ -221,3 +225,77 @@ def yaml_error(err: MarkedYAMLError, file: str) -> SpecError:
         line=mark.line + 1 if mark else None,
         col=mark.column + 1 if mark else None,
     )
+
+
+@dataclass
+class SpecSource:
+    """The loaded YAML document with positions, for locating errors by field path."""
+
+    file: str
+    doc: Any
+
+    def locate(
+        self, path: Sequence[str | int], col_in_value: int | None = None
+    ) -> tuple[int | None, int | None]:
+        """1-based (line, col) of the value at ``path``, or of its nearest present parent.
+
+        ``col_in_value`` (1-based, within a string value) points inside an expression.
+        """
+        node, pos = self.doc, None
+        for i, part in enumerate(path):
+            last = i == len(path) - 1
+            if isinstance(node, CommentedMap) and part in node:
+                value = node[part]
+                if not _has_position(node, part):  # set by an override: not in the file
+                    node = value
+                    continue
+                scalar = not isinstance(value, (CommentedMap, CommentedSeq))
+                pos = node.lc.value(part) if (last and scalar) else node.lc.key(part)
+                if last and scalar and col_in_value is not None and isinstance(value, str):
+                    quoted = isinstance(value, (DoubleQuotedScalarString, SingleQuotedScalarString))
+                    pos = (pos[0], pos[1] + col_in_value - 1 + int(quoted))
+                node = value
+            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
+                pos, node = node.lc.item(part), node[part]
+            # otherwise a union tag or a missing key: keep the parent's position
+        return (None, None) if pos is None else (pos[0] + 1, pos[1] + 1)
+
+    def key_position(self, path: Sequence[str | int]) -> tuple[int | None, int | None]:
+        """1-based position of the *key* at the end of ``path`` (for unknown fields)."""
+        node = self.doc
+        for part in path[:-1]:
+            if isinstance(node, CommentedMap) and part in node:
+                node = node[part]
+            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
+                node = node[part]
+        last = path[-1] if path else None
+        if isinstance(node, CommentedMap) and last in node and _has_position(node, last):
+            line, col = node.lc.key(last)
+            return line + 1, col + 1
+        return self.locate(path[:-1])
+
+    def unknown_field(
+        self, path: Sequence[str | int], allowed: Iterable[str] | None, what: str = "field"
+    ) -> SpecError:
+        """An ``extra="forbid"`` error at the offending key, listing what is expected."""
+        line, col = self.key_position(path)
+        expected = f" (expected one of: {', '.join(allowed)})" if allowed is not None else ""
+        return SpecError(
+            f"unknown {what} '{path[-1]}'{expected}",
+            file=self.file,
+            line=line,
+            col=col,
+            path=".".join(map(str, path)),
+        )
+
+    def error(
+        self, path: Sequence[str | int], message: str, col_in_value: int | None = None
+    ) -> SpecError:
+        line, col = self.locate(path, col_in_value)
+        return SpecError(
+            message, file=self.file, line=line, col=col, path=".".join(str(p) for p in path) or None
+        )
+
+
+def _has_position(node: CommentedMap, key: Any) -> bool:
+    return key in (node.lc.data or {})

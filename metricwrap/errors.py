@@ -54,6 +54,15 @@ class SpecError(UserError):
         return f"{where}:{field} {self.message}"
 
 
+class MethodError(Exception):
+    """A method or its backend cannot do what the spec asks; located at the spec field ``path``
+    by the loader, which raises it as a :class:`SpecError`."""
+
+    def __init__(self, path: list[str], message: str):
+        super().__init__(message)
+        self.path, self.message = path, message
+
+
 class RunError(UserError):
     """A training run stopped because of bad data at run time (NaN observations, a diverging
     reward network, a NaN metric component); the last good checkpoint is left intact."""

@@ -1,12 +1,6 @@
-"""Scoring policies on the true metric, the one module for it: fresh episodes, ν once per
-episode, ρ over sets.
+"""Scoring policies trained anywhere on the true metric, on fresh episodes collected and scored
+as training does (:mod:`metricwrap.data.collection`):
 
-The paper's protocol: the performance of π is the mean over ``sets`` sets of n_η fresh
-trajectories of ρ(mean_{η ∈ set} ν(η)). With N parallel envs every env contributes its first
-⌈n / N⌉ episodes (taking whichever episodes finish first would favour short ones).
-
-- :func:`collect_episodes` and :func:`evaluate`: the trainer's evaluations, the candidates'
-  selection and ``check``'s random episodes;
 - :func:`score_policy`: a policy trained anywhere else (SB3, a CleanRL-style loop);
 - :func:`evaluate_run`: ``metricwrap eval RUN`` — the saved policy of one of our runs.
 
@@ -16,104 +10,21 @@ so one spec scores the same episodes everywhere (``env.max_episode_steps`` inclu
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .data.collection import Evaluation, attach_nu, collect_episodes, evaluate
 from .data.runner import EnvRunner, StepCounter
-from .data.trajectory import Trajectory
 from .envs import make_vector_env
-from .errors import RunError, UserError
-from .metrics import ComponentError, Metric
-
-
-@dataclass
-class Evaluation:
-    score: float  # mean over sets of ρ(mean ν)
-    stderr: float  # standard error over sets
-    nu_mean: np.ndarray  # (D,) mean ν over all trajectories
-    trajectories: list[Trajectory]
-
-
-def attach_nu(metric: Metric, trajectories: list[Trajectory]) -> list[Trajectory]:
-    """Evaluate ν(η) once per finished episode (in place); a NaN component stops the run."""
-    for t in trajectories:
-        if t.nu is None:
-            try:
-                t.nu = metric.nu(t.fields)
-            except ComponentError as err:
-                raise RunError(str(err)) from None
-    return trajectories
-
-
-def collect_episodes(
-    policy: Any, runner: EnvRunner, count: int, phase: str, seed: int, max_steps: int = 10_000_000
-) -> list[Trajectory]:
-    """``count`` whole episodes of ``policy`` (an object with ``act(obs)``) from a fresh reset."""
-    if count <= 0:
-        return []
-    runner.reset(seed)
-    quota = math.ceil(count / runner.num_envs)
-    per_env: list[list[Trajectory]] = [[] for _ in range(runner.num_envs)]
-    for _ in range(max_steps):
-        for t in runner.step(policy.act(runner.obs), phase).episodes:
-            per_env[t.env].append(t)
-        if all(len(e) >= quota for e in per_env):
-            break
-    # round-robin over envs, each in the order its episodes finished
-    ordered = [e[k] for k in range(quota) for e in per_env if k < len(e)]
-    return ordered[:count]
-
-
-def collect_steps(
-    policy: Any,
-    runner: EnvRunner,
-    steps: int,
-    phase: str,
-    seed: int,
-    most_episodes: int | None = None,
-) -> list[Trajectory]:
-    """Whole episodes of ``policy`` from a fresh reset until they hold at least ``steps`` env
-    steps, or number ``most_episodes`` (the episodes in progress then are dropped; their steps
-    are counted all the same)."""
-    runner.reset(seed)
-    episodes: list[Trajectory] = []
-    held = 0
-    while held < steps and (most_episodes is None or len(episodes) < most_episodes):
-        for t in runner.step(policy.act(runner.obs), phase).episodes:
-            episodes.append(t)
-            held += t.length
-    return episodes if most_episodes is None else episodes[:most_episodes]
-
-
-def evaluate(
-    policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str, seed: int
-) -> Evaluation:
-    """ρ(mean ν) over ``sets`` sets of n_η fresh episodes of ``policy``, their mean and s.e."""
-    trajs = attach_nu(metric, collect_episodes(policy, runner, sets * metric.set_size, phase, seed))
-    nus = np.stack([t.nu for t in trajs]).reshape(sets, metric.set_size, -1)
-    scores = metric.rho(nus.mean(axis=1))
-    if not np.isfinite(scores).all():
-        raise RunError(
-            f"the metric ρ gave {scores.tolist()} on fresh trajectories "
-            f"(mean ν = {nus.mean(axis=(0, 1)).tolist()})"
-        )
-    stderr = float(scores.std(ddof=1) / math.sqrt(sets)) if sets > 1 else 0.0
-    return Evaluation(float(scores.mean()), stderr, nus.reshape(-1, nus.shape[-1]).mean(0), trajs)
-
-
-class RandomPolicy:
-    """Uniformly random actions from the runner's action space (seeded by the runner's reset)."""
-
-    def __init__(self, runner: EnvRunner):
-        self.space = runner.envs.action_space
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.space.sample()
+from .errors import UserError
+from .loader import load_plan, resolve
+from .plan import Plan
+from .seeding import AGENT, derive_seed
+from .spec import Spec
+from .train import checkpoint
 
 
 class _SingleObsPolicy:
@@ -127,11 +38,14 @@ class _SingleObsPolicy:
 
 
 def score_policy(
-    spec: Any, act: Callable[[np.ndarray], Any], episodes: int = 10, seed: int = 1000
+    spec: Spec | Plan | str | Path,
+    act: Callable[[np.ndarray], Any],
+    episodes: int = 10,
+    seed: int = 1000,
 ) -> float:
     """ρ(mean ν) of ``act(obs) -> action`` over ``episodes`` fresh episodes of the spec's env
     (one env, made as training makes it; episode k is reset with ``seed + k``), recorded and
-    scored as metricwrap does.
+    scored as metricwrap does. ``spec``: a spec file, a loaded spec or its plan.
 
     Example:
         >>> from metricwrap.loader import load_spec_text
@@ -139,10 +53,10 @@ def score_policy(
         >>> score_policy(spec, lambda obs: 0, episodes=2, seed=0) > 0
         True
     """
-    from .plan import Plan
-
-    metric = Plan.of(spec).metric
-    runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), metric.info_keys)
+    plan = _plan_of(spec)
+    metric = plan.metric
+    env = make_vector_env(plan.spec.env, num_envs=1)
+    runner = EnvRunner(env, StepCounter(), metric.info_keys)
     policy = _SingleObsPolicy(act)
     try:
         trajs = [collect_episodes(policy, runner, 1, "eval", seed + k)[0] for k in range(episodes)]
@@ -161,17 +75,14 @@ def evaluate_run(
 
     Returns the plan whose metric scored the policy, and the evaluation.
     """
-    from .loader import load_spec
-    from .plan import Plan
-
     run = Path(run)
     spec_file = run / "spec.yaml"
     if not spec_file.exists():
         raise UserError(f"{run}: not a run directory (no spec.yaml)")
-    plan = Plan.of(load_spec(spec_file))
+    plan = load_plan(spec_file)
     scorer = plan
     if metric_spec is not None:
-        scorer = Plan.of(load_spec(Path(metric_spec)))
+        scorer = load_plan(Path(metric_spec))
         mine, theirs = plan.spec.env.model_dump(), scorer.spec.env.model_dump()
         if mine != theirs:
             differ = sorted(k for k in mine if mine[k] != theirs.get(k))
@@ -190,22 +101,27 @@ def evaluate_run(
         runner.envs.close()
 
 
-def load_run_agent(run: str | Path, plan: Any, observation_space: Any, action_space: Any) -> Any:
+def load_run_agent(run: str | Path, plan: Plan, observation_space: Any, action_space: Any) -> Any:
     """RUN's final policy (or its last checkpoint) as an agent of ``plan``'s backend, for the
     given single-env spaces."""
-    from .seeding import AGENT, derive_seed
-    from .train import checkpoint
-
     run = Path(run)
     source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
     if not source.exists():
         raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
-    agent = plan.backend.create(
+    agent = plan.training.backend.create(
         observation_space,
         action_space,
-        plan.reward_dim,
-        plan.agent_config,
+        plan.reward.dim,
+        plan.training.agent_config,
         derive_seed(plan.spec.train.seed, AGENT),
     )
     agent.load_state_dict(checkpoint.load(source)["agent"])
     return agent
+
+
+def _plan_of(spec: Spec | Plan | str | Path) -> Plan:
+    if isinstance(spec, Plan):
+        return spec
+    if isinstance(spec, Spec):
+        return resolve(spec)
+    return load_plan(spec)

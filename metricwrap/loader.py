@@ -11,94 +11,24 @@ from __future__ import annotations
 
 import keyword
 import warnings
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 from ruamel.yaml import YAML
-from ruamel.yaml.comments import CommentedMap, CommentedSeq
-from ruamel.yaml.scalarstring import DoubleQuotedScalarString, SingleQuotedScalarString
+from ruamel.yaml.comments import CommentedMap
 
 from . import document, trust
-from .errors import ExprError, SpecError
-from .plan import Plan, build_plan
-from .spec import Spec
-
-
-@dataclass
-class SpecSource:
-    """The loaded YAML document with positions, for locating errors by field path."""
-
-    file: str
-    doc: Any
-
-    def locate(
-        self, path: Sequence[str | int], col_in_value: int | None = None
-    ) -> tuple[int | None, int | None]:
-        """1-based (line, col) of the value at ``path``, or of its nearest present parent.
-
-        ``col_in_value`` (1-based, within a string value) points inside an expression.
-        """
-        node, pos = self.doc, None
-        for i, part in enumerate(path):
-            last = i == len(path) - 1
-            if isinstance(node, CommentedMap) and part in node:
-                value = node[part]
-                if not _has_position(node, part):  # set by an override: not in the file
-                    node = value
-                    continue
-                scalar = not isinstance(value, (CommentedMap, CommentedSeq))
-                pos = node.lc.value(part) if (last and scalar) else node.lc.key(part)
-                if last and scalar and col_in_value is not None and isinstance(value, str):
-                    quoted = isinstance(value, (DoubleQuotedScalarString, SingleQuotedScalarString))
-                    pos = (pos[0], pos[1] + col_in_value - 1 + int(quoted))
-                node = value
-            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
-                pos, node = node.lc.item(part), node[part]
-            # otherwise a union tag or a missing key: keep the parent's position
-        return (None, None) if pos is None else (pos[0] + 1, pos[1] + 1)
-
-    def key_position(self, path: Sequence[str | int]) -> tuple[int | None, int | None]:
-        """1-based position of the *key* at the end of ``path`` (for unknown fields)."""
-        node = self.doc
-        for part in path[:-1]:
-            if isinstance(node, CommentedMap) and part in node:
-                node = node[part]
-            elif isinstance(node, CommentedSeq) and isinstance(part, int) and part < len(node):
-                node = node[part]
-        last = path[-1] if path else None
-        if isinstance(node, CommentedMap) and last in node and _has_position(node, last):
-            line, col = node.lc.key(last)
-            return line + 1, col + 1
-        return self.locate(path[:-1])
-
-    def unknown_field(
-        self, path: Sequence[str | int], allowed: Iterable[str] | None, what: str = "field"
-    ) -> SpecError:
-        """An ``extra="forbid"`` error at the offending key, listing what is expected."""
-        line, col = self.key_position(path)
-        expected = f" (expected one of: {', '.join(allowed)})" if allowed is not None else ""
-        return SpecError(
-            f"unknown {what} '{path[-1]}'{expected}",
-            file=self.file,
-            line=line,
-            col=col,
-            path=".".join(map(str, path)),
-        )
-
-    def error(
-        self, path: Sequence[str | int], message: str, col_in_value: int | None = None
-    ) -> SpecError:
-        line, col = self.locate(path, col_in_value)
-        return SpecError(
-            message, file=self.file, line=line, col=col, path=".".join(str(p) for p in path) or None
-        )
-
-
-def _has_position(node: CommentedMap, key: Any) -> bool:
-    return key in (node.lc.data or {})
+from .agents import registry
+from .agents.protocol import Backend
+from .document import SpecSource
+from .errors import ExprError, MethodError, SpecError
+from .methods import Method, get_method
+from .metrics import Metric, certify
+from .plan import Plan, RewardPlan, TrainingPlan
+from .reward.exact import exact_terms
+from .spec import PolynomialAggregator, Spec
 
 
 def plain(node: Any) -> Any:
@@ -161,15 +91,26 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), plain(document.load_yaml(raw, f"--set {key.strip()}", "value"))
 
 
+def load_plan(path: str | Path, overrides: dict[str, Any] | None = None) -> Plan:
+    """Load, validate and resolve a spec file into its :class:`~metricwrap.plan.Plan`.
+
+    Example:
+        >>> plan = load_plan("specs/hopper.yaml", {"train.seed": 3})
+        >>> plan.spec.env.id, plan.spec.train.seed, plan.source.file
+        ('Hopper-v5', 3, 'specs/hopper.yaml')
+    """
+    return load_plan_text(document.read_text(path), str(path), overrides)
+
+
 def load_spec(path: str | Path, overrides: dict[str, Any] | None = None) -> Spec:
-    """Load, validate and resolve a spec file.
+    """Load, validate and resolve a spec file; the spec alone (its method's overrides applied).
 
     Example:
         >>> spec = load_spec("specs/hopper.yaml", {"train.seed": 3})
         >>> spec.env.id, spec.train.seed
         ('Hopper-v5', 3)
     """
-    return load_spec_text(document.read_text(path), str(path), overrides)
+    return load_plan(path, overrides).spec
 
 
 def read_mapping(text: str, file: str, what: str) -> CommentedMap:
@@ -183,9 +124,10 @@ def read_mapping(text: str, file: str, what: str) -> CommentedMap:
     return doc
 
 
-def load_spec_text(
+def load_plan_text(
     text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None
-) -> Spec:
+) -> Plan:
+    """:func:`load_plan` of YAML text; errors are located in ``file``."""
     doc = read_mapping(text, file, "spec (env, metric, ...)")
     if overrides:
         apply_overrides(doc, overrides)
@@ -200,18 +142,116 @@ def load_spec_text(
             model = _model_at(Spec, loc[:-1])
             raise source.unknown_field(loc, model.model_fields if model else None) from None
         raise source.error(loc, format_validation(first)) from None
-    spec._source = source
     trust.check_spec(spec, source)  # before resolve imports anything the spec names
-    resolve(spec)
+    return resolve(spec, source)
+
+
+def load_spec_text(
+    text: str, file: str = "<spec>", overrides: dict[str, Any] | None = None
+) -> Spec:
+    """:func:`load_spec` of YAML text; errors are located in ``file``."""
+    return load_plan_text(text, file, overrides).spec
+
+
+def resolve(spec: Spec, source: SpecSource | None = None) -> Plan:
+    """Semantic checks beyond the models, then the :class:`~metricwrap.plan.Plan`: the only
+    place a spec is resolved. ``source`` locates errors (a spec built in code,
+    ``Spec.model_validate``, has none: its errors read ``<spec>``); raises a located SpecError.
+    """
+    src = source or SpecSource("<spec>", CommentedMap())
+    metric = _resolve_metric(spec, src)
+    engineered = None
+    if spec.train.engineered_reward is not None:
+        from .expr import StepExpr
+
+        try:
+            engineered = StepExpr(spec.train.engineered_reward, metric.params)
+        except ExprError as err:
+            raise src.error(["train", "engineered_reward"], err.message, err.col) from None
+    backend, config = _resolve_agent(spec, src)
+    try:
+        method = get_method(spec.train.method)
+        # a method states where the backend changes a default of the spec; applied here, once
+        spec = _with(spec, method.overrides(spec, backend))
+        reward = resolve_reward(spec, metric, method, backend, config)
+        method.check(spec, backend)
+    except MethodError as err:
+        raise src.error(err.path, err.message) from None
+    training = TrainingPlan(method, backend, config, engineered)
+    plan = Plan(spec, src, reward, training)
+    _warn_learning_rates(plan, src)
+    return plan
+
+
+def resolve_reward(
+    spec: Spec, metric: Metric, method: type[Method], backend: Backend, config: BaseModel
+) -> RewardPlan:
+    """The reward side for ``method`` on ``backend``: D′, the ρ̂ family used, γ and the exact
+    terms; raises MethodError (located by the caller)."""
+    dim = method.reward_dim(spec, metric)
+    if dim > 1 and not backend.vector_rewards:
+        raise MethodError(
+            ["agent", "backend"],
+            f"agent backend {backend.name!r} learns from one reward component only; "
+            f"train.method {method.name} learns {dim} (set reward.dim: 1, or use a "
+            "vector-reward backend such as ppo)",
+        )
+    settings = spec.reward
+    if dim != metric.dim and settings.aggregator.family == "known_form":
+        # one scalar reward cannot feed the declared ρ of D > 1 components: learn ρ̂
+        settings = settings.model_copy(update={"aggregator": PolynomialAggregator()})
+    gamma = settings.gamma
+    if gamma is None:
+        gamma = float(backend.discount(config)) if backend.discount is not None else 0.99
+    exact = None
+    if method.exact_rewards and backend.rollouts:
+        exact = exact_terms(spec, metric, gamma)
+    if exact is not None and settings.dim not in (None, metric.dim):
+        raise MethodError(
+            ["reward", "decompose"],
+            f"reward.dim {settings.dim} learned components, but under reward.decompose: auto "
+            f"the agent's reward is ν's {metric.dim} components (exact where they decompose, "
+            "learned elsewhere): drop reward.dim, or set reward.decompose: learned",
+        )
+    return RewardPlan(metric, settings, spec.outer, gamma, dim, exact)
+
+
+def wrapper_reward(plan: Plan) -> RewardPlan:
+    """The reward side the wrappers take, whatever ``train.method`` decided for the trainer
+    (the method belongs to the user's code): every ν component reaches the user, D′ = D.
+    Under ``reward.decompose: auto`` the components that decompose get their exact per-step
+    terms, as lr4gpm's plan on a backend that keeps its rollouts gives them, and r_ψ learns
+    the rest; under ``learned`` (or where nothing decomposes) r_ψ learns all D (``reward.dim``
+    where the spec sets it). Raises a located SpecError where ``reward.dim`` asks for another
+    D′ beside exact terms."""
+    spec, metric, gamma = plan.spec, plan.metric, plan.reward.gamma
+    exact = exact_terms(spec, metric, gamma)
+    if exact is not None and spec.reward.dim not in (None, metric.dim):
+        raise plan.source.error(
+            ["reward", "decompose"],
+            f"reward.dim {spec.reward.dim} learned components, but under reward.decompose: "
+            f"auto the wrapped env's reward is ν's {metric.dim} components (exact where they "
+            "decompose, learned elsewhere): drop reward.dim, or set reward.decompose: learned",
+        )
+    dim = metric.dim if exact is not None else (spec.reward.dim or metric.dim)
+    settings = spec.reward
+    if dim != metric.dim and settings.aggregator.family == "known_form":
+        # one scalar reward cannot feed the declared ρ of D > 1 components: learn ρ̂
+        settings = settings.model_copy(update={"aggregator": PolynomialAggregator()})
+    return RewardPlan(metric, settings, spec.outer, gamma, dim, exact)
+
+
+def _with(spec: Spec, overrides: dict[str, Any]) -> Spec:
+    """``spec`` with dotted ``section.field`` values replaced (a method's overrides)."""
+    for dotted, value in overrides.items():
+        section, name = dotted.split(".")
+        part = getattr(spec, section).model_copy(update={name: value})
+        spec = spec.model_copy(update={section: part})
     return spec
 
 
-def resolve(spec: Spec) -> Plan:
-    """Semantic checks beyond the models, then the :class:`~metricwrap.plan.Plan` (kept on the
-    spec: ``Plan.of(spec)``); raises a located SpecError."""
-    from .metrics import Metric, certify
-
-    src: SpecSource = spec.source or SpecSource("<spec>", CommentedMap())
+def _resolve_metric(spec: Spec, src: SpecSource) -> Metric:
+    """The compiled metric, with the checks that need it (names, dims, concavity)."""
     m = spec.metric
     for name in m.components:
         if not name.isidentifier() or keyword.iskeyword(name) or name.startswith("__"):
@@ -257,28 +297,10 @@ def resolve(spec: Spec) -> Plan:
             f"reward.fit_loss: rrd needs reward.dim {metric.dim} (the metric's D) or 1, "
             f"got {r.dim}; change reward.dim or use reward.fit_loss: sets",
         )
-    engineered = None
-    if spec.train.engineered_reward is not None:
-        from .expr import StepExpr
-
-        try:
-            engineered = StepExpr(spec.train.engineered_reward, metric.params)
-        except ExprError as err:
-            raise src.error(["train", "engineered_reward"], err.message, err.col) from None
-    backend, config = _resolve_agent(spec, src)
-    from .methods import MethodError
-
-    try:
-        spec._plan = build_plan(spec, metric, backend, config, engineered)
-    except MethodError as err:
-        raise src.error(err.path, err.message) from None
-    _warn_learning_rates(spec._plan, src)
-    return spec._plan
+    return metric
 
 
-def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Any, BaseModel]:
-    from .agents import registry
-
+def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Backend, BaseModel]:
     try:
         backend = registry.get(spec.agent.backend)
     except KeyError as err:
@@ -299,11 +321,12 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Any, BaseModel]:
 def _warn_learning_rates(plan: Plan, src: SpecSource) -> None:
     """The paper's two-timescale condition, reward ≥ critic ≥ actor, for methods that learn
     the reward while the policy learns (a warning: it is a sufficient condition)."""
-    if not plan.method.two_timescale:
+    if not plan.training.method.two_timescale:
         return
-    lr_r = plan.reward.learning_rate
-    lr_c = getattr(plan.agent_config, "critic_learning_rate", None)  # backends name them
-    lr_a = getattr(plan.agent_config, "learning_rate", None)  # their own way, if at all
+    lr_r = plan.reward.settings.learning_rate
+    config = plan.training.agent_config
+    lr_c = getattr(config, "critic_learning_rate", None)  # backends name them
+    lr_a = getattr(config, "learning_rate", None)  # their own way, if at all
     if lr_c is not None and lr_a is not None and not lr_r >= lr_c >= lr_a:
         warnings.warn(
             f"{src.file}: learning rates should satisfy reward ({lr_r}) ≥ critic "

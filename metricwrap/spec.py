@@ -14,7 +14,7 @@ import re
 import unicodedata
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 # Bounds on sizes: far above any sensible run, far below what exhausts memory while building
 # it (a 10⁸-dimensional metric or a 10⁶-thread torch pool is a typo, not an experiment).
@@ -439,14 +439,6 @@ class Spec(Strict):
     outer: OuterSpec = Field(default_factory=OuterSpec)
     agent: AgentSpec = Field(default_factory=AgentSpec)
     train: TrainSpec = Field(default_factory=TrainSpec)
-
-    _source: Any = PrivateAttr(default=None)
-    _plan: Any = PrivateAttr(default=None)  # the metricwrap.plan.Plan that loading resolved
-
-    @property
-    def source(self) -> Any:
-        """Where the spec came from (a :class:`metricwrap.loader.SpecSource`), if loaded."""
-        return self._source
 
     @field_validator("name")
     @classmethod

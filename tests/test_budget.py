@@ -8,8 +8,7 @@ import csv
 import pytest
 
 from metricwrap.budget import estimate
-from metricwrap.loader import load_spec_text
-from metricwrap.plan import Plan
+from metricwrap.loader import load_plan_text, load_spec_text, resolve
 from metricwrap.train import train
 
 SPEC = """\
@@ -25,13 +24,13 @@ train: {total_steps: 1000, eval_every: 100000, eval_sets: 1}
 
 
 def test_one_iteration_by_phase_and_the_fill():
-    b = estimate(Plan.of(load_spec_text(SPEC)), episode_length=20)
+    b = estimate(load_plan_text(SPEC), episode_length=20)
     # train 2 × 100; candidates 3 fresh rollouts × 100; select 3 × n_η + (n_E − n_η) episodes
     assert b.iteration == {"train": 200, "candidate": 300, "select": (3 * 2 + 2) * 20}
     assert b.random_fill == 6 * 20 and b.per_iteration == 660
     assert any("one outer iteration (~660 steps) is more than 25%" in w for w in b.warnings())
     assert any("random fill (~120 steps) is more than 10%" in w for w in b.warnings())
-    ppo = estimate(Plan.of(load_spec_text(SPEC, overrides={"train.method": "ppo"})), None)
+    ppo = estimate(load_plan_text(SPEC, overrides={"train.method": "ppo"}), None)
     assert ppo.iteration == {"train": 100} and ppo.random_fill == 0 and not ppo.warnings()
 
 
@@ -45,13 +44,13 @@ def test_the_default_selection_and_fill():
             "train.total_steps": 10_000,
         },
     )
-    b = estimate(Plan.of(spec), episode_length=20)
+    b = estimate(resolve(spec), episode_length=20)
     # no candidate rollouts; the race's allowance is 0.2 / 0.8 of the 200 training steps
     assert b.iteration == {"train": 200, "candidate": 0, "select": 50}
     # until 𝔅 (8 episodes) is full or the fill holds 2 % of 10,000 steps: 8 × 20 = 160 < 200
     assert b.random_fill == 160
     wide = load_spec_text(SPEC, overrides={"outer.initial_trajectories": None})
-    assert estimate(Plan.of(wide), episode_length=20).random_fill == 20  # 2 % of 1000
+    assert estimate(resolve(wide), episode_length=20).random_fill == 20  # 2 % of 1000
 
 
 @pytest.mark.parametrize("total", [1500, 1833])

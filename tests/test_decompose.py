@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 import torch
 
+from metricwrap.check import describe_reward as describe
 from metricwrap.errors import RunError, SpecError
 from metricwrap.expr import NuExpr
 from metricwrap.expr.decompose import decompose
-from metricwrap.loader import load_spec_text
-from metricwrap.plan import Plan
-from metricwrap.reward.exact import ExactTerms, decompositions, describe, fixed_length
+from metricwrap.loader import load_plan, load_plan_text, load_spec_text, resolve
+from metricwrap.reward.exact import ExactTerms, decompositions, fixed_length
 from metricwrap.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,7 +113,7 @@ def test_a_mean_needs_a_fixed_episode_length():
     # Pendulum-v1 registers a TimeLimit of 200 steps: a bound, not a stated length
     assert fixed_length(spec.env) is None
     assert fixed_length(load_spec_text(TWO).env) == 20
-    metric = Plan.of(spec).metric
+    metric = resolve(spec).metric
     refused = decompositions(metric, fixed_length(spec.env))[1]
     assert "fixed length" in refused.reason and "env.max_episode_steps" in refused.reason
     exact = ExactTerms(metric, decompositions(metric, 20), 20, gamma=0.99)
@@ -145,9 +145,8 @@ train: {total_steps: 400, eval_every: 400, eval_sets: 1}
 
 
 def test_hybrid_reward_keeps_nu_order_and_the_fit_sees_exact_nu(tmp_path):
-    spec = load_spec_text(TWO)
-    plan = Plan.of(spec)
-    assert plan.exact.index == [0, 1] and plan.exact.learned == [2]
+    plan = load_plan_text(TWO)
+    assert plan.reward.exact.index == [0, 1] and plan.reward.exact.learned == [2]
     from metricwrap.train.loop import Trainer
 
     trainer = Trainer(plan, seed=0)
@@ -212,28 +211,35 @@ def test_nothing_learned_costs_no_fill_and_no_top_up():
 
     text = PENDULUM.replace("METHOD", "lr4gpm").replace("candidates: 0", "candidates: 2")
     paper = {"outer.candidate_data": "fresh", "outer.selection_budget": None}
-    b = estimate(Plan.of(load_spec_text(text, overrides=paper)), episode_length=50)
+    b = estimate(load_plan_text(text, overrides=paper), episode_length=50)
     # no random fill and no 𝔅 top-up: only the candidates' evaluation, 2 × n_η episodes of 50
     assert (b.random_fill, b.iteration) == (0, {"train": 128, "candidate": 256, "select": 200})
     # the default race: no fill either, an allowance of 0.2 / 0.8 of the training steps
-    b = estimate(Plan.of(load_spec_text(text)), episode_length=50)
+    b = estimate(load_plan_text(text), episode_length=50)
     assert (b.random_fill, b.iteration) == (0, {"train": 128, "candidate": 0, "select": 32})
 
 
 def test_learned_keeps_the_paper_method():
     spec = load_spec_text(PENDULUM.replace("METHOD", "lr4gpm") + "reward: {decompose: learned}\n")
-    assert Plan.of(spec).exact is None
+    assert resolve(spec).reward.exact is None
 
 
 def test_a_backend_without_rollouts_learns_every_component():
     from types import SimpleNamespace
 
-    from metricwrap.reward.exact import resolve
+    from metricwrap.loader import resolve_reward
+    from metricwrap.methods import LR4GPM, SingleReward
 
-    plan = Plan.of(load_spec_text(TWO))
-    assert resolve(plan.spec, plan.metric, "lr4gpm", 0.99, SimpleNamespace(rollouts=True))
-    assert resolve(plan.spec, plan.metric, "lr4gpm", 0.99, SimpleNamespace(rollouts=False)) is None
-    assert resolve(plan.spec, plan.metric, "single_reward", 0.99, plan.backend) is None
+    plan = load_plan_text(TWO)
+    spec, metric, config = plan.spec, plan.metric, plan.training.agent_config
+
+    def exact(method, rollouts):
+        backend = SimpleNamespace(rollouts=rollouts, vector_rewards=True, discount=None)
+        return resolve_reward(spec, metric, method, backend, config).exact
+
+    assert exact(LR4GPM, True).index == [0, 1]
+    assert exact(LR4GPM, False) is None
+    assert exact(SingleReward, True) is None
 
 
 def test_reward_dim_contradicts_auto():
@@ -242,7 +248,7 @@ def test_reward_dim_contradicts_auto():
 
 
 def test_describe_names_each_component():
-    lines = describe(Plan.of(load_spec_text(TWO)), [20, 20, 17])
+    lines = describe(load_plan_text(TWO), [20, 20, 17])
     assert lines == [
         "reward.decompose: auto (train.method lr4gpm): 2 of 3 ν components exact — r_ψ learns "
         "the other 1",
@@ -262,7 +268,7 @@ def test_describe_names_each_component():
 
 def test_describe_says_nothing_of_a_polynomial_under_the_declared_rho():
     text = TWO.replace("reward: {", "reward: {aggregator: {family: known_form}, ")
-    lines = describe(Plan.of(load_spec_text(text)), [20, 20])
+    lines = describe(load_plan_text(text), [20, 20])
     assert lines[0].endswith("r_ψ learns the other 1")
     assert not [line for line in lines if "polynomial" in line]
 
@@ -270,7 +276,7 @@ def test_describe_says_nothing_of_a_polynomial_under_the_declared_rho():
 def test_describe_warns_where_exact_rewards_differ_a_hundredfold_in_scale():
     """Per-step scale ≈ |mean ν| / mean length: ret −1200 over 20 steps is 60 a step, upright
     0.5 is 0.025 (2400×); the learned `peak` does not count. 0.6 against 0.025 (24×) is fine."""
-    plan = Plan.of(load_spec_text(TWO))
+    plan = load_plan_text(TWO)
     lines = describe(plan, [20, 20], [-1200.0, 0.5, 3.0])
     (warning,) = [line for line in lines if "100×" in line]
     assert "(ret ~60, upright ~0.025 per step)" in warning
@@ -306,14 +312,10 @@ def test_check_notes_diversity_without_effect(tmp_path):
     """reward.diversity is a distance between r_ψ's learned components: where r_ψ learns one,
     check says its weight does nothing; where it learns two, or the weight is 0, it says
     nothing."""
-    from metricwrap.loader import load_spec
-    from metricwrap.plan import Plan
-    from metricwrap.reward.exact import describe
-
     def notes(path, *sets):
         return [
             line
-            for line in describe(Plan.of(load_spec(path, dict(s.split("=") for s in sets))))
+            for line in describe(load_plan(path, dict(s.split("=") for s in sets)))
             if "reward.diversity" in line
         ]
 

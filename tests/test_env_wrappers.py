@@ -13,7 +13,7 @@ from metricwrap.check import run_check
 from metricwrap.envs import make_vector_env
 from metricwrap.errors import SpecError, UserError
 from metricwrap.evaluation import score_policy
-from metricwrap.loader import load_spec_text
+from metricwrap.loader import load_plan_text, load_spec_text
 
 # A wrapper the spec's author wrote; its import leaves a trace (importing is running code).
 MODULE = """\
@@ -68,11 +68,11 @@ def user_module(tmp_path, monkeypatch):
 
 
 def test_wrappers_apply_in_check_and_score_policy(user_module):
-    spec = load_spec_text(SPEC, "s.yaml")
-    report = run_check(spec, episodes=3)
+    plan = load_plan_text(SPEC, "s.yaml")
+    report = run_check(plan, episodes=3)
     assert report.nus.tolist() == [[15.0, 5.0]] * 3
-    assert score_policy(spec, lambda obs: 0, episodes=2, seed=0) == 15.0
-    envs = make_vector_env(spec.env)
+    assert score_policy(plan, lambda obs: 0, episodes=2, seed=0) == 15.0
+    envs = make_vector_env(plan.spec.env)
     assert [type(e).__name__ for e in _chain(envs.envs[0])][:2] == ["ScaleReward", "TimeLimit"]
 
 

@@ -10,8 +10,7 @@ from metricwrap import score_policy
 from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.evaluation import collect_episodes, evaluate_run
-from metricwrap.loader import load_spec, load_spec_text
-from metricwrap.plan import Plan
+from metricwrap.loader import load_spec, load_spec_text, resolve
 from metricwrap.train import train
 
 
@@ -19,7 +18,7 @@ def test_score_policy_respects_max_episode_steps():
     # specs/tiny.yaml caps CartPole at 100 steps; pushing towards the pole's lean balances it
     # for longer, so an uncapped env would score episodes longer than 100 steps.
     spec = load_spec("specs/tiny.yaml")
-    plan = Plan.of(spec)
+    plan = resolve(spec)
 
     def balance(obs):
         return int(obs[2] + obs[3] > 0)  # push towards the pole's lean

@@ -4,8 +4,7 @@ which action mode every method of their comparison uses."""
 import pytest
 
 from metricwrap.envs import make_vector_env
-from metricwrap.loader import load_spec
-from metricwrap.plan import Plan
+from metricwrap.loader import load_plan, load_spec, resolve
 
 
 @pytest.mark.parametrize(
@@ -21,20 +20,21 @@ def test_iroko_specs(path, action_mode, actor_lr):
     spec = load_spec(path)
     assert spec.env.kwargs.get("action_mode") == action_mode
     assert spec.agent.params["learning_rate"] == actor_lr
-    assert Plan.of(spec).metric is not None
+    assert resolve(spec).metric is not None
 
 
 def test_make_run_is_the_exact_gradient_of_one_policy_shared_by_every_host():
     # every ν component of make run's metric decomposes: nothing is learned or selected; one
     # actor network serves the 16 hosts, each on its own block of the hosts view (docs/RESULTS.md,
     # Iroko), with its learning rates decaying to 0 at the end of the run
-    plan = Plan.of(load_spec("specs/iroko.yaml"))
-    assert plan.exact is not None and plan.exact.learned == [] and plan.reward_dim == 3
+    plan = load_plan("specs/iroko.yaml")
+    exact = plan.reward.exact
+    assert exact is not None and exact.learned == [] and plan.reward.dim == 3
     assert plan.spec.outer.candidates == 0
-    config = plan.agent_config
-    assert config.shared_actor and config.state_lr_scale == 1.0
+    config = plan.training.agent_config
+    assert config.actor.shared and config.actor.state_lr_scale == 1.0
     assert plan.spec.env.kwargs["observation"] == "hosts"
-    assert config.lr_anneal_steps == plan.spec.train.total_steps
+    assert config.lr_anneal.steps == plan.spec.train.total_steps and config.lr_anneal.end == 0
     envs = make_vector_env(plan.spec.env)
     try:  # 16 hosts × (rate + 3 path features): blocks the shared actor reads one by one
         assert envs.single_observation_space.shape == (64,)

@@ -54,6 +54,6 @@ def test_the_random_fill_sized_in_env_steps(tmp_path):
         first = next(csv.DictReader(fh))
     assert first["steps/random"] == "60"  # whole 20-step episodes until ≥ 50 steps: 3 of them
     from metricwrap.budget import estimate
-    from metricwrap.plan import Plan
+    from metricwrap.loader import resolve
 
-    assert estimate(Plan.of(spec), 20).random_fill == 50
+    assert estimate(resolve(spec), 20).random_fill == 50

@@ -101,14 +101,14 @@ def test_reuse_off_collects_every_batch_anew(tmp_path):
 def test_a_backend_without_rollouts_is_refused_reuse_only_when_asked():
     pytest.importorskip("rsl_rl")
     spec = load_spec_text(SPEC, overrides={"agent.backend": "rsl_rl", "agent.params": {}})
-    from metricwrap.plan import Plan
+    from metricwrap.loader import resolve
 
-    plan = Plan.of(spec)  # defaults fall back: fresh candidate rollouts, no reuse
+    plan = resolve(spec)  # defaults fall back: fresh candidate rollouts, no reuse
     assert plan.spec.outer.candidate_data == "fresh" and not plan.spec.outer.selection_reuse
     from metricwrap.errors import SpecError
 
     with pytest.raises(SpecError, match="outer.selection_reuse"):
-        Plan.of(
+        resolve(
             load_spec_text(
                 SPEC,
                 overrides={

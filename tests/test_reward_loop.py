@@ -13,13 +13,15 @@ from metricwrap.data.runner import StepResult
 from metricwrap.data.trajectory import Trajectory
 from metricwrap.errors import RunError
 from metricwrap.expr import StepExpr
-from metricwrap.loader import load_spec_text
-from metricwrap.plan import Plan
+from metricwrap.loader import load_plan_text
 from metricwrap.reward import chain_rule
 from metricwrap.reward.loop import RewardLoop
 from metricwrap.reward.source import EngineeredReward
 
-SPEC = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl, params: {gamma: 0.5}}"
+SPEC = (
+    "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl, params: {gamma: 0.5}}\n"
+    "reward: {decompose: learned}"  # r_ψ learns the return, which would be exact under auto
+)
 
 
 def episode(length: int, action: int) -> Trajectory:
@@ -35,7 +37,7 @@ def episode(length: int, action: int) -> Trajectory:
 
 def loop() -> RewardLoop:
     space = gym.make("CartPole-v1")
-    return RewardLoop(Plan.of(load_spec_text(SPEC)), space.observation_space, space.action_space)
+    return RewardLoop(load_plan_text(SPEC).reward, space.observation_space, space.action_space)
 
 
 def test_add_attaches_nu_encodes_actions_one_hot_and_observes():

@@ -38,43 +38,50 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..agents.rollout import Rollout
-from ..evaluation import RandomPolicy, attach_nu, collect_episodes, collect_steps
+from ..data.collection import (
+    RandomPolicy,
+    attach_nu,
+    collect_episodes,
+    collect_steps,
+    round_robin,
+)
+from ..errors import MethodError
 from ..reward.loop import RewardLoop
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
 from ..spec import FILL_SHARE_DEFAULT
-from .base import MethodBase, MethodError, checked
-from .selection import Entrant, plan_race, survivors
+from .base import Context, MethodBase, Outcome, checked
+from .selection import Arena, Entrant, selector
 
 if TYPE_CHECKING:
-    from ..train.loop import Trainer
-
-
-def _learns(spec: Any) -> bool:
-    """Is anything left for r_ψ to learn (``reward.decompose``, :mod:`..reward.exact`)?"""
-    from ..plan import Plan
-
-    exact = Plan.of(spec).exact
-    return exact is None or exact.learns
+    from ..agents.protocol import AgentBackend, Backend
+    from ..metrics import Metric
+    from ..spec import Spec
 
 
 class LR4GPM(MethodBase):
     name = "lr4gpm"
     two_timescale = True  # the reward learns while the policy does: warn on lr order
+    exact_rewards = True  # reward.decompose: auto gives decomposing components their reward
 
     @classmethod
-    def reward_dim(cls, spec: Any, metric: Any) -> int:
+    def reward_dim(cls, spec: Spec, metric: Metric) -> int:
         return spec.reward.dim or metric.dim
 
     @classmethod
-    def check(cls, spec: Any, backend: Any) -> None:
-        """Refuse what the backend cannot do where the spec asks for it; where the spec left a
-        field at its default, take the backend's way instead (a backend that does not keep
-        rollouts gets fresh candidate rollouts and collects its selection episodes anew)."""
+    def overrides(cls, spec: Spec, backend: Backend) -> dict[str, Any]:
+        """A backend that does not keep its rollouts gets fresh candidate rollouts and collects
+        its selection episodes anew, where the spec left those fields at their defaults."""
+        if backend.rollouts:
+            return {}
+        fallbacks = {"candidate_data": "fresh", "selection_reuse": False}
+        return {
+            f"outer.{k}": v for k, v in fallbacks.items() if k not in spec.outer.model_fields_set
+        }
+
+    @classmethod
+    def check(cls, spec: Spec, backend: Backend) -> None:
+        """Refuse what the backend cannot do where the spec asks for it."""
         o = spec.outer
-        if not backend.rollouts:
-            for name, fallback in (("candidate_data", "fresh"), ("selection_reuse", False)):
-                if name not in o.model_fields_set:
-                    setattr(o, name, fallback)
         if o.candidate_data == "rollout" and not backend.rollouts:
             raise MethodError(
                 ["outer", "candidate_data"],
@@ -89,10 +96,11 @@ class LR4GPM(MethodBase):
             )
 
     @classmethod
-    def budget(cls, spec: Any, rollout: int, episode_length: float) -> tuple[int, dict]:
+    def budget(
+        cls, spec: Spec, rollout: int, episode_length: float, learns: bool
+    ) -> tuple[int, dict]:
         o = spec.outer
-        learns = _learns(spec)  # with every ν component exact: no fill, 𝔅 top-up or fit
-        if not learns:
+        if not learns:  # every ν component exact: no fill, 𝔅 top-up or fit
             fill = 0
         elif o.initial_steps is not None:
             fill = o.initial_steps
@@ -115,17 +123,18 @@ class LR4GPM(MethodBase):
             select = round(o.new_trajectories * episode_length) if learns else 0
         return fill, {"train": train, "candidate": candidate, "select": select}
 
-    def __init__(self, trainer: Trainer):
-        super().__init__(trainer)
-        runner, seed = trainer.runner, trainer.seed
-        self.loop = RewardLoop(
-            trainer.plan,
+    def __init__(self, ctx: Context):
+        super().__init__(ctx)
+        runner, seed = ctx.runner, ctx.seed
+        self.loop = RewardLoop(  # exact terms under reward.decompose: auto, r_ψ for the rest
+            ctx.reward,
             runner.single_observation_space,
             runner.single_action_space,
             learner_seed=derive_seed(seed, REWARD_NET),
             rng_seed=derive_seed(seed, REPLAY),
-            exact=trainer.plan.exact,  # reward.decompose: auto (metricwrap.reward.exact)
         )
+        o = ctx.spec.outer
+        self.selector = selector(o, ctx.metric.set_size, self.loop.learns)
         self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
         self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
         self.last_length: float | None = None  # mean length of the policy's latest episodes
@@ -138,55 +147,33 @@ class LR4GPM(MethodBase):
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
         if not self.loop.learns:
             return  # every ν component has its exact reward: nothing to fit, no fill
-        t, o = self.trainer, self.trainer.spec.outer
-        seed, policy = derive_seed(t.seed, 0, RANDOM), RandomPolicy(t.eval_runner)
+        c, o = self.ctx, self.ctx.spec.outer
+        runner = c.eval_runner
+        seed, policy = derive_seed(c.seed, 0, RANDOM), RandomPolicy(runner)
         if o.initial_steps is not None:
-            fill = collect_steps(policy, t.eval_runner, o.initial_steps, "random", seed)
+            fill = collect_steps(policy, runner, o.initial_steps, "random", seed)
         elif o.initial_trajectories is not None:
-            fill = collect_episodes(policy, t.eval_runner, o.initial_trajectories, "random", seed)
+            fill = collect_episodes(policy, runner, o.initial_trajectories, "random", seed)
         else:  # until 𝔅 is full or the fill holds its share of the budget
-            most = max(1, round(FILL_SHARE_DEFAULT * t.spec.train.total_steps))
-            fill = collect_steps(policy, t.eval_runner, most, "random", seed, o.replay_capacity)
+            most = max(1, round(FILL_SHARE_DEFAULT * c.spec.train.total_steps))
+            fill = collect_steps(policy, runner, most, "random", seed, o.replay_capacity)
         self.loop.add(fill)
 
     def episode_length(self) -> float | None:
         lengths = self.loop.buffer.lengths
         return float(lengths.mean()) if len(lengths) else None
 
-    def iterate(self) -> dict[str, float]:
-        t, o = self.trainer, self.trainer.spec.outer
+    def iterate(self, agent: AgentBackend, iteration: int) -> Outcome:
+        """fit → inner → select → add: one outer iteration from ``agent``."""
+        o = self.ctx.spec.outer
         t0 = time.perf_counter()
         fit = self.loop.fit()
         timing = {"time/reward_fit": time.perf_counter() - t0}
         rho_hat = self.loop.rho_hat_fn()
-        stats: dict[str, float] = {}
-        finished: list = []
-        train_before = t.counter["train"]
-        for _ in range(o.inner_iterations):
-            if t.steps_left <= 0:
-                break  # the last iteration shrinks to fit train.total_steps
-            if self.reuse is not None:
-                learned = t.agent.learn(t.runner, self.loop.reward, rho_hat, reuse=self.reuse)
-                self.reused_steps += self.reuse.num_steps * self.reuse.num_envs
-                self.reuse = None
-            else:
-                learned = t.agent.learn(t.runner, self.loop.reward, rho_hat)
-            stats.update(checked(learned.stats, "policy update"))
-            finished += learned.episodes
-            self.last_rollout = learned.rollout
-            # what a fresh candidate rollout costs: the batch, reused steps included
-            fresh = t.counter["train"] - train_before
-            ro = learned.rollout
-            self.last_rollout_steps = fresh if ro is None else ro.num_steps * ro.num_envs
-            train_before = t.counter["train"]
+        stats, finished = self._inner(agent, rho_hat)
         self._note_length(finished)
         t0 = time.perf_counter()
-        if o.selection_budget is not None:
-            new, cand_stats = self._race(rho_hat)
-        elif self._selection_cost() <= t.steps_left:
-            new, cand_stats = self._optimistic_update(rho_hat)
-        else:  # it would overshoot train.total_steps: keep the policy as it is
-            new, cand_stats = [], {"candidates/skipped": 1.0}
+        agent, new, cand_stats = self._select(agent, iteration, rho_hat)
         timing["time/candidates"] = time.perf_counter() - t0
         new = (finished if o.rollout_trajectories else []) + new
         if o.candidate_episodes:
@@ -195,7 +182,34 @@ class LR4GPM(MethodBase):
         cand_stats["buffer/added"] = float(len(new))
         cand_stats["steps/select_reused"] = float(self.reused_steps)
         self.loop.add(new)
-        return {**fit.as_dict(), **stats, **cand_stats, **timing}
+        return Outcome(agent, {**fit.as_dict(), **stats, **cand_stats, **timing})
+
+    def _inner(self, agent: AgentBackend, rho_hat: Any) -> tuple[dict[str, float], list]:
+        """``outer.inner_iterations`` policy iterations on the target-smoothed reward, the
+        kept policy's selection rollout opening the first batch where there is one; returns
+        their stats and the episodes they finished."""
+        c = self.ctx
+        stats: dict[str, float] = {}
+        finished: list = []
+        train_before = c.counter["train"]
+        for _ in range(c.spec.outer.inner_iterations):
+            if c.steps_left <= 0:
+                break  # the last iteration shrinks to fit train.total_steps
+            if self.reuse is not None:
+                learned = agent.learn(c.runner, self.loop.reward, rho_hat, reuse=self.reuse)
+                self.reused_steps += self.reuse.num_steps * self.reuse.num_envs
+                self.reuse = None
+            else:
+                learned = agent.learn(c.runner, self.loop.reward, rho_hat)
+            stats.update(checked(learned.stats, "policy update"))
+            finished += learned.episodes
+            self.last_rollout = learned.rollout
+            # what a fresh candidate rollout costs: the batch, reused steps included
+            fresh = c.counter["train"] - train_before
+            ro = learned.rollout
+            self.last_rollout_steps = fresh if ro is None else ro.num_steps * ro.num_envs
+            train_before = c.counter["train"]
+        return stats, finished
 
     def _note_length(self, finished: list) -> None:
         """L for the race's plan: the mean length of the episodes the policy just finished;
@@ -208,26 +222,18 @@ class LR4GPM(MethodBase):
     def _selection_cost(self) -> int:
         """The optimistic update's estimated env steps: fresh candidate rollouts, plus the
         evaluation episodes at the longest episode length 𝔅 holds (a conservative L)."""
-        t = self.trainer
         rollout = self.last_rollout_steps
         lengths = self.loop.buffer.lengths
         longest = float(lengths.max()) if len(lengths) else 0.0
-        _, phases = self.budget(t.spec, rollout, longest)
+        _, phases = self.budget(self.ctx.spec, rollout, longest, self.loop.learns)
         return phases["candidate"] + phases["select"]
 
-    def allowance(self) -> float:
-        """Env steps the race may still spend: s/(1 − s) of the steps spent on training and
-        candidate rollouts, less those spent on selection so far (s = outer.selection_budget),
-        so that over the run select / (train + candidate + select) ≤ s."""
-        c, s = self.trainer.counter, self.trainer.spec.outer.selection_budget
-        return s / (1 - s) * (c["train"] + c["candidate"]) - c["select"]
-
-    def _candidate_update(self, cand: Any, rho_hat: Any) -> dict[str, float]:
+    def _candidate_update(self, cand: AgentBackend, rho_hat: Any) -> dict[str, float]:
         """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
         of the last training rollout (no extra env steps). Returns its timings."""
-        t = self.trainer
-        if t.spec.outer.candidate_data == "fresh":
-            learned = cand.learn(t.runner, self.loop.reward, rho_hat, "candidate")
+        c = self.ctx
+        if c.spec.outer.candidate_data == "fresh":
+            learned = cand.learn(c.runner, self.loop.reward, rho_hat, "candidate")
             stats = checked(learned.stats, "candidate update")
             self._candidates_episodes += learned.episodes
             return {
@@ -243,140 +249,75 @@ class LR4GPM(MethodBase):
         checked(cand.update(part, self.loop.reward.rollout(part), rho_hat), "candidate update")
         return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
-    def _play(self, agent: Any, count: int, seed: int) -> tuple[list, list, Any]:
+    def _play(self, agent: AgentBackend, count: int, seed: int) -> tuple[list, list, Any]:
         """``count`` fresh selection episodes of ``agent`` (ν attached), from a reset with
         ``seed``: ``(scored, extra, rollout)``. With ``outer.selection_reuse`` they are collected
         as a rollout (kept, to open the next training batch if this agent is kept); ``extra``
         holds the episodes other envs finished meanwhile (for 𝔅, not for the score: taking
         whichever episodes finish first would favour short ones)."""
-        t = self.trainer
-        runner, metric = t.eval_runner, t.metric
-        if not t.spec.outer.selection_reuse:
+        c = self.ctx
+        runner, metric = c.eval_runner, c.metric
+        if not c.spec.outer.selection_reuse:
             episodes = collect_episodes(agent, runner, count, "select", seed)
             return attach_nu(metric, episodes), [], None
         runner.reset(seed)
         length = self.last_length or self.episode_length() or 1000.0
-        cap = max(1, min(t.steps_left, int(4 * count * length) + 1000) // runner.num_envs)
+        cap = max(1, min(c.steps_left, int(4 * count * length) + 1000) // runner.num_envs)
         rollout = agent.collect(runner, cap, "select", episodes=count)
-        quota = -(-count // runner.num_envs)
-        per_env: list[list] = [[] for _ in range(runner.num_envs)]
-        for e in rollout.episodes:
-            per_env[e.env].append(e)
-        scored = [e[k] for k in range(quota) for e in per_env if k < len(e)][:count]
+        scored = round_robin(rollout.episodes, runner.num_envs, count)
         chosen = {id(e) for e in scored}
         extra = [e for e in rollout.episodes if id(e) not in chosen]
         attach_nu(metric, rollout.episodes)
         return scored, extra, rollout
 
-    def _keep(self, winner: Entrant, losers: list[Entrant]) -> list:
-        """Make ``winner`` the policy; its selection rollouts become the next batch's start
-        (episodes already counted for 𝔅 are dropped from them); returns its episodes for 𝔅 and
-        keeps the losers' for ``outer.candidate_episodes``."""
-        t = self.trainer
-        t.agent = winner.agent
+    def _keep(self, winner: Entrant, losers: list[Entrant]) -> tuple[AgentBackend, list]:
+        """The winner's policy and its episodes for 𝔅; its selection rollouts become the next
+        batch's start (episodes already counted for 𝔅 are dropped from them); the losers'
+        episodes are kept for ``outer.candidate_episodes``."""
         if winner.rollouts:
             self.reuse = Rollout.concat(winner.rollouts)
             self.reuse.episodes = []
         for e in losers:
             self._candidates_episodes += e.episodes + e.extra
-        return winner.episodes + winner.extra
+        return winner.agent, winner.episodes + winner.extra
 
-    def _candidates(self, count: int, rho_hat: Any) -> tuple[list[Entrant], dict[str, float]]:
-        """``count`` candidates cloned from the policy, each updated on its own data."""
-        t = self.trainer
+    def _candidates(
+        self, agent: AgentBackend, iteration: int, count: int, rho_hat: Any
+    ) -> tuple[list[Entrant], dict[str, float]]:
+        """``count`` candidates cloned from ``agent``, each updated on its own data."""
         entrants, timing = [], {}
         for k in range(count):
-            cand = t.agent.clone(seed=derive_seed(t.seed, t.iteration, SELECT, 100 + k))
+            cand = agent.clone(seed=derive_seed(self.ctx.seed, iteration, SELECT, 100 + k))
             for key, dt in self._candidate_update(cand, rho_hat).items():
                 timing[key] = timing.get(key, 0.0) + dt
             entrants.append(Entrant(k, cand))
         return entrants, timing
 
-    def _race(self, rho_hat: Any) -> tuple[list, dict]:
-        """The optimistic update within ``outer.selection_budget``: successive halving over
-        the candidates (:mod:`.selection`) on what the allowance holds at the current episode
-        length; none when it cannot hold one episode for each of two candidates (the allowance
-        then grows with the next iteration's training)."""
-        t, o, metric = self.trainer, self.trainer.spec.outer, self.trainer.metric
-        allowance = min(self.allowance(), float(t.steps_left))
-        stats: dict[str, float] = {"selection/allowance": allowance}
-        if o.candidates == 1:  # nothing to choose between: the one update is kept
-            (only,), timing = self._candidates(1, rho_hat)
-            t.agent = only.agent
-            return [], {**stats, **timing}
-        length = self.last_length or self.episode_length() or 1.0
-        plan = plan_race(o.candidates, allowance, length, metric.set_size) if o.candidates else None
-        if plan is None:
-            return [], {**stats, "candidates/skipped": 1.0}
-        entrants, timing = self._candidates(plan.candidates, rho_hat)
-        t0, select_before = time.perf_counter(), t.counter["select"]
-        field, first_scores, played = entrants, [], 0
-        for r in range(plan.rounds):
-            count = plan.episodes(r)
-            if r:  # the round must fit what is left, at the lengths seen in this race
-                seen = [e.length for ent in entrants for e in ent.episodes]
-                spent = t.counter["select"] - select_before
-                if spent + len(field) * count * float(np.mean(seen)) > allowance:
-                    break
-            for ent in field:
-                seed = derive_seed(t.seed, t.iteration, SELECT, 1000 * (r + 1) + ent.index)
-                scored, extra, rollout = self._play(ent.agent, count, seed)
-                ent.episodes += scored
-                ent.extra += extra
-                if rollout is not None:
-                    ent.rollouts.append(rollout)
-            if not r:
-                first_scores = [ent.score(metric) for ent in entrants]
-            played = r + 1
-            field = survivors(field, metric)
-        winner = field[0]
-        new = self._keep(winner, [e for e in entrants if e is not winner])
-        timing["time/candidate_evaluation"] = time.perf_counter() - t0
-        return new, {
-            **stats,
-            "candidates/best": winner.score(metric),
-            "candidates/mean": float(np.mean(first_scores)),
-            "candidates/raced": float(plan.candidates),
-            "candidates/rounds": float(played),
-            "candidates/selection_steps": float(t.counter["select"] - select_before),
-            **timing,
-        }
+    def _select(self, agent: AgentBackend, iteration: int, rho_hat: Any) -> tuple[Any, list, dict]:
+        """The optimistic update by the selector ``outer`` asks for (:mod:`.selection`), from
+        ``agent``: (the policy kept, its episodes for 𝔅, stats)."""
+        c = self.ctx
 
-    def _optimistic_update(self, rho_hat: Any) -> tuple[list, dict]:
-        """The paper's optimistic update: every candidate plays n_η fresh episodes, the best
-        is kept, and 𝔅 gets n_E episodes of it (its evaluation episodes count towards them)."""
-        t, o, metric = self.trainer, self.trainer.spec.outer, self.trainer.metric
-        if o.candidates == 0:
-            if not self.loop.learns:
-                return [], {}  # 𝔅's n_E episodes would feed a fit there is not
-            seed = derive_seed(t.seed, t.iteration, SELECT)
-            scored, extra, rollout = self._play(t.agent, o.new_trajectories, seed)
-            keeper = Entrant(0, t.agent, scored, extra, [rollout] if rollout is not None else [])
-            return self._keep(keeper, [])[: o.new_trajectories], {}
-        entrants, timing = self._candidates(o.candidates, rho_hat)
-        t0 = time.perf_counter()
-        for ent in entrants:
-            seed = derive_seed(t.seed, t.iteration, SELECT, ent.index)
-            scored, extra, rollout = self._play(ent.agent, metric.set_size, seed)
-            ent.episodes, ent.extra = scored, extra
-            ent.rollouts = [rollout] if rollout is not None else []
-        timing["time/candidate_evaluation"] = time.perf_counter() - t0
-        scores = [ent.score(metric) for ent in entrants]
-        winner = entrants[int(np.argmax(scores))]  # the first of equals, as before
-        more = o.new_trajectories - len(winner.episodes)
-        if more > 0 and self.loop.learns:  # the top-up feeds the fit only
-            seed = derive_seed(t.seed, t.iteration, SELECT, 10_000)
-            scored, extra, rollout = self._play(winner.agent, more, seed)
-            winner.episodes += scored
-            winner.extra += extra
-            if rollout is not None:
-                winner.rollouts.append(rollout)
-        new = self._keep(winner, [e for e in entrants if e is not winner])
-        return new[: o.new_trajectories], {
-            "candidates/best": max(scores),
-            "candidates/mean": float(np.mean(scores)),
-            **timing,
-        }
+        def play(ent: Entrant, count: int, *salt: int) -> None:
+            ent.add(*self._play(ent.agent, count, derive_seed(c.seed, iteration, SELECT, *salt)))
+
+        arena = Arena(
+            metric=c.metric,
+            counter=c.counter,
+            incumbent=agent,
+            spawn=lambda count: self._candidates(agent, iteration, count, rho_hat),
+            play=play,
+            length=self.last_length or self.episode_length() or 1.0,
+            steps_left=c.steps_left,
+            affordable=lambda: self._selection_cost() <= c.steps_left,
+        )
+        chosen = self.selector.select(arena)
+        if chosen.winner is None:
+            return agent, [], chosen.stats
+        kept, new = self._keep(chosen.winner, chosen.losers)
+        if chosen.most_episodes is not None:
+            new = new[: chosen.most_episodes]
+        return kept, new, chosen.stats
 
     def state_dict(self) -> dict[str, Any]:
         state = self.loop.state_dict()
@@ -401,7 +342,8 @@ class SingleReward(LR4GPM):
 
     name = "single_reward"
     two_timescale = False  # as the paper states the condition: for LR4GPM itself
+    exact_rewards = False  # one learned scalar for the whole of ρ(ν)
 
     @classmethod
-    def reward_dim(cls, spec: Any, metric: Any) -> int:
+    def reward_dim(cls, spec: Spec, metric: Metric) -> int:
         return 1

@@ -6,10 +6,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from ..reward.source import EngineeredReward, EnvReward
-from .base import MethodBase, checked, identity_rho
+from .base import Context, MethodBase, Outcome, checked, identity_rho
 
 if TYPE_CHECKING:
-    from ..train.loop import Trainer
+    from ..agents.protocol import AgentBackend
 
 
 class PPO(MethodBase):
@@ -19,11 +19,11 @@ class PPO(MethodBase):
     def reward_dim(cls, spec: Any, metric: Any) -> int:
         return 1
 
-    def __init__(self, trainer: Trainer):
-        super().__init__(trainer)
-        engineered = trainer.plan.engineered
+    def __init__(self, ctx: Context):
+        super().__init__(ctx)
+        engineered = ctx.engineered
         self.reward = EnvReward() if engineered is None else EngineeredReward(engineered)
 
-    def iterate(self) -> dict[str, float]:
-        t = self.trainer
-        return checked(t.agent.learn(t.runner, self.reward, identity_rho).stats, "PPO update")
+    def iterate(self, agent: AgentBackend, iteration: int) -> Outcome:
+        learned = agent.learn(self.ctx.runner, self.reward, identity_rho)
+        return Outcome(agent, checked(learned.stats, "PPO update"))

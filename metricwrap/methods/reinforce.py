@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..evaluation import attach_nu
-from .base import MethodBase, MethodError, checked
+from ..data.collection import attach_nu
+from ..errors import MethodError
+from .base import MethodBase, Outcome, checked
 
 
 class Reinforce(MethodBase):
@@ -34,16 +35,16 @@ class Reinforce(MethodBase):
                 f"(the built-in ppo); agent.backend {backend.name!r} runs its own loop",
             )
 
-    def iterate(self) -> dict[str, float]:
-        t = self.trainer
-        start = t.runner.steps
-        rollout = t.agent.collect(t.runner, phase="train")
-        trajs = attach_nu(t.metric, rollout.episodes)
+    def iterate(self, agent: Any, iteration: int) -> Outcome:
+        runner, metric = self.ctx.runner, self.ctx.metric
+        start = runner.steps
+        rollout = agent.collect(runner, phase="train")
+        trajs = attach_nu(metric, rollout.episodes)
         if len(trajs) < 2:
-            return {"reinforce/episodes": float(len(trajs))}
+            return Outcome(agent, {"reinforce/episodes": float(len(trajs))})
         nus = np.stack([tr.nu for tr in trajs])
         nu_bar = torch.tensor(nus.mean(0), requires_grad=True)
-        t.metric.rho_torch(nu_bar).backward()
+        metric.rho_torch(nu_bar).backward()
         # w_η = ∇ρ(ν̄) · (ν(η) − ν̄), standardised
         w_episode = (torch.as_tensor(nus) - nu_bar.detach()) @ nu_bar.grad
         w_episode = w_episode / (w_episode.std() + 1e-8)
@@ -52,10 +53,10 @@ class Reinforce(MethodBase):
             end = tr.end_step - start
             weights[end - tr.length + 1 : end + 1, tr.env] = w
         flat = rollout.num_steps * rollout.num_envs
-        stats = t.agent.policy_gradient_update(
+        stats = agent.policy_gradient_update(
             rollout.obs.reshape(flat, -1),
             rollout.actions.reshape(flat, *rollout.actions.shape[2:]),
             weights.reshape(flat),
         )
         stats["reinforce/episodes"] = float(len(trajs))
-        return checked(stats, "REINFORCE update")
+        return Outcome(agent, checked(stats, "REINFORCE update"))

@@ -35,14 +35,13 @@ import torch
 
 from ..errors import RunError
 from ..expr.decompose import Decomposition, decompose
-from .source import rollout_fields, step_fields, with_info
+from .fields import rollout_fields, step_fields, with_info
 
 if TYPE_CHECKING:
     from ..agents.rollout import Rollout
     from ..data.runner import StepResult
     from ..metrics import Metric
     from ..spec import EnvSpec, Spec
-    from .learner import RewardLearner
 
 
 def fixed_length(env: EnvSpec) -> int | None:
@@ -164,203 +163,17 @@ class ExactTerms:
         return out
 
 
-def resolve(
-    spec: Spec, metric: Metric, method: str, gamma: float, backend: Any
-) -> ExactTerms | None:
-    """The exact terms of a run, or None where every component is learned (``learned``, a
-    method other than lr4gpm, a backend that does not keep its rollouts, or nothing
-    decomposes).
+def exact_terms(spec: Spec, metric: Metric, gamma: float) -> ExactTerms | None:
+    """The exact terms of a run under ``reward.decompose: auto``, or None where every
+    component is learned (``learned``, or nothing decomposes).
 
-    The exact rewards need a backend that computes a whole rollout's rewards and applies ρ̂ to
-    its vector critic (the built-in ppo); a backend of its own loop (rsl-rl) scalarises a
-    learned reward by ∇ρ̂ at a Ĵ it estimates from r_ψ(s, a) alone, which exact rewards (read
-    from the step's fields) cannot feed."""
-    if spec.reward.decompose == "learned" or method != "lr4gpm" or not backend.rollouts:
+    The loader asks for them only where the method gives exact rewards (lr4gpm) and the
+    backend computes a whole rollout's rewards and applies ρ̂ to its vector critic (the
+    built-in ppo); a backend of its own loop (rsl-rl) scalarises a learned reward by ∇ρ̂ at a Ĵ
+    it estimates from r_ψ(s, a) alone, which exact rewards (read from the step's fields)
+    cannot feed."""
+    if spec.reward.decompose == "learned":
         return None
     length = fixed_length(spec.env)
     exact = ExactTerms(metric, decompositions(metric, length), length, gamma)
     return exact if exact.dim else None
-
-
-class ExactReward:
-    """Every ν component's exact reward (D = ``metric.dim``): nothing is learned."""
-
-    flat = None  # the env's step defines it
-
-    def __init__(self, exact: ExactTerms):
-        self.exact, self.dim, self.info_keys = exact, exact.dim, exact.info_keys
-
-    def rollout(self, rollout: Rollout) -> torch.Tensor:
-        self.exact.check_lengths(rollout.episodes)
-        T, N = rollout.num_steps, rollout.num_envs
-        return torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout))).reshape(
-            T, N, self.dim
-        )
-
-    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
-        self.exact.check_lengths(result.episodes)
-        return self.exact.rewards(self.exact.step_fields(obs, actions, result))
-
-
-class HybridReward:
-    """Exact rewards for the decomposed components, r = mix·r_ψ + (1 − mix)·r_ψ⁻ for the rest,
-    in ν's order (D = ``metric.dim``)."""
-
-    flat = None  # the exact part needs the step's fields, not only (s, a)
-
-    def __init__(self, exact: ExactTerms, learner: RewardLearner, encoder: Any):
-        self.exact, self.learner, self.encoder = exact, learner, encoder
-        self.dim, self.info_keys = exact.dim + exact.learned_dim, exact.info_keys
-        self.gamma = learner.gamma
-
-    def rollout(self, rollout: Rollout) -> torch.Tensor:
-        self.exact.check_lengths(rollout.episodes)
-        T, N = rollout.num_steps, rollout.num_envs
-        exact = torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout)))
-        learned = self.learner.rewards(rollout.obs, rollout.env_actions)
-        return self.exact.merge(exact.reshape(T, N, -1), learned)
-
-    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
-        self.exact.check_lengths(result.episodes)
-        exact = torch.from_numpy(self.exact.rewards(self.exact.step_fields(obs, actions, result)))
-        obs = np.asarray(obs, dtype=np.float32)
-        learned = self.learner.numpy_rewards()(obs, self.encoder.encode(actions))
-        return self.exact.merge(exact, torch.from_numpy(np.asarray(learned))).numpy()
-
-
-def describe(
-    plan: Any, lengths: Sequence[int] = (), nu_means: Sequence[float] | None = None
-) -> list[str]:
-    """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
-    per-step reward or why it has none; the discount mismatches; ``lengths``, the episode
-    lengths check saw, against a mean's fixed L; the fitted polynomial ρ̂ beside exact
-    components; and, from ``nu_means`` (ν's mean over those
-    episodes), exact components whose per-step rewards differ by more than 100× in scale.
-
-    Example:
-        >>> from metricwrap.loader import load_spec
-        >>> from metricwrap.plan import Plan
-        >>> lines = describe(Plan.of(load_spec("specs/reacher_fairness.yaml")))
-        >>> lines[0].split(": ", 2)[2]
-        '2 of 2 ν components exact — nothing is learned (no random fill, no reward fit; ρ̂ = ρ)'
-        >>> for line in lines[1:]:
-        ...     print(line)
-          distance: exact, r_t = info.reward_dist, discount 0.99
-          control: exact, r_t = info.reward_ctrl, discount 0.99
-    """
-    spec, metric = plan.spec, plan.metric
-    length = fixed_length(spec.env)
-    parts = decompositions(metric, length)
-    k = sum(d.decomposes for d in parts)
-    applied = plan.exact is not None
-    mode = spec.reward.decompose
-    if applied:
-        rest = (
-            "nothing is learned (no random fill, no reward fit; ρ̂ = ρ)"
-            if not plan.exact.learns
-            else f"r_ψ learns the other {metric.dim - k}"
-        )
-        head = (
-            f"reward.decompose: auto (train.method lr4gpm): {k} of {metric.dim} ν components "
-            f"exact — {rest}"
-        )
-    elif mode == "learned":
-        head = (
-            f"reward.decompose: learned: r_ψ learns every ν component ({k} of {metric.dim} "
-            "would be exact under auto)"
-        )
-    elif spec.train.method == "lr4gpm" and not plan.backend.rollouts:
-        head = (
-            f"reward.decompose: auto needs the built-in ppo backend (agent.backend "
-            f"{plan.backend.name!r}): r_ψ learns every ν component ({k} of {metric.dim} would "
-            "be exact)"
-        )
-    elif spec.train.method != "lr4gpm":
-        head = (
-            f"reward.decompose: applies to train.method lr4gpm only (this spec: "
-            f"{spec.train.method}); {k} of {metric.dim} ν components decompose"
-        )
-    else:
-        head = f"reward.decompose: auto: no ν component decomposes; r_ψ learns all {metric.dim}"
-    out = [head]
-    for name, d in zip(metric.names, parts):
-        if d.decomposes:
-            disc = "none (a sum)" if d.gamma == 1.0 else f"{d.gamma:g}"
-            per = f" (L = {length})" if d.per_length else ""
-            word = "exact" if applied else "decomposes"
-            out.append(f"  {name}: {word}, r_t = {d.step_source()}{per}, discount {disc}")
-        else:
-            out.append(f"  {name}: learned — {d.reason}")
-    if applied:
-        out += [f"  note: {n}" for n in plan.exact.notes()]
-        if plan.exact.learns and spec.reward.aggregator.family == "polynomial":
-            out.append(
-                "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's "
-                "returns, so ∇ρ̂ on the exact components is fitted, not ρ's: where they move "
-                "together over episodes (time and distance of a drive) the fit cannot split "
-                "their weights; reward.aggregator.family: known_form keeps the declared ρ "
-                "(specs/driving_hybrid.yaml)"
-            )
-        if nu_means is not None and lengths:
-            out += _scale_warning(metric.names, parts, nu_means, float(np.mean(lengths)))
-        means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
-        odd = sorted({n for n in lengths if n != length})
-        if means and odd:
-            out.append(
-                f"  warning: {', '.join(means)} divide by L = {length}, but episodes here lasted "
-                f"{', '.join(map(str, odd))} steps: a run stops at such an episode (set "
-                "reward.decompose: learned)"
-            )
-    out += _diversity_note(plan)
-    return out
-
-
-def _diversity_note(plan: Any) -> list[str]:
-    """A note where ``reward.diversity`` has no effect: it is a distance between r_ψ's learned
-    components (:mod:`metricwrap.reward.diversity`), 0 where r_ψ learns one.
-
-    Example:
-        >>> from metricwrap.loader import load_spec
-        >>> from metricwrap.plan import Plan
-        >>> (note,) = _diversity_note(Plan.of(load_spec("specs/driving.yaml")))
-        >>> print(note[:60])
-          note: r_ψ learns one component (lane): reward.diversity, a
-        >>> _diversity_note(Plan.of(load_spec("specs/driving_hybrid.yaml")))
-        []
-    """
-    from ..methods.lr4gpm import LR4GPM
-
-    spec = plan.spec
-    if not issubclass(plan.method, LR4GPM) or plan.learned_dim != 1:
-        return []  # no learned reward (ppo, reinforce, nothing left to learn), or several
-    if spec.reward.diversity.weight == 0:
-        return []
-    exact = plan.exact
-    which = plan.metric.names[exact.learned[0]] if exact is not None else "a single reward"
-    return [
-        f"  note: r_ψ learns one component ({which}): reward.diversity, a distance between "
-        f"learned components, is 0, and its weight {spec.reward.diversity.weight:g} has no "
-        "effect"
-    ]
-
-
-def _scale_warning(
-    names: Sequence[str], parts: Sequence[Decomposition], nu_means: Sequence[float], steps: float
-) -> list[str]:
-    """A warning where exact per-step rewards (≈ |ν| / episode length) differ > 100× in scale:
-    the built-in PPO's critic fits every component with one summed squared error, so the small
-    ones — and Ĵ = V(s_0) with them, where ∇ρ is taken — come out as noise."""
-    scale = {
-        n: abs(float(v)) / max(steps, 1.0)
-        for n, d, v in zip(names, parts, nu_means)
-        if d.decomposes and abs(float(v)) > 0
-    }
-    if len(scale) < 2 or max(scale.values()) <= 100 * min(scale.values()):
-        return []
-    sizes = ", ".join(f"{n} ~{v:.2g}" for n, v in scale.items())
-    return [
-        f"  warning: the exact per-step rewards differ more than 100× in scale ({sizes} per "
-        "step): the critic fits all of them with one summed squared error, so the small ones "
-        "are fitted poorly; multiply components by constants and divide them out in "
-        "metric.aggregator (as specs/iroko_exact.yaml does)"
-    ]

@@ -26,14 +26,13 @@ import numpy as np
 import torch
 
 from ..data.actions import ActionEncoder
+from ..data.collection import attach_nu
 from ..data.replay import TrajectoryBuffer
 from ..data.trajectory import Trajectory
-from ..evaluation import attach_nu
-from ..plan import Plan
+from ..plan import RewardPlan
 from . import chain_rule
-from .exact import ExactReward, ExactTerms, HybridReward
 from .learner import FitStats, RewardLearner
-from .source import LearnedReward, RewardSource
+from .source import ExactReward, HybridReward, LearnedReward, RewardSource
 
 
 class _NoFit:
@@ -59,32 +58,31 @@ class RewardLoop:
     """r_ψ, ρ̂_ξ and 𝔅, fed with finished episodes.
 
     Args:
-        plan: the resolved spec (metric, reward settings, γ, D′, ``outer`` sizes).
+        plan: the reward side of the plan (metric, reward settings, γ, D′, ``outer`` sizes,
+            the exact terms under ``reward.decompose: auto``).
         observation_space, action_space: one env's spaces.
         learner_seed: seeds r_ψ's initial weights; rng_seed: the sampling of sets.
 
     Example:
         >>> import gymnasium as gym
-        >>> from metricwrap.loader import load_spec_text
-        >>> from metricwrap.plan import Plan
-        >>> spec = load_spec_text("env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}")
+        >>> from metricwrap.loader import load_plan_text
+        >>> plan = load_plan_text("env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}")
         >>> env = gym.make("CartPole-v1")
-        >>> loop = RewardLoop(Plan.of(spec), env.observation_space, env.action_space)
+        >>> loop = RewardLoop(plan.reward, env.observation_space, env.action_space)
         >>> loop.learner.dim, loop.encoder.dim, len(loop.buffer)
         (1, 2, 0)
     """
 
     def __init__(
         self,
-        plan: Plan,
+        plan: RewardPlan,
         observation_space: gym.Space,
         action_space: gym.Space,
         *,
         learner_seed: int = 0,
         rng_seed: int = 0,
-        exact: ExactTerms | None = None,
     ):
-        self.plan, self.metric = plan, plan.metric
+        self.plan, self.metric, exact = plan, plan.metric, plan.exact
         self.encoder = ActionEncoder(action_space)
         self.obs_dim = obs_dim_of(observation_space)
         self.exact = exact
@@ -96,14 +94,14 @@ class RewardLoop:
                 self.obs_dim,
                 self.encoder.dim,
                 self.metric,
-                plan.reward,
+                plan.settings,
                 plan.gamma,
                 dim=plan.learned_dim,
                 seed=learner_seed,
                 exact=exact,
             )
-        self.dim = plan.reward_dim if exact is not None else self.learner.dim
-        self.buffer = TrajectoryBuffer(plan.spec.outer.replay_capacity)
+        self.dim = plan.dim if exact is not None else self.learner.dim
+        self.buffer = TrajectoryBuffer(plan.outer.replay_capacity)
         self.rng = np.random.default_rng(rng_seed)
         self.reward: RewardSource
         if exact is None:
@@ -140,7 +138,7 @@ class RewardLoop:
     def fit(self, buffer: TrajectoryBuffer | None = None) -> FitStats:
         """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it: ``buffer``) with ``outer.batch_sets``
         n_B and ``outer.extra_sets`` K."""
-        o = self.plan.spec.outer
+        o = self.plan.outer
         if self.learner is None:
             return NO_FIT
         return self.learner.fit(

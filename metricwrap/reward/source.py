@@ -9,7 +9,9 @@ backends that run their own loop, e.g. rsl-rl). Three sources:
   engineered-reward baseline); it names the per-step ``info`` fields it reads (``info_keys``)
   so that the runner returns them;
 - :class:`LearnedReward`: the target-smoothed learned reward r = mix·r_ψ + (1 − mix)·r_ψ⁻,
-  D = D′; its ``flat`` function scores episodes for Ĵ (:mod:`.chain_rule`).
+  D = D′; its ``flat`` function scores episodes for Ĵ (:mod:`.chain_rule`);
+- :class:`ExactReward` and :class:`HybridReward`: every ν component's exact per-step reward, or
+  the exact ones beside r_ψ's for the rest (``reward.decompose: auto``, :mod:`.exact`).
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ import numpy as np
 import torch
 
 from ..data.actions import ActionEncoder
-from ..errors import RunError
 from ..expr import StepExpr
+from .exact import ExactTerms
+from .fields import rollout_fields, step_fields, with_info
 
 if TYPE_CHECKING:
     from ..agents.rollout import Rollout
@@ -98,48 +101,6 @@ class EngineeredReward:
         return torch.from_numpy(values).reshape(rollout.num_steps, rollout.num_envs, 1)
 
 
-def step_fields(obs: np.ndarray, actions: np.ndarray, result: StepResult) -> tuple[dict, dict]:
-    """One vector step's per-step fields ``(N, ...)`` (what a per-step expression reads) and its
-    info fields."""
-    fields = {
-        "reward": result.reward,
-        "obs": obs,
-        "action": actions,
-        "terminated": result.terminated,
-        "truncated": result.truncated,
-    }
-    return fields, result.info
-
-
-def rollout_fields(rollout: Rollout) -> tuple[dict, dict]:
-    """A rollout's steps as flat ``(T·N, ...)`` per-step fields (actions as the env received
-    them, a Discrete one as its index) and info fields."""
-    T, N = rollout.num_steps, rollout.num_envs
-    discrete = not rollout.actions.is_floating_point()
-    actions = rollout.actions if discrete else rollout.env_actions
-    fields = {
-        "reward": rollout.env_reward.reshape(T * N).numpy(),
-        "obs": rollout.obs.reshape(T * N, -1).numpy(),
-        "action": actions.reshape(T * N, *actions.shape[2:]).numpy(),
-        "terminated": rollout.terminated.reshape(T * N).numpy(),
-        "truncated": rollout.truncated.reshape(T * N).numpy(),
-    }
-    return fields, {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
-
-
-def with_info(fields: dict, info: dict, keys: frozenset[str], reader: str) -> dict:
-    """``fields`` with ``info.<key>`` for each key ``reader`` (a spec field, for the message)
-    reads per step; a key the env does not provide stops the run, naming what it gave."""
-    for key in keys:
-        if key not in info:
-            raise RunError(
-                f"{reader} reads info.{key}, which the env does not provide "
-                f"(info keys it returned: {', '.join(sorted(info)) or 'none'})"
-            )
-        fields[f"info.{key}"] = np.asarray(info[key], dtype=np.float64)
-    return fields
-
-
 class LearnedReward:
     """The target-smoothed learned reward of a :class:`~.learner.RewardLearner` (D = D′)."""
 
@@ -157,3 +118,49 @@ class LearnedReward:
         # numpy on weights copied once per fit: no torch call per vector step
         obs = np.asarray(obs, dtype=np.float32)
         return self.learner.numpy_rewards()(obs, self.encoder.encode(actions))
+
+
+class ExactReward:
+    """Every ν component's exact reward (D = ``metric.dim``): nothing is learned."""
+
+    flat = None  # the env's step defines it
+
+    def __init__(self, exact: ExactTerms):
+        self.exact, self.dim, self.info_keys = exact, exact.dim, exact.info_keys
+
+    def rollout(self, rollout: Rollout) -> torch.Tensor:
+        self.exact.check_lengths(rollout.episodes)
+        T, N = rollout.num_steps, rollout.num_envs
+        return torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout))).reshape(
+            T, N, self.dim
+        )
+
+    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
+        self.exact.check_lengths(result.episodes)
+        return self.exact.rewards(self.exact.step_fields(obs, actions, result))
+
+
+class HybridReward:
+    """Exact rewards for the decomposed components, r = mix·r_ψ + (1 − mix)·r_ψ⁻ for the rest,
+    in ν's order (D = ``metric.dim``)."""
+
+    flat = None  # the exact part needs the step's fields, not only (s, a)
+
+    def __init__(self, exact: ExactTerms, learner: RewardLearner, encoder: Any):
+        self.exact, self.learner, self.encoder = exact, learner, encoder
+        self.dim, self.info_keys = exact.dim + exact.learned_dim, exact.info_keys
+        self.gamma = learner.gamma
+
+    def rollout(self, rollout: Rollout) -> torch.Tensor:
+        self.exact.check_lengths(rollout.episodes)
+        T, N = rollout.num_steps, rollout.num_envs
+        exact = torch.from_numpy(self.exact.rewards(self.exact.rollout_fields(rollout)))
+        learned = self.learner.rewards(rollout.obs, rollout.env_actions)
+        return self.exact.merge(exact.reshape(T, N, -1), learned)
+
+    def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
+        self.exact.check_lengths(result.episodes)
+        exact = torch.from_numpy(self.exact.rewards(self.exact.step_fields(obs, actions, result)))
+        obs = np.asarray(obs, dtype=np.float32)
+        learned = self.learner.numpy_rewards()(obs, self.encoder.encode(actions))
+        return self.exact.merge(exact, torch.from_numpy(np.asarray(learned))).numpy()

@@ -64,6 +64,24 @@ def _grid(sets: list[str] | None) -> dict[str, list[Any]]:
     return grid
 
 
+def _validate(grid: Any, text: str, file: str) -> tuple[dict[str, Any], dict[str, str]]:
+    """Every configuration's spec, loaded once by the driver, and the messages of those the
+    spec rejects (reported in the summary and never scheduled); all rejected is an error."""
+    from ..loader import load_spec_text
+    from .grid import configurations
+
+    rejected: dict[str, str] = {}
+    resolved: dict[str, Any] = {}
+    for config in configurations(grid):
+        try:
+            resolved[config.label] = load_spec_text(text, file, config.overrides)
+        except SpecError as err:
+            rejected[config.label] = str(err)
+    if rejected and len(rejected) == len(configurations(grid)):
+        raise UserError(next(iter(rejected.values())))
+    return resolved, rejected
+
+
 def sweep(
     spec: Path = typer.Argument(..., help="the YAML spec"),
     seeds: int = typer.Option(3, min=1, help="seeds per configuration (0 … N−1)"),
@@ -86,9 +104,8 @@ def sweep(
 ):
     """Run SPEC over a grid of --set values × seeds on Ray Tune; summarise per configuration."""
     require_extra("sweep", ("ray.tune",))
-    from ..loader import load_spec_text
     from ..train.rundir import resolved as resolved_doc
-    from .grid import configurations, expand_grid
+    from .grid import expand_grid
     from .ray_runner import ray_session, run_sweep
     from .summary import FAILED, INTERRUPTED, TrialOutcome
 
@@ -102,20 +119,8 @@ def sweep(
             f"{out} already holds trials of a sweep: pass --resume to continue it, "
             f"or choose another --out"
         )
-    # the driver validates every configuration once: a value the spec rejects is reported in
-    # the summary and never scheduled
-    rejected: dict[str, str] = {}
-    resolved: dict[str, Any] = {}
-    threads = 1
-    for config in configurations(grid):
-        try:
-            resolved[config.label] = load_spec_text(text, str(spec), config.overrides)
-        except SpecError as err:
-            rejected[config.label] = str(err)
-        else:
-            threads = resolved[config.label].train.torch_threads
-    if rejected and len(rejected) == len(configurations(grid)):
-        raise UserError(next(iter(rejected.values())))
+    resolved, rejected = _validate(grid, text, str(spec))
+    threads = next(reversed(resolved.values())).train.torch_threads if resolved else 1
     if resume:
         _check_same_trials(trials, resolved)
     runnable = [t for t in trials if t.label not in rejected]

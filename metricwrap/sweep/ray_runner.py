@@ -52,7 +52,7 @@ def run_trial(
     trains, so that no sweep mixes two versions' defaults in one summary."""
     import torch
 
-    from ..loader import load_spec_text
+    from ..loader import load_plan_text
     from ..train import train
     from ..train.rundir import changed_settings, resolved
 
@@ -73,10 +73,11 @@ def run_trial(
         try:
             with warnings.catch_warnings():  # the driver showed the spec's warnings once
                 warnings.simplefilter("ignore")
-                spec = load_spec_text(spec_text, spec_file, trial.overrides)
+                plan = load_plan_text(spec_text, spec_file, trial.overrides)
         except SpecError as err:
             return failed(err)
-        drift = [] if expected is None else changed_settings(expected, resolved(spec, trial.seed))
+        now = resolved(plan.spec, trial.seed)
+        drift = [] if expected is None else changed_settings(expected, now)
         if drift:
             shown = "; ".join(f"{k}: {a!r} → {b!r}" for k, a, b in drift[:3])
             return failed(
@@ -86,10 +87,10 @@ def run_trial(
                     f"(with --resume) so that every trial runs one version"
                 )
             )
-        torch.set_num_threads(spec.train.torch_threads)  # 1 by default: one core per trial
+        torch.set_num_threads(plan.spec.train.torch_threads)  # 1 by default: one core per trial
         resume = checkpoint.exists(run_dir / "checkpoint.pt")  # or its .prev copy
         try:
-            result = train(spec, seed=trial.seed, run_dir=run_dir, resume=resume, progress=False)
+            result = train(plan, seed=trial.seed, run_dir=run_dir, resume=resume, progress=False)
         except UserError as err:  # a RunError, or a refused resume / a locked directory
             return failed(err)
         outcome = TrialOutcome(

@@ -23,7 +23,14 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator, mo
 from ruamel.yaml.comments import CommentedMap
 
 from ..errors import SpecError
-from ..loader import SpecSource, format_validation, load_spec_text, plain, read_mapping
+from ..loader import (
+    SpecSource,
+    format_validation,
+    load_plan_text,
+    load_spec_text,
+    plain,
+    read_mapping,
+)
 from ..spec import Strict
 
 Scalar = bool | int | float | str | None
@@ -234,10 +241,8 @@ def spec_point(
     >>> spec_point(space, text, "specs/tiny.yaml", {"agent.params.update_epochs": 5})[1]
     'agent.params.update_epochs = 5 is outside the space (int from 1 to 3)'
     """
-    from ..plan import Plan
-
-    spec = load_spec_text(spec_text, spec_file, fixed)
-    config = Plan.of(spec).agent_config
+    plan = load_plan_text(spec_text, spec_file, fixed)
+    spec, config = plan.spec, plan.training.agent_config
     point: dict[str, Any] = {}
     for path, dist in space.params.items():
         if path.startswith("agent.params."):

@@ -117,14 +117,7 @@ def _search(
     import optuna
     import ray
 
-    study = open_study(out)
-    # constant_liar: runs in flight count as bad guesses, so parallel asks spread out. The
-    # seed moves on by the trials already in the study, so a resumed search does not draw
-    # its first proposals again.
-    study.sampler = optuna.samplers.TPESampler(
-        seed=sampler_seed + len(study.trials), constant_liar=True
-    )
-    _check_same_search(study, space, fixed, seeds, out)
+    study = _start_study(out, space, fixed, seeds, sampler_seed)
     if start_at_spec and not study.trials:
         point, why = spec_point(space, spec_text, spec_file, fixed)
         if point is not None:
@@ -152,14 +145,7 @@ def _search(
             view.start(t.key)
 
     finished_states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
-    for frozen in study.get_trials(deepcopy=False):
-        if frozen.state in finished_states:
-            for seed in range(seeds):
-                view.finish(
-                    (trial_label(frozen.number), seed),
-                    TrialOutcome.load(run_dir(frozen.number, seed))
-                    or TrialOutcome(trial_label(frozen.number), seed, "", FAILED),
-                )
+    _show_finished(study, finished_states, view, seeds, run_dir)
     # trials left running by a stopped search: same parameters, same run directories
     for frozen in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         if set(frozen.params) == set(space.params):
@@ -191,6 +177,35 @@ def _search(
             if len(results[number]) == seeds:
                 _tell(study, number, results.pop(number))
     return _result(study, seeds, run_dir, crashed, spec_text, fixed, out)
+
+
+def _start_study(
+    out: Path, space: SearchSpace, fixed: dict[str, Any], seeds: int, sampler_seed: int
+) -> Any:
+    """The study in ``out`` (new or resumed) with its TPE sampler, checked to be this search."""
+    import optuna
+
+    study = open_study(out)
+    # constant_liar: runs in flight count as bad guesses, so parallel asks spread out. The
+    # seed moves on by the trials already in the study, so a resumed search does not draw
+    # its first proposals again.
+    study.sampler = optuna.samplers.TPESampler(
+        seed=sampler_seed + len(study.trials), constant_liar=True
+    )
+    _check_same_search(study, space, fixed, seeds, out)
+    return study
+
+
+def _show_finished(study: Any, states: tuple, view: TrialView, seeds: int, run_dir: Any) -> None:
+    """The trials a resumed search has already finished, shown as done."""
+    for frozen in study.get_trials(deepcopy=False):
+        if frozen.state in states:
+            for seed in range(seeds):
+                view.finish(
+                    (trial_label(frozen.number), seed),
+                    TrialOutcome.load(run_dir(frozen.number, seed))
+                    or TrialOutcome(trial_label(frozen.number), seed, "", FAILED),
+                )
 
 
 def open_study(out: Path) -> Any:

@@ -9,10 +9,11 @@ run resumed from a checkpoint continues exactly as the uninterrupted run would.
 
 from __future__ import annotations
 
+from ..data.collection import evaluate
 from ..data.runner import EnvRunner, StepCounter
 from ..envs import make_vector_env
 from ..errors import RunError
-from ..evaluation import evaluate
+from ..methods.base import Context
 from ..plan import Plan
 from ..reward.source import EngineeredReward
 from ..seeding import AGENT, EVAL, RESET, derive_seed
@@ -25,9 +26,10 @@ class Trainer:
         self.plan, self.spec, self.seed, self.metric = plan, plan.spec, seed, plan.metric
         self.counter = StepCounter()
         keys = self.metric.info_keys
-        step_keys = EngineeredReward(plan.engineered).info_keys if plan.engineered else frozenset()
-        if plan.exact is not None:  # the exact per-step rewards' info fields
-            step_keys |= plan.exact.info_keys
+        engineered, exact = plan.training.engineered, plan.reward.exact
+        step_keys = EngineeredReward(engineered).info_keys if engineered else frozenset()
+        if exact is not None:  # the exact per-step rewards' info fields
+            step_keys |= exact.info_keys
         self.runner = EnvRunner(make_vector_env(self.spec.env), self.counter, keys, step_keys)
         # selection plays on it too, and with outer.selection_reuse the kept policy's episodes
         # open its next batch: the exact rewards must find their info fields there as well
@@ -38,10 +40,16 @@ class Trainer:
                 f"env.id: observations of shape {obs_space.shape} are not supported "
                 "(flatten them with gymnasium.wrappers.FlattenObservation)"
             )
-        self.agent = plan.backend.create(
-            obs_space, act_space, plan.reward_dim, plan.agent_config, derive_seed(seed, AGENT)
+        training = plan.training
+        self.agent = training.backend.create(
+            obs_space, act_space, plan.reward.dim, training.agent_config, derive_seed(seed, AGENT)
         )
-        self.method = plan.method(self)
+        self.method = training.method(
+            Context(
+                self.spec, plan.reward, engineered, self.runner, self.eval_runner, self.counter,
+                seed,
+            )
+        )
         self.iteration, self.next_eval, self.wall = 0, 0, 0.0
         self.last_eval: dict[str, float] = {}
 
@@ -58,7 +66,9 @@ class Trainer:
         """One outer iteration; returns the method's row for metrics.csv (no evaluation)."""
         self.iteration += 1
         self.runner.reset(derive_seed(self.seed, self.iteration, RESET))
-        return self.method.iterate()
+        outcome = self.method.iterate(self.agent, self.iteration)
+        self.agent = outcome.agent  # the same policy, or the candidate the method kept
+        return outcome.stats
 
     def evaluate(self) -> dict[str, float]:
         seed = derive_seed(self.seed, self.iteration, EVAL)
@@ -77,16 +87,16 @@ class Trainer:
             "counter": dict(self.counter),
             "agent": self.agent.state_dict(),
             "last_eval": self.last_eval,
-            "method": self.plan.method.name,
+            "method": self.plan.training.method.name,
             "seed": self.seed,
             **self.method.state_dict(),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        if state["method"] != self.plan.method.name:
+        if state["method"] != self.plan.training.method.name:
             raise RunError(
                 f"the checkpoint is of train.method {state['method']}; the spec says "
-                f"{self.plan.method.name}"
+                f"{self.plan.training.method.name}"
             )
         self.iteration, self.next_eval = state["iteration"], state["next_eval"]
         self.wall = state["wall"]

@@ -17,6 +17,7 @@ import torch
 from ..budget import estimate
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
+from ..loader import resolve
 from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
@@ -51,34 +52,37 @@ def columns(trainer: Trainer) -> list[str]:
 
 
 def train(
-    spec: Spec,
+    spec: Spec | Plan,
     seed: int | None = None,
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
 ) -> RunResult:
-    """Train per ``spec``; a plain function of (spec, seed, run directory) for sweep engines.
+    """Train per ``spec`` (a loaded plan, or a spec, resolved here); a plain function of (spec,
+    seed, run directory) for sweep engines.
 
     Example (a tiny run):
-        >>> from metricwrap.loader import load_spec
-        >>> spec = load_spec("specs/reacher.yaml", {
+        >>> from metricwrap.loader import load_plan
+        >>> plan = load_plan("specs/reacher.yaml", {
         ...     "train.total_steps": 3000, "train.method": "ppo",
         ...     "agent.params.num_steps": 500, "train.eval_every": 3000, "train.eval_sets": 1})
         >>> import tempfile; out = tempfile.mkdtemp()
-        >>> result = train(spec, seed=1, run_dir=out, progress=False)
+        >>> result = train(plan, seed=1, run_dir=out, progress=False)
         >>> result.env_steps >= 3000
         True
     """
+    plan = spec if isinstance(spec, Plan) else resolve(spec)  # a spec built in code
+    spec = plan.spec
     seed = spec.train.seed if seed is None else seed
     torch.set_num_threads(spec.train.torch_threads)
-    rd = RunDir(run_dir or RunDir.default_path(spec, seed))
+    rd = RunDir(run_dir or RunDir.default_path(spec, seed, plan.source.file))
     # lock; on resume compare the spec and load the newest good checkpoint; on a fresh
     # start write spec.yaml and run.json now, before the trainer is built (rundir.py)
     state = rd.begin(spec, seed, resume)
     if state is not None:
         seed = state["seed"]  # a resumed run keeps its own seed whatever the caller passes
     try:
-        trainer = Trainer(Plan.of(spec), seed)
+        trainer = Trainer(plan, seed)
         log = MetricsLog(rd.metrics_file, columns(trainer))
     except BaseException:
         rd.close()  # releases the directory's lock

@@ -144,8 +144,9 @@ class RunDir:
     lock_file = property(lambda self: self.path / ".lock")
 
     @staticmethod
-    def default_path(spec: Spec, seed: int) -> Path:
-        name = spec.name or (Path(spec.source.file).stem if spec.source else "run")
+    def default_path(spec: Spec, seed: int, file: str = "<spec>") -> Path:
+        """``train.out``/NAME/METHOD-sSEED-STAMP; NAME is ``name``, else the spec file's stem."""
+        name = spec.name or (Path(file).stem if file != "<spec>" else "run")
         stamp = time.strftime("%Y%m%d-%H%M%S")
         return Path(spec.train.out) / str(name) / f"{spec.train.method}-s{seed}-{stamp}"
 

@@ -388,14 +388,14 @@ def test_hybrid_spec_scores_every_episode_as_the_catalog_metric_does(driving, na
     crashed) · on_road (the episode ends at each of these events): on whole episodes (a lap, a
     crash into traffic, random ones) their ν is the catalog's, the distance in % of the route,
     and their ρ is the catalog's to rounding."""
+    from metricwrap.data.collection import RandomPolicy, collect_episodes
     from metricwrap.data.runner import EnvRunner, StepCounter
     from metricwrap.envs import make_vector_env
-    from metricwrap.evaluation import RandomPolicy, _SingleObsPolicy, collect_episodes
-    from metricwrap.loader import load_spec
-    from metricwrap.plan import Plan
+    from metricwrap.evaluation import _SingleObsPolicy
+    from metricwrap.loader import load_plan
     from metricwrap.reward.exact import decompositions
 
-    paper, hybrid = (Plan.of(load_spec(f"specs/{n}.yaml")) for n in ("driving_paper", name))
+    paper, hybrid = (load_plan(f"specs/{n}.yaml") for n in ("driving_paper", name))
     assert paper.spec.env == hybrid.spec.env
     runner = EnvRunner(make_vector_env(hybrid.spec.env, num_envs=1), StepCounter(), None)
     try:
