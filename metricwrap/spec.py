@@ -240,8 +240,8 @@ class RRDSpec(Strict):
         32,
         ge=1,
         le=MAX_COUNT,
-        description="|I|: steps drawn per trajectory (all if shorter); 32 and λ_RRD = 1: "
-        "Reacher's lowest held-out error of those measured (bench/results/reward_fit*.md)",
+        description="|I|: steps drawn per trajectory (all if shorter); 32 with λ_RRD = 1 "
+        "gave the lowest held-out error of the sizes compared (docs/RESULTS.md, MuJoCo)",
     )
     weight: float = Field(
         1.0, gt=0, description="λ_RRD: weight of the RRD term beside the set-level ρ̂ fit"

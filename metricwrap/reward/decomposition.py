@@ -20,7 +20,7 @@ The targets are the trajectory's own ν (D′ = D: component d of r_ψ decompose
 exact components of ``reward.decompose: auto``, D′ = D − k and y is ν's learned components), or
 its score as a set of one, ρ(ν(η)), for one scalar reward (D′ = 1 < D), in ν's own units for
 either ρ̂ family (standardising them for the polynomial ρ̂, whose input starts in standardised
-units, measured worse on Hopper: bench/results/reward_fit_hopper.md); s_d is the spread of y_d
+units, fitted worse on Hopper: docs/RESULTS.md, MuJoCo); s_d is the spread of y_d
 over 𝔅 (floored like σ of the set scores) so that L_RRD is scale-free.
 
 How it meets ρ̂: with ``reward.fit_loss: rrd`` the learner minimises

@@ -116,7 +116,8 @@ def _fmt(v: Any) -> str:
 
 def is_finished(path: Path) -> bool:
     """Whether ``path`` holds a finished run: its policy.pt, or a log.txt that says ``done:``
-    (a copy without the heavy files, as bench/runs/ commits them). Creates nothing."""
+    (a copy without the heavy files, e.g. a run's log kept without its checkpoints). Creates
+    nothing."""
     path = Path(path)
     if (path / "policy.pt").exists():
         return True

@@ -147,7 +147,7 @@ def test_fat_tree_routes_every_pair_and_ecmp_needs_distinct_hash_seeds():
     topo = fat_tree(4)
     fabric = Fabric.build(topo, C, 4e5)
     try:
-        assert len(fabric.node_ns) == 36  # bench/iroko_fidelity.py reports its build time
+        assert len(fabric.node_ns) == 36  # 4 core, 8 aggregation, 8 edge switches, 16 hosts
         qdiscs = sum(
             len([q for q in h.get_qdiscs() if q.get_attr("TCA_KIND") == "tbf"]) for h in fabric.ipr
         )
