@@ -122,6 +122,15 @@ def test_diversity_term_pushes_components_apart(distance):
     assert after > before
 
 
+def test_diversity_is_zero_for_one_learned_component():
+    # a distance between learned components: with one there is nothing to push apart
+    one = torch.randn(16, 1, requires_grad=True)
+    for distance in ("l2", "wasserstein", "kl", "js"):
+        assert float(diversity(one, distance)) == 0.0
+    two = torch.tensor([[0.0, 1.0], [1.0, 3.0]])
+    assert float(diversity(two, "l2")) == pytest.approx(((1 + 4) / 2) / (0.5 + 5))
+
+
 def test_soft_update_moves_target_by_tau():
     a, b = torch.nn.Linear(1, 1), torch.nn.Linear(1, 1)
     with torch.no_grad():
