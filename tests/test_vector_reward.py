@@ -87,6 +87,29 @@ def test_recorder_stores_the_reward_vector_exactly(mode):
     assert np.allclose(scalar[0], [1.0, 0.5])
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_an_episode_that_ends_at_its_first_step_keeps_its_reward_vector(mode):
+    # deep-sea-treasure: action 1 (down) from the start reaches the 0.7 treasure at once, a
+    # one-step episode with the vector reward (treasure, time) = (0.7, −1)
+    mo_gym = pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: with_vector_reward(mo_gym.make("deep-sea-treasure-v0"))] * 2,
+        autoreset_mode=mode,
+    )
+    rec = EpisodeRecorder(2, set(), autoreset_mode(envs))
+    obs, _ = envs.reset(seed=0)
+    rec.start(obs)
+    finished = []
+    for _ in range(4):  # under NEXT_STEP every other step is the reset transition
+        nxt, r, term, trunc, info = envs.step(np.array([1, 1]))
+        finished += rec.add(np.array([1, 1]), nxt, r, term, trunc, info)
+    assert len(finished) == (4 if mode == AutoresetMode.NEXT_STEP else 8)  # two envs
+    for t in finished:
+        assert t.length == 1
+        assert t.fields["reward"].tolist() == [[pytest.approx(0.7), -1.0]]
+        assert NuExpr("sum(reward[0])").evaluate(t.fields) == pytest.approx(0.7)
+
+
 def test_a_vector_reward_env_fails_in_syncvectorenv_without_the_wrapper():
     # the user's traceback of issue 18: SyncVectorEnv's rewards are a float64 (N,) array
     envs = gym.vector.SyncVectorEnv([two_objective])
@@ -180,11 +203,11 @@ def test_mo_gymnasium_worked_example_checks(tmp_path):
     import re
 
     from metricwrap.check import run_check
-    from metricwrap.loader import load_spec_text
+    from metricwrap.loader import load_plan_text
     from metricwrap.reference import DOC
 
     text = re.search(r"```yaml\n(name: mo_hopper.*?)```", DOC.read_text(), re.S).group(1)
-    report = run_check(load_spec_text(text, "mo_hopper.yaml"), episodes=2)
+    report = run_check(load_plan_text(text, "mo_hopper.yaml"), episodes=2)
     assert report.nus.shape == (2, 3)
     assert (report.nus[:, 1] > 0).all() and (report.nus[:, 2] <= 0).all()  # height, −cost
 

@@ -192,9 +192,12 @@ class EpisodeRecorder:
         """Record one vector step; return the episodes that finished at it."""
         actions = np.asarray(actions)
         if self._rows == 0:
-            vector = infos.get(VECTOR_REWARD)
+            # under SAME_STEP an episode that ends at its first step leaves its step's info
+            # (the reward vector included) in final_info only
+            final = infos.get("final_info", {}) if self.mode == AutoresetMode.SAME_STEP else {}
+            vector = infos.get(VECTOR_REWARD, final.get(VECTOR_REWARD))
             dim = None if vector is None else int(np.shape(vector)[-1])
-            self._allocate(actions, self._keys(infos), dim)
+            self._allocate(actions, self._keys({**final, **infos}), dim)
         elif self.info_keys is None:
             for key in self._keys(infos):
                 if key not in self._info:  # a key seen for the first time: absent before
