@@ -11,14 +11,10 @@ advantage that the clipped surrogate (eq. ePPO of the paper) multiplies:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import torch
 
-from ..reward.chain_rule import apply_rho, rho_gradient
-
-RhoHat = Callable[[torch.Tensor], torch.Tensor]
+from ..reward.chain_rule import RhoHat, apply_rho, rho_gradient
 
 
 def gae(

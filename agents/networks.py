@@ -4,6 +4,10 @@ A torch call costs about 30 µs of overhead whatever its size, so a 64×64 MLP a
 about 31 µs in torch against 6 µs in numpy. Rollout collection therefore runs the actor through
 `numpy_forward` on weights copied once (`numpy_params`), and everything that can wait for the
 end of the rollout (critic values, log-probabilities) runs batched in torch.
+
+`ActorNetwork` is the policy's shape as a spec chooses it (``agent.params.actor``): one network
+or one shared by every action dimension, how fast its state-reading weights learn, and where
+its first policy acts.
 """
 
 from __future__ import annotations
@@ -11,13 +15,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from itertools import pairwise
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
+import gymnasium as gym
 import numpy as np
+import pydantic
 import torch
 from torch import nn
 
+from .protocol import AgentConfigError
+
 Activation = Literal["tanh", "relu"]
+
+# one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
+Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -290,3 +301,123 @@ class NumpyActor:
         cdf = np.cumsum(p, axis=1)
         index = (cdf < draws[:, None] * cdf[:, -1:]).sum(axis=1)
         return np.minimum(index, out.shape[1] - 1).astype(np.int64)
+
+
+_FIELD = "agent.params.actor"
+
+
+class ActorNetwork(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
+    """The actor's shape: one network, or one shared by every action dimension; how fast the
+    weights that read the state learn; where the first policy acts.
+
+    ``agent.params.actor`` of the built-in PPO; the hidden layers are the agent's.
+
+    Example:
+        >>> from gymnasium.spaces import Box
+        >>> shape = ActorNetwork(shared=True)
+        >>> actor = shape.build(6, Box(-1, 1, (3,)), [8], "tanh", 0.0, torch.Generator())
+        >>> actor.net[0].in_features, actor.blocks
+        (2, 3)
+    """
+
+    shared: bool = pydantic.Field(
+        False,
+        description="one actor network for every action dimension (parameter sharing across "
+        "homogeneous agents, e.g. Iroko's hosts with env.kwargs.observation: hosts): the "
+        "observation must be act_dim equal blocks, dimension i's action reads block i; σ stays "
+        "one per dimension; the critic still reads the whole observation",
+    )
+    state_lr_scale: float = pydantic.Field(
+        1.0,
+        ge=0,
+        le=1,
+        description="the actor's learning rate for its weights that read the observation, as "
+        "a fraction of learning_rate; the state-independent part (the output layer's bias, and "
+        "a learned log σ) keeps learning_rate. Below 1 the policy moves first as a whole "
+        "(e.g. every host's rate) and only slowly by state; 0 keeps the initial policy's small "
+        "state dependence (the output gain 0.01): an open-loop policy, the critic still sees "
+        "the state",
+    )
+    init_action: float | list[float] | None = pydantic.Field(
+        None,
+        description="the initial policy's deterministic action, in the env's units (one "
+        "number for every dimension, or one per dimension): the mean head's bias is set so "
+        "that μ maps onto it (gaussian, squashed); null: the head's zero bias (the middle of "
+        "the bounds when rescaled, 0 when clipped)",
+    )
+
+    def build(
+        self,
+        obs_dim: int,
+        action_space: gym.Space,
+        hidden_sizes: list[int],
+        activation: Activation,
+        init_log_std: float,
+        generator: torch.Generator,
+        **box: Any,
+    ) -> Actor:
+        """The `Actor` of this shape (``box``: its distribution and bounds over a Box).
+
+        Raises:
+            AgentConfigError: a shared actor on a Discrete action, or on an observation that is
+                not act_dim equal blocks.
+        """
+        discrete = isinstance(action_space, gym.spaces.Discrete)
+        act_dim = int(action_space.n) if discrete else action_space.shape[0]
+        if self.shared and (discrete or obs_dim % act_dim):
+            raise AgentConfigError(
+                f"{_FIELD}.shared needs a Box action and an observation of act_dim equal "
+                "blocks (one per action dimension); this env has "
+                + (
+                    f"a Discrete action ({action_space})"
+                    if discrete
+                    else f"{obs_dim} observations for {act_dim} action dimensions"
+                )
+                + " — set actor.shared: false, or give the env a per-dimension view"
+            )
+        return Actor(
+            obs_dim, act_dim, discrete, hidden_sizes, activation, init_log_std, generator,
+            shared=self.shared, **box,
+        )  # fmt: skip
+
+    def learning_rates(self, learning_rate: float) -> list[float]:
+        """One rate per group of `param_groups`, in its order."""
+        if self.state_lr_scale == 1.0:
+            return [learning_rate]
+        return [learning_rate, self.state_lr_scale * learning_rate]
+
+    def param_groups(self, actor: Actor, learning_rate: float) -> list[dict]:
+        """Adam's groups for `actor`: one at ``learning_rate``, or, with ``state_lr_scale``
+        below 1, the state-independent parameters (output bias, log σ) at ``learning_rate``
+        and the weights that read the observation at ``state_lr_scale × learning_rate``."""
+        params = list(actor.parameters())
+        if self.state_lr_scale == 1.0:
+            return [{"params": params}]
+        free = {id(actor.net[-1].bias)}
+        if actor.log_std is not None:
+            free.add(id(actor.log_std))
+        return [
+            {"params": [p for p in params if id(p) in free]},
+            {
+                "params": [p for p in params if id(p) not in free],
+                "lr": self.state_lr_scale * learning_rate,
+            },
+        ]
+
+    def set_initial_mean(self, actor: Actor, sample: np.ndarray) -> None:
+        """Set the mean head's bias to ``sample`` ``(act_dim,)``, the distribution's sample
+        whose action is ``init_action`` (a shared actor's one output serves every dimension).
+
+        Raises:
+            AgentConfigError: a shared actor given different actions for its dimensions.
+        """
+        if self.shared:
+            if not np.allclose(sample, sample[0]):
+                raise AgentConfigError(
+                    f"{_FIELD}.init_action: a shared actor ({_FIELD}.shared) has one output "
+                    f"for every dimension; {self.init_action!r} differs between them — give "
+                    "one number"
+                )
+            sample = sample[:1]
+        with torch.no_grad():
+            actor.net[-1].bias.copy_(torch.as_tensor(sample, dtype=torch.float32))

@@ -25,12 +25,19 @@ import numpy as np
 import pydantic
 import torch
 
+from ..errors import UserError
+from ..reward.chain_rule import RhoHat
+
 if TYPE_CHECKING:
     from ..data.runner import EnvRunner
     from ..data.trajectory import Trajectory
     from ..reward.source import RewardSource
 
-RhoHat = Callable[[torch.Tensor], torch.Tensor]
+__all__ = ["AgentBackend", "AgentConfigError", "Backend", "Learned", "RhoHat", "RolloutAgent"]
+
+
+class AgentConfigError(ValueError, UserError):
+    """An ``agent.params`` value this env's spaces cannot take: one message, no traceback."""
 
 
 @dataclass

@@ -33,8 +33,8 @@ import copy
 import io
 import time
 import types
-from collections.abc import Callable, Iterator
-from typing import Annotated, Any, Literal
+from collections.abc import Iterator
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -44,9 +44,8 @@ import torch
 from ..errors import MissingExtraError, UserError
 from ..reward import chain_rule
 from ..reward.source import RewardSource
-from .protocol import Backend, Learned
-
-RhoHat = Callable[[torch.Tensor], torch.Tensor]
+from .networks import Width
+from .protocol import Backend, Learned, RhoHat
 
 Activation = Literal[
     "elu",
@@ -62,10 +61,6 @@ Activation = Literal[
     "mish",
     "identity",
 ]
-
-
-# one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
-Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
 
 
 class RslRlConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):

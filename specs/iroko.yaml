@@ -11,18 +11,18 @@
 # chain-rule gradient of ρ(J) (no random fill, no reward fit, no candidates).
 #
 # The policy (measured in docs/RESULTS.md, Iroko):
-# - one actor shared by every host (`shared_actor`, parameter sharing across homogeneous
+# - one actor shared by every host (`actor.shared`, parameter sharing across homogeneous
 #   agents), reading its own block of `observation: hosts` — its rate and the largest backlog
 #   and link loads on its flows' paths — so each host's gradient is averaged over all 16 and
 #   the policy is closed-loop: it backs off where its own paths queue;
-# - it starts at 0.1 of capacity (`init_action`): a clipped Gaussian started at the lowest rate
-#   loses hosts whose every sample is clipped;
+# - it starts at 0.1 of capacity (`actor.init_action`): a clipped Gaussian started at the
+#   lowest rate loses hosts whose every sample is clipped;
 # - σ is scheduled 0.1 → 0.03, the learning rates decay linearly to 0 over the run
-#   (`lr_anneal_steps`), updates are KL-bounded (`target_kl`), every 256 steps;
+#   (`lr_anneal`), updates are KL-bounded (`target_kl`), every 256 steps;
 # - γ 0.95 and no bootstrap at the 100-interval time limit (ν is a per-episode sum).
 # The paper's column: specs/iroko_paper.yaml. LR4GPM with r_ψ learning both components of the
 # catalog's form: specs/iroko_learned.yaml. It scores below this spec, and so does an
-# open-loop policy (Iroko's port view, one output per host, `state_lr_scale: 0`, 300k steps).
+# open-loop policy (Iroko's port view, one output per host, `actor.state_lr_scale: 0`, 300k steps).
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -62,13 +62,13 @@ agent:
     ent_coef: 0.0001
     distribution: gaussian       # clipped to [0.001, 1]
     rescale_actions: false
-    init_action: 0.1             # every host starts at 0.1 of capacity (metric 1.10)
     init_log_std: -2.3           # σ = 0.1 ...
-    final_log_std: -3.5          # ... to 0.03 over the first 150k trained transitions
-    log_std_steps: 150000
+    log_std_anneal: {end: -3.5, steps: 150000}  # ... to 0.03 over the first 150k trained steps
     target_kl: 0.1
-    lr_anneal_steps: 200000      # both learning rates → 0 at train.total_steps
-    shared_actor: true           # one network for every host, on that host's block
+    lr_anneal: {end: 0.0, steps: 200000}        # both learning rates → 0 at train.total_steps
+    actor:
+      shared: true               # one network for every host, on that host's block
+      init_action: 0.1           # every host starts at 0.1 of capacity (metric 1.10)
     bootstrap_timeouts: false    # the time limit ends the episode ν is summed over
 train:
   total_steps: 200000        # make run: 200k env steps (README quotes its wall time)

@@ -113,8 +113,9 @@ def test_an_agent_param_the_env_cannot_take_is_one_message(tmp_path):
     field, never a traceback."""
     cases = [
         (
-            ["specs/iroko.yaml", "--set", "agent.params.init_action=5.0"],
-            "error: agent.params.init_action: 5.0 is outside the action bounds [0.001, 1]\n",
+            ["specs/iroko.yaml", "--set", "agent.params.actor.init_action=5.0"],
+            "error: agent.params.actor.init_action: 5.0 is outside the action bounds "
+            "[0.001, 1]\n",
         ),
         (  # a value the env's own constructor refuses (a ValueError, not a TypeError)
             ["specs/iroko.yaml", "--set", "env.kwargs.observation=bogus"],
@@ -122,14 +123,15 @@ def test_an_agent_param_the_env_cannot_take_is_one_message(tmp_path):
             "observation='bogus' is invalid: Input should be 'ports' or 'hosts'\n",
         ),
         (
-            ["specs/tiny.yaml", "--set", "agent.params.shared_actor=true"],
-            "error: agent.params.shared_actor needs a Box action and an observation of act_dim "
+            ["specs/tiny.yaml", "--set", "agent.params.actor.shared=true"],
+            "error: agent.params.actor.shared needs a Box action and an observation of act_dim "
             "equal blocks (one per action dimension); this env has a Discrete action "
-            "(Discrete(2)) — set shared_actor: false, or give the env a per-dimension view\n",
+            "(Discrete(2)) — set actor.shared: false, or give the env a per-dimension view\n",
         ),
         (
-            ["specs/tiny.yaml", "--set", "agent.params.init_action=0.0"],
-            "error: agent.params.init_action sets a Gaussian's mean; a Discrete action space "
+            ["specs/tiny.yaml", "--set", "agent.params.actor.init_action=0.0"],
+            "error: agent.params.actor.init_action sets a Gaussian's mean; a Discrete action "
+            "space "
             "has none — remove it\n",
         ),
     ]

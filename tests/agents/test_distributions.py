@@ -198,17 +198,19 @@ def test_a_shared_actor_runs_one_network_on_each_dimension_s_block(distribution)
 
 
 def test_a_shared_actor_needs_equal_blocks_and_one_initial_action():
-    with pytest.raises(ValueError, match="shared_actor.*10 observations for 3 action"):
-        PPOAgent(Box(-1, 1, (10,)), Box(-1, 1, (3,)), 1, PPOConfig(shared_actor=True), seed=0)
+    shared = {"shared": True}
+    with pytest.raises(ValueError, match="actor.shared.*10 observations for 3 action"):
+        PPOAgent(Box(-1, 1, (10,)), Box(-1, 1, (3,)), 1, PPOConfig(actor=shared), seed=0)
     from gymnasium.spaces import Discrete
 
-    with pytest.raises(ValueError, match="shared_actor.*Discrete"):
-        PPOAgent(Box(-1, 1, (4,)), Discrete(2), 1, PPOConfig(shared_actor=True), seed=0)
+    with pytest.raises(ValueError, match="actor.shared.*Discrete"):
+        PPOAgent(Box(-1, 1, (4,)), Discrete(2), 1, PPOConfig(actor=shared), seed=0)
     box = Box(0.001, 1.0, (3,), np.float32)
-    config = PPOConfig(shared_actor=True, rescale_actions=False, init_action=[0.1, 0.2, 0.1])
+    config = PPOConfig(actor={**shared, "init_action": [0.1, 0.2, 0.1]}, rescale_actions=False)
     with pytest.raises(ValueError, match="init_action.*give one number"):
         PPOAgent(Box(-1, 1, (6,)), box, 1, config, seed=0)
-    agent = PPOAgent(Box(-1, 1, (6,)), box, 1, config.model_copy(update={"init_action": 0.1}), 0)
+    config = PPOConfig(actor={**shared, "init_action": 0.1}, rescale_actions=False)
+    agent = PPOAgent(Box(-1, 1, (6,)), box, 1, config, 0)
     assert agent.actor.net[-1].bias.tolist() == pytest.approx([0.1])
     acts = agent.act(np.zeros((2, 6), np.float32), deterministic=True)
     np.testing.assert_allclose(acts, 0.1, atol=1e-6)

@@ -124,7 +124,7 @@ def test_actions_are_rescaled_onto_finite_bounds():
     # u ∈ [-1, 1] ↦ low + (u + 1)·(high − low)/2; outside [-1, 1] it is clipped first
     agent = PPOAgent(Box(-1, 1, (1,)), Box(0.001, 1.0, (2,)), 1, PPOConfig(hidden_sizes=[4]), 0)
     np.testing.assert_allclose(
-        agent._env_actions(np.array([[0.0, 1.0], [-3.0, 0.5]])),
+        agent.bounds.to_env(np.array([[0.0, 1.0], [-3.0, 0.5]])),
         [[0.5005, 1.0], [0.001, 0.75025]],
         rtol=1e-6,
     )
@@ -134,7 +134,7 @@ def test_actions_are_rescaled_onto_finite_bounds():
     unbounded = PPOAgent(
         Box(-1, 1, (1,)), Box(-np.inf, np.inf, (1,)), 1, PPOConfig(hidden_sizes=[4]), 0
     )
-    assert unbounded._env_actions(np.array([[5.0]])).tolist() == [[5.0]]  # no finite bounds
+    assert unbounded.bounds.to_env(np.array([[5.0]])).tolist() == [[5.0]]  # no finite bounds
 
 
 def test_learns_discrete_bandit():
@@ -398,11 +398,16 @@ def test_config_forbids_unknown_fields():
 
 def test_docstring_example():
     import doctest
+    import importlib
 
     import metricwrap.agents.ppo
 
-    result = doctest.testmod(metricwrap.agents.ppo)
-    assert result.attempted > 0 and result.failed == 0
+    for name in ("agent", "bounds", "config", "storage", "update"):
+        module = importlib.import_module(f"metricwrap.agents.ppo.{name}")
+        result = doctest.testmod(module)
+        assert result.failed == 0, name
+    for module in (metricwrap.agents.ppo.agent, metricwrap.agents.schedule):
+        assert doctest.testmod(module).attempted > 0
 
 
 @pytest.mark.parametrize("bias", [-0.5, 5.0])
@@ -465,7 +470,8 @@ def test_the_scheduled_sigma_follows_its_line_and_each_rollout_is_drawn_at_the_s
     update itself keeps the rollout's σ (its ratios start at 1), the next rollout uses the new
     one, and a checkpoint carries the clock."""
     runner = TargetRunner(num_envs=4, horizon=8)
-    agent = make_agent(runner, init_log_std=-1.0, final_log_std=-2.0, log_std_steps=300)
+    anneal = {"end": -2.0, "steps": 300}
+    agent = make_agent(runner, init_log_std=-1.0, log_std_anneal=anneal)
     assert not agent.actor.log_std.requires_grad  # scheduled, not learned
     B = 32 * 4
     for k in range(1, 5):
@@ -487,7 +493,7 @@ def test_the_scheduled_sigma_follows_its_line_and_each_rollout_is_drawn_at_the_s
     buf = io.BytesIO()
     torch.save(agent.state_dict(), buf)
     buf.seek(0)
-    restored = make_agent(runner, init_log_std=-1.0, final_log_std=-2.0, log_std_steps=300)
+    restored = make_agent(runner, init_log_std=-1.0, log_std_anneal=anneal)
     restored.load_state_dict(torch.load(buf, weights_only=True))
     assert restored.trained_steps == 4 * B
     assert restored.actor.log_std.item() == pytest.approx(-2.0)
@@ -502,13 +508,17 @@ def test_the_scheduled_sigma_follows_its_line_and_each_rollout_is_drawn_at_the_s
 @pytest.mark.parametrize("scale", [1.0, 0.25])
 def test_annealed_learning_rates_follow_their_line_to_the_floor_and_survive_a_checkpoint(scale):
     """lr_k = lr · (1 − min(1, k/K)(1 − f)) for every group after k trained transitions (the
-    state_lr_scale group keeps its ratio); the update that trains the k-th batch used lr_{k−B}."""
+    actor.state_lr_scale group keeps its ratio); the update that trains the k-th batch used
+    lr_{k−B}."""
     runner = TargetRunner(num_envs=4, horizon=8)
     B, K, f = 32 * 4, 300, 0.2
     kwargs = dict(
-        learning_rate=1e-3, critic_learning_rate=2e-3, lr_anneal_steps=K, final_lr_fraction=f
+        learning_rate=1e-3,
+        critic_learning_rate=2e-3,
+        lr_anneal={"end": f, "steps": K},
+        actor={"state_lr_scale": scale},
     )
-    agent = make_agent(runner, state_lr_scale=scale, **kwargs)
+    agent = make_agent(runner, **kwargs)
     actor_lrs = [1e-3, scale * 1e-3][: len(agent.actor_optimizer.param_groups)]
     for k in range(1, 5):
         before = [g["lr"] for g in agent.actor_optimizer.param_groups]
@@ -526,7 +536,7 @@ def test_annealed_learning_rates_follow_their_line_to_the_floor_and_survive_a_ch
     buf = io.BytesIO()
     torch.save(agent.state_dict(), buf)
     buf.seek(0)
-    restored = make_agent(runner, state_lr_scale=scale, **kwargs)
+    restored = make_agent(runner, **kwargs)
     restored.load_state_dict(torch.load(buf, weights_only=True))
     assert restored.critic_optimizer.param_groups[0]["lr"] == pytest.approx(2e-3 * f)
     assert restored.actor_optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * f)
@@ -534,17 +544,18 @@ def test_annealed_learning_rates_follow_their_line_to_the_floor_and_survive_a_ch
     constant = make_agent(runner, learning_rate=1e-3)  # null: the rates stay as given
     train(constant, runner, 2)
     assert constant.actor_optimizer.param_groups[0]["lr"] == 1e-3
-    with pytest.raises(ValueError, match="final_lr_fraction"):
-        PPOConfig(lr_anneal_steps=10, final_lr_fraction=1.5)
+    with pytest.raises(ValueError, match="lr_anneal.end.*between 0 and 1"):
+        PPOConfig(lr_anneal={"end": 1.5, "steps": 10})
 
 
 def test_a_sigma_schedule_without_a_gaussian_is_refused_naming_the_field():
-    with pytest.raises(ValueError, match="agent.params.final_log_std"):
-        make_agent(BanditRunner(), final_log_std=-2.0)
+    anneal = {"end": -2.0, "steps": 100}
+    with pytest.raises(ValueError, match="agent.params.log_std_anneal"):
+        make_agent(BanditRunner(), log_std_anneal=anneal)
     box = TargetRunner()
     box.single_action_space = Box(0.0, 1.0, (1,), np.float32)
     with pytest.raises(ValueError, match="beta policy"):
-        make_agent(box, distribution="beta", final_log_std=-2.0)
+        make_agent(box, distribution="beta", log_std_anneal=anneal)
 
 
 @pytest.mark.parametrize("bootstrap", [True, False])
@@ -579,20 +590,22 @@ def test_a_timeout_ends_the_returns_where_bootstrap_timeouts_is_false(bootstrap)
 def test_init_action_is_the_first_policy_s_deterministic_action(distribution, rescale, bias):
     runner = TargetRunner()
     runner.single_action_space = Box(0.001, 1.0, (3,), np.float32)
-    agent = make_agent(runner, distribution=distribution, rescale_actions=rescale, init_action=0.1)
+    agent = make_agent(
+        runner, distribution=distribution, rescale_actions=rescale, actor={"init_action": 0.1}
+    )
     assert agent.actor.net[-1].bias.tolist() == pytest.approx([bias] * 3, abs=1e-6)
     # the output layer's weights are small (gain 0.01): the action is 0.1 up to them
     acts = agent.act(np.zeros((5, 1), np.float32), deterministic=True)
     assert np.allclose(acts, 0.1, atol=1e-5)
-    per_dim = make_agent(runner, distribution=distribution, init_action=[0.1, 0.5, 1.0])
+    per_dim = make_agent(runner, distribution=distribution, actor={"init_action": [0.1, 0.5, 1]})
     zero = per_dim.act(np.zeros((1, 1), np.float32), deterministic=True)[0]
     assert zero.tolist() == pytest.approx([0.1, 0.5, 1.0], abs=2e-3)  # atanh clipped near 1
     with pytest.raises(ValueError, match="outside the action bounds"):
-        make_agent(runner, distribution=distribution, init_action=2.0)
+        make_agent(runner, distribution=distribution, actor={"init_action": 2.0})
     with pytest.raises(ValueError, match="2 values for 3 action dimensions"):
-        make_agent(runner, distribution=distribution, init_action=[0.1, 0.2])
-    with pytest.raises(ValueError, match="agent.params.init_action"):
-        make_agent(BanditRunner(), init_action=0.0)
+        make_agent(runner, distribution=distribution, actor={"init_action": [0.1, 0.2]})
+    with pytest.raises(ValueError, match="agent.params.actor.init_action"):
+        make_agent(BanditRunner(), actor={"init_action": 0.0})
 
 
 @pytest.mark.parametrize("scale", [0.0, 0.25])
@@ -604,11 +617,11 @@ def test_state_lr_scale_slows_only_the_weights_that_read_the_observation(scale):
     obs = torch.randn(32, 1, generator=torch.Generator().manual_seed(0))
     steps = {}
     for s in (scale, 1.0):
-        agent = make_agent(runner, learning_rate=1e-3, state_lr_scale=s)
+        agent = make_agent(runner, learning_rate=1e-3, actor={"state_lr_scale": s})
         before = {name: p.detach().clone() for name, p in agent.actor.named_parameters()}
         agent.policy_gradient_update(obs, torch.full((32, 1), 0.5), torch.ones(32))
         steps[s] = {n: p.detach() - before[n] for n, p in agent.actor.named_parameters()}
-        # one group where the scale is 1: a checkpoint from before the field loads
+        # one group where the scale is 1
         assert len(agent.actor_optimizer.param_groups) == (1 if s == 1.0 else 2)
     free = {f"net.{len(agent.actor.net) - 1}.bias", "log_std"}
     assert free <= set(steps[1.0])
@@ -618,4 +631,4 @@ def test_state_lr_scale_slows_only_the_weights_that_read_the_observation(scale):
         # the tolerance: float32 ulps of the parameters, which the steps are differences of
         assert torch.allclose(steps[scale][name], factor * full, rtol=1e-3, atol=2e-7), name
     with pytest.raises(ValueError, match="state_lr_scale"):
-        PPOConfig(state_lr_scale=1.5)
+        PPOConfig(actor={"state_lr_scale": 1.5})

@@ -27,7 +27,7 @@ With ``observation="hosts"`` the same quantities are shown per host instead, hos
 blocks of ``1 + len(state_features)``: host ``h``'s rate in force ``r_t[h]``, then for each
 feature its largest value over the ports that ``h``'s flows cross (0 for a host with no
 flows). Block ``h`` is what a controller at host ``h`` could see of its own paths — the view a
-policy shared by every host reads (``agent.params.shared_actor``).
+policy shared by every host reads (``agent.params.actor.shared``).
 
 Actions (``action_mode``): what the controller's action says about the next interval's rates.
 Every mode ends in the same per-host rates r ∈ [low, 1] (low = 10 kbit/s ÷ capacity), so the
