@@ -9,9 +9,8 @@ iteration costs (N envs, T = the backend's rollout steps per env, L = an episode
                 or, with selection_budget null,
                 (m·n_η + max(0, n_E − n_η)) × L  (the candidates' evaluation, then 𝔅's top-up)
 
-and LR4GPM first fills 𝔅 with ``outer.initial_trajectories`` random-policy episodes, or with
-whole episodes holding ``outer.initial_steps`` steps; by default with whole episodes until 𝔅
-is full or they hold 2 % of ``train.total_steps``.
+and LR4GPM first fills 𝔅 with whole random-policy episodes (:mod:`metricwrap.methods.fill`:
+by default 2 % of ``train.total_steps`` and at least 4 sets of n_η, never past 10 %).
 Episode-counted phases depend on L, which a policy changes: ``check`` estimates it from its
 random episodes, ``train`` from its random fill.
 
@@ -44,14 +43,15 @@ class Budget:
     episode_length: float | None  # L used for the episode-counted phases
     random_fill: int  # estimated steps of the random fill
     iteration: dict[str, int] = field(default_factory=dict)  # one outer iteration, by phase
+    notes: list[str] = field(default_factory=list)  # the method's warnings about its phases
 
     @property
     def per_iteration(self) -> int:
         return sum(self.iteration.values())
 
     def warnings(self) -> list[str]:
-        out = []
-        if self.random_fill > FILL_SHARE * self.total:
+        out = list(self.notes)
+        if self.random_fill > FILL_SHARE * self.total and not self.notes:
             out.append(
                 f"the random fill (~{self.random_fill:,} steps) is more than "
                 f"{FILL_SHARE:.0%} of train.total_steps ({self.total:,}): lower "
@@ -87,7 +87,7 @@ def estimate(plan: Plan, episode_length: float | None) -> Budget:
     rollout = None
     if training.backend.rollout_steps is not None:
         rollout = int(training.backend.rollout_steps(training.agent_config)) * spec.env.num_envs
-    fill, phases = training.method.budget(
+    fill, phases, notes = training.method.budget(
         spec, rollout or 0, episode_length or 0.0, plan.reward.learns
     )
-    return Budget(spec.train.total_steps, rollout, episode_length, fill, phases)
+    return Budget(spec.train.total_steps, rollout, episode_length, fill, phases, notes)

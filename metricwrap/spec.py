@@ -294,10 +294,6 @@ class RewardSpec(Strict):
         return _hidden_sizes(v)
 
 
-#: the default random fill's most, as a share of train.total_steps (outer.initial_trajectories)
-FILL_SHARE_DEFAULT = 0.02
-
-
 class OuterSpec(Strict):
     """The outer loop of Algorithm 1."""
 
@@ -349,8 +345,9 @@ class OuterSpec(Strict):
         ge=1,
         le=MAX_COUNT,
         description="random-policy trajectories to start with (the paper: n_𝔅). Default, with "
-        "initial_steps unset too: whole random episodes until 𝔅 is full or they hold "
-        f"{FILL_SHARE_DEFAULT:.0%} of train.total_steps, whichever comes first",
+        "initial_steps unset too: whole random episodes until they hold 2% of "
+        "train.total_steps and number 4 sets of metric.set_size, or 𝔅 is full, never past 10% "
+        "of train.total_steps; a stated fill stops at 50% of it",
     )
     initial_steps: int | None = Field(
         None,

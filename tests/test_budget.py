@@ -47,10 +47,30 @@ def test_the_default_selection_and_fill():
     b = estimate(resolve(spec), episode_length=20)
     # no candidate rollouts; the race's allowance is 0.2 / 0.8 of the 200 training steps
     assert b.iteration == {"train": 200, "candidate": 0, "select": 50}
-    # until 𝔅 (8 episodes) is full or the fill holds 2 % of 10,000 steps: 8 × 20 = 160 < 200
-    assert b.random_fill == 160
-    wide = load_spec_text(SPEC, overrides={"outer.initial_trajectories": None})
-    assert estimate(resolve(wide), episode_length=20).random_fill == 20  # 2 % of 1000
+    # 2 % of 10,000 steps (200) and 4 sets of n_η = 2 (8 episodes), or 𝔅 (8) full: 8 × 20 = 160
+    assert b.random_fill == 160 and not b.warnings()
+    narrow = estimate(load_plan_text(SPEC, overrides={"outer.initial_trajectories": None}), 20)
+    # 4 sets of 2 would take 160 steps; the fill stops at 10 % of 1,000 (5 episodes), and says so
+    assert narrow.random_fill == 100
+    (warning,) = [w for w in narrow.warnings() if "random fill" in w]
+    assert "~5 whole episodes of ~20 steps within 10% of train.total_steps (100 steps)" in warning
+    assert "fewer than 4 sets of metric.set_size 2" in warning and "train.total_steps" in warning
+
+
+def test_a_stated_fill_stops_at_half_the_budget(tmp_path):
+    # 40 random episodes of 40 steps (1,600) against a budget of 1,000: the fill stops at 500
+    overrides = {"outer.initial_trajectories": 40, "train.total_steps": 1000}
+    b = estimate(load_plan_text(SPEC, overrides=overrides), episode_length=40)
+    assert b.random_fill == 500
+    (warning,) = [w for w in b.warnings() if "initial_trajectories" in w]
+    assert "asks for ~1,600 random steps, more than 50% of train.total_steps" in warning
+    assert "stops at 500 steps" in warning
+    # a run: 40 random episodes of at most 10 steps (~400) against a ceiling of 300 of 600
+    run = {**overrides, "env.max_episode_steps": 10, "train.total_steps": 600}
+    result = train(load_spec_text(SPEC, overrides=run), 0, tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        first = next(csv.DictReader(fh))
+    assert first["steps/random"] == "300"  # one env: the fill stopped at its 300th step
 
 
 @pytest.mark.parametrize("total", [1500, 1833])

@@ -48,7 +48,7 @@ def test_every_episode_reaches_the_buffer_when_asked(tmp_path, candidate_episode
 
 
 def test_the_random_fill_sized_in_env_steps(tmp_path):
-    spec = load_spec_text(SPEC, overrides={"outer.initial_steps": 50, "train.total_steps": 100})
+    spec = load_spec_text(SPEC, overrides={"outer.initial_steps": 50, "train.total_steps": 200})
     result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
     with open(result.run_dir / "metrics.csv") as fh:
         first = next(csv.DictReader(fh))

@@ -90,17 +90,25 @@ def collect_steps(
     phase: str,
     seed: int,
     most_episodes: int | None = None,
+    least_episodes: int = 0,
+    most_steps: int | None = None,
 ) -> list[Trajectory]:
     """Whole episodes of ``policy`` from a fresh reset until they hold at least ``steps`` env
-    steps, or number ``most_episodes`` (the episodes in progress then are dropped; their steps
-    are counted all the same)."""
+    steps and number at least ``least_episodes``, or number ``most_episodes``, or the env steps
+    taken reach ``most_steps`` (the episodes in progress then are dropped; their steps are
+    counted all the same)."""
     runner.reset(seed)
     episodes: list[Trajectory] = []
-    held = 0
-    while held < steps and (most_episodes is None or len(episodes) < most_episodes):
+    held, taken = 0, 0
+    while held < steps or len(episodes) < least_episodes:
+        if most_episodes is not None and len(episodes) >= most_episodes:
+            break
+        if most_steps is not None and taken >= most_steps:
+            break
         for t in runner.step(policy.act(runner.obs), phase).episodes:
             episodes.append(t)
             held += t.length
+        taken += runner.num_envs
     return episodes if most_episodes is None else episodes[:most_episodes]
 
 

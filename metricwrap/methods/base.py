@@ -79,8 +79,8 @@ class MethodBase:
     @classmethod
     def budget(
         cls, spec: Spec, rollout: int, episode_length: float, learns: bool
-    ) -> tuple[int, dict]:
-        return 0, {"train": rollout}  # one rollout per iteration
+    ) -> tuple[int, dict, list[str]]:
+        return 0, {"train": rollout}, []  # one rollout per iteration
 
     def start(self) -> None:
         """Before the first outer iteration (e.g. the random fill of 𝔅)."""

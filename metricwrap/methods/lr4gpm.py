@@ -48,8 +48,8 @@ from ..data.collection import (
 from ..errors import MethodError
 from ..reward.loop import RewardLoop
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
-from ..spec import FILL_SHARE_DEFAULT
 from .base import Context, MethodBase, Outcome, checked
+from .fill import fill_plan
 from .selection import Arena, Entrant, selector
 
 if TYPE_CHECKING:
@@ -98,17 +98,14 @@ class LR4GPM(MethodBase):
     @classmethod
     def budget(
         cls, spec: Spec, rollout: int, episode_length: float, learns: bool
-    ) -> tuple[int, dict]:
+    ) -> tuple[int, dict, list[str]]:
         o = spec.outer
-        if not learns:  # every ν component exact: no fill, 𝔅 top-up or fit
-            fill = 0
-        elif o.initial_steps is not None:
-            fill = o.initial_steps
-        elif o.initial_trajectories is not None:
-            fill = round(o.initial_trajectories * episode_length)
-        else:
-            most = FILL_SHARE_DEFAULT * spec.train.total_steps
-            fill = round(min(o.replay_capacity * episode_length, most))
+        fill, notes = 0, []
+        if learns:  # every ν component exact: no fill, 𝔅 top-up or fit
+            plan = fill_plan(spec)
+            fill = plan.estimate(episode_length)
+            if episode_length:
+                notes = plan.warnings(episode_length, spec.metric.set_size)
         fresh = o.candidate_data == "fresh"
         train = o.inner_iterations * rollout
         candidate = o.candidates * rollout if fresh else 0
@@ -121,7 +118,7 @@ class LR4GPM(MethodBase):
             select = round(episodes * episode_length)
         else:
             select = round(o.new_trajectories * episode_length) if learns else 0
-        return fill, {"train": train, "candidate": candidate, "select": select}
+        return fill, {"train": train, "candidate": candidate, "select": select}, notes
 
     def __init__(self, ctx: Context):
         super().__init__(ctx)
@@ -147,17 +144,19 @@ class LR4GPM(MethodBase):
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
         if not self.loop.learns:
             return  # every ν component has its exact reward: nothing to fit, no fill
-        c, o = self.ctx, self.ctx.spec.outer
-        runner = c.eval_runner
-        seed, policy = derive_seed(c.seed, 0, RANDOM), RandomPolicy(runner)
-        if o.initial_steps is not None:
-            fill = collect_steps(policy, runner, o.initial_steps, "random", seed)
-        elif o.initial_trajectories is not None:
-            fill = collect_episodes(policy, runner, o.initial_trajectories, "random", seed)
-        else:  # until 𝔅 is full or the fill holds its share of the budget
-            most = max(1, round(FILL_SHARE_DEFAULT * c.spec.train.total_steps))
-            fill = collect_steps(policy, runner, most, "random", seed, o.replay_capacity)
-        self.loop.add(fill)
+        c = self.ctx
+        runner, fill = c.eval_runner, fill_plan(c.spec)
+        episodes = collect_steps(
+            RandomPolicy(runner),
+            runner,
+            fill.target,
+            "random",
+            derive_seed(c.seed, 0, RANDOM),
+            most_episodes=fill.most_episodes,
+            least_episodes=fill.least_episodes,
+            most_steps=fill.most_steps,
+        )
+        self.loop.add(episodes)
 
     def episode_length(self) -> float | None:
         lengths = self.loop.buffer.lengths
@@ -225,7 +224,7 @@ class LR4GPM(MethodBase):
         rollout = self.last_rollout_steps
         lengths = self.loop.buffer.lengths
         longest = float(lengths.max()) if len(lengths) else 0.0
-        _, phases = self.budget(self.ctx.spec, rollout, longest, self.loop.learns)
+        _, phases, _ = self.budget(self.ctx.spec, rollout, longest, self.loop.learns)
         return phases["candidate"] + phases["select"]
 
     def _candidate_update(self, cand: AgentBackend, rho_hat: Any) -> dict[str, float]:

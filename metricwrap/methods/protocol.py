@@ -42,8 +42,8 @@ class Method(Protocol):
     @classmethod
     def budget(
         cls, spec: Spec, rollout: int, episode_length: float, learns: bool
-    ) -> tuple[int, dict]:
-        """(random-fill steps, one outer iteration's steps by phase) for rollouts of
-        ``rollout`` env steps and episodes of ``episode_length``; ``learns``: is anything left
-        for r_ψ to learn (see metricwrap.budget)."""
+    ) -> tuple[int, dict, list[str]]:
+        """(random-fill steps, one outer iteration's steps by phase, warnings about them) for
+        rollouts of ``rollout`` env steps and episodes of ``episode_length``; ``learns``: is
+        anything left for r_ψ to learn (see metricwrap.budget)."""
         ...
