@@ -399,9 +399,19 @@ class TrainSpec(Strict):
         1_000_000, ge=1, le=MAX_STEPS, description="env steps, every step counted"
     )
     seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of every random generator")
-    eval_every: int = Field(20_000, ge=1, le=MAX_STEPS, description="env steps between evaluations")
-    eval_sets: int = Field(
-        5, ge=1, le=MAX_COUNT, description="sets of n_η fresh trajectories per evaluation"
+    eval_every: int | None = Field(
+        None,
+        ge=1,
+        le=MAX_STEPS,
+        description="env steps between evaluations (default: train.total_steps / 10)",
+    )
+    eval_sets: int | None = Field(
+        None,
+        ge=1,
+        le=MAX_COUNT,
+        description="sets of n_η fresh trajectories per evaluation (default: 1 to 5, as many "
+        "as keep evaluation within 10% of train.total_steps; the last evaluation plays 1 at "
+        "least)",
     )
     checkpoint_every: int = Field(
         1, ge=1, le=MAX_COUNT, description="outer iterations between checkpoints"

@@ -47,3 +47,4 @@ train:
   engineered_reward: "info.progress_delta - 0.1 * info.lane_offset - 5 * max(info.crashed, 1 - info.on_road)"
   total_steps: 300000
   eval_every: 15000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -51,3 +51,4 @@ agent:
 train:
   total_steps: 1000000
   eval_every: 20000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -73,3 +73,4 @@ agent:
 train:
   total_steps: 200000        # make run: 200k env steps (README quotes its wall time)
   eval_every: 25000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -54,3 +54,4 @@ agent:
 train:
   total_steps: 50000
   eval_every: 5000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -53,3 +53,4 @@ agent:
 train:
   total_steps: 100000         # make run: 100k env steps (README quotes its wall time)
   eval_every: 10000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

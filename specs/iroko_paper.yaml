@@ -57,3 +57,4 @@ agent:
 train:
   total_steps: 200000
   eval_every: 10000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

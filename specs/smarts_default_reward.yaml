@@ -46,3 +46,4 @@ train:
   method: ppo
   total_steps: 300000
   eval_every: 15000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -47,3 +47,4 @@ train:
   engineered_reward: "0.1 * info.speed * cos(info.heading_error) - 0.5 * (info.lane_offset / info.half_lane_width) ** 2 - 10 * max(info.crashed, 1 - info.on_road)"
   total_steps: 300000
   eval_every: 15000
+  eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -98,3 +98,23 @@ def test_the_race_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, t
         last = list(csv.DictReader(fh))[-1]
     used = int(last["steps/train"]) + int(last["steps/select"])
     assert int(last["steps/select"]) > 0 and int(last["steps/select"]) <= 0.3 * used + 40
+
+
+def test_evaluation_by_default_keeps_within_its_share_and_ends_with_a_metric(tmp_path):
+    # 1,000 steps: an allowance of 100 evaluation steps over 11 points (every 100 steps); a set
+    # is 2 episodes. At episodes of 20 steps the share of a point (100 / points left) holds a
+    # set only at 900 (50 for 2 points), and the last plays one: 80 steps
+    defaults = {"train.eval_every": None, "train.eval_sets": None, "train.method": "ppo"}
+    spec = load_spec_text(SPEC, overrides=defaults)
+    b = estimate(resolve(spec), episode_length=20)
+    assert b.evaluation == 80
+    # a run plans by the env's stated limit (40) until it has seen an episode: 2 × 40 > 50 at
+    # 900, so only the last evaluation plays
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    scored = [r for r in rows if r["metric"]]
+    assert scored == [rows[-1]] and result.final_metric is not None
+    assert 0 < int(rows[-1]["eval_steps"]) <= 2 * 40  # one set of two episodes of ≤ 40 steps
+    stated = estimate(load_plan_text(SPEC), episode_length=20)  # eval_sets: 1, every 100,000
+    assert stated.evaluation == 2 * 1 * 2 * 20  # at the start and at the end

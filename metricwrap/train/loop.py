@@ -9,6 +9,8 @@ run resumed from a checkpoint continues exactly as the uninterrupted run would.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..data.collection import evaluate
 from ..data.runner import EnvRunner, StepCounter
 from ..envs import make_vector_env
@@ -52,6 +54,7 @@ class Trainer:
         )
         self.iteration, self.next_eval, self.wall = 0, 0, 0.0
         self.last_eval: dict[str, float] = {}
+        self.eval_length: float | None = None  # the latest evaluation's mean episode length
 
     @property
     def steps_left(self) -> int:
@@ -70,14 +73,21 @@ class Trainer:
         self.agent = outcome.agent  # the same policy, or the candidate the method kept
         return outcome.stats
 
-    def evaluate(self) -> dict[str, float]:
+    def evaluate(self, sets: int) -> dict[str, float]:
+        """ρ(mean ν) over ``sets`` sets of n_η fresh episodes of the policy, for metrics.csv."""
         seed = derive_seed(self.seed, self.iteration, EVAL)
-        ev = evaluate(self.agent, self.eval_runner, self.metric, self.spec.train.eval_sets,
-                      "eval", seed)  # fmt: skip
+        ev = evaluate(self.agent, self.eval_runner, self.metric, sets, "eval", seed)
         row = {"metric": ev.score, "metric_se": ev.stderr}
         row.update({f"nu/{n}": float(v) for n, v in zip(self.metric.names, ev.nu_mean)})
         self.last_eval = row
+        self.eval_length = float(np.mean([t.length for t in ev.trajectories]))
         return row
+
+    def episode_length(self) -> float:
+        """The latest episode length seen (evaluation's, else the method's), else the env's
+        stated limit, else 1,000: what the evaluation schedule plans by."""
+        known = self.eval_length or self.method.episode_length()
+        return float(known or self.spec.env.max_episode_steps or 1000)
 
     def state_dict(self) -> dict:
         return {
@@ -87,6 +97,7 @@ class Trainer:
             "counter": dict(self.counter),
             "agent": self.agent.state_dict(),
             "last_eval": self.last_eval,
+            "eval_length": self.eval_length,
             "method": self.plan.training.method.name,
             "seed": self.seed,
             **self.method.state_dict(),
@@ -104,6 +115,7 @@ class Trainer:
         self.counter.update(state["counter"])
         self.agent.load_state_dict(state["agent"])
         self.last_eval = dict(state["last_eval"])
+        self.eval_length = state.get("eval_length")  # a checkpoint without it: None
         self.method.load_state_dict(state)
 
     def close(self) -> None:

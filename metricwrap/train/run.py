@@ -14,7 +14,7 @@ from typing import Any
 
 import torch
 
-from ..budget import estimate
+from ..budget import EvalSchedule, estimate
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
 from ..loader import resolve
@@ -149,7 +149,7 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
         TimeRemainingColumn,
     )
 
-    total = spec.train.total_steps
+    total, schedule = spec.train.total_steps, EvalSchedule.of(spec)
     columns_ = [
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -173,8 +173,8 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
                 rd.log(line)
                 if show:
                     bar.console.print(line, highlight=False, markup=False)
-            _evaluate_and_log(trainer, log, tb, {}, 0.0)
-            trainer.next_eval = spec.train.eval_every
+            _evaluate_and_log(trainer, schedule, log, tb, {}, 0.0, final=False)
+            trainer.next_eval = schedule.every
             _save(trainer, rd)
         while trainer.counter.method < total:
             t0, steps0 = time.perf_counter(), trainer.counter.total
@@ -184,9 +184,9 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
             trainer.wall += dt
             done = trainer.counter.method >= total
             if trainer.counter.method >= trainer.next_eval or done:
-                _evaluate_and_log(trainer, log, tb, stats, fps)
+                _evaluate_and_log(trainer, schedule, log, tb, stats, fps, final=done)
                 while trainer.next_eval <= trainer.counter.method:
-                    trainer.next_eval += spec.train.eval_every
+                    trainer.next_eval += schedule.every
             else:
                 _log_row(trainer, log, tb, stats, fps, evaluated=False)
             if trainer.iteration % spec.train.checkpoint_every == 0 or done:
@@ -199,9 +199,23 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
             )
 
 
-def _evaluate_and_log(trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float) -> None:
+def _evaluate_and_log(
+    trainer: Trainer,
+    schedule: EvalSchedule,
+    log: MetricsLog,
+    tb: Any,
+    stats: dict,
+    fps: float,
+    final: bool,
+) -> None:
+    """An evaluation on as many sets as the schedule gives (none: the row without a metric)."""
+    c = trainer.counter
+    sets = schedule.sets(c["eval"], c.method, trainer.episode_length(), final)
+    if not sets:
+        _log_row(trainer, log, tb, stats, fps, evaluated=False)
+        return
     t0 = time.perf_counter()
-    trainer.evaluate()
+    trainer.evaluate(sets)
     trainer.wall += time.perf_counter() - t0
     _log_row(
         trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True

@@ -92,7 +92,7 @@ class IrokoConfig(BaseModel):
 
     ``substeps`` = 2 by default: against 64 sub-steps, an episode's metric is off by under
     0.001 and the worst single step's delay by about 5 % (1 sub-step: 0.002 and 10 %), while
-    the fat-tree all-to-all case keeps above 5,000 steps/s (``bench/results/iroko_speed.md``).
+    the fat-tree all-to-all case keeps above 5,000 steps/s (docs/RESULTS.md, integration costs).
     Backlog and throughput are exact at any ``substeps`` at a single bottleneck.
     """
 
