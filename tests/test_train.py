@@ -328,3 +328,32 @@ def test_single_reward_with_a_known_form_spec_learns_a_polynomial(tmp_path):
     )
     result = train(spec, seed=0, run_dir=tmp_path / "single", progress=False)
     assert np.isfinite(result.final_metric)
+
+
+def test_a_run_off_a_terminal_prints_one_line_per_evaluation_and_warns_of_a_poor_fit(tmp_path):
+    """Off a terminal (a log file, CI) the run prints each evaluation as one plain line, the
+    same as log.txt holds, and says once, naming the fields, when the reward fit does worse on
+    new episodes than predicting their mean (reward/heldout > 1)."""
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", "train", "specs/tiny.yaml", "--steps", "3000",
+         "--set", "train.method=single_reward", "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "\x1b[" not in proc.stdout  # no live bar, no ANSI codes
+    printed = [line for line in proc.stdout.splitlines() if line.startswith("eval: ")]
+    logged = [
+        line.split(" ", 2)[2]
+        for line in (out / "log.txt").read_text().splitlines()
+        if " eval: " in line
+    ]
+    with open(out / "metrics.csv") as fh:
+        evaluations = [r for r in csv.DictReader(fh) if r["metric"]]
+    assert printed == logged and len(printed) == len(evaluations) > 1
+    assert printed[0].startswith("eval: iteration 0, env steps 152 (random 152; + ")
+    heldout = [float(r["reward/heldout"]) for r in evaluations if r.get("reward/heldout")]
+    warnings = [line for line in proc.stdout.splitlines() if "reward fit does worse" in line]
+    assert len(warnings) == (1 if max(heldout) > 1 else 0)
+    if warnings:
+        assert "outer.replay_capacity" in warnings[0] and "reward.fit_loss: rrd" in warnings[0]

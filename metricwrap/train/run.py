@@ -22,6 +22,7 @@ from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
 from .loop import Trainer
+from .report import RunReport
 from .rundir import MetricsLog, RunDir
 from .software import describe, software
 
@@ -140,6 +141,7 @@ def _last_checkpoint(rd: RunDir) -> str:
 
 
 def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, show: bool) -> None:
+    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -159,7 +161,10 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
         TextColumn("ETA"),
         TimeRemainingColumn(),
     ]
-    with Progress(*columns_, disable=not show, transient=False) as bar:
+    console = Console()
+    report = RunReport(rd, console, show)  # not a terminal: one line per evaluation, no bar
+    live = show and not report.plain
+    with Progress(*columns_, console=console, disable=not live, transient=False) as bar:
         task = bar.add_task(
             f"{spec.name or 'run'} {spec.train.method}",
             total=total,
@@ -170,10 +175,8 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
         if trainer.iteration == 0:
             trainer.start()
             for line in estimate(trainer.plan, trainer.method.episode_length()).lines():
-                rd.log(line)
-                if show:
-                    bar.console.print(line, highlight=False, markup=False)
-            _evaluate_and_log(trainer, schedule, log, tb, {}, 0.0, final=False)
+                report.say(line)
+            _evaluate_and_log(trainer, schedule, log, tb, {}, 0.0, False, report)
             trainer.next_eval = schedule.every
             _save(trainer, rd)
         while trainer.counter.method < total:
@@ -183,8 +186,9 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
             fps = (trainer.counter.total - steps0) / max(dt, 1e-9)
             trainer.wall += dt
             done = trainer.counter.method >= total
+            report.iteration(stats)
             if trainer.counter.method >= trainer.next_eval or done:
-                _evaluate_and_log(trainer, schedule, log, tb, stats, fps, final=done)
+                _evaluate_and_log(trainer, schedule, log, tb, stats, fps, done, report)
                 while trainer.next_eval <= trainer.counter.method:
                     trainer.next_eval += schedule.every
             else:
@@ -207,6 +211,7 @@ def _evaluate_and_log(
     stats: dict,
     fps: float,
     final: bool,
+    report: RunReport,
 ) -> None:
     """An evaluation on as many sets as the schedule gives (none: the row without a metric)."""
     c = trainer.counter
@@ -220,6 +225,7 @@ def _evaluate_and_log(
     _log_row(
         trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True
     )
+    report.evaluation(trainer)
 
 
 def _log_row(

@@ -1,0 +1,75 @@
+"""What a user sees during a run: one line in ``log.txt`` per evaluation (iteration, env steps
+by phase, metric ± s.e., the reward fit's held-out error), the same line on the console when
+it is not a terminal (a live bar is unreadable in a log file or a CI job), and a warning with
+what to change when the reward fit does worse on new episodes than predicting their mean.
+
+``reward/heldout`` is the fit's error on sets of episodes no gradient step has seen, in units
+of the spread of the sets' true scores: 1 is no better than predicting every set's mean score.
+
+Example:
+    >>> import io
+    >>> from rich.console import Console
+    >>> class Dir:
+    ...     def log(self, line): print("log:", line)
+    >>> report = RunReport(Dir(), Console(file=io.StringIO()), show=True)
+    >>> report.plain, heldout_warning(3.2)[:46]
+    (True, 'the reward fit does worse on new episodes than')
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..data.runner import METHOD_PHASES
+
+
+def heldout_warning(heldout: float) -> str:
+    """The warning for a held-out error above 1, naming what to change."""
+    return (
+        f"the reward fit does worse on new episodes than predicting their mean "
+        f"(reward/heldout {heldout:.3g} > 1): r_ψ's returns do not carry the metric yet — more "
+        "episodes per fit (outer.replay_capacity, outer.new_trajectories), fewer reward.updates "
+        "or a smaller reward.hidden_sizes against overfitting, reward.fit_loss: rrd, or "
+        "reward.decompose: auto where ν's components are sums of per-step terms"
+    )
+
+
+class RunReport:
+    """The run's lines to ``log.txt`` (``rd.log``) and, with ``show``, to ``console``."""
+
+    def __init__(self, rd: Any, console: Any, show: bool):
+        self.rd, self.console, self.show = rd, console, show
+        #: one plain line per evaluation instead of the live bar (the console is no terminal)
+        self.plain = show and not console.is_terminal
+        self.heldout = math.nan  # the latest fit's held-out error
+        self.warned = False
+
+    def say(self, line: str) -> None:
+        self.rd.log(line)
+        if self.show:
+            self.console.print(line, highlight=False, markup=False, soft_wrap=True)
+
+    def iteration(self, stats: dict[str, Any]) -> None:
+        """Take in one iteration's stats (the reward fit's held-out error, if it fitted)."""
+        heldout = stats.get("reward/heldout")
+        if heldout is not None and math.isfinite(heldout):
+            self.heldout = float(heldout)
+
+    def evaluation(self, trainer: Any) -> None:
+        """The evaluation line, and the fit warning the first time the fit is off."""
+        c, ev = trainer.counter, trainer.last_eval
+        phases = ", ".join(f"{p} {c[p]:,}" for p in METHOD_PHASES if c[p])
+        line = (
+            f"eval: iteration {trainer.iteration}, env steps {c.method:,} ({phases or 'none'}; "
+            f"+ {c['eval']:,} evaluation), metric {ev.get('metric', math.nan):.6g} ± "
+            f"{ev.get('metric_se', math.nan):.3g}"
+        )
+        if math.isfinite(self.heldout):
+            line += f", reward fit held-out {self.heldout:.3g}"
+        self.rd.log(line)
+        if self.plain:
+            self.console.print(line, highlight=False, markup=False, soft_wrap=True)
+        if self.heldout > 1 and not self.warned:
+            self.warned = True
+            self.say(f"warning: {heldout_warning(self.heldout)}")
