@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from .data.collection import RandomPolicy, collect_episodes
 from .data.runner import EnvRunner, StepCounter
@@ -24,6 +25,9 @@ from .metrics.metric import ComponentError
 from .plan import Plan
 from .reward.exact import decompositions, fixed_length
 from .spec import Spec
+
+#: ν's scale beyond which check warns
+SCALE_MOST = 1e6
 
 
 @dataclass
@@ -96,13 +100,13 @@ def run_check(plan: Plan, episodes: int = 3, seed: int | None = None) -> CheckRe
 
 
 def describe_reward(
-    plan: Plan, lengths: Sequence[int] = (), nu_means: Sequence[float] | None = None
+    plan: Plan, lengths: Sequence[int] = (), nus: np.ndarray | None = None
 ) -> list[str]:
     """What ``metricwrap check`` prints about ``reward.decompose``: per ν component, its exact
     per-step reward or why it has none; the discount mismatches; ``lengths``, the episode
     lengths check saw, against a mean's fixed L; the fitted polynomial ρ̂ beside exact
-    components; and, from ``nu_means`` (ν's mean over those
-    episodes), exact components whose per-step rewards differ by more than 100× in scale.
+    components; and, from ``nus`` (ν of those episodes, ``(episodes, D)``), exact components
+    whose per-step rewards differ by more than 100× in scale.
 
     Example:
         >>> from metricwrap.loader import load_plan
@@ -130,15 +134,9 @@ def describe_reward(
     if applied:
         out += [f"  note: {n}" for n in exact.notes()]
         if exact.learns and spec.reward.aggregator.family == "polynomial":
-            out.append(
-                "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's "
-                "returns, so ∇ρ̂ on the exact components is fitted, not ρ's: where they move "
-                "together over episodes (time and distance of a drive) the fit cannot split "
-                "their weights; reward.aggregator.family: known_form keeps the declared ρ "
-                "(specs/driving_hybrid.yaml)"
-            )
-        if nu_means is not None and lengths:
-            out += _scale_warning(metric.names, parts, nu_means, float(np.mean(lengths)))
+            out.append(_polynomial_note(metric, nus))
+        if nus is not None and lengths:
+            out += _scale_warning(metric.names, parts, nus.mean(0), float(np.mean(lengths)))
         means = [n for n, d in zip(metric.names, parts) if d.decomposes and d.per_length]
         odd = sorted({n for n in lengths if n != length})
         if means and odd:
@@ -148,6 +146,90 @@ def describe_reward(
                 "reward.decompose: learned)"
             )
     out += _diversity_note(plan)
+    return out
+
+
+def _polynomial_note(metric: Metric, nus: np.ndarray | None) -> str:
+    """Beside exact components a fitted polynomial ρ̂ fits ∇ρ̂ too; the declared ρ is advised
+    instead only where it has been tried: finite, with a finite gradient, at every episode's ν
+    that check played (the known form starts there)."""
+    note = (
+        "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's returns, so "
+        "∇ρ̂ on the exact components is fitted, not ρ's: where they move together over "
+        "episodes (time and distance of a drive) the fit cannot split their weights; "
+    )
+    if nus is not None and declared_rho_holds(metric, nus):
+        return note + "reward.aggregator.family: known_form keeps the declared ρ"
+    if nus is None:
+        return note + "known_form (the declared ρ) is advised only once check has tried it"
+    return note + (
+        "reward.aggregator.family: known_form would keep the declared ρ, but ρ or its gradient "
+        "is not finite at some of these episodes' ν (a root or a log at 0): keep polynomial"
+    )
+
+
+def declared_rho_holds(metric: Metric, nus: np.ndarray) -> bool:
+    """Are ρ and ∇ρ finite at every row of ``nus`` ``(episodes, D)``, each read as a set's
+    mean ν?
+
+    Example:
+        >>> from metricwrap.loader import load_plan_text
+        >>> text = ("env: {id: CartPole-v1}\\nmetric: {components: {a: 'sum(reward)', "
+        ...         "b: 'length()'}, aggregator: 'sqrt(max(a - 30, 0)) + b'}")
+        >>> m = load_plan_text(text).metric
+        >>> declared_rho_holds(m, np.array([[40.0, 40.0]]))
+        True
+        >>> declared_rho_holds(m, np.array([[20.0, 20.0]]))  # sqrt(max(·, 0))' at 0: infinite
+        False
+    """
+    x = torch.tensor(np.asarray(nus, dtype=np.float64), requires_grad=True)
+    value = metric.rho_torch(x)
+    (grad,) = torch.autograd.grad(value.sum(), x)
+    return bool(torch.isfinite(value).all() and torch.isfinite(grad).all())
+
+
+def metric_warnings(metric: Metric, nus: np.ndarray) -> list[str]:
+    """What check warns of in ν and ρ on its random episodes ``(episodes, D)``: a ρ that is the
+    same on every episode (nothing to learn from), a ν component of scale beyond 1e6, and
+    components whose scales differ more than 100×; each with the field to change.
+
+    Example:
+        >>> from metricwrap.loader import load_plan_text
+        >>> text = ("env: {id: CartPole-v1}\\nmetric: {components: {goal: 'max(obs[0] > 5)', "
+        ...         "steps: 'length()'}, aggregator: 'goal'}")
+        >>> m = load_plan_text(text).metric
+        >>> [w[:48] for w in metric_warnings(m, np.array([[0.0, 20.0], [0.0, 9.0]]))]
+        ['ρ is 0 on every one of the 2 random episodes: no']
+    """
+    out = []
+    nus = np.asarray(nus, dtype=np.float64)
+    per_episode = metric.rho(nus)
+    if len(nus) > 1 and np.isfinite(per_episode).all() and np.ptp(per_episode) == 0:
+        out.append(
+            f"ρ is {per_episode[0]:.6g} on every one of the {len(nus)} random episodes: nothing "
+            "tells a better policy from a worse one yet (a success indicator or a threshold "
+            "never reached) — add a graded component to metric.components (e.g. the distance "
+            "to the goal) and weigh it in metric.aggregator, or play more episodes "
+            "(check --episodes)"
+        )
+    scale = np.abs(nus).max(axis=0)
+    for name, v in zip(metric.names, scale):
+        if v > SCALE_MOST:
+            out.append(
+                f"ν component {name} reaches {v:.3g} on random episodes: the reward fit and ρ̂ "
+                f"lose precision beyond ~{SCALE_MOST:.0e} — scale it in its metric.components "
+                "expression (divide by a constant, and multiply back in metric.aggregator), or "
+                "lower the parameter that sets it (metric.params)"
+            )
+    typical = {n: float(np.abs(nus[:, i]).mean()) for i, n in enumerate(metric.names)}
+    sized = {n: v for n, v in typical.items() if v > 0}
+    if len(sized) > 1 and max(sized.values()) > 100 * min(sized.values()):
+        sizes = ", ".join(f"{n} ~{v:.3g}" for n, v in sized.items())
+        out.append(
+            f"ν's components differ more than 100× in scale ({sizes}): r_ψ and ρ̂ fit them "
+            "with one loss, so the small ones come out as noise — multiply components by "
+            "constants in metric.components and divide them out in metric.aggregator"
+        )
     return out
 
 

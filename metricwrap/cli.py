@@ -75,15 +75,16 @@ def check(
     console.print(table)
     console.print(f"ρ(mean ν) = {report.rho:.6g}", highlight=False)
     from .budget import estimate
-    from .check import describe_reward
+    from .check import describe_reward, metric_warnings
 
+    for line in metric_warnings(m, report.nus):
+        console.print(f"warning: {line}", highlight=False, markup=False)
     console.rule("[bold]reward")
     lengths = [t.length for t in report.trajectories]
-    for line in describe_reward(loaded, lengths, report.nus.mean(0)):
+    for line in describe_reward(loaded, lengths, report.nus):
         console.print(line, highlight=False, markup=False)
 
     console.rule("[bold]budget")
-    lengths = [t.length for t in report.trajectories]
     for line in estimate(loaded, sum(lengths) / len(lengths)).lines():
         console.print(line, highlight=False, markup=False)
 

@@ -260,10 +260,24 @@ def test_describe_names_each_component():
         "  note: ρ̂ is a polynomial fitted over the exact components' ν and r_ψ's returns, so "
         "∇ρ̂ on the exact components is fitted, not ρ's: where they move together over "
         "episodes (time and distance of a drive) the fit cannot split their weights; "
-        "reward.aggregator.family: known_form keeps the declared ρ (specs/driving_hybrid.yaml)",
+        "known_form (the declared ρ) is advised only once check has tried it",
         "  warning: upright divide by L = 20, but episodes here lasted 17 steps: a run stops at "
         "such an episode (set reward.decompose: learned)",
     ]
+
+
+def test_describe_advises_the_declared_rho_only_where_it_was_tried():
+    # ρ = ret / 100 + upright + peak is finite with a finite gradient everywhere: advised
+    plan = load_plan_text(TWO)
+    (note,) = [x for x in describe(plan, [20], np.array([[-5.0, 0.5, 1.0]])) if "polynomial" in x]
+    assert note.endswith("reward.aggregator.family: known_form keeps the declared ρ")
+    # sqrt(max(peak, 0)): its gradient at peak ≤ 0 is not finite — not advised
+    rooted = load_plan_text(TWO.replace("+ peak", "+ sqrt(max(peak, 0))"))
+    (note,) = [
+        x for x in describe(rooted, [20], np.array([[-5.0, 0.5, -1.0]])) if "polynomial" in x
+    ]
+    assert "ρ or its gradient is not finite at some of these episodes' ν" in note
+    assert note.endswith("keep polynomial")
 
 
 def test_describe_says_nothing_of_a_polynomial_under_the_declared_rho():
@@ -277,10 +291,11 @@ def test_describe_warns_where_exact_rewards_differ_a_hundredfold_in_scale():
     """Per-step scale ≈ |mean ν| / mean length: ret −1200 over 20 steps is 60 a step, upright
     0.5 is 0.025 (2400×); the learned `peak` does not count. 0.6 against 0.025 (24×) is fine."""
     plan = load_plan_text(TWO)
-    lines = describe(plan, [20, 20], [-1200.0, 0.5, 3.0])
+    lines = describe(plan, [20, 20], np.array([[-1200.0, 0.5, 3.0]]))
     (warning,) = [line for line in lines if "100×" in line]
     assert "(ret ~60, upright ~0.025 per step)" in warning
-    assert not [line for line in describe(plan, [20, 20], [-12.0, 0.5, 3.0]) if "100×" in line]
+    small = np.array([[-12.0, 0.5, 3.0]])
+    assert not [line for line in describe(plan, [20, 20], small) if "100×" in line]
     assert not [line for line in describe(plan, [20, 20]) if "100×" in line]  # no ν: no check
 
 

@@ -1,0 +1,55 @@
+"""What check warns of in ν and ρ on its random episodes, each warning naming the field."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from metricwrap.check import metric_warnings
+from metricwrap.loader import load_plan_text
+
+ROOT = Path(__file__).resolve().parents[1]
+TWO = """\
+env: {id: CartPole-v1}
+metric:
+  components: {goal: "max(obs[0] > 5)", steps: "length()"}
+  aggregator: "goal + steps / 1000"
+"""
+
+
+def metric(aggregator="goal + steps / 1000"):
+    return load_plan_text(TWO.replace("goal + steps / 1000", aggregator)).metric
+
+
+def test_a_rho_the_same_on_every_episode():
+    nus = np.array([[0.0, 20.0], [0.0, 9.0], [0.0, 31.0]])
+    (warning,) = metric_warnings(metric("goal"), nus)
+    assert warning.startswith("ρ is 0 on every one of the 3 random episodes")
+    assert "metric.components" in warning and "metric.aggregator" in warning
+    assert metric_warnings(metric(), nus) == []  # steps / 1000 tells them apart
+
+
+def test_a_scale_beyond_a_million_and_components_a_hundredfold_apart():
+    nus = np.array([[1.0, 3e6], [0.0, 2e6]])
+    scale, apart = metric_warnings(metric(), nus)
+    assert scale.startswith("ν component steps reaches 3e+06 on random episodes")
+    assert "metric.components" in scale and "metric.params" in scale
+    assert apart.startswith("ν's components differ more than 100× in scale (goal ~0.5, steps")
+    assert "steps ~2.5e+06)" in apart
+    assert metric_warnings(metric(), np.array([[1.0, 20.0], [0.5, 30.0]])) == []  # 50×
+
+
+def test_check_prints_them(tmp_path):
+    spec = tmp_path / "flat.yaml"
+    spec.write_text(TWO.replace("goal + steps / 1000", "goal"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", "check", str(spec), "--episodes", "2"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        env={**os.environ, "COLUMNS": "300"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: ρ is 0 on every one of the 2 random episodes" in proc.stdout
