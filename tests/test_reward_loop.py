@@ -61,12 +61,19 @@ def test_observe_can_wait_for_a_refit_point():
 
 
 def test_j_hat_is_the_mean_smoothed_return_of_the_latest_episodes():
-    rl = loop()
-    rl.add([episode(2, 1), episode(3, 0), episode(1, 1)])
+    from metricwrap.reward.refit import RewardRefit
+
+    space = gym.make("CartPole-v1")
+    refit = RewardRefit(
+        load_plan_text(SPEC).reward, space.observation_space, space.action_space, window=2
+    )
+    refit.add([episode(2, 1), episode(3, 0), episode(1, 1)])
+    refit.observe()
+    rl = refit.loop
     idx = [1, 2]  # the 2 most recent
     rows = [rl.learner.rewards(rl.buffer.obs[i], rl.buffer.action[i])[:, 0] for i in idx]
-    by_hand = [sum(0.99**t * float(r) for t, r in enumerate(rs)) for rs in rows]
-    assert rl.j_hat(2).tolist() == pytest.approx([np.mean(by_hand)], rel=1e-6)
+    by_hand = [sum(0.99**t * float(r) for t, r in enumerate(rs)) for rs in rows]  # the agent γ
+    assert refit.j_hat().tolist() == pytest.approx([np.mean(by_hand)], rel=1e-6)
 
 
 def test_episode_returns_and_returns_j_hat_by_hand():

@@ -82,3 +82,49 @@ def test_documented_examples_run(script, args, tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert "metric" in done.stdout
+
+
+CALLBACK_SPEC = """
+env: {id: CartPole-v1}
+metric:
+  components: {ret: "sum(reward)", tilt: "max(abs(obs[2]))"}
+  aggregator: "ret - 10 * tilt"
+  set_size: 2
+reward: {updates: 2}
+outer: {batch_sets: 2, extra_sets: 1, replay_capacity: 16}
+"""
+
+
+def test_the_callback_logs_the_true_metric_and_the_refit_statistics(tmp_path):
+    pytest.importorskip("stable_baselines3", reason="needs stable-baselines3 (the test extra)")
+    import csv
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+
+    from metricwrap.sb3 import MetricCallback
+
+    env = wrap(gym.make("CartPole-v1"), load_spec_text(CALLBACK_SPEC, "cb.yaml"), refit_every=2)
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(256, callback=MetricCallback())
+    with open(tmp_path / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    keys = set(rows[-1])
+    assert {"metric/rho", "metric/nu/ret", "metric/nu/tilt", "metric/refits"} <= keys
+    assert {"reward/fit", "reward/heldout"} <= keys  # the fit's own statistics, as it names them
+    last = rows[-1]
+    assert float(last["metric/refits"]) == env.online.refits >= 1
+    n = env.online.window  # the running ρ is the wrapper's over its n_η·k latest episodes
+    assert float(last["metric/rho"]) == pytest.approx(
+        env.online.metric.score(env.online.recent_nus(n)), rel=1e-6
+    )
+
+
+def test_import_metricwrap_imports_no_sb3():
+    import subprocess
+    import sys
+
+    code = "import metricwrap, sys; print('stable_baselines3' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.strip() == "False", done.stderr

@@ -239,3 +239,76 @@ def test_mo_gymnasium_env_checks_and_trains_from_the_cli(tmp_path):
     proc = run_cli(["train", "spec.yaml", "--out", "run"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert evaluated(tmp_path / "run", "nu/time") == [-20.0] * 3  # at steps 0, 128, 256
+
+
+# ---- MO-Gymnasium envs wrapped directly: metricwrap.wrap(mo_gym.make(...), spec) ---------------
+
+DST_SPEC = """\
+env: {id: deep-sea-treasure-v0}   # not made by the wrappers: the env is the one wrapped
+metric:
+  components: {treasure: "sum(reward[0])", time: "sum(reward[1])"}
+  aggregator: "treasure + time"
+  set_size: 2
+outer: {batch_sets: 2, extra_sets: 1}
+reward: {updates: 2}
+"""
+# deep-sea-treasure: the submarine starts at (0, 0); "down" (action 1) from there finds the
+# 0.7 treasure at once (an episode of one step, ν = (0.7, −1)); "right, down, down" from the
+# start reaches the 8.2 treasure at (2, 1) in three steps (ν = (8.2, −3))
+TREASURE_07, TREASURE_82 = np.float32(0.7), np.float32(8.2)
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_an_mo_gymnasium_env_is_wrapped_directly_one_step_episodes_included(vector):
+    mo_gym = pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    import warnings
+
+    from metricwrap import wrap
+    from metricwrap.loader import load_spec_text
+
+    spec = load_spec_text(DST_SPEC, "dst.yaml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the env's own Box precision notice
+        env = wrap(mo_gym.make("deep-sea-treasure-v0"), spec, vector=vector, refit_every=1)
+        ends = []
+        for actions in ([1], [3, 1, 1], [1]):
+            env.reset(seed=0)
+            for a in actions:
+                _, r, terminated, _, info = env.step(a)
+            assert terminated and info["env_reward"].shape == (2,)  # the env's own vector
+            ends.append(info["metric"])
+    assert env.online.dim == 2 and (not vector or env.reward_space.shape == (2,))
+    np.testing.assert_array_equal(
+        env.online.buffer.nus, [[TREASURE_07, -1.0], [TREASURE_82, -3.0], [TREASURE_07, -1.0]]
+    )
+    assert ends[0]["nu"] == {"treasure": TREASURE_07, "time": -1.0}
+    assert ends[1]["rho"] == pytest.approx((TREASURE_07 + TREASURE_82) / 2 - 2.0)
+    assert env.online.refits == 2  # at the 2nd and 3rd episode ends (n_η = 2 in 𝔅)
+
+
+def test_an_mo_gymnasium_vector_env_is_wrapped_directly():
+    mo_gym = pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    import warnings
+
+    from metricwrap import wrap
+    from metricwrap.loader import load_spec_text
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        envs = mo_gym.wrappers.vector.MOSyncVectorEnv(
+            [lambda: mo_gym.make("deep-sea-treasure-v0") for _ in range(2)]
+        )
+        env = wrap(envs, load_spec_text(DST_SPEC, "dst.yaml"), vector=True, refit_every=100)
+        env.reset(seed=0)
+        infos = [env.step(np.array(a))[-1] for a in ([1, 3], [0, 1], [1, 1])]
+    # sub-env 0 ends on its first step, fakes its reset at the 2nd (NEXT_STEP), ends again at
+    # the 3rd; sub-env 1 ends at the 3rd step (right, down, down)
+    assert [i.get("_metric", np.zeros(2, bool)).tolist() for i in infos] == [
+        [True, False],
+        [False, False],
+        [True, True],
+    ]
+    np.testing.assert_array_equal(infos[2]["metric"]["nu"]["treasure"], [TREASURE_07, TREASURE_82])
+    np.testing.assert_array_equal(infos[2]["metric"]["nu"]["time"], [-1.0, -3.0])
+    np.testing.assert_array_equal(infos[0]["env_reward"], [[TREASURE_07, -1.0], [0.0, -1.0]])
+    assert env.reward_space.shape == (2, 2) and infos[0]["vector_reward"].shape == (2, 2)

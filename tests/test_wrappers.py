@@ -20,7 +20,7 @@ metric:
   components: {total: "sum(reward)", tagged: "sum(info.tag)"}
   aggregator: "total + tagged"
   set_size: 2
-reward: {hidden_sizes: [], updates: 2, target_mix: 0.5}
+reward: {hidden_sizes: [], updates: 2, target_mix: 0.5, decompose: learned}
 outer: {batch_sets: 2, extra_sets: 1, replay_capacity: 8}
 agent: {params: {gamma: 0.5}}
 """
@@ -256,14 +256,16 @@ def test_gamma_comes_from_the_agent_params():
     assert wrap(Line(), spec(**{"agent.params": {}})).online.gamma == 0.99
 
 
-def test_env_checkers_pass_on_the_wrapped_env():
+@pytest.mark.parametrize("path", [None, "specs/pendulum_upright.yaml"])  # learned; mixed
+def test_env_checkers_pass_on_the_wrapped_env(path):
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
+    given = spec() if path is None else path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # Pendulum's asymmetric action box; wrapped-env notices
-        gym_check(wrap(gym.make("Pendulum-v1"), spec()))
-        sb3_check(wrap(gym.make("Pendulum-v1"), spec()))
+        gym_check(wrap(gym.make("Pendulum-v1"), given))
+        sb3_check(wrap(gym.make("Pendulum-v1"), given))
 
 
 def test_wrap_is_public_and_checks_its_arguments(tmp_path):
@@ -460,7 +462,7 @@ def test_process_refits_equal_sync_refits_and_close_stops_the_child():
     np.testing.assert_array_equal(a.online.j_hat, b.online.j_hat)
     assert a.online.last_fit == b.online.last_fit
     assert_same_state(a.state_dict(), b.state_dict())  # the parent's mirror of the child
-    worker = b.online._worker
+    worker = b.online.server
     b.close()
     assert not worker.alive and worker.process.exitcode == 0
     with pytest.raises(metricwrap.RunError, match=r"process was stopped \(the env was closed\)"):
@@ -479,7 +481,7 @@ def test_process_refit_switches_the_reward_as_one_object_at_an_episode_end():
     out = iter(steps(env, [0.5] * 7))
     for _ in range(5):
         next(out)
-    assert online._worker.pending and online._worker._conn.poll(60)  # the fit is back ...
+    assert online.server.pending and online.server._conn.poll(60)  # the fit is back ...
     _, r, info = next(out)  # ... but mid-episode the step keeps the old reward, whole
     assert online.refits == 0 and online.episodes == 2
     np.testing.assert_array_equal(online.vector_rewards(*probe), old[0])
@@ -501,9 +503,147 @@ def test_a_killed_reward_fit_process_raises_a_clear_error():
     import signal
 
     env = wrap(Line(), spec(), refit_every=2, refit="process")
-    process = env.online._worker.process
+    process = env.online.server.process
     os.kill(process.pid, signal.SIGKILL)
     process.join(30)
     with pytest.raises(metricwrap.RunError, match=r"stopped unexpectedly \(exit code -9\)"):
         play(env, [0.5] * 2)  # the first episode end looks for the child
     env.close()  # nothing left to stop: no error
+
+
+# ---- every ν component reaches the user: exact terms beside r_ψ (D′ = D) ----------------------
+
+EXACT = SPEC.replace("decompose: learned", "decompose: auto").replace(
+    'aggregator: "total + tagged"', 'aggregator: "total * tagged / 100"'
+)  # both components decompose: r_t = (env reward, info.tag), ρ̂ = ρ, nothing learned
+MIXED = (
+    SPEC.replace("decompose: learned", "decompose: auto")
+    .replace('tagged: "sum(info.tag)"', 'peak: "max(info.tag)"')
+    .replace('"total + tagged"', '"total + peak"')
+)  # total exact, peak (a max) learned by r_ψ
+
+
+def known_learned(online):
+    """r_ψ(s, a) = 0.5·(W1[0]·[s, a] + B1[0]) + 0.5·(W2[0]·[s, a] + B2[0]): one learned output."""
+    set_linear(online.learner.net, W1[:1], B1[:1])
+    set_linear(online.learner.target, W2[:1], B2[:1])
+    online.refresh()
+
+
+def test_the_readme_pendulum_example_returns_both_components():
+    env = wrap(gym.make("Pendulum-v1"), "specs/pendulum_upright.yaml", vector=True)
+    assert env.reward_space.shape == (2,)
+    assert env.online.exact.index == [0] and env.online.learner.dim == 1  # upright exact
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        action = env.action_space.sample()
+        prev = obs
+        obs, r, _, _, info = env.step(action)
+        # upright = mean(obs[0] > 0.9) over Pendulum's 200 steps: r_t = (cos θ_t > 0.9) / 200
+        assert r[0] == np.float32((prev[0] > 0.9) / 200)
+        learned = env.online.vector_rewards(prev[None], action[None])[0, 0]
+        assert r[1] == pytest.approx(learned, rel=1e-5)  # frugal (a constant term) from r_ψ
+    scalar = wrap(gym.make("Pendulum-v1"), "specs/pendulum_upright.yaml")
+    assert scalar.online.dim == 2 and scalar.online.weights.tolist() == [0.5, 0.5]
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_an_all_exact_spec_gives_the_exact_terms_and_the_chain_rule_of_rho(vector):
+    env = wrap(Line(), load_spec_text(EXACT, "exact.yaml"), vector=vector, refit_every=2)
+    online = env.online
+    assert online.learner is None and online.dim == 2
+    got = play(env, [0.5] * 6)  # episodes of 2 and 3 steps, then one step of the third
+    for k, (prev, r, info) in enumerate(got):
+        exact = [10.0 * prev[0] + 0.5, prev[0] + 1 + 100]  # (env reward, info.tag after the step)
+        np.testing.assert_array_equal(info["vector_reward"], np.float32(exact))
+        w = [0.5, 0.5] if k < 5 else [254.5 / 100, 21.25 / 100]  # refitted at the 5th step
+        scalar = np.float32(exact) @ np.float32(w)
+        if vector:
+            np.testing.assert_array_equal(r, info["vector_reward"])
+        else:
+            assert r == pytest.approx(float(scalar), rel=1e-6)
+    # ν0 = (0.5 + 10.5, 101 + 102), ν1 = (0.5 + 10.5 + 20.5, 101 + 102 + 103); ρ = total·tagged/100
+    # w = ∇ρ(mean ν) = (mean tagged, mean total) / 100 with mean ν = (21.25, 254.5)
+    np.testing.assert_allclose(online.j_hat, [21.25, 254.5])
+    np.testing.assert_allclose(online.weights, [2.545, 0.2125], rtol=1e-6)
+    assert online.refits == 1 and online.last_fit is None
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_a_mixed_spec_puts_the_exact_and_learned_components_in_nus_order(vector):
+    env = wrap(Line(), load_spec_text(MIXED, "mixed.yaml"), vector=vector, refit_every=100)
+    known_learned(env.online)
+    assert env.online.exact.index == [0] and env.online.learner.dim == 1
+    if vector:
+        assert env.reward_space.shape == (2,)
+    for prev, r, info in play(env, [0.5, -0.25, 1.0, 0.0]):
+        act = info["env_reward"] - 10.0 * prev[0]
+        learned = expected_vector(prev, [act])[0]
+        expected = np.float32([info["env_reward"], learned])
+        np.testing.assert_allclose(info["vector_reward"], expected, rtol=1e-6)
+        if vector:
+            np.testing.assert_array_equal(r, info["vector_reward"])
+        else:
+            assert r == pytest.approx(0.5 * expected[0] + 0.5 * expected[1], rel=1e-6)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("vector", [False, True])
+def test_the_vector_wrapper_gives_every_component_under_both_autoreset_modes(mode, vector):
+    text = MIXED.replace('total: "sum(reward)", peak: "max(info.tag)"',
+                         'total: "max(reward)", peak: "sum(info.tag)"')  # fmt: skip
+    envs = gym.vector.SyncVectorEnv([lambda: Line(0, 2), lambda: Line(1, 2)], autoreset_mode=mode)
+    env = wrap(envs, load_spec_text(text, "mixed.yaml"), vector=vector, refit_every=100)
+    known_learned(env.online)
+    assert env.online.exact.index == [1]  # peak = Σ info.tag exact, total (a max) learned
+    if vector:
+        assert env.single_reward_space.shape == (2,) and env.reward_space.shape == (2, 2)
+    obs, _ = env.reset(seed=0)
+    for _ in range(12):
+        act = 0.1 * obs[:, :1] - 0.02 * obs[:, 1:]
+        prev = obs
+        obs, r, term, trunc, info = env.step(act)
+        valid = info["_vector_reward"]
+        for i in np.flatnonzero(valid):
+            # info.tag = t + 100 after the step (SAME_STEP: from final_info at an episode end)
+            expected = [expected_vector(prev[i], act[i])[0], prev[i][0] + 1 + 100]
+            np.testing.assert_allclose(info["vector_reward"][i], expected, rtol=1e-6)
+            scalar = r[i] if not vector else r[i] @ env.online.weights
+            assert scalar == pytest.approx(0.5 * expected[0] + 0.5 * expected[1], rel=1e-6)
+        assert (info["vector_reward"][~valid] == 0).all()
+    assert env.online.episodes >= 5
+
+
+# ---- the true metric in the info of an episode's last step ------------------------------------
+
+
+def test_each_episode_end_carries_its_nu_by_name_and_the_running_rho():
+    env = wrap(Line(), load_spec_text(EXACT, "exact.yaml"), refit_every=2)
+    ends = [info["metric"] for _, _, info in play(env, [0.5] * 7) if "metric" in info]
+    assert [e["nu"] for e in ends] == [
+        {"total": 11.0, "tagged": 203.0},
+        {"total": 31.5, "tagged": 306.0},
+        {"total": 11.0, "tagged": 203.0},
+    ]
+    # ρ(mean ν) over the n_η·k = 4 latest episodes: ρ = total · tagged / 100
+    assert ends[0]["rho"] == pytest.approx(11.0 * 203 / 100)
+    assert ends[1]["rho"] == pytest.approx(21.25 * 254.5 / 100)
+    assert ends[2]["rho"] == pytest.approx((53.5 / 3) * (712 / 3) / 100)
+    assert [e["refits"] for e in ends] == [0, 1, 1] and ends[1]["fit"] == {}
+    learned = wrap(Line(), spec(), refit_every=2)
+    ends = [info["metric"] for _, _, info in play(learned, [0.5] * 5) if "metric" in info]
+    assert ends[0]["fit"] == {} and set(ends[1]["fit"]) >= {"reward/fit", "reward/loss"}
+
+
+def test_the_vector_wrapper_reports_finished_episodes_masked_per_sub_env():
+    envs = gym.vector.SyncVectorEnv([lambda: Line(0, 2), lambda: Line(1, 2)])
+    env = wrap(envs, load_spec_text(EXACT, "exact.yaml"), refit_every=100)
+    env.reset(seed=0)
+    seen = []
+    for _ in range(6):
+        *_, info = env.step(np.full((2, 1), 0.5, np.float32))
+        if "metric" in info:
+            seen.append((info["_metric"].tolist(), info["metric"]["nu"]["total"].tolist()))
+    # sub-env 0 plays 2-step episodes (ends at steps 2, 5), sub-env 1 3-step ones (step 3)
+    assert seen == [([True, False], [11.0, 0.0]), ([False, True], [0.0, 31.5]),
+                    ([True, False], [11.0, 0.0])]  # fmt: skip

@@ -30,7 +30,6 @@ from ..data.collection import attach_nu
 from ..data.replay import TrajectoryBuffer
 from ..data.trajectory import Trajectory
 from ..plan import RewardPlan
-from . import chain_rule
 from .learner import FitStats, RewardLearner
 from .source import ExactReward, HybridReward, LearnedReward, RewardSource
 
@@ -66,7 +65,8 @@ class RewardLoop:
     Example:
         >>> import gymnasium as gym
         >>> from metricwrap.loader import load_plan_text
-        >>> plan = load_plan_text("env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}")
+        >>> plan = load_plan_text("env: {id: CartPole-v1}\\nmetric: {catalog: standard_rl}\\n"
+        ...                       "reward: {decompose: learned}")
         >>> env = gym.make("CartPole-v1")
         >>> loop = RewardLoop(plan.reward, env.observation_space, env.action_space)
         >>> loop.learner.dim, loop.encoder.dim, len(loop.buffer)
@@ -155,22 +155,6 @@ class RewardLoop:
         b = self.buffer if buffer is None else buffer
         count = min(count, len(b))
         return np.array([(b.added - 1 - j) % b.capacity for j in range(count)], dtype=np.int64)
-
-    def j_hat(self, count: int, buffer: TrajectoryBuffer | None = None) -> torch.Tensor:
-        """Ĵ = mean R(η) over the ``count`` most recent trajectories of 𝔅 (or ``buffer``),
-        under the target-smoothed reward the agent sees (:mod:`.chain_rule`)."""
-        b = self.buffer if buffer is None else buffer
-        idx = np.sort(self.recent(count, b))
-        if len(idx) == 0:
-            raise RuntimeError("j_hat() needs finished episodes in the buffer")
-        returns = chain_rule.episode_returns(
-            self.learner.rewards,
-            [b.obs[i] for i in idx],
-            [b.action[i] for i in idx],
-            self.plan.gamma,
-            self.dim,
-        )
-        return chain_rule.returns_j_hat(returns)
 
     def state_dict(self) -> dict:
         learned = {} if self.learner is None else {"reward": self.learner.state_dict()}

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from ..loader import load_spec
+from ..loader import load_plan, resolve
+from ..plan import Plan
 from ..spec import Spec
 from .env import MetricReward
 from .online import OnlineReward
@@ -26,7 +27,7 @@ from .vector import MetricRewardVector
 
 def wrap(
     env: gym.Env | gym.vector.VectorEnv,
-    spec: Spec | str | Path,
+    spec: Spec | Plan | str | Path,
     *,
     vector: bool = False,
     refit_every: int | None = None,
@@ -38,11 +39,13 @@ def wrap(
     Args:
         env: a ``gymnasium.Env`` (gives a :class:`MetricReward`) or a
             ``gymnasium.vector.VectorEnv`` (gives a :class:`MetricRewardVector`).
-        spec: a loaded :class:`~metricwrap.Spec` or the path of a YAML spec. Its ``metric``,
-            ``reward``, ``outer`` and ``agent.params.gamma`` are used; ``env`` is not (the env
-            is the one given).
-        vector: return the ``(D',)`` learned reward vector (MO-Gymnasium style, with
-            ``reward_space``) instead of the scalar w · r.
+        spec: a loaded :class:`~metricwrap.Spec` (or its Plan) or the path of a YAML spec.
+            Its ``metric``, ``reward``, ``outer`` and ``agent.params.gamma`` are used; of
+            ``env`` only ``max_episode_steps`` (the fixed length an exact ``mean`` needs): the
+            env is the one given.
+        vector: return the ``(D,)`` reward vector of every ν component (MO-Gymnasium style,
+            with ``reward_space``; exact terms where ν decomposes, learned elsewhere) instead of
+            the scalar w · r.
         refit_every: k, finished episodes between reward refits (default
             ``spec.outer.new_trajectories``).
         seed: seeds the reward network's initial weights and the sampling of sets.
@@ -58,19 +61,23 @@ def wrap(
                 f"spec: no spec file at {str(spec)!r}; give a loaded Spec "
                 "(metricwrap.load_spec) or the path of a YAML spec"
             )
-        spec = load_spec(spec)
-    elif not isinstance(spec, Spec):
+        plan = load_plan(spec)
+    elif isinstance(spec, Spec):
+        plan = resolve(spec)  # once: the wrapper and its reward take the plan
+    elif isinstance(spec, Plan):
+        plan = spec
+    else:
         raise TypeError(
             f"spec: expected a metricwrap Spec or the path of a YAML spec; got "
             f"{type(spec).__name__}"
         )
     if isinstance(env, gym.vector.VectorEnv):
         return MetricRewardVector(
-            env, spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            env, plan, vector=vector, refit_every=refit_every, seed=seed, refit=refit
         )
     if isinstance(env, gym.Env):
         return MetricReward(
-            env, spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            env, plan, vector=vector, refit_every=refit_every, seed=seed, refit=refit
         )
     raise TypeError(
         f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "

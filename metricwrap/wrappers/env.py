@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 
 from ..data.trajectory import StepRecorder
+from ..envs.vector_reward import VECTOR_REWARD, with_vector_reward
+from ..plan import Plan
 from ..spec import Spec
 from .online import OnlineReward, OnlineState
 
@@ -18,29 +20,37 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
     ``step`` returns, for the action a_t taken in s_t (the observation of the previous
     ``reset``/``step``),
 
-        vector=False:  w · r(s_t, a_t)  as a Python float (SB3's check_env rejects np.float32)
-        vector=True:   r(s_t, a_t)      a ``(D',)`` float32 array; ``reward_space`` is Box (D',)
+        vector=False:  w · r_t  as a Python float (SB3's check_env rejects np.float32)
+        vector=True:   r_t      a ``(D,)`` float32 array; ``reward_space`` is Box (D,)
 
-    with r the target-smoothed learned reward and w = ∇ρ̂(Ĵ) (see :mod:`.online`). Either way
-    ``info["vector_reward"]`` holds r(s_t, a_t) and ``info["env_reward"]`` the env's own reward.
-    Finished episodes train the reward online; ``self.online`` holds that state.
+    with r_t the reward of every ν component in ν's order — its exact per-step term where it
+    decomposes (``reward.decompose: auto``), else the target-smoothed learned r_ψ(s_t, a_t) —
+    and w = ∇ρ̂(Ĵ) (see :mod:`.online`). Either way ``info["vector_reward"]`` holds r_t and
+    ``info["env_reward"]`` the env's own reward (an MO-Gymnasium env's reward vector, which
+    ν reads as ``reward``, ``(T, k)``). At an episode's last step ``info["metric"]`` holds its
+    ν by component name (``"nu"``), the running ρ over the n_η·k latest finished episodes
+    (``"rho"``), the refits done and the last fit's statistics (``"fit"``). Finished episodes
+    train the reward online; ``self.online`` holds that state.
 
     Example:
-        >>> import gymnasium as gym
+        >>> import gymnasium as gym, numpy as np
         >>> from metricwrap.loader import load_spec_text
         >>> spec = load_spec_text("env: {id: Pendulum-v1}\\n"
-        ...     "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}")
-        >>> env = MetricReward(gym.make("Pendulum-v1"), spec)
+        ...     "metric: {components: {ret: 'sum(reward)', top: 'max(obs[0])'},"
+        ...     " aggregator: ret + top}")
+        >>> env = MetricReward(gym.make("Pendulum-v1"), spec, vector=True)
         >>> obs, info = env.reset(seed=0)
         >>> obs, r, terminated, truncated, info = env.step(env.action_space.sample())
-        >>> type(r).__name__, sorted(k for k in info if k.endswith("reward"))
-        ('float', ['env_reward', 'vector_reward'])
+        >>> r.shape, bool(np.isclose(r[0], info["env_reward"]))  # ret exact, top learned
+        ((2,), True)
+        >>> sorted(k for k in info if "reward" in k)
+        ['env_reward', 'vector_reward']
     """
 
     def __init__(
         self,
         env: gym.Env,
-        spec: Spec,
+        spec: Spec | Plan,
         *,
         vector: bool = False,
         refit_every: int | None = None,
@@ -52,10 +62,17 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"env: expected a gymnasium.Env; got {type(env).__name__} (for a "
                 "vector env use MetricRewardVector)"
             )
+        # the Spec, not its Plan, is recorded: gym.make copies these, and a compiled metric
+        # does not survive a copy (a re-made env resolves the spec again)
+        recorded = spec.spec if isinstance(spec, Plan) else spec
         gym.utils.RecordConstructorArgs.__init__(
-            self, spec=spec, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            self, spec=recorded, vector=vector, refit_every=refit_every, seed=seed, refit=refit
         )
-        gym.Wrapper.__init__(self, env)
+        # an MO-Gymnasium env's reward vector goes to info["vector_reward"], where the
+        # recorder takes it (the env's step then returns its sum)
+        inner = with_vector_reward(env)
+        self._env_vector = inner is not env
+        gym.Wrapper.__init__(self, inner)
         self.online = OnlineReward(
             spec,
             env.observation_space,
@@ -87,17 +104,19 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        vec, scalar = self.online.reward_one(obs_t, action)  # numpy, one consistent reward
+        step = (env_reward, terminated, truncated, info)
+        vec, scalar = self.online.reward_one(obs_t, action, step)  # one consistent reward
         obs32 = np.array(obs, dtype=np.float32)  # a copy: the env may reuse its array
         self._obs = obs32 if obs32.ndim == 1 else obs32.reshape(-1)
         finished = self.recorder.add(
             action, obs32, env_reward, terminated, truncated, info, owned=True
         )
-        if finished is not None:
-            self.online.add_episodes([finished])
         out = dict(info)
+        if finished is not None:
+            rho = self.online.add_episodes([finished])
+            out["metric"] = self.online.episode_info(finished.nu, rho)
         out["vector_reward"] = vec
-        out["env_reward"] = env_reward
+        out["env_reward"] = info[VECTOR_REWARD] if self._env_vector else env_reward
         return obs, vec if self.vector else scalar, terminated, truncated, out
 
     def close(self) -> None:

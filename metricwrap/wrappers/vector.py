@@ -21,7 +21,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from ..data.trajectory import EpisodeRecorder, autoreset_mode
+from ..data.trajectory import EpisodeRecorder, Trajectory, autoreset_mode
+from ..envs.vector_reward import VECTOR_REWARD
+from ..plan import Plan
 from ..spec import Spec
 from .online import OnlineReward, OnlineState
 
@@ -29,10 +31,16 @@ from .online import OnlineReward, OnlineState
 class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
     """Replaces a vector env's rewards with the rewards learned from ``spec``'s metric.
 
-    ``step`` returns ``(N,)`` float64 rewards w · r(s_t, a_t) (``vector=False``) or the
-    ``(N, D')`` float32 vectors r(s_t, a_t) (``vector=True``; then ``single_reward_space`` is
-    Box (D',) and ``reward_space`` Box (N, D')). ``info["vector_reward"]`` ``(N, D')`` and
-    ``info["env_reward"]`` ``(N,)`` carry the learned vectors and the env's own rewards.
+    ``step`` returns ``(N,)`` float64 rewards w · r_t (``vector=False``) or the ``(N, D)``
+    float32 vectors r_t (``vector=True``; then ``single_reward_space`` is Box (D,) and
+    ``reward_space`` Box (N, D)): every ν component in ν's order, its exact per-step term where
+    it decomposes, else the learned r_ψ(s_t, a_t) (see :class:`~.env.MetricReward`).
+    ``info["vector_reward"]`` ``(N, D)`` and ``info["env_reward"]`` ``(N,)`` carry them and
+    the env's own rewards. Where sub-envs finish an episode, ``info["metric"]`` holds, as
+    Gymnasium's ``RecordEpisodeStatistics`` does, ``(N,)`` arrays masked by
+    ``info["_metric"]``: each episode's ν by component name (``"nu"``), the running ρ over the
+    n_η·k latest finished episodes (``"rho"``), the refits done and the last fit's statistics
+    (``"fit"``).
 
     Example:
         >>> import gymnasium as gym
@@ -42,14 +50,14 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
         >>> envs = MetricRewardVector(gym.make_vec("Pendulum-v1", num_envs=3), spec, vector=True)
         >>> obs, info = envs.reset(seed=0)
         >>> obs, r, terminated, truncated, info = envs.step(envs.action_space.sample())
-        >>> r.shape, r.dtype.name, info["env_reward"].shape
+        >>> r.shape, r.dtype.name, info["env_reward"].shape  # ret: its exact term, the reward
         ((3, 1), 'float32', (3,))
     """
 
     def __init__(
         self,
         env: VectorEnv,
-        spec: Spec,
+        spec: Spec | Plan,
         *,
         vector: bool = False,
         refit_every: int | None = None,
@@ -76,6 +84,9 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
             self.single_reward_space = gym.spaces.Box(-np.inf, np.inf, (d,), np.float32)
             self.reward_space = gym.spaces.Box(-np.inf, np.inf, (self.num_envs, d), np.float32)
         self.mode = autoreset_mode(env)
+        # MO-Gymnasium's MOSyncVectorEnv returns (N, k) reward vectors and declares the single
+        # env's reward_space: they go to info["vector_reward"], where the recorder takes them
+        self._env_vector = isinstance(getattr(env, "reward_space", None), gym.spaces.Box)
         self.recorder = EpisodeRecorder(self.num_envs, self.online.info_keys, self.mode)
         self._obs: np.ndarray | None = None
         self._was_done = np.zeros(self.num_envs, dtype=bool)
@@ -95,24 +106,67 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
             raise RuntimeError("call reset() before step()")
         obs_t = self._obs
         obs, env_reward, terminated, truncated, info = self.env.step(actions)
-        # r(s_t, a_t) for all N sub-envs in one numpy pass: (N, obs_dim), (N, ...) → (N, D')
-        vec, scalar = self.online.rewards(obs_t, actions)
+        env_own = env_reward
+        if self._env_vector:
+            env_reward, info = self._vector_reward_info(env_reward, terminated, truncated, info)
         valid = np.ones(self.num_envs, dtype=bool)
         if self.mode == AutoresetMode.NEXT_STEP:
             valid = ~self._was_done  # the fake s_T → s_0 transition earns nothing
+        if valid.any():
+            # r_t for all N sub-envs in one numpy pass: (N, obs_dim), (N, ...) → (N, D)
+            step = (env_reward, terminated, truncated, info)
+            vec, scalar = self.online.rewards(obs_t, actions, step)
             vec[~valid] = 0.0
             scalar[~valid] = 0.0
+        else:  # every sub-env resets: not even the exact terms' info fields need be there
+            vec = np.zeros((self.num_envs, self.online.dim), np.float32)
+            scalar = np.zeros(self.num_envs, np.float32)
         self._obs = np.asarray(obs, dtype=np.float32)
         finished = self.recorder.add(actions, self._obs, env_reward, terminated, truncated, info)
         self._was_done = np.logical_or(terminated, truncated)
-        if finished:
-            self.online.add_episodes(finished)
         out = dict(info)
+        if finished:
+            rho = self.online.add_episodes(finished)
+            out["metric"], out["_metric"] = self._episode_info(finished, rho)
         out["vector_reward"], out["_vector_reward"] = vec, valid
-        out["env_reward"] = np.asarray(env_reward)
+        out["env_reward"] = np.asarray(env_own)
         out["_env_reward"] = np.ones(self.num_envs, dtype=bool)
         reward = vec if self.vector else scalar.astype(np.float64)
         return obs, reward, terminated, truncated, out
+
+    def _vector_reward_info(
+        self, rewards: np.ndarray, terminated: Any, truncated: Any, info: dict[str, Any]
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """An MO vector env's ``(N, k)`` rewards as their sums, the vectors in
+        ``info["vector_reward"]`` (and in ``final_info`` for the episodes that end, as a
+        SAME_STEP recorder reads them there)."""
+        rewards = np.asarray(rewards, dtype=np.float64)
+        info = dict(info)
+        info[VECTOR_REWARD] = rewards
+        if "final_info" in info:
+            done = np.logical_or(terminated, truncated)
+            final = dict(info["final_info"], **{VECTOR_REWARD: rewards, f"_{VECTOR_REWARD}": done})
+            info["final_info"] = final
+        return rewards.sum(axis=-1), info
+
+    def _episode_info(
+        self, finished: list[Trajectory], rho: float
+    ) -> tuple[dict[str, Any], np.ndarray]:
+        """``info["metric"]``'s ``(N,)`` arrays (0 where no episode ended) and their mask."""
+        n = self.num_envs
+        mask = np.zeros(n, dtype=bool)
+        mask[[t.env for t in finished]] = True
+        out: dict[str, Any] = {}
+        for t in finished:
+            one = self.online.episode_info(t.nu, rho)
+            for key, value in one.items():
+                if isinstance(value, dict):
+                    part = out.setdefault(key, {})
+                    for name, v in value.items():
+                        part.setdefault(name, np.zeros(n))[t.env] = v
+                else:
+                    out.setdefault(key, np.zeros(n, dtype=type(value)))[t.env] = value
+        return out, mask
 
     def close(self, **kwargs: Any) -> Any:
         """Close the envs (and, under ``refit="process"``, stop the reward-fit process)."""

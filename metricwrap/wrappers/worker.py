@@ -1,26 +1,24 @@
-"""The reward fit in a child process: the ``refit="process"`` mode of the wrappers.
+"""The reward fit in a child process: the ``refit="process"`` server of the wrappers.
 
 A refit is r_ψ's and ρ̂_ξ's H gradient steps on small tensors: mostly Python and torch's
 dispatcher, holding the GIL. In a thread (``refit="background"``) it competes with the caller's
 own Python loop (SB3's); in a child process it runs on the other core beside it.
 
-The child owns a :class:`~metricwrap.wrappers.online.OnlineReward` of its own, built from the
-same spec, spaces and seed as the parent's (hence the same initial r_ψ), which it only ever
-refits synchronously. Messages on one pipe, in order:
+The child runs a :class:`~metricwrap.reward.refit.RewardRefit` of its own, built from the same
+spec (resolved there: a compiled metric does not cross a pipe), spaces, window and seed as the
+parent's (hence the same initial r_ψ). Messages on one pipe, in order:
 
 - parent → child ``("refit", episodes, fit)`` at a refit point: the finished episodes since the
   previous refit point (with their ν, computed once by the parent), which enter the child's 𝔅
   and r_ψ's input statistics exactly as they enter the parent's; if ``fit`` (𝔅 holds at least
-  n_η trajectories) r_ψ and ρ̂_ξ are refitted and w = ∇ρ̂(Ĵ), Ĵ recomputed, then the child answers
-  ``("fit", learner state, rng state, Ĵ, w, fit statistics)``;
+  n_η trajectories) the child refits and answers ``("fit", fit state, Fitted)``;
 - parent → child ``("load", state)`` (the parent loaded a state, or changed its nets by hand)
   and ``("close",)``;
 - child → parent ``("error", message, is_run_error)`` when a fit failed (the child then exits).
 
-The parent keeps a mirror of the learner and of 𝔅 (its own loop: ν, ``recent_nus``,
-``state_dict``) and loads the child's learner state when a fit comes back, so that its state is
-the synchronous mode's given the same refit points. Torch states cross the pipe as numpy
-arrays (:func:`as_numpy`).
+The parent's component is a mirror (ν, ``recent_nus``, ``state_dict``): it loads the child's fit
+state when a fit comes back, so that its state is the synchronous mode's given the same refit
+points. Torch states cross the pipe as numpy arrays (:func:`as_numpy`).
 
 The child is started with multiprocessing's ``spawn`` context (never a fork of a process holding
 torch's threads), runs torch on one thread, is a daemon (stopped when the parent exits), and
@@ -42,6 +40,8 @@ import numpy as np
 import torch
 
 from ..errors import RunError
+from ..loader import resolve, wrapper_reward
+from ..reward.refit import Fitted, RewardRefit
 from ..spec import Spec
 
 HINT = (
@@ -78,47 +78,31 @@ def _map_leaves(tree: Any, leaf: type, fn: Any) -> Any:
     return tree
 
 
-def portable(spec: Spec) -> Spec:
-    """``spec`` without its resolved plan (compiled ν and ρ, backend objects: not picklable);
-    the child resolves it again (:meth:`metricwrap.plan.Plan.of`).
-
-    Example:
-        >>> import pickle
-        >>> from metricwrap.loader import load_spec
-        >>> from metricwrap.plan import Plan
-        >>> spec = load_spec("specs/reacher.yaml")
-        >>> again = pickle.loads(pickle.dumps(portable(spec)))
-        >>> again.model_dump() == spec.model_dump(), Plan.of(again).reward == Plan.of(spec).reward
-        (True, True)
-    """
-    copy = spec.model_copy()
-    copy._plan = None
-    copy._source = None
-    return copy
-
-
-class FitWorker:
-    """The parent's handle on the child process that refits the reward.
+class ProcessRefit:
+    """The refit server whose fits run in a child process (the parent's handle on it).
 
     Args:
-        spec, observation_space, action_space, refit_every, seed: those of the parent's
-            :class:`~metricwrap.wrappers.online.OnlineReward`; the child builds its own from
-            them.
+        refit: the parent's component, the child's mirror: it takes the child's fits in.
+        spec, observation_space, action_space, seed: those the parent's component was built
+            from; the child builds its own from them.
+        poll_every: steps between two looks at the pipe (and at every episode end).
 
     ``pending`` says whether a fit was asked for and its answer not yet received.
     """
 
     def __init__(
         self,
+        refit: RewardRefit,
         spec: Spec,
         observation_space: gym.Space,
         action_space: gym.Space,
-        refit_every: int,
         seed: int,
+        poll_every: int,
     ):
+        self.refit, self.poll_every = refit, poll_every
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        args = (child, portable(spec), observation_space, action_space, refit_every, seed)
+        args = (child, spec, observation_space, action_space, refit.window, seed)
         self.process = ctx.Process(
             target=serve, args=args, daemon=True, name="metricwrap-reward-fit"
         )
@@ -136,29 +120,39 @@ class FitWorker:
         self._error: str | None = None  # why the worker cannot be used any more
         self._finalizer = weakref.finalize(self, _stop, self.process, self._conn)
 
-    def refit(self, episodes: list, fit: bool) -> None:
+    @property
+    def busy(self) -> bool:
+        """Is a fit in progress? (a finished one is taken in by the next :meth:`collect`)"""
+        return self.pending
+
+    def start(self, episodes: list, fit: bool) -> None:
         """Send a refit point's new episodes; ``fit``: refit after taking them in."""
         self._send(("refit", episodes, fit))
         self.pending = fit
 
-    def load(self, state: dict) -> None:
-        """Make the child's reward loop ``state`` (an ``OnlineReward.state_dict()``)."""
-        self._send(("load", as_numpy(state)))
-
-    def poll(self) -> tuple | None:
-        """The answer of a finished fit, if one is there; never waits. Raises RunError if the
-        child failed or stopped."""
+    def collect(self) -> Fitted | None:
+        """The fit that came back, taken into the parent's component, if one is there; never
+        waits. Raises RunError if the child failed or stopped."""
         self._check()
         try:
             ready = self._conn.poll()
         except (OSError, ValueError):
             ready = True  # a broken pipe: receiving says why
-        return self._receive() if ready else None
+        return self._take(self._receive()) if ready else None
 
-    def wait(self) -> tuple | None:
-        """Block until the pending fit's answer is back (None if none is pending: then a
-        stopped child is no error, so that the parent's state can still be saved)."""
-        return self._receive() if self.pending else None
+    def wait(self) -> Fitted | None:
+        """Block until the pending fit is back (None if none is pending: then a stopped child
+        is no error, so that the parent's state can still be saved)."""
+        return self._take(self._receive()) if self.pending else None
+
+    def _take(self, answer: tuple) -> Fitted:
+        state, fitted = answer
+        self.refit.load_fit_state(as_torch(state))
+        return fitted
+
+    def load(self, state: dict) -> None:
+        """Make the child's component ``state`` (a ``RewardRefit.state_dict()``)."""
+        self._send(("load", as_numpy(state)))
 
     def close(self, why: str = "the env was closed") -> None:
         """Stop the child (a fit in progress is dropped)."""
@@ -240,17 +234,14 @@ def _serve(
     spec: Spec,
     observation_space: gym.Space,
     action_space: gym.Space,
-    refit_every: int,
+    window: int,
     seed: int,
 ) -> None:
     """The child's loop (see the module docstring); returns when the parent closes or dies."""
     torch.set_num_threads(1)
-    from .online import OnlineReward
-
     try:
-        online = OnlineReward(
-            spec, observation_space, action_space, refit_every=refit_every, seed=seed
-        )
+        plan = wrapper_reward(resolve(spec))
+        refit = RewardRefit(plan, observation_space, action_space, window=window, seed=seed)
     except Exception as err:
         with contextlib.suppress(OSError, ValueError):
             conn.send(("error", "".join(traceback.format_exception(err)), False))
@@ -264,34 +255,33 @@ def _serve(
         if kind == "close":
             return
         try:
-            if kind == "refit":
-                _, episodes, fit = message
-                online.loop.add(episodes, observe=False)
-                online.loop.observe()
-                if not fit:
-                    continue
-                online._fit(online.buffer)
-                state = online.loop.state_dict()
-                answer = (
-                    "fit",
-                    as_numpy(state["reward"]),
-                    state["rng"],
-                    np.array(online.j_hat),
-                    np.array(online.weights),
-                    online.last_fit,
-                )
-            elif kind == "load":
-                online.load_state_dict(as_torch(message[1]))
-                continue
-            else:
-                raise ValueError(f"unknown message {kind!r}")
+            answer = _answer(refit, message)
         except RunError as err:
             answer = ("error", str(err), True)
         except Exception as err:
             answer = ("error", "".join(traceback.format_exception(err)), False)
+        if answer is None:
+            continue
         try:
             conn.send(answer)
         except (OSError, ValueError):
             return
         if answer[0] == "error":
             return
+
+
+def _answer(refit: RewardRefit, message: tuple) -> tuple | None:
+    """One message's answer (None: it needs none)."""
+    kind = message[0]
+    if kind == "refit":
+        _, episodes, fit = message
+        refit.add(episodes)
+        refit.observe()
+        if not fit:
+            return None
+        fitted = refit.fit()
+        return ("fit", as_numpy(refit.fit_state()), fitted)
+    if kind == "load":
+        refit.load_state_dict(as_torch(message[1]))
+        return None
+    raise ValueError(f"unknown message {kind!r}")

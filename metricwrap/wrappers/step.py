@@ -1,0 +1,93 @@
+"""The exact terms' per-step rewards from the step a wrapper sees.
+
+Under ``reward.decompose: auto`` a ν component that decomposes has its exact per-step reward
+r_t = e_t (:mod:`metricwrap.reward.exact`), read from the step's fields as the trainer reads
+them from a :class:`~metricwrap.data.runner.StepResult`: ``obs`` (s_t, the observation the
+action was taken in), ``action`` (as the env received it), ``reward`` (the env's),
+``terminated``, ``truncated`` and ``info.<key>`` — at an episode's last step under SAME_STEP
+autoreset, the key's value in ``info["final_info"]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..data.runner import StepResult
+from ..reward.exact import ExactTerms
+
+#: what a wrapper's step returned besides the observation: (env reward, terminated, truncated,
+#: info), one env's values or a vector env's ``(N,)`` arrays
+Step = tuple[Any, Any, Any, Mapping[str, Any]]
+
+
+def step_info(info: Mapping[str, Any], keys: frozenset[str], rows: int) -> dict[str, np.ndarray]:
+    """The ``keys`` of a step's ``info`` as ``(rows,)`` float64 arrays; where an episode ended
+    under SAME_STEP autoreset, the value in ``info["final_info"]`` (absent keys are left out:
+    the exact terms name them).
+
+    Example:
+        >>> info = {"a": np.array([1.0, 2.0]), "final_info": {"a": np.array([0.0, 9.0]),
+        ...         "_a": np.array([False, True])}, "_final_info": np.array([False, True])}
+        >>> step_info(info, frozenset({"a"}), 2)["a"].tolist()
+        [1.0, 9.0]
+        >>> step_info({"a": 3}, frozenset({"a"}), 1)["a"].tolist()
+        [3.0]
+    """
+    final = info.get("final_info", {})
+    ended = np.asarray(info.get("_final_info", np.zeros(rows, bool)), bool)
+    out = {}
+    for key in keys:
+        if key not in info and key not in final:
+            continue
+        value = np.array(info.get(key, np.zeros(rows)), dtype=np.float64).reshape(rows)
+        if key in final and ended.any():
+            value[ended] = np.asarray(final[key], dtype=np.float64).reshape(rows)[ended]
+        out[key] = value
+    return out
+
+
+def exact_rewards(
+    exact: ExactTerms, obs: np.ndarray, actions: Any, step: Step | None
+) -> np.ndarray:
+    """``(B, k)`` float32 exact rewards of one step of B envs: s_t ``(B, obs_dim)``, the actions
+    ``(B, ...)`` and what the step returned."""
+    if step is None:
+        raise ValueError(
+            "step: the exact terms (reward.decompose: auto) read the env's step; pass "
+            "(env reward, terminated, truncated, info) as the step returned them"
+        )
+    reward, terminated, truncated, info = step
+    rows = len(obs)
+    result = StepResult(
+        None,  # the next and final observations: no per-step expression reads them
+        None,
+        np.asarray(reward, dtype=np.float32).reshape(rows),
+        np.asarray(terminated, dtype=bool).reshape(rows),
+        np.asarray(truncated, dtype=bool).reshape(rows),
+        step_info(info, exact.info_keys, rows),
+    )
+    return exact.rewards(exact.step_fields(obs, np.asarray(actions), result))
+
+
+def merge(exact: ExactTerms, values: np.ndarray, learned: np.ndarray | None) -> np.ndarray:
+    """``(B, k)`` exact and ``(B, D − k)`` learned rewards as ``(B, D)`` in ν's order.
+
+    Example:
+        >>> from metricwrap.metrics import Metric
+        >>> from metricwrap.reward.exact import decompositions
+        >>> from metricwrap.spec import MetricSpec
+        >>> m = Metric(MetricSpec(components={"a": "max(reward)", "b": "sum(reward)"},
+        ...                       aggregator="a + b"))
+        >>> exact = ExactTerms(m, decompositions(m, None), None, gamma=1.0)
+        >>> merge(exact, np.array([[5.0]]), np.array([[7.0]])).tolist()
+        [[7.0, 5.0]]
+    """
+    if learned is None:
+        return values  # every component exact: ν's order is theirs
+    out = np.empty((len(values), exact.dim + exact.learned_dim), np.float32)
+    out[:, exact.index] = values
+    out[:, exact.learned] = learned
+    return out
