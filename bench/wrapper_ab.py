@@ -35,6 +35,7 @@ from metricwrap.loader import load_spec_text  # noqa: E402
 
 SPEC = """env: {id: %s}
 metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
+reward: {decompose: learned}  # r_ψ learns the return: the learned path is what is timed
 """
 ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
 

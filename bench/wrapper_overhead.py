@@ -59,6 +59,7 @@ MEASURED = ("metricwrap/wrappers", "metricwrap/reward", "metricwrap/data")
 SPEC = """\
 env: {id: %s}
 metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
+reward: {decompose: learned}  # r_ψ learns the return: the learned path is what is timed
 """
 
 
