@@ -18,6 +18,7 @@ from .data.collection import RandomPolicy, collect_episodes
 from .data.runner import EnvRunner, StepCounter
 from .data.trajectory import Trajectory
 from .envs import make_vector_env
+from .errors import UserError
 from .expr.decompose import Decomposition
 from .methods import LR4GPM
 from .metrics import Certificate, Metric
@@ -26,8 +27,8 @@ from .plan import Plan
 from .reward.exact import decompositions, fixed_length
 from .spec import Spec
 
-#: ν's scale beyond which check warns
-SCALE_MOST = 1e6
+#: ν's scale beyond which check warns; the longest random episode train's preflight plays
+SCALE_MOST, PREFLIGHT_STEPS = 1e6, 2_000
 
 
 @dataclass
@@ -75,13 +76,32 @@ def random_episodes(
         runner.envs.close()
 
 
-def run_check(plan: Plan, episodes: int = 3, seed: int | None = None) -> CheckReport:
+def run_check(
+    plan: Plan, episodes: int = 3, seed: int | None = None, max_steps: int = 100_000
+) -> CheckReport:
+    """``episodes`` random episodes, every ν component and ρ evaluated on them; a located
+    SpecError where a component cannot be evaluated or ρ is not finite, a UserError where no
+    episode ends within ``max_steps`` steps."""
     spec, metric = plan.spec, plan.metric
-    cert = metric.certificate()
-    trajs = random_episodes(spec, metric, episodes, spec.train.seed if seed is None else seed)
-    src = plan.source
+    seed = spec.train.seed if seed is None else seed
+    trajs = random_episodes(spec, metric, episodes, seed, max_steps)
+    if not trajs:
+        raise UserError(
+            f"{plan.source.file}: env.id: no episode of a uniformly random policy ended within "
+            f"{max_steps:,} steps — set env.max_episode_steps (a time limit) so that episodes "
+            "end, and a metric can score them"
+        )
+    nus, rho = validate(plan, trajs)
+    return CheckReport(metric, metric.certificate(), trajs, nus, rho)
+
+
+def validate(plan: Plan, trajectories: list[Trajectory]) -> tuple[np.ndarray, float]:
+    """ν of each trajectory and ρ of their mean, or a SpecError located in the spec: a
+    component that cannot be evaluated (an index beyond the env's spaces, a missing info
+    field, NaN), or a ρ that is not finite there."""
+    spec, metric, src = plan.spec, plan.metric, plan.source
     try:
-        nus = np.stack([metric.nu(t.fields) for t in trajs])
+        nus = np.stack([metric.nu(t.fields) for t in trajectories])
     except ComponentError as err:
         prefix = f"metric.components.{err.component}: "
         raise src.error(
@@ -96,7 +116,19 @@ def run_check(plan: Plan, episodes: int = 3, seed: int | None = None) -> CheckRe
         )
         where = ["metric", "aggregator" if spec.metric.aggregator else "catalog"]
         raise src.error(where, message)
-    return CheckReport(metric, cert, trajs, nus, rho)
+    return nus, rho
+
+
+def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
+    """What ``train`` validates before it creates a run directory: one random episode (in an
+    env of its own, not counted in ``train.total_steps``) through :func:`validate`, with
+    check's located messages. An env whose random episode does not end within ``max_steps``
+    is left to the run. Returns the env steps it played."""
+    spec = plan.spec
+    trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps)
+    if trajs:
+        validate(plan, trajs)
+    return sum(t.length for t in trajs)
 
 
 def describe_reward(

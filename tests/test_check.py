@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from metricwrap.check import metric_warnings
 from metricwrap.loader import load_plan_text
@@ -53,3 +54,34 @@ def test_check_prints_them(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert "warning: ρ is 0 on every one of the 2 random episodes" in proc.stdout
+
+
+def test_an_env_whose_episodes_never_end_is_one_message():
+    from metricwrap.check import run_check
+    from metricwrap.errors import UserError
+
+    plan = load_plan_text(
+        "env: {id: Pendulum-v1, max_episode_steps: 1000000000000}\n"
+        "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}",
+        "endless.yaml",
+    )
+    with pytest.raises(UserError, match="no episode of a uniformly random policy ended within "
+                       "500 steps — set env.max_episode_steps"):  # fmt: skip
+        run_check(plan, episodes=1, max_steps=500)
+
+
+def test_train_validates_as_check_does_before_it_makes_a_run_directory(tmp_path):
+    spec = tmp_path / "far.yaml"
+    spec.write_text(
+        "env: {id: CartPole-v1}\nmetric:\n  components: {far: 'max(obs[99])'}\n"
+        "  aggregator: far\ntrain: {total_steps: 2000}\n"
+    )
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "metricwrap.cli", "train", str(spec), "--out", str(out),
+         "--no-progress"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert f"{spec}:3:21: metric.components.far: obs[99] is out of range" in proc.stderr
+    assert not out.exists()

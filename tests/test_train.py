@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-from metricwrap.errors import RunError
-from metricwrap.loader import load_spec_text
+from metricwrap.errors import RunError, SpecError
+from metricwrap.loader import load_plan_text, load_spec_text
 from metricwrap.train import checkpoint, train
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -214,11 +214,15 @@ def test_nan_observation_stops_with_a_clear_message_and_a_good_checkpoint(tmp_pa
 
 
 def test_nan_metric_component_names_the_component(tmp_path):
-    spec = load_spec_text(
-        TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "log(mean(obs[0] > 2))"')
+    spec = load_plan_text(
+        TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "log(mean(obs[0] > 2))"'),
+        "tiny.yaml",
     )
-    with pytest.raises(RunError, match="metric.components.upright"):
+    # found by the preflight on one random episode, located, before a run directory exists
+    with pytest.raises(SpecError, match="metric.components.upright: 'log") as err:
         train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    assert err.value.path == "metric.components.upright" and err.value.line is not None
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.parametrize("method", ["ppo", "single_reward", "reinforce"])

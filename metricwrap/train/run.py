@@ -15,6 +15,7 @@ from typing import Any
 import torch
 
 from ..budget import EvalSchedule, estimate
+from ..check import preflight
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
 from ..loader import resolve
@@ -76,6 +77,8 @@ def train(
     spec = plan.spec
     seed = spec.train.seed if seed is None else seed
     torch.set_num_threads(spec.train.torch_threads)
+    if not resume:  # check's validation, located in the spec, before any directory is made
+        preflight(plan)
     rd = RunDir(run_dir or RunDir.default_path(spec, seed, plan.source.file))
     # lock; on resume compare the spec and load the newest good checkpoint; on a fresh
     # start write spec.yaml and run.json now, before the trainer is built (rundir.py)
