@@ -303,6 +303,19 @@ def random_rows(task: Task) -> list[dict]:
     ]
 
 
+def commits(task: Task, arm: str) -> list[str]:
+    """The commits an arm's sweeps were started at, short, ``*`` where the tree had changes."""
+    path = arm_dir(task, arm) / PROVENANCE
+    if not path.exists():
+        return []
+    seen = []
+    for e in map(json.loads, path.read_text().splitlines()):
+        c = e["commit"].split(" ")[0] + ("*" if "uncommitted" in e["commit"] else "")
+        if "command" in e and c not in seen:
+            seen.append(c)
+    return seen
+
+
 def mean_se(values: list[float]) -> tuple[float, float | None]:
     v = np.asarray(values, dtype=float)
     return float(v.mean()), (float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else None)
@@ -421,7 +434,7 @@ def task_section(task: Task) -> tuple[list[str], dict]:
         + f"; n_η = {spec.metric.set_size}; evaluation: {spec.train.eval_sets} sets every "
         f"{spec.train.eval_every:,} steps.",
         "",
-        "| arm | final metric (mean ± s.e.) | seeds | env steps (budget) | eval steps | wall s |",
+        "| arm | final metric (mean ± s.e.) | seeds run | env steps (budget) | eval steps | wall s |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for key in ARMS:
@@ -439,7 +452,9 @@ def task_section(task: Task) -> tuple[list[str], dict]:
             f"| {label} | {show(a.metric)} | {','.join(map(str, a.seeds))}{failed} | {steps} "
             f"| {a.eval_steps:,.0f} | {a.wall:,.0f} |"
         )
+    made = "; ".join(f"{a} {', '.join(c)}" for a in ARMS[1:] if (c := commits(task, a)))
     lines += ["", f"Grid ({task.grid_note}):", *grid_rows(task), ""]
+    lines += [f"Runs started at: {made}.", ""] if made else []
     score, base = normalised(arms)
     return lines, {"task": task.name, "arms": arms, "score": score, "base": base}
 
@@ -614,14 +629,7 @@ def report() -> None:
         sections += lines
         rows.append(row)
     curves_path, png = curves(), plot(rows)
-    starts = sorted(
-        {
-            (e["commit"], e["date"][:10])
-            for p in OUT.glob(f"*/*/{PROVENANCE}")
-            for e in map(json.loads, p.read_text().splitlines())
-            if "command" in e
-        }
-    )
+    starts = sorted({c for task in TASKS for arm in ARMS[1:] for c in commits(task, arm)})
     notes = kept_findings()
     text = [
         "# The third-party metric suite: default LR4GPM against what a user has without it",
@@ -630,9 +638,9 @@ def report() -> None:
         "`.venv/bin/python -m bench.third_party report`",
         f"- page written at commit {git_commit('agents', 'metrics', 'metricwrap', 'bench/*.py')}, "
         f"{time.strftime('%Y-%m-%d %H:%M %Z')}; machine: {machine()}",
-        "- runs started at: "
-        + ("; ".join(f"{c} ({d})" for c, d in starts) or "none yet")
-        + " (`provenance.jsonl` in each arm's folder)",
+        f"- runs started at {len(starts)} commits ({', '.join(starts) or 'none yet'}; * = with "
+        "uncommitted changes): the library changed under the suite while it ran; each task "
+        "names its arms' commits, each arm's `provenance.jsonl` the full record",
         "",
         "Every env step is counted: *env steps* is what the method spent against "
         "`train.total_steps` (random fill, training, candidates, selection: metrics.csv's "
