@@ -27,7 +27,7 @@ from .protocol import AgentConfigError
 
 Activation = Literal["tanh", "relu"]
 
-# one hidden layer: 1 to 8192 units (metricwrap.spec.MAX_WIDTH)
+# one hidden layer: 1 to 8192 units (metricwrap.names.MAX_WIDTH)
 Width = Annotated[int, pydantic.Field(ge=1, le=8192)]
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)

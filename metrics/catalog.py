@@ -24,6 +24,13 @@ class MetricDef:
 MAX_DIM = 1024  # as metricwrap.spec.MAX_DIM: a 10⁸-objective metric is a typo
 
 
+def _discount(gamma: Any) -> float:
+    """A catalog discount γ: a number in [0, 1] (a γ < 0 flips the sign of every other step)."""
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0 <= gamma <= 1:
+        raise ValueError(f"gamma must be a number in [0, 1]; got {gamma!r}")
+    return float(gamma)
+
+
 def _dim(dim: Any) -> int:
     """A catalog ``dim``: an integer from 1 to MAX_DIM (a float or 10⁸ is refused, not built)."""
     if isinstance(dim, bool) or not isinstance(dim, int) or not 1 <= dim <= MAX_DIM:
@@ -43,7 +50,7 @@ def standard_rl(gamma: float = 0.99) -> MetricDef:
         standard_rl.__doc__,
         {"ret": "discounted_sum(reward, gamma)"},
         "ret",
-        {"gamma": gamma},
+        {"gamma": _discount(gamma)},
     )
 
 
@@ -67,7 +74,7 @@ def fairness(
         fairness.__doc__,
         _objectives(source, dim),
         "ggf(x, weights)",
-        {"gamma": gamma, "weights": w},
+        {"gamma": _discount(gamma), "weights": w},
     )
 
 
@@ -81,7 +88,7 @@ def risk_sensitive(beta: float = -0.1, gamma: float = 0.99) -> MetricDef:
         risk_sensitive.__doc__,
         {"exp_return": "exp(beta * discounted_sum(reward, gamma))"},
         "log(exp_return) / beta",
-        {"beta": beta, "gamma": gamma},
+        {"beta": beta, "gamma": _discount(gamma)},
     )
 
 
@@ -95,7 +102,7 @@ def concave_utility(
         concave_utility.__doc__,
         _objectives(source, dim),
         "sum(log(x + shift))",
-        {"gamma": gamma, "shift": shift},
+        {"gamma": _discount(gamma), "shift": shift},
     )
 
 
@@ -110,7 +117,7 @@ def expected_utility(
         expected_utility.__doc__,
         {"utility": f"min({returns})"},
         "utility",
-        {"gamma": gamma},
+        {"gamma": _discount(gamma)},
     )
 
 
@@ -158,7 +165,7 @@ def sharpe(gamma: float = 0.99) -> MetricDef:
         sharpe.__doc__,
         {"ret": "discounted_sum(reward, gamma)", "ret_sq": "square(discounted_sum(reward, gamma))"},
         "ret / sqrt(ret_sq - square(ret))",
-        {"gamma": gamma},
+        {"gamma": _discount(gamma)},
     )
 
 

@@ -147,7 +147,10 @@ def load_yaml(text: str, file: str, what: str = "spec") -> Any:
     if root is None:
         return None
     _check_nodes(root, file, what)
-    return y.constructor.construct_document(root)
+    try:
+        return y.constructor.construct_document(root)
+    except MarkedYAMLError as err:  # a key given twice in one mapping
+        raise yaml_error(err, file) from None
 
 
 def _check_nodes(root: Node, file: str, what: str) -> None:

@@ -9,17 +9,15 @@ agent backend's own parameters are validated by that backend's model when resolv
 from __future__ import annotations
 
 import difflib
-import os
-import re
-import unicodedata
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, field_validator
+
+from . import names
 
 # Bounds on sizes: far above any sensible run, far below what exhausts memory while building
 # it (a 10⁸-dimensional metric or a 10⁶-thread torch pool is a typo, not an experiment).
 MAX_DIM = 1024  # ν components, learned reward components
-MAX_WIDTH = 8192  # one hidden layer
 MAX_ENVS = 1024
 MAX_STEPS = 10**12
 MAX_COUNT = 10**6  # sets, trajectories, gradient steps, ...
@@ -28,54 +26,6 @@ MAX_COUNT = 10**6  # sets, trajectories, gradient steps, ...
 class Strict(BaseModel):
     # NaN and ±inf are never a valid setting: a learning rate of inf passes ``gt=0``
     model_config = ConfigDict(extra="forbid", validate_default=True, allow_inf_nan=False)
-
-
-def _printable(text: str) -> str:
-    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp")), None)
-    if bad is not None:
-        raise ValueError(f"must not contain the control character {bad!r}")
-    return text
-
-
-def _env_id(text: str) -> str:
-    _printable(text)
-    if text.count(":") > 1:
-        raise ValueError("an env id has at most one ':' ('package.module:Env-v0')")
-    return text
-
-
-def _run_name(text: str) -> str:
-    _printable(text)
-    if "/" in text or "\\" in text or text in (".", "..") or not text.strip():
-        raise ValueError(
-            "a run name becomes a folder under train.out: no '/' or '\\', not '.' or '..'"
-        )
-    return text
-
-
-def _threads(n: int) -> int:
-    cores = os.cpu_count() or 1
-    if n > cores:
-        raise ValueError(f"this machine has {cores} cores; torch_threads must be ≤ {cores}")
-    return n
-
-
-def _hidden_sizes(sizes: list[int]) -> list[int]:
-    bad = next((n for n in sizes if not 1 <= n <= MAX_WIDTH), None)
-    if bad is not None:
-        raise ValueError(f"a hidden layer has 1 to {MAX_WIDTH} units; got {bad}")
-    return sizes
-
-
-_MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
-
-
-def _module(text: str) -> str:
-    if not _MODULE.match(text):
-        raise ValueError(
-            "must be a module name (ASCII dotted identifiers), e.g. my_package.metrics"
-        )
-    return text
 
 
 MAX_WRAPPERS = 32
@@ -99,7 +49,7 @@ class WrapperSpec(Strict):
     def _check_name(cls, v: str) -> str:
         from .trust import GYMNASIUM_WRAPPERS, split_reference
 
-        _printable(v)
+        names.printable(v)
         if split_reference(v) is None and v not in GYMNASIUM_WRAPPERS:
             close = difflib.get_close_matches(v, GYMNASIUM_WRAPPERS, n=1)
             hint = f"did you mean '{close[0]}'? " if close else ""
@@ -128,7 +78,7 @@ class EnvSpec(Strict):
     kwargs: dict[str, Any] = Field(
         default_factory=dict, description="keyword arguments of gym.make"
     )
-    num_envs: int = Field(
+    num_envs: StrictInt = Field(
         1, ge=1, le=MAX_ENVS, description="parallel environments (gymnasium vector env)"
     )
     vectorization: Literal["sync", "async"] = Field(
@@ -136,7 +86,7 @@ class EnvSpec(Strict):
         description="SyncVectorEnv or AsyncVectorEnv (sync was faster in every "
         "measurement on 2 cores)",
     )
-    max_episode_steps: int | None = Field(
+    max_episode_steps: StrictInt | None = Field(
         None, ge=1, le=MAX_STEPS, description="override the env's time limit"
     )
     wrappers: list[WrapperSpec] = Field(
@@ -154,7 +104,16 @@ class EnvSpec(Strict):
     @field_validator("id")
     @classmethod
     def _check_id(cls, v: str) -> str:
-        return _env_id(v)
+        return names.env_id(v)
+
+    @field_validator("kwargs")
+    @classmethod
+    def _check_render_mode(cls, v: dict[str, Any]) -> dict[str, Any]:
+        # gym.make reads it itself (its suffix) before any env sees it
+        mode = v.get("render_mode")
+        if mode is not None and not isinstance(mode, str):
+            raise ValueError(f"render_mode is a name such as 'rgb_array' or null, not {mode!r}")
+        return v
 
 
 # str only for catalog options (e.g. source)
@@ -181,10 +140,10 @@ class MetricSpec(Strict):
         default_factory=dict, description="ν: name → expression of reducers, or 'pkg.mod:func'"
     )
     aggregator: str | None = Field(None, description="ρ: expression over the component names")
-    dim: int | None = Field(
+    dim: StrictInt | None = Field(
         None, ge=1, le=MAX_DIM, description="D, the number of components (checked)"
     )
-    set_size: int = Field(
+    set_size: StrictInt = Field(
         5, ge=1, le=MAX_COUNT, description="n_η: trajectories per set that ρ scores"
     )
     concave: Literal["required", "report"] = Field(
@@ -206,7 +165,7 @@ class PolynomialAggregator(Strict):
     """ρ̂_ξ(y) = Σ_{|α| ≤ degree} ξ_α · y^α, a learnable polynomial (the paper's choice)."""
 
     family: Literal["polynomial"] = "polynomial"
-    degree: int = Field(2, ge=1, le=4)
+    degree: StrictInt = Field(2, ge=1, le=4)
 
 
 class KnownFormAggregator(Strict):
@@ -236,7 +195,7 @@ class RRDSpec(Strict):
     Each trajectory's ν is regressed on T/|I| times its learned discounted rewards summed over
     a random sub-sequence I of its steps (metricwrap.reward.decomposition)."""
 
-    subsequence: int = Field(
+    subsequence: StrictInt = Field(
         32,
         ge=1,
         le=MAX_COUNT,
@@ -251,7 +210,7 @@ class RRDSpec(Strict):
 class RewardSpec(Strict):
     """The learned vector reward r_ψ(s, a) ∈ R^D' and the approximate aggregator ρ̂_ξ."""
 
-    dim: int | None = Field(
+    dim: StrictInt | None = Field(
         None, ge=1, le=MAX_DIM, description="D', the learned reward dimension (default D)"
     )
     hidden_sizes: list[int] = Field(
@@ -266,7 +225,7 @@ class RewardSpec(Strict):
         description="γ of the learned returns R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t); default: the "
         "agent backend's gamma, else 0.99",
     )
-    updates: int = Field(
+    updates: StrictInt = Field(
         32, ge=1, le=MAX_COUNT, description="H: reward gradient steps per outer iteration"
     )
     aggregator: AggregatorSpec = Field(default_factory=PolynomialAggregator)
@@ -291,22 +250,22 @@ class RewardSpec(Strict):
     @field_validator("hidden_sizes")
     @classmethod
     def _check_sizes(cls, v: list[int]) -> list[int]:
-        return _hidden_sizes(v)
+        return names.hidden_sizes(v)
 
 
 class OuterSpec(Strict):
     """The outer loop of Algorithm 1."""
 
-    batch_sets: int = Field(
+    batch_sets: StrictInt = Field(
         32, ge=1, le=MAX_COUNT, description="n_B: sets per reward-learning minibatch"
     )
-    extra_sets: int = Field(
+    extra_sets: StrictInt = Field(
         10,
         ge=0,
         le=MAX_COUNT,
         description="K: extra sets drawn for optimistic sampling (0 disables it)",
     )
-    candidates: int = Field(
+    candidates: StrictInt = Field(
         8,
         ge=0,
         le=MAX_COUNT,
@@ -333,14 +292,16 @@ class OuterSpec(Strict):
         "log-probabilities and values, open its next training batch instead of fresh steps "
         "(a backend that keeps rollouts: the built-in ppo; ignored by others unless set)",
     )
-    new_trajectories: int = Field(
+    new_trajectories: StrictInt = Field(
         10,
         ge=1,
         le=MAX_COUNT,
         description="n_E: trajectories of the kept policy added to the replay buffer",
     )
-    replay_capacity: int = Field(64, ge=2, le=MAX_COUNT, description="n_𝔅: whole trajectories kept")
-    initial_trajectories: int | None = Field(
+    replay_capacity: StrictInt = Field(
+        64, ge=2, le=MAX_COUNT, description="n_𝔅: whole trajectories kept"
+    )
+    initial_trajectories: StrictInt | None = Field(
         None,
         ge=1,
         le=MAX_COUNT,
@@ -349,7 +310,7 @@ class OuterSpec(Strict):
         "train.total_steps and number 4 sets of metric.set_size, or 𝔅 is full, never past 10% "
         "of train.total_steps; a stated fill stops at 50% of it",
     )
-    initial_steps: int | None = Field(
+    initial_steps: StrictInt | None = Field(
         None,
         ge=1,
         le=10**9,
@@ -357,7 +318,7 @@ class OuterSpec(Strict):
         "they hold at least this many steps (overrides initial_trajectories; a fill sized in "
         "steps costs the same share of train.total_steps whatever the episode length)",
     )
-    inner_iterations: int = Field(
+    inner_iterations: StrictInt = Field(
         2, ge=1, le=MAX_COUNT, description="PPO iterations per outer iteration"
     )
     rollout_trajectories: bool = Field(
@@ -395,17 +356,17 @@ class TrainSpec(Strict):
         description="method ppo: a per-step reward expression over fields, e.g. "
         "'info.progress_delta - 5 * info.crashed'",
     )
-    total_steps: int = Field(
+    total_steps: StrictInt = Field(
         1_000_000, ge=1, le=MAX_STEPS, description="env steps, every step counted"
     )
-    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of every random generator")
-    eval_every: int | None = Field(
+    seed: StrictInt = Field(0, ge=0, le=2**32 - 1, description="seed of every random generator")
+    eval_every: StrictInt | None = Field(
         None,
         ge=1,
         le=MAX_STEPS,
         description="env steps between evaluations (default: train.total_steps / 10)",
     )
-    eval_sets: int | None = Field(
+    eval_sets: StrictInt | None = Field(
         None,
         ge=1,
         le=MAX_COUNT,
@@ -413,18 +374,18 @@ class TrainSpec(Strict):
         "as keep evaluation within 10% of train.total_steps; the last evaluation plays 1 at "
         "least)",
     )
-    checkpoint_every: int = Field(
+    checkpoint_every: StrictInt = Field(
         1, ge=1, le=MAX_COUNT, description="outer iterations between checkpoints"
     )
     out: str = Field("runs", description="folder that receives the run directory")
-    torch_threads: int = Field(
+    torch_threads: StrictInt = Field(
         1, ge=1, description="torch threads per process (at most the machine's cores)"
     )
 
     @field_validator("torch_threads")
     @classmethod
     def _check_threads(cls, v: int) -> int:
-        return _threads(v)
+        return names.threads(v)
 
 
 class Spec(Strict):
@@ -450,9 +411,9 @@ class Spec(Strict):
     @field_validator("name")
     @classmethod
     def _check_name(cls, v: str | None) -> str | None:
-        return v if v is None else _run_name(v)
+        return v if v is None else names.run_name(v)
 
     @field_validator("code")
     @classmethod
     def _check_code(cls, v: list[str]) -> list[str]:
-        return [_module(m) for m in v]
+        return [names.module(m) for m in v]

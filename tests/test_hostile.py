@@ -300,3 +300,33 @@ def test_yaml_loader_constructs_nothing():
     # the round-trip loader itself never builds Python objects from tags (belt and braces)
     doc = YAML(typ="rt").load("x: !!python/object/apply:os.system [echo hi]\n")
     assert type(doc["x"]).__module__.startswith("ruamel")
+
+
+BASE = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
+
+
+@pytest.mark.parametrize(
+    "text,where,message",
+    [
+        (BASE.replace("metric:", "env: {id: CartPole-v1}\nmetric:"), "2:1",
+         'found duplicate key "env"'),
+        ("env: {id: CartPole-v1}\nmetric:\n  components: {x: 'sum(reward)'}\n  aggregator: x\n",
+         "3:19", "metric.components.x: 'x' names the vector of every ν component"),
+        ("env: {id: CartPole-v1}\nmetric:\n  components: {a: 'sum(reward)'}\n"
+         "  params: {x: 2.0}\n  aggregator: a * x\n", "4:15", "metric.params.x: 'x' names"),
+        (BASE.replace("CartPole-v1}", "CartPole-v1, kwargs: {render_mode: 5}}"), "1:24",
+         "env.kwargs: render_mode is a name such as 'rgb_array' or null, not 5"),
+        (BASE.replace("CartPole-v1}", "CartPole-v1, num_envs: true}"), "1:34",
+         "env.num_envs: input should be a valid integer; got True"),
+        (BASE.replace("CartPole-v1}", "CartPole-v1, max_episode_steps: '100'}"), "1:43",
+         "env.max_episode_steps: input should be a valid integer; got '100'"),
+        (BASE + "agent: {params: {num_steps: 1000000000000}}\n", "3:29",
+         "agent.params.num_steps: input should be less than or equal to 1000000"),
+        (BASE.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}"), "2:19",
+         "gamma must be a number in [0, 1]; got -5.0"),
+    ],
+)  # fmt: skip
+def test_hostile_values_are_located_refusals(text, where, message):
+    with pytest.raises(SpecError) as err:
+        load_spec_text(text, "h.yaml")
+    assert str(err.value).startswith(f"h.yaml:{where}:") and message in str(err.value)

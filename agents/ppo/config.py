@@ -34,11 +34,15 @@ def resolve_distribution(choice: str, low: np.ndarray, high: np.ndarray) -> Dist
     return FINITE_ASYMMETRIC_DEFAULT
 
 
-class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
+#: the longest rollout per env (its buffers are allocated whole): 10⁶ steps
+MOST_STEPS = 1_000_000
+
+
+class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False, strict=True):
     """PPO hyperparameters. Defaults are the paper's Hopper column (LR4GPM's PPO table)."""
 
     num_steps: int = pydantic.Field(
-        2048, gt=0, description="rollout steps per env per update (n_H)"
+        2048, gt=0, le=MOST_STEPS, description="rollout steps per env per update (n_H)"
     )
     learning_rate: float = pydantic.Field(8e-4, gt=0, description="actor learning rate (l_a)")
     critic_learning_rate: float = pydantic.Field(
@@ -48,8 +52,12 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False):
         [64, 64], min_length=1, max_length=16, description="hidden layers of actor and critic"
     )
     activation: Literal["tanh", "relu"] = pydantic.Field("tanh", description="hidden activation")
-    update_epochs: int = pydantic.Field(10, gt=0, description="passes over each rollout")
-    minibatch_size: int = pydantic.Field(128, gt=0, description="samples per gradient step")
+    update_epochs: int = pydantic.Field(
+        10, gt=0, le=10_000, description="passes over each rollout"
+    )
+    minibatch_size: int = pydantic.Field(
+        128, gt=0, le=MOST_STEPS, description="samples per gradient step"
+    )
     gamma: float = pydantic.Field(0.99, gt=0, le=1, description="discount γ of the critic")
     gae_lambda: float = pydantic.Field(0.95, ge=0, le=1, description="GAE λ")
     clip_coef: float = pydantic.Field(0.2, gt=0, description="surrogate clip range ε")

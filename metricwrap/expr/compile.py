@@ -315,6 +315,13 @@ class RhoExpr:
         vector_name: str = "x",
     ):
         self.source, self.names = source, list(names)
+        if vector_name in self.names or vector_name in (params or {}):
+            where = "components" if vector_name in self.names else "params"
+            raise ExprError(
+                f"'{vector_name}' names the vector of every ν component in the aggregator "
+                f"(e.g. min({vector_name})); give this {where[:-1]} another name",
+                source=f"{where}.{vector_name}",
+            )
         clash = next((n for n in self.names if n in (params or {})), None)
         if clash is not None:  # the walker reads params first: the parameter would win
             raise ExprError(
