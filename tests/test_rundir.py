@@ -209,9 +209,10 @@ def test_a_second_train_on_a_locked_directory_is_refused(tmp_path):
     try:
         with pytest.raises(UserError, match="in use by another metricwrap train"):
             train(tiny(512), run_dir=tmp_path / "run", progress=False)
+        assert "pid" in (tmp_path / "run" / ".lock").read_text()
     finally:
         holder.unlock()
-    assert "pid" in (tmp_path / "run" / ".lock").read_text()
+    assert not (tmp_path / "run" / ".lock").exists()  # released: the file goes with the lock
 
 
 def test_a_fresh_train_over_a_finished_run_is_refused(runs, tmp_path):

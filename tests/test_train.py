@@ -361,3 +361,24 @@ def test_a_run_off_a_terminal_prints_one_line_per_evaluation_and_warns_of_a_poor
     assert len(warnings) == (1 if max(heldout) > 1 else 0)
     if warnings:
         assert "outer.replay_capacity" in warnings[0] and "reward.fit_loss: rrd" in warnings[0]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_run_after_a_checkpoint_and_says_how_to_continue(tmp_path, sig):
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "metricwrap.cli", "train", "specs/tiny.yaml", "--steps",
+               "200000", "--out", str(out), "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    deadline = time.time() + 120
+    while time.time() < deadline and len(rows(out) if (out / "metrics.csv").exists() else []) < 3:
+        time.sleep(0.2)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, stderr
+    assert f"stopped by {signal.Signals(sig).name} at iteration" in stderr
+    assert f"continue with metricwrap train specs/tiny.yaml --resume {out}" in stderr
+    assert not (out / ".lock").exists()
+    state = checkpoint.load(out / "checkpoint.pt")
+    assert state["iteration"] == int(rows(out)[-1]["iteration"])  # nothing trained is lost
+    assert f"stopped: stopped by {signal.Signals(sig).name}" in (out / "log.txt").read_text()

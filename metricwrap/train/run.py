@@ -26,6 +26,7 @@ from .loop import Trainer
 from .report import RunReport
 from .rundir import MetricsLog, RunDir
 from .software import describe, software
+from .stop import Stopped, StopRequest
 
 #: the columns every run has, first; after them each ν component, then every key the method and
 #: backend return (new keys add columns as they appear: see MetricsLog)
@@ -104,7 +105,11 @@ def train(
         rd.log(f"code: {describe(software())}")
         tb = rd.tensorboard()
     try:
-        _loop(trainer, spec, rd, log, tb, progress)
+        with StopRequest() as stop:
+            _loop(trainer, spec, rd, log, tb, progress, stop)
+    except Stopped as err:
+        rd.log(f"stopped: {err}")
+        raise
     except RunError as err:
         last = _last_checkpoint(rd)
         rd.log(f"stopped: {err} ({last})")
@@ -143,7 +148,15 @@ def _last_checkpoint(rd: RunDir) -> str:
     )
 
 
-def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, show: bool) -> None:
+def _loop(
+    trainer: Trainer,
+    spec: Spec,
+    rd: RunDir,
+    log: MetricsLog,
+    tb: Any,
+    show: bool,
+    stop: StopRequest,
+) -> None:
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -196,8 +209,15 @@ def _loop(trainer: Trainer, spec: Spec, rd: RunDir, log: MetricsLog, tb: Any, sh
                     trainer.next_eval += schedule.every
             else:
                 _log_row(trainer, log, tb, stats, fps, evaluated=False)
-            if trainer.iteration % spec.train.checkpoint_every == 0 or done:
+            if trainer.iteration % spec.train.checkpoint_every == 0 or done or stop.signum:
                 _save(trainer, rd)
+            if stop.signum and not done:
+                raise Stopped(
+                    stop.signum,
+                    f"stopped by {stop.name} at iteration {trainer.iteration} "
+                    f"({trainer.counter.method:,} env steps), its checkpoint saved: continue "
+                    f"with metricwrap train {trainer.plan.source.file} --resume {rd.path}",
+                )
             bar.update(
                 task,
                 completed=min(trainer.counter.method, total),

@@ -240,17 +240,26 @@ class RunDir:
             import fcntl
         except ImportError:  # not POSIX: no lock (documented)
             return
-        fh = open(self.lock_file, "a+")
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
+        while True:
+            fh = open(self.lock_file, "a+")
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.seek(0)
+                holder = fh.read().strip() or "another process"
+                fh.close()
+                raise UserError(
+                    f"{self.path} is in use by another metricwrap train ({holder}); wait for "
+                    f"it to finish or choose another --out"
+                ) from None
+            # the holder before us removes the file as it unlocks: a lock on the file it
+            # removed holds nothing, so take the one on the path
+            try:
+                if os.path.samestat(os.fstat(fh.fileno()), os.stat(self.lock_file)):
+                    break
+            except FileNotFoundError:
+                pass
             fh.close()
-            raise UserError(
-                f"{self.path} is in use by another metricwrap train ({holder}); wait for it "
-                f"to finish or choose another --out"
-            ) from None
         fh.seek(0)
         fh.truncate()
         fh.write(f"pid {os.getpid()}\n")
@@ -258,8 +267,10 @@ class RunDir:
         self._lock = fh
 
     def unlock(self) -> None:
+        """Release the directory: the lock file goes, then the lock (closing the file)."""
         if self._lock is not None:
-            self._lock.close()  # closing the file releases the flock
+            self.lock_file.unlink(missing_ok=True)
+            self._lock.close()
             self._lock = None
 
     def log(self, message: str) -> None:
