@@ -174,11 +174,12 @@ def eval_(
     metric: Path | None = typer.Option(
         None, help="score on this spec's metric instead of the run's (same env)"
     ),
+    best: bool = typer.Option(False, "--best", help="the policy of the run's best evaluation"),
 ):
     """Evaluate RUN's saved policy on the true metric."""
     from .evaluation import evaluate_run
 
-    plan, ev = evaluate_run(run, sets, seed, metric)
+    plan, ev = evaluate_run(run, sets, seed, metric, best)
     console.print(
         f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
         f"{plan.metric.set_size} trajectories)",

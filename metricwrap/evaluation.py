@@ -66,9 +66,14 @@ def score_policy(
 
 
 def evaluate_run(
-    run: str | Path, sets: int = 5, seed: int = 12345, metric_spec: str | Path | None = None
+    run: str | Path,
+    sets: int = 5,
+    seed: int = 12345,
+    metric_spec: str | Path | None = None,
+    best: bool = False,
 ) -> tuple[Any, Evaluation]:
-    """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes.
+    """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes;
+    with ``best``, the policy of its best evaluation (best.pt) instead.
 
     With ``metric_spec``, the policy is scored on that spec's metric instead (ν, ρ and n_η) —
     to compare runs trained on different declarations of one goal; its env must be the run's.
@@ -94,20 +99,25 @@ def evaluate_run(
     runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), scorer.metric.info_keys)
     try:
         agent = load_run_agent(
-            run, plan, runner.single_observation_space, runner.single_action_space
+            run, plan, runner.single_observation_space, runner.single_action_space, best
         )
         return scorer, evaluate(agent, runner, scorer.metric, sets, "eval", seed)
     finally:
         runner.envs.close()
 
 
-def load_run_agent(run: str | Path, plan: Plan, observation_space: Any, action_space: Any) -> Any:
-    """RUN's final policy (or its last checkpoint) as an agent of ``plan``'s backend, for the
-    given single-env spaces."""
+def load_run_agent(
+    run: str | Path, plan: Plan, observation_space: Any, action_space: Any, best: bool = False
+) -> Any:
+    """RUN's final policy (or its last checkpoint; with ``best``, the policy of its best
+    evaluation) as an agent of ``plan``'s backend, for the given single-env spaces."""
     run = Path(run)
     source = run / "policy.pt" if (run / "policy.pt").exists() else run / "checkpoint.pt"
+    if best:
+        source = run / "best.pt"
     if not source.exists():
-        raise UserError(f"{run}: no policy.pt or checkpoint.pt to evaluate")
+        what = "best.pt (the run has not evaluated yet)" if best else "policy.pt or checkpoint.pt"
+        raise UserError(f"{run}: no {what} to evaluate")
     agent = plan.training.backend.create(
         observation_space,
         action_space,

@@ -382,3 +382,16 @@ def test_a_signal_stops_the_run_after_a_checkpoint_and_says_how_to_continue(tmp_
     state = checkpoint.load(out / "checkpoint.pt")
     assert state["iteration"] == int(rows(out)[-1]["iteration"])  # nothing trained is lost
     assert f"stopped: stopped by {signal.Signals(sig).name}" in (out / "log.txt").read_text()
+
+
+def test_the_best_evaluation_s_policy_is_kept_and_every_policy_file_is_checksummed(tmp_path):
+    result = train(load_spec_text(TINY), seed=0, run_dir=tmp_path / "run", progress=False)
+    scored = [r for r in rows(result.run_dir) if r["metric"]]
+    top = max(scored, key=lambda r: float(r["metric"]))  # the first of equals is kept
+    best = checkpoint.load(result.run_dir / "best.pt")
+    assert best["best"]["metric"] == float(top["metric"])
+    assert best["best"]["iteration"] == int(top["iteration"])
+    final = checkpoint.load(result.run_dir / "policy.pt")  # verified: header and sha256
+    assert (result.run_dir / "policy.pt").read_bytes().startswith(checkpoint.MAGIC)
+    assert set(final) >= {"agent", "spec"} and set(best) >= {"agent", "spec", "best"}
+    assert not (result.run_dir / "policy.pt.prev").exists()

@@ -46,9 +46,10 @@ def previous(path: Path) -> Path:
     return path.with_name(path.name + ".prev")
 
 
-def save_atomic(state: dict[str, Any], path: Path) -> None:
+def save_atomic(state: dict[str, Any], path: Path, keep_previous: bool = True) -> None:
     """Write ``state`` to ``path`` so that a crash leaves a good checkpoint: the new one, or
-    the one it replaces (kept as ``<name>.prev``)."""
+    the one it replaces (kept as ``<name>.prev``; without ``keep_previous`` a crash leaves the
+    old file or the new one whole, never part of either)."""
     buf = io.BytesIO()
     torch.save(state, buf)
     payload = buf.getvalue()
@@ -62,7 +63,7 @@ def save_atomic(state: dict[str, Any], path: Path) -> None:
         fh.write(header + payload)
         fh.flush()
         os.fsync(fh.fileno())
-    if path.exists():
+    if keep_previous and path.exists():
         os.replace(path, previous(path))
     os.replace(tmp, path)
     dir_fd = os.open(path.parent, os.O_RDONLY)

@@ -55,6 +55,7 @@ class Trainer:
         self.iteration, self.next_eval, self.wall = 0, 0, 0.0
         self.last_eval: dict[str, float] = {}
         self.eval_length: float | None = None  # the latest evaluation's mean episode length
+        self.best: dict[str, float] = {}  # the best evaluation so far (best.pt holds its policy)
 
     @property
     def steps_left(self) -> int:
@@ -83,6 +84,20 @@ class Trainer:
         self.eval_length = float(np.mean([t.length for t in ev.trajectories]))
         return row
 
+    def policy_state(self) -> dict:
+        """What policy.pt and best.pt hold: the agent, the spec, r_ψ where one is learned."""
+        reward = {k: v for k, v in self.method.state_dict().items() if k == "reward"}
+        return {"agent": self.agent.state_dict(), "spec": self.spec.model_dump_json(), **reward}
+
+    def is_best(self) -> bool:
+        """Is the latest evaluation the best so far? (It becomes the best: ``self.best``.)"""
+        metric = self.last_eval.get("metric")
+        if metric is None or not np.isfinite(metric) or metric <= self.best.get("metric", -np.inf):
+            return False
+        c = self.counter
+        self.best = {"metric": float(metric), "iteration": self.iteration, "env_steps": c.method}
+        return True
+
     def episode_length(self) -> float:
         """The latest episode length seen (evaluation's, else the method's), else the env's
         stated limit, else 1,000: what the evaluation schedule plans by."""
@@ -98,6 +113,7 @@ class Trainer:
             "agent": self.agent.state_dict(),
             "last_eval": self.last_eval,
             "eval_length": self.eval_length,
+            "best": self.best,
             "method": self.plan.training.method.name,
             "seed": self.seed,
             **self.method.state_dict(),
@@ -116,6 +132,7 @@ class Trainer:
         self.agent.load_state_dict(state["agent"])
         self.last_eval = dict(state["last_eval"])
         self.eval_length = state.get("eval_length")  # a checkpoint without it: None
+        self.best = dict(state.get("best", {}))
         self.method.load_state_dict(state)
 
     def close(self) -> None:

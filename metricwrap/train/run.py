@@ -120,18 +120,12 @@ def train(
     finally:
         rd.close()
         trainer.close()
-    torch.save(
-        {
-            "agent": trainer.agent.state_dict(),
-            "spec": spec.model_dump_json(),
-            **{k: v for k, v in trainer.method.state_dict().items() if k == "reward"},
-        },
-        rd.policy_file,
-    )
-    final = trainer.last_eval.get("metric")
+    checkpoint.save_atomic(trainer.policy_state(), rd.policy_file, keep_previous=False)
+    final, best = trainer.last_eval.get("metric"), trainer.best
     rd.log(
         f"done: metric={final} env_steps={trainer.counter.method} "
-        f"eval_steps={trainer.counter['eval']}"
+        f"eval_steps={trainer.counter['eval']} best={best.get('metric')} (best.pt, iteration "
+        f"{best.get('iteration')})"
     )
     return RunResult(rd.path, final, trainer.counter.method, trainer.counter["eval"])
 
@@ -249,6 +243,9 @@ def _evaluate_and_log(
         trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True
     )
     report.evaluation(trainer)
+    if trainer.is_best():  # the peak stays reachable whatever the run does after it
+        best = {**trainer.policy_state(), "best": trainer.best}
+        checkpoint.save_atomic(best, report.rd.best_file, keep_previous=False)
 
 
 def _log_row(

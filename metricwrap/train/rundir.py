@@ -140,6 +140,7 @@ class RunDir:
     metrics_file = property(lambda self: self.path / "metrics.csv")
     checkpoint_file = property(lambda self: self.path / "checkpoint.pt")
     policy_file = property(lambda self: self.path / "policy.pt")
+    best_file = property(lambda self: self.path / "best.pt")
     log_file = property(lambda self: self.path / "log.txt")
     manifest_file = property(lambda self: self.path / "run.json")
     lock_file = property(lambda self: self.path / ".lock")
