@@ -25,9 +25,10 @@ MAX_DIM = 1024  # as metricwrap.spec.MAX_DIM: a 10⁸-objective metric is a typo
 
 
 def _discount(gamma: Any) -> float:
-    """A catalog discount γ: a number in [0, 1] (a γ < 0 flips the sign of every other step)."""
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0 <= gamma <= 1:
-        raise ValueError(f"gamma must be a number in [0, 1]; got {gamma!r}")
+    """A catalog discount γ: a number in (0, 1] (γ < 0 flips the sign of every other step,
+    γ = 0 keeps the first reward only)."""
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0 < gamma <= 1:
+        raise ValueError(f"gamma must be a number in (0, 1]; got {gamma!r}")
     return float(gamma)
 
 

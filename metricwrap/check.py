@@ -18,7 +18,8 @@ from .data.collection import RandomPolicy, collect_episodes
 from .data.runner import EnvRunner, StepCounter
 from .data.trajectory import Trajectory
 from .envs import make_vector_env
-from .errors import UserError
+from .envs.make import time_limit
+from .errors import SpecError
 from .expr.decompose import Decomposition
 from .methods import LR4GPM
 from .metrics import Certificate, Metric
@@ -86,11 +87,7 @@ def run_check(
     seed = spec.train.seed if seed is None else seed
     trajs = random_episodes(spec, metric, episodes, seed, max_steps)
     if not trajs:
-        raise UserError(
-            f"{plan.source.file}: env.id: no episode of a uniformly random policy ended within "
-            f"{max_steps:,} steps — set env.max_episode_steps (a time limit) so that episodes "
-            "end, and a metric can score them"
-        )
+        raise _endless(plan, max_steps)
     nus, rho = validate(plan, trajs)
     return CheckReport(metric, metric.certificate(), trajs, nus, rho)
 
@@ -123,12 +120,29 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     """What ``train`` validates before it creates a run directory: one random episode (in an
     env of its own, not counted in ``train.total_steps``) through :func:`validate`, with
     check's located messages. An env whose random episode does not end within ``max_steps``
-    is left to the run. Returns the env steps it played."""
+    is left to the run where its time limit ends episodes within ``train.total_steps``, and
+    refused (naming ``env.max_episode_steps``) where it does not. Returns the env steps it
+    played."""
     spec = plan.spec
     trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps)
     if trajs:
         validate(plan, trajs)
-    return sum(t.length for t in trajs)
+        return trajs[0].length
+    limit = time_limit(spec.env)
+    if limit is None or limit > spec.train.total_steps:  # episodes that may outlast the run
+        raise _endless(plan, max_steps)
+    return max_steps
+
+
+def _endless(plan: Plan, max_steps: int) -> SpecError:
+    """No random episode ended within ``max_steps`` steps: located at the time limit."""
+    limit = time_limit(plan.spec.env)
+    lasts = "without end" if limit is None else f"up to {limit:,} steps"
+    return plan.source.error(
+        ["env", "max_episode_steps"] if plan.spec.env.max_episode_steps else ["env", "id"],
+        f"no episode of a uniformly random policy ended within {max_steps:,} steps, and "
+        f"episodes run {lasts}: ν scores whole episodes — set env.max_episode_steps",
+    )
 
 
 def describe_reward(

@@ -65,9 +65,21 @@ def test_an_env_whose_episodes_never_end_is_one_message():
         "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}",
         "endless.yaml",
     )
-    with pytest.raises(UserError, match="no episode of a uniformly random policy ended within "
-                       "500 steps — set env.max_episode_steps"):  # fmt: skip
+    with pytest.raises(UserError) as err:
         run_check(plan, episodes=1, max_steps=500)
+    assert str(err.value).startswith("endless.yaml:1:43: env.max_episode_steps: no episode of")
+    assert "ended within 500 steps, and episodes run up to 1,000,000,000,000 steps" in str(
+        err.value
+    )
+    from metricwrap.check import preflight
+
+    with pytest.raises(UserError, match="env.max_episode_steps: no episode"):  # train's too
+        preflight(plan, max_steps=500)
+    bounded = load_plan_text(  # a limit within the run's budget: left to the run
+        "env: {id: Pendulum-v1, max_episode_steps: 800}\n"
+        "metric: {components: {ret: 'sum(reward)'}, aggregator: ret}\ntrain: {total_steps: 5000}"
+    )
+    assert preflight(bounded, max_steps=500) == 500
 
 
 def test_train_validates_as_check_does_before_it_makes_a_run_directory(tmp_path):

@@ -323,7 +323,7 @@ BASE = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
         (BASE + "agent: {params: {num_steps: 1000000000000}}\n", "3:29",
          "agent.params.num_steps: input should be less than or equal to 1000000"),
         (BASE.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}"), "2:19",
-         "gamma must be a number in [0, 1]; got -5.0"),
+         "gamma must be a number in (0, 1]; got -5.0"),
     ],
 )  # fmt: skip
 def test_hostile_values_are_located_refusals(text, where, message):

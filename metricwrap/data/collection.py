@@ -113,10 +113,22 @@ def collect_steps(
 
 
 def evaluate(
-    policy: Any, runner: EnvRunner, metric: Metric, sets: int, phase: str, seed: int
+    policy: Any,
+    runner: EnvRunner,
+    metric: Metric,
+    sets: int,
+    phase: str,
+    seed: int,
+    max_steps: int = 10_000_000,
 ) -> Evaluation:
     """ρ(mean ν) over ``sets`` sets of n_η fresh episodes of ``policy``, their mean and s.e."""
-    trajs = attach_nu(metric, collect_episodes(policy, runner, sets * metric.set_size, phase, seed))
+    count = sets * metric.set_size
+    trajs = attach_nu(metric, collect_episodes(policy, runner, count, phase, seed, max_steps))
+    if len(trajs) < count:
+        raise RunError(
+            f"only {len(trajs)} of {count} evaluation episodes ended within {max_steps:,} "
+            "steps of each env: set env.max_episode_steps so that episodes end"
+        )
     nus = np.stack([t.nu for t in trajs]).reshape(sets, metric.set_size, -1)
     scores = metric.rho(nus.mean(axis=1))
     if not np.isfinite(scores).all():

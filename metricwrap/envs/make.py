@@ -60,3 +60,14 @@ def make_vector_env(
         raise UserError(f"env.kwargs: {spec.id} rejected its kwargs: {err}") from None
     envs.spec = env_spec  # gymnasium leaves a vector env's spec None; errors name the env by it
     return envs
+
+
+def time_limit(spec: EnvSpec) -> int | None:
+    """The episode limit an env of ``spec`` runs under: ``env.max_episode_steps``, else its
+    registration's (None: none), once :func:`make_vector_env` has imported its module."""
+    if spec.max_episode_steps is not None:
+        return spec.max_episode_steps
+    try:
+        return gym.spec(spec.id.partition(":")[2] or spec.id).max_episode_steps
+    except gym.error.Error:
+        return None

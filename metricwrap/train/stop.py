@@ -2,7 +2,7 @@
 
 The first signal asks the run to stop at the end of the iteration in progress: the loop saves
 a checkpoint there, logs how to continue, releases the run directory and exits with 128 + the
-signal's number (130, 143) — nothing trained is lost. A second Ctrl-C stops at once
+signal's number (130, 143) — nothing trained is lost. A second signal stops at once
 (KeyboardInterrupt; the run resumes from its last checkpoint). Outside the main thread (a
 sweep's worker) signals are the host's to handle and nothing is installed.
 """
@@ -35,7 +35,7 @@ class StopRequest:
         >>> with StopRequest(say=print) as stop:
         ...     os.kill(os.getpid(), signal.SIGTERM)
         ...     stop.name
-        stopping after this iteration's checkpoint (SIGTERM); Ctrl-C again stops at once
+        stopping after this iteration's checkpoint (SIGTERM); a second signal stops at once
         'SIGTERM'
     """
 
@@ -58,11 +58,11 @@ class StopRequest:
         return signal.Signals(self.signum).name if self.signum is not None else ""
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.signum is not None and signum == signal.SIGINT:
+        if self.signum is not None:
             raise KeyboardInterrupt  # asked twice: at once
         if self.signum is None:
             self.signum = signum
             self._say(
-                f"stopping after this iteration's checkpoint ({self.name}); Ctrl-C again "
+                f"stopping after this iteration's checkpoint ({self.name}); a second signal "
                 "stops at once"
             )
