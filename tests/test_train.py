@@ -363,25 +363,46 @@ def test_a_run_off_a_terminal_prints_one_line_per_evaluation_and_warns_of_a_poor
         assert "outer.replay_capacity" in warnings[0] and "reward.fit_loss: rrd" in warnings[0]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_run_after_a_checkpoint_and_says_how_to_continue(tmp_path, sig):
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """tiny.yaml at 12,000 steps, seed 5, run through to the end."""
+    out = tmp_path_factory.mktemp("uninterrupted") / "run"
+    subprocess.run(SIGNALLED + ["--out", str(out)], cwd=ROOT, check=True, capture_output=True,
+                   timeout=300)  # fmt: skip
+    return rows(out)
+
+
+SIGNALLED = [sys.executable, "-m", "metricwrap.cli", "train", "specs/tiny.yaml", "--steps",
+             "12000", "--seed", "5", "--no-progress"]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "sig,after", [(signal.SIGINT, 3), (signal.SIGTERM, 2), (signal.SIGTERM, 6)]
+)
+def test_a_signal_stops_the_run_after_a_checkpoint_and_it_resumes_exactly(
+    tmp_path, sig, after, uninterrupted
+):
     out = tmp_path / "run"
-    command = [sys.executable, "-m", "metricwrap.cli", "train", "specs/tiny.yaml", "--steps",
-               "200000", "--out", str(out), "--no-progress"]  # fmt: skip
-    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    proc = subprocess.Popen(SIGNALLED + ["--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.time() + 120
-    while time.time() < deadline and len(rows(out) if (out / "metrics.csv").exists() else []) < 3:
-        time.sleep(0.2)
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "metrics.csv").exists() and len(rows(out)) > after:
+            break
+        time.sleep(0.05)
     proc.send_signal(sig)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, stderr
+    assert stderr.count("\n") == 2  # "stopping after …", then the one line of the stop
     assert f"stopped by {signal.Signals(sig).name} at iteration" in stderr
     assert f"continue with metricwrap train specs/tiny.yaml --resume {out}" in stderr
     assert not (out / ".lock").exists()
     state = checkpoint.load(out / "checkpoint.pt")
     assert state["iteration"] == int(rows(out)[-1]["iteration"])  # nothing trained is lost
     assert f"stopped: stopped by {signal.Signals(sig).name}" in (out / "log.txt").read_text()
+    subprocess.run(SIGNALLED + ["--resume", str(out)], cwd=ROOT, check=True,
+                   capture_output=True, timeout=300)  # fmt: skip
+    assert rows(out) == uninterrupted  # bit for bit, wall times aside
 
 
 def test_the_best_evaluation_s_policy_is_kept_and_every_policy_file_is_checksummed(tmp_path):
