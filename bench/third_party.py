@@ -272,10 +272,19 @@ def trials(task: Task, arm: str) -> list[dict]:
     """Every trial of a trained arm on disk: its configuration (the engineered reward for the
     grid), seed, status, error, and, where finished, its final metric and step counts."""
     out = arm_dir(task, arm)
+    errors: dict[str, str] = {}  # a trial that raised writes no outcome: the summary has it
+    if (out / "summary.json").exists():
+        for c in json.loads((out / "summary.json").read_text()).get("configurations", []):
+            errors[c["label"]] = "; ".join(c.get("errors") or [])
     found = []
-    for outcome in sorted(out.glob("*/seed*/outcome.json")):
-        run = outcome.parent
-        o = json.loads(outcome.read_text())
+    for run in sorted(p.parent for p in out.glob("*/seed*/run.json")):
+        outcome = run / "outcome.json"
+        o = (
+            json.loads(outcome.read_text())
+            if outcome.exists()
+            else {"status": "failed" if errors.get(run.parent.name) else "unfinished",
+                  "error": errors.get(run.parent.name, "")}
+        )  # fmt: skip
         t = {
             "config": run.parent.name,
             "seed": int(run.name[4:]),
@@ -434,7 +443,8 @@ def task_section(task: Task) -> tuple[list[str], dict]:
         + f"; n_η = {spec.metric.set_size}; evaluation: {spec.train.eval_sets} sets every "
         f"{spec.train.eval_every:,} steps.",
         "",
-        "| arm | final metric (mean ± s.e.) | seeds run | env steps (budget) | eval steps | wall s |",
+        "| arm | final metric (mean ± s.e.) | seeds (ids) | env steps (budget) | eval steps "
+        "| wall s |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for key in ARMS:
@@ -448,9 +458,10 @@ def task_section(task: Task) -> tuple[list[str], dict]:
             continue
         steps = "—" if a.env_steps is None else f"{a.env_steps:,.0f}"
         failed = f" ({len(a.failed)} failed)" if a.failed else ""
+        ids = ",".join(map(str, a.seeds))
         lines.append(
-            f"| {label} | {show(a.metric)} | {','.join(map(str, a.seeds))}{failed} | {steps} "
-            f"| {a.eval_steps:,.0f} | {a.wall:,.0f} |"
+            f"| {label} | {show(a.metric)} | {len(a.seeds)} ({ids}){failed} | {steps} "
+            f"| {a.eval_steps:,.0f} | {a.wall:,.1f} |"
         )
     made = "; ".join(f"{a} {', '.join(c)}" for a in ARMS[1:] if (c := commits(task, a)))
     lines += ["", f"Grid ({task.grid_note}):", *grid_rows(task), ""]
