@@ -89,8 +89,9 @@ class Trainer:
         reward = {k: v for k, v in self.method.state_dict().items() if k == "reward"}
         return {"agent": self.agent.state_dict(), "spec": self.spec.model_dump_json(), **reward}
 
-    def is_best(self) -> bool:
-        """Is the latest evaluation the best so far? (It becomes the best: ``self.best``.)"""
+    def note_best(self) -> bool:
+        """Record the latest evaluation as the best (``self.best``) where it beats the best so
+        far; whether it did."""
         metric = self.last_eval.get("metric")
         if metric is None or not np.isfinite(metric) or metric <= self.best.get("metric", -np.inf):
             return False

@@ -106,7 +106,7 @@ def train(
         tb = rd.tensorboard()
     try:
         with StopRequest() as stop:
-            _loop(trainer, spec, rd, log, tb, progress, stop)
+            _loop(trainer, rd, log, tb, progress, stop)
     except Stopped as err:
         rd.log(f"stopped: {err}")
         raise
@@ -143,14 +143,10 @@ def _last_checkpoint(rd: RunDir) -> str:
 
 
 def _loop(
-    trainer: Trainer,
-    spec: Spec,
-    rd: RunDir,
-    log: MetricsLog,
-    tb: Any,
-    show: bool,
-    stop: StopRequest,
+    trainer: Trainer, rd: RunDir, log: MetricsLog, tb: Any, show: bool, stop: StopRequest
 ) -> None:
+    """The outer iterations of a run under a progress bar (on a terminal; elsewhere one line
+    per evaluation, :mod:`.report`)."""
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -161,7 +157,8 @@ def _loop(
         TimeRemainingColumn,
     )
 
-    total, schedule = spec.train.total_steps, EvalSchedule.of(spec)
+    spec, console = trainer.spec, Console()
+    report = RunReport(rd, console, show)
     columns_ = [
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -171,10 +168,9 @@ def _loop(
         TextColumn("ETA"),
         TimeRemainingColumn(),
     ]
-    console = Console()
-    report = RunReport(rd, console, show)  # not a terminal: one line per evaluation, no bar
     live = show and not report.plain
     with Progress(*columns_, console=console, disable=not live, transient=False) as bar:
+        total = spec.train.total_steps
         task = bar.add_task(
             f"{spec.name or 'run'} {spec.train.method}",
             total=total,
@@ -182,97 +178,107 @@ def _loop(
             metric=_fmt(trainer.last_eval.get("metric")),
             fps="-",
         )
-        if trainer.iteration == 0:
-            trainer.start()
-            for line in estimate(trainer.plan, trainer.method.episode_length()).lines():
-                report.say(line)
-            _evaluate_and_log(trainer, schedule, log, tb, {}, 0.0, False, report)
-            trainer.next_eval = schedule.every
-            _save(trainer, rd)
-        while trainer.counter.method < total:
-            t0, steps0 = time.perf_counter(), trainer.counter.total
-            stats = trainer.iterate()
+
+        def shown(fps: float) -> None:
+            metric = _fmt(trainer.last_eval.get("metric"))
+            done = min(trainer.counter.method, total)
+            bar.update(task, completed=done, metric=metric, fps=f"{fps:,.0f}")
+
+        _Loop(trainer, rd, log, tb, report, stop).run(shown)
+
+
+class _Loop:
+    """One run's loop: the trainer, where it writes (the run directory, metrics.csv,
+    TensorBoard, the report), when it evaluates (:class:`EvalSchedule`), the stop request."""
+
+    def __init__(
+        self,
+        trainer: Trainer,
+        rd: RunDir,
+        log: MetricsLog,
+        tb: Any,
+        report: RunReport,
+        stop: StopRequest,
+    ):
+        self.trainer, self.rd, self.log, self.tb = trainer, rd, log, tb
+        self.report, self.stop = report, stop
+        self.schedule = EvalSchedule.of(trainer.spec)
+
+    def run(self, shown: Any) -> None:
+        t, spec = self.trainer, self.trainer.spec
+        total = spec.train.total_steps
+        if t.iteration == 0:
+            t.start()
+            for line in estimate(t.plan, t.method.episode_length()).lines():
+                self.report.say(line)
+            self.evaluate({}, 0.0, final=False)
+            t.next_eval = self.schedule.every
+            self.save()
+        while t.counter.method < total:
+            t0, steps0 = time.perf_counter(), t.counter.total
+            stats = t.iterate()
             dt = time.perf_counter() - t0
-            fps = (trainer.counter.total - steps0) / max(dt, 1e-9)
-            trainer.wall += dt
-            done = trainer.counter.method >= total
-            report.iteration(stats)
-            if trainer.counter.method >= trainer.next_eval or done:
-                _evaluate_and_log(trainer, schedule, log, tb, stats, fps, done, report)
-                while trainer.next_eval <= trainer.counter.method:
-                    trainer.next_eval += schedule.every
+            fps = (t.counter.total - steps0) / max(dt, 1e-9)
+            t.wall += dt
+            done = t.counter.method >= total
+            self.report.iteration(stats)
+            if t.counter.method >= t.next_eval or done:
+                self.evaluate(stats, fps, final=done)
+                while t.next_eval <= t.counter.method:
+                    t.next_eval += self.schedule.every
             else:
-                _log_row(trainer, log, tb, stats, fps, evaluated=False)
-            if trainer.iteration % spec.train.checkpoint_every == 0 or done or stop.signum:
-                _save(trainer, rd)
-            if stop.signum and not done:
+                self.row(stats, fps, evaluated=False)
+            if t.iteration % spec.train.checkpoint_every == 0 or done or self.stop.signum:
+                self.save()
+            if self.stop.signum and not done:
                 raise Stopped(
-                    stop.signum,
-                    f"stopped by {stop.name} at iteration {trainer.iteration} "
-                    f"({trainer.counter.method:,} env steps), its checkpoint saved: continue "
-                    f"with metricwrap train {trainer.plan.source.file} --resume {rd.path}",
+                    self.stop.signum,
+                    f"stopped by {self.stop.name} at iteration {t.iteration} "
+                    f"({t.counter.method:,} env steps), its checkpoint saved: continue "
+                    f"with metricwrap train {t.plan.source.file} --resume {self.rd.path}",
                 )
-            bar.update(
-                task,
-                completed=min(trainer.counter.method, total),
-                metric=_fmt(trainer.last_eval.get("metric")),
-                fps=f"{fps:,.0f}",
-            )
+            shown(fps)
 
+    def evaluate(self, stats: dict, fps: float, final: bool) -> None:
+        """An evaluation on as many sets as the schedule gives (none: the row without a
+        metric); a new best keeps its policy in best.pt."""
+        t, c = self.trainer, self.trainer.counter
+        sets = self.schedule.sets(c["eval"], c.method, t.episode_length(), final)
+        if not sets:
+            self.row(stats, fps, evaluated=False)
+            return
+        t0 = time.perf_counter()
+        t.evaluate(sets)
+        t.wall += time.perf_counter() - t0
+        self.row({**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True)
+        self.report.evaluation(t)
+        if t.note_best():  # the peak stays reachable whatever the run does after it
+            best = {**t.policy_state(), "best": t.best}
+            checkpoint.save_atomic(best, self.rd.best_file, keep_previous=False)
 
-def _evaluate_and_log(
-    trainer: Trainer,
-    schedule: EvalSchedule,
-    log: MetricsLog,
-    tb: Any,
-    stats: dict,
-    fps: float,
-    final: bool,
-    report: RunReport,
-) -> None:
-    """An evaluation on as many sets as the schedule gives (none: the row without a metric)."""
-    c = trainer.counter
-    sets = schedule.sets(c["eval"], c.method, trainer.episode_length(), final)
-    if not sets:
-        _log_row(trainer, log, tb, stats, fps, evaluated=False)
-        return
-    t0 = time.perf_counter()
-    trainer.evaluate(sets)
-    trainer.wall += time.perf_counter() - t0
-    _log_row(
-        trainer, log, tb, {**stats, "time/eval": time.perf_counter() - t0}, fps, evaluated=True
-    )
-    report.evaluation(trainer)
-    if trainer.is_best():  # the peak stays reachable whatever the run does after it
-        best = {**trainer.policy_state(), "best": trainer.best}
-        checkpoint.save_atomic(best, report.rd.best_file, keep_previous=False)
+    def row(self, stats: dict, fps: float, evaluated: bool) -> None:
+        """One row of metrics.csv and TensorBoard: steps by phase, the evaluation, the stats."""
+        t, c = self.trainer, self.trainer.counter
+        row: dict[str, Any] = {
+            "iteration": t.iteration,
+            "env_steps": c.method,
+            "eval_steps": c["eval"],
+            "total_steps": c.total,
+            "wall_time": round(t.wall, 3),
+            "fps": round(fps, 1),
+        }
+        row.update({f"steps/{p}": c[p] for p in METHOD_PHASES})
+        if evaluated:
+            row.update(t.last_eval)
+        row.update(stats)
+        self.log.append(row)
+        for key, value in row.items():
+            if key not in ("iteration",) and isinstance(value, (int, float)):
+                self.tb.add_scalar(key, value, c.method)
+        self.tb.flush()
 
-
-def _log_row(
-    trainer: Trainer, log: MetricsLog, tb: Any, stats: dict, fps: float, evaluated: bool
-) -> None:
-    c = trainer.counter
-    row: dict[str, Any] = {
-        "iteration": trainer.iteration,
-        "env_steps": c.method,
-        "eval_steps": c["eval"],
-        "total_steps": c.total,
-        "wall_time": round(trainer.wall, 3),
-        "fps": round(fps, 1),
-    }
-    row.update({f"steps/{p}": c[p] for p in METHOD_PHASES})
-    if evaluated:
-        row.update(trainer.last_eval)
-    row.update(stats)
-    log.append(row)
-    for key, value in row.items():
-        if key not in ("iteration",) and isinstance(value, (int, float)):
-            tb.add_scalar(key, value, c.method)
-    tb.flush()
-
-
-def _save(trainer: Trainer, rd: RunDir) -> None:
-    checkpoint.save_atomic(trainer.state_dict(), rd.checkpoint_file)
+    def save(self) -> None:
+        checkpoint.save_atomic(self.trainer.state_dict(), self.rd.checkpoint_file)
 
 
 def _fmt(v: Any) -> str:
