@@ -4,8 +4,9 @@ The public API; everything else is an implementation detail.
 """
 
 from . import envs as _envs  # noqa: F401  (registers metricwrap/Iroko-v0, metricwrap/DrivingLoop-v0)
+from . import train
 from .errors import ExprError, RunError, SpecError, UserError
-from .evaluation import score_policy
+from .evaluation import evaluate_run, score_policy
 from .loader import load_plan, load_spec
 from .metrics import Metric, certify
 from .spec import Spec
@@ -22,9 +23,11 @@ __all__ = [
     "SpecError",
     "UserError",
     "certify",
+    "evaluate_run",
     "load_plan",
     "load_spec",
     "score_policy",
     "spec_function",
+    "train",
     "wrap",
 ]

@@ -416,3 +416,21 @@ def test_the_best_evaluation_s_policy_is_kept_and_every_policy_file_is_checksumm
     assert (result.run_dir / "policy.pt").read_bytes().startswith(checkpoint.MAGIC)
     assert set(final) >= {"agent", "spec"} and set(best) >= {"agent", "spec", "best"}
     assert not (result.run_dir / "policy.pt.prev").exists()
+
+
+def test_metricwrap_train_in_python_takes_a_file_with_overrides_and_returns_the_run(tmp_path):
+    import metricwrap
+
+    run = metricwrap.train("specs/tiny.yaml", seed=2, run_dir=tmp_path / "run", progress=False,
+                           train__total_steps=600, agent__params__num_steps=128)  # fmt: skip
+    records = run.records()
+    assert records == [
+        {k: (float(v) if v != "" else None) for k, v in r.items()}
+        for r in csv.DictReader(open(run.run_dir / "metrics.csv"))
+    ]
+    assert records[-1]["env_steps"] == run.env_steps and records[-1]["metric"] == run.final_metric
+    assert run.act(np.zeros((3, 4), np.float32)).shape == (3,)  # a batch of CartPole actions
+    plan, ev = metricwrap.evaluate_run(run.run_dir, sets=1)
+    assert plan.spec.train.total_steps == 600 and plan.spec.agent.params["num_steps"] == 128
+    with pytest.raises(TypeError, match="set fields of a spec file"):
+        metricwrap.train(plan.spec, train__total_steps=10)

@@ -7,18 +7,21 @@ leaves its last good checkpoint and a readable log; ``resume=True`` continues it
 
 from __future__ import annotations
 
+import csv
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from ..budget import EvalSchedule, estimate
 from ..check import preflight
 from ..data.runner import METHOD_PHASES
 from ..errors import RunError, UserError
-from ..loader import resolve
+from ..loader import load_plan, resolve
 from ..plan import Plan
 from ..spec import Spec
 from . import checkpoint
@@ -44,10 +47,24 @@ BASE_COLUMNS = [
 
 @dataclass
 class RunResult:
+    """A finished run: its directory, its last evaluation's metric, its env steps (every step
+    the method used) and evaluation steps, and the final policy as ``act(obs)`` — one
+    observation ``(obs_dim,)`` or a batch ``(N, obs_dim)`` → env-ready actions (sampled, as the
+    evaluations sample them; ``deterministic=True`` for the mode)."""
+
     run_dir: Path
     final_metric: float | None
     env_steps: int
     eval_steps: int
+    act: Callable[..., np.ndarray] | None = field(default=None, repr=False)
+
+    def records(self) -> list[dict[str, float | None]]:
+        """metrics.csv as one dict a row, every value a number (None where a row has none)."""
+        with open(self.run_dir / "metrics.csv") as fh:
+            return [
+                {k: float(v) if v not in ("", None) else None for k, v in row.items()}
+                for row in csv.DictReader(fh)
+            ]
 
 
 def columns(trainer: Trainer) -> list[str]:
@@ -55,26 +72,28 @@ def columns(trainer: Trainer) -> list[str]:
 
 
 def train(
-    spec: Spec | Plan,
+    spec: Spec | Plan | str | Path,
     seed: int | None = None,
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
+    **overrides: Any,
 ) -> RunResult:
-    """Train per ``spec`` (a loaded plan, or a spec, resolved here); a plain function of (spec,
-    seed, run directory) for sweep engines.
+    """Train per ``spec`` — a spec file, its loaded plan, or a spec built in code (resolved
+    here) — as ``metricwrap train`` does (also as ``metricwrap.train(...)``); a plain function
+    of (spec, seed, run directory) for sweep engines. ``overrides`` set fields of a spec file,
+    ``__`` for the dot: ``train__total_steps=3000`` is ``--set train.total_steps=3000``.
 
     Example (a tiny run):
-        >>> from metricwrap.loader import load_plan
-        >>> plan = load_plan("specs/reacher.yaml", {
-        ...     "train.total_steps": 3000, "train.method": "ppo",
-        ...     "agent.params.num_steps": 500, "train.eval_every": 3000, "train.eval_sets": 1})
-        >>> import tempfile; out = tempfile.mkdtemp()
-        >>> result = train(plan, seed=1, run_dir=out, progress=False)
-        >>> result.env_steps >= 3000
+        >>> import tempfile, metricwrap
+        >>> run = metricwrap.train("specs/tiny.yaml", run_dir=tempfile.mkdtemp(),
+        ...                        progress=False, train__total_steps=600)
+        >>> run.env_steps >= 600, run.records()[-1]["env_steps"] == run.env_steps
+        (True, True)
+        >>> run.act([0.0, 0.0, 0.0, 0.0]) in (0, 1)  # CartPole: one observation, one action
         True
     """
-    plan = spec if isinstance(spec, Plan) else resolve(spec)  # a spec built in code
+    plan = _plan_of(spec, overrides)
     spec = plan.spec
     seed = spec.train.seed if seed is None else seed
     torch.set_num_threads(spec.train.torch_threads)
@@ -127,7 +146,19 @@ def train(
         f"eval_steps={trainer.counter['eval']} best={best.get('metric')} (best.pt, iteration "
         f"{best.get('iteration')})"
     )
-    return RunResult(rd.path, final, trainer.counter.method, trainer.counter["eval"])
+    c = trainer.counter
+    return RunResult(rd.path, final, c.method, c["eval"], trainer.agent.act)
+
+
+def _plan_of(spec: Spec | Plan | str | Path, overrides: dict[str, Any]) -> Plan:
+    if isinstance(spec, (str, Path)):
+        return load_plan(spec, {k.replace("__", "."): v for k, v in overrides.items()})
+    if overrides:
+        raise TypeError(
+            f"overrides ({', '.join(overrides)}) set fields of a spec file; for a spec "
+            "already loaded, load it again with them (metricwrap.load_plan(path, {...}))"
+        )
+    return spec if isinstance(spec, Plan) else resolve(spec)  # a spec built in code
 
 
 def _last_checkpoint(rd: RunDir) -> str:
