@@ -1,6 +1,6 @@
 """The checks a spec's names and small values pass before they are used: printable text, env
-ids, run names (folders), module paths, thread and layer counts. Each raises ValueError with
-what is expected, which the spec models report at the field.
+ids, run names and output folders, module paths, thread and layer counts. Each raises
+ValueError with what is expected, which the spec models report at the field.
 """
 
 from __future__ import annotations
@@ -57,4 +57,17 @@ def module(text: str) -> str:
         raise ValueError(
             "must be a module name (ASCII dotted identifiers), e.g. my_package.metrics"
         )
+    return text
+
+
+#: the kernel's and devices' file systems: nothing a run writes belongs there
+SYSTEM_FOLDERS = ("/proc", "/sys", "/dev")
+
+
+def out_folder(text: str) -> str:
+    """``train.out``: a folder a run directory can be made in (not under /proc, /sys, /dev)."""
+    printable(text)
+    where = os.path.realpath(os.path.expanduser(text))
+    if any(where == f or where.startswith(f + "/") for f in SYSTEM_FOLDERS):
+        raise ValueError(f"a run directory cannot be made under {where}: choose another folder")
     return text

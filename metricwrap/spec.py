@@ -382,6 +382,11 @@ class TrainSpec(Strict):
         1, ge=1, description="torch threads per process (at most the machine's cores)"
     )
 
+    @field_validator("out")
+    @classmethod
+    def _check_out(cls, v: str) -> str:
+        return names.out_folder(v)
+
     @field_validator("torch_threads")
     @classmethod
     def _check_threads(cls, v: int) -> int:

@@ -324,6 +324,8 @@ BASE = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
          "agent.params.num_steps: input should be less than or equal to 1000000"),
         (BASE.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}"), "2:19",
          "gamma must be a number in (0, 1]; got -5.0"),
+        (BASE + "train: {out: /proc/self}\n", "3:14",
+         "train.out: a run directory cannot be made under /proc/"),
     ],
 )  # fmt: skip
 def test_hostile_values_are_located_refusals(text, where, message):

@@ -234,6 +234,7 @@ class _Loop:
         self.trainer, self.rd, self.log, self.tb = trainer, rd, log, tb
         self.report, self.stop = report, stop
         self.schedule = EvalSchedule.of(trainer.spec)
+        self.write_time = 0.0  # the last row's and checkpoint's writing (time/write)
 
     def run(self, shown: Any) -> None:
         t, spec = self.trainer, self.trainer.spec
@@ -302,14 +303,20 @@ class _Loop:
         if evaluated:
             row.update(t.last_eval)
         row.update(stats)
+        if t.iteration:  # what writing the previous row and checkpoint cost (a run's growth)
+            row["time/write"] = round(self.write_time, 6)
+        t0 = time.perf_counter()
         self.log.append(row)
         for key, value in row.items():
             if key not in ("iteration",) and isinstance(value, (int, float)):
                 self.tb.add_scalar(key, value, c.method)
         self.tb.flush()
+        self.write_time = time.perf_counter() - t0
 
     def save(self) -> None:
+        t0 = time.perf_counter()
         checkpoint.save_atomic(self.trainer.state_dict(), self.rd.checkpoint_file)
+        self.write_time += time.perf_counter() - t0
 
 
 def _fmt(v: Any) -> str:
