@@ -132,15 +132,16 @@ TASKS = (
     Task(
         "momc_tchebycheff", "MO-Gymnasium",
         (
-            "-0.5 * (1 - terminated) - 0.25 * (action == 0) - 0.25 * (action == 2)",
-            "-(1 - terminated) - 0.1 * (action == 0) - 0.1 * (action == 2)",
+            "-0.5 * (1 - terminated) - 0.25 * (action[0] == 0) - 0.25 * (action[0] == 2)",
+            "-(1 - terminated) - 0.1 * (action[0] == 0) - 0.1 * (action[0] == 2)",
         ),
         "−w·(time, reverse, forward penalties) with w ∈ {(0.5, 0.25, 0.25), (1, 0.1, 0.1)}, "
-        "written from the actions (the env pays −1 a step, −1 for action 0, −1 for action 2)",
+        "written from the actions (the env pays −1 a step, −1 for action 0, −1 for action 2; "
+        "`action == 0` is refused, `action[0] == 0` accepted: see what the suite found)",
     ),
     Task(
         "lunar_success", "Box2D",
-        ("reward + 0.3 * (action == 2)", "reward + 100 * terminated * (reward > 50)"),
+        ("reward + 0.3 * (action[0] == 2)", "reward + 100 * terminated * (reward > 50)"),
         "the env's reward with the main engine's fuel refunded, or with the landing bonus doubled",
     ),
     Task(
@@ -373,7 +374,9 @@ def summarise(task: Task) -> dict[str, Arm | None]:
         for config, group in by_config.items():
             done = [t for t in group if "metric" in t]
             failed = [
-                f"seed{t['seed']}: {t['error'] or t['status']}" for t in group if t not in done
+                f"seed{t['seed']}: {t['error'] or t['status']}"
+                for t in group
+                if t not in done and t["status"] != "unfinished"
             ]
             if not done:
                 if best is None:
@@ -553,7 +556,7 @@ def targets(rows: list[dict]) -> list[str]:
     ]
 
 
-def status(seeds: int) -> list[str]:
+def status() -> list[str]:
     """What ran and what did not, per task and arm (seeds finished, failed, absent)."""
     lines = ["## What ran", "", "| task | " + " | ".join(ARMS) + " |", "|---|" + "---|" * len(ARMS)]
     for task in TASKS:
@@ -564,10 +567,13 @@ def status(seeds: int) -> list[str]:
                 continue
             ts = trials(task, arm)
             done = sum(1 for t in ts if "metric" in t)
-            bad = sum(1 for t in ts if t["status"] != "done")
+            bad = sum(1 for t in ts if t["status"] not in ("done", "unfinished"))
+            going = sum(1 for t in ts if t["status"] == "unfinished")
             started = (arm_dir(task, arm) / PROVENANCE).exists()
             cells.append(
-                f"{done} run(s) done" + (f", {bad} failed" if bad else "")
+                f"{done} run(s) done"
+                + (f", {bad} failed" if bad else "")
+                + (f", {going} unfinished (running or interrupted)" if going else "")
                 if ts
                 else ("started, none finished" if started else "not run")
             )
@@ -659,7 +665,7 @@ def report() -> None:
         "`total_steps` = the two together), *wall s* the run's `wall_time` (evaluations included). "
         "The random arm spends only evaluation steps.",
         "",
-        *status(0),
+        *status(),
         *summary(rows),
         "",
         *([f"![normalised scores]({png.name})", ""] if png else []),
