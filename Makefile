@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 SPEC   ?= specs/iroko.yaml
-EXTRAS ?= test,driving,rsl-rl,sweep,emu,mo,smarts
+EXTRAS ?= test,driving,rsl-rl,sweep,emu,mo,smarts,box2d
 
 .PHONY: setup setup-all run test check clean
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import json
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -17,6 +18,8 @@ from rich.console import Console
 from rich.table import Table
 
 from .errors import UserError
+
+ANSI = re.compile(r"\x1b\[[0-9;]*m")  # colour and style codes
 
 app = typer.Typer(
     add_completion=False,
@@ -236,7 +239,8 @@ def _is_usage_error(ex: BaseException) -> bool:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app, turning user errors into one line and exit status 2."""
-    warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
+    # plain text: a library's colour codes (gymnasium's logger) are no part of the message
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {ANSI.sub('', str(msg))}\n"
     from rich.text import Text
 
     try:

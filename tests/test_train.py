@@ -434,3 +434,15 @@ def test_metricwrap_train_in_python_takes_a_file_with_overrides_and_returns_the_
     assert plan.spec.train.total_steps == 600 and plan.spec.agent.params["num_steps"] == 128
     with pytest.raises(TypeError, match="set fields of a spec file"):
         metricwrap.train(plan.spec, train__total_steps=10)
+
+
+def test_a_metric_the_same_on_every_set_is_said_to_be_flat_not_a_poor_fit(tmp_path):
+    flat = TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "max(obs[0] > 5)"')
+    flat = flat.replace('aggregator: "ret / 100 + upright"', 'aggregator: "upright"')
+    assert 'aggregator: "upright"' in flat
+    result = train(load_spec_text(flat), seed=0, run_dir=tmp_path / "run", progress=False)
+    fits = [r for r in rows(result.run_dir) if r.get("reward/loss")]
+    assert fits and all(r["reward/flat"] == "1.0" and r["reward/heldout"] == "nan" for r in fits)
+    log = (result.run_dir / "log.txt").read_text()
+    assert log.count("warning: ρ is the same on every set of episodes in 𝔅") == 1
+    assert "reward fit does worse" not in log

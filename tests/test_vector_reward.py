@@ -312,3 +312,30 @@ def test_an_mo_gymnasium_vector_env_is_wrapped_directly():
     np.testing.assert_array_equal(infos[2]["metric"]["nu"]["time"], [-1.0, -3.0])
     np.testing.assert_array_equal(infos[0]["env_reward"], [[TREASURE_07, -1.0], [0.0, -1.0]])
     assert env.reward_space.shape == (2, 2) and infos[0]["vector_reward"].shape == (2, 2)
+
+
+def test_a_per_step_reward_reads_one_objective_of_a_vector_reward(tmp_path):
+    # the runner returns a vector info field (N, k) even where only final_info has it (an
+    # episode of one step under SAME_STEP), and a rollout stores it (T, N, k)
+    mo_gym = pytest.importorskip("mo_gymnasium", reason="needs the optional extra metricwrap[mo]")
+    from metricwrap.data.runner import EnvRunner, StepCounter
+    from metricwrap.loader import load_spec_text
+    from metricwrap.train import train
+
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: with_vector_reward(mo_gym.make("deep-sea-treasure-v0"))] * 2,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
+    runner = EnvRunner(envs, StepCounter(), set(), frozenset({"vector_reward"}))
+    runner.reset(0)
+    step = runner.step(np.array([1, 1]), "train")
+    assert step.info["vector_reward"].tolist() == [[pytest.approx(0.7), -1.0]] * 2
+    text = (
+        "code: [mo_gymnasium]\nenv: {id: 'mo_gymnasium:deep-sea-treasure-v0'}\n"
+        "metric: {components: {treasure: 'sum(reward[0])'}, aggregator: treasure}\n"
+        "agent: {params: {num_steps: 64, minibatch_size: 32, update_epochs: 1}}\n"
+        "train: {method: ppo, total_steps: 256,\n"
+        "        engineered_reward: '0.5 * info.vector_reward[0] + 2 * info.vector_reward[1]'}\n"
+    )
+    result = train(load_spec_text(text), seed=0, run_dir=tmp_path / "run", progress=False)
+    assert result.env_steps >= 256 and result.final_metric is not None

@@ -46,7 +46,7 @@ class RolloutStorage:
         self.terminated, self.truncated, self.episode_start = (
             np.empty((T, N), bool) for _ in range(3)
         )
-        self.info: dict[str, np.ndarray] = {}  # each (T, N) float64
+        self.info: dict[str, np.ndarray] = {}  # each (T, N) or (T, N, k) float64
         self.episodes: list = []
 
     @property
@@ -58,7 +58,9 @@ class RolloutStorage:
         episode ended there (terminated or truncated) ``(N,)``, which begin one next."""
         self.episodes += step.episodes
         for key, value in step.info.items():
-            self.info.setdefault(key, np.zeros(self.terminated.shape))[t] = value
+            # (T, N), or (T, N, k) for a per-env vector such as a vector reward
+            shape = self.terminated.shape + np.shape(value)[1:]
+            self.info.setdefault(key, np.zeros(shape))[t] = value
         self.env_reward[t] = step.reward
         self.terminated[t] = step.terminated
         self.truncated[t] = step.truncated

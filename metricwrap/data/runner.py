@@ -139,9 +139,13 @@ class EnvRunner:
         for key in self.step_info_keys:
             if key not in info and key not in final:
                 continue  # absent: the reward that reads it says so, naming the env's keys
-            value = np.array(info.get(key, np.zeros(self.num_envs)), dtype=np.float64)
-            if done.any() and key in final:
-                value[done] = np.asarray(final[key], dtype=np.float64)[done]
+            ending = np.asarray(final[key], dtype=np.float64) if key in final else None
+            # a per-env vector (a vector reward, (N, k)) keeps its shape where only the final
+            # step has it
+            shape = (self.num_envs,) if ending is None else ending.shape
+            value = np.array(info.get(key, np.zeros(shape)), dtype=np.float64)
+            if done.any() and ending is not None:
+                value[done] = ending[done]
             out[key] = value
         return out
 

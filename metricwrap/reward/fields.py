@@ -41,7 +41,7 @@ def rollout_fields(rollout: Rollout) -> tuple[dict, dict]:
         "terminated": rollout.terminated.reshape(T * N).numpy(),
         "truncated": rollout.truncated.reshape(T * N).numpy(),
     }
-    return fields, {k: v.reshape(T * N).numpy() for k, v in rollout.info.items()}
+    return fields, {k: v.reshape(T * N, *v.shape[2:]).numpy() for k, v in rollout.info.items()}
 
 
 def with_info(fields: dict, info: dict, keys: frozenset[str], reader: str) -> dict:

@@ -29,6 +29,7 @@ r = mix·r_ψ + (1 − mix)·r_ψ⁻.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -57,6 +58,7 @@ class FitStats:
     all_score: float  # mean true score of all drawn sets (kept ≥ all: optimism)
     heldout: float  # the fit term on sets of episodes no gradient step has seen (NaN: none)
     rrd: float | None = None  # L_RRD, with reward.fit_loss: rrd
+    flat: float | None = None  # 1 where ρ is the same on every set of 𝔅 (nothing to fit)
     outside: float | None = None  # known form: share of the drawn sets outside ρ's domain
 
     def as_dict(self) -> dict[str, float]:
@@ -189,7 +191,9 @@ class RewardLearner:
         spread = metric_spread(buffer, self.metric, rng)
         set_scale(self.rho_hat, *spread)
         sigma = spread[1]
-        heldout = self.heldout_error(buffer, batch_sets, sigma)
+        # at σ's floor the true scores do not vary: an error against them means nothing
+        flat = sigma <= SIGMA_FLOOR * max(1.0, abs(spread[0]))
+        heldout = math.nan if flat else self.heldout_error(buffer, batch_sets, sigma)
         self.fitted_added = buffer.added
         rrd = self.spec.fit_loss == "rrd"
         if rrd:  # the targets y of every trajectory of 𝔅 and their spreads s (decomposition)
@@ -244,6 +248,7 @@ class RewardLearner:
             *means[:5],
             heldout=heldout,
             rrd=means[5] if rrd else None,
+            flat=1.0 if flat else None,
             outside=means[-1] if known else None,
         )
 
@@ -330,4 +335,8 @@ def metric_spread(
     sets = buffer.sample_sets(rng, num_sets, metric.set_size)
     scores = metric.rho(buffer.nus[sets].mean(axis=1))
     mu, sigma = float(scores.mean()), float(scores.std())
-    return mu, max(sigma, 1e-3 * max(1.0, abs(mu)))
+    return mu, max(sigma, SIGMA_FLOOR * max(1.0, abs(mu)))
+
+
+#: σ of the set scores never falls below this share of max(1, |μ|)
+SIGMA_FLOOR = 1e-3

@@ -1,7 +1,8 @@
 """What a user sees during a run: one line in ``log.txt`` per evaluation (iteration, env steps
 by phase, metric ± s.e., the reward fit's held-out error), the same line on the console when
 it is not a terminal (a live bar is unreadable in a log file or a CI job), and a warning with
-what to change when the reward fit does worse on new episodes than predicting their mean.
+what to change when the reward fit does worse on new episodes than predicting their mean, or
+when ρ is the same on every set it fits (nothing to learn from).
 
 ``reward/heldout`` is the fit's error on sets of episodes no gradient step has seen, in units
 of the spread of the sets' true scores: 1 is no better than predicting every set's mean score.
@@ -24,15 +25,26 @@ from typing import Any
 from ..data.runner import METHOD_PHASES
 
 
-def heldout_warning(heldout: float) -> str:
+def heldout_warning(heldout: float, decompose: str = "auto") -> str:
     """The warning for a held-out error above 1, naming what to change."""
+    exact = (
+        ", or reward.decompose: auto where ν's components are sums of per-step terms"
+        if decompose == "learned"
+        else ""
+    )
     return (
         f"the reward fit does worse on new episodes than predicting their mean "
         f"(reward/heldout {heldout:.3g} > 1): r_ψ's returns do not carry the metric yet — more "
         "episodes per fit (outer.replay_capacity, outer.new_trajectories), fewer reward.updates "
-        "or a smaller reward.hidden_sizes against overfitting, reward.fit_loss: rrd, or "
-        "reward.decompose: auto where ν's components are sums of per-step terms"
+        f"or a smaller reward.hidden_sizes against overfitting, or reward.fit_loss: rrd{exact}"
     )
+
+
+FLAT_WARNING = (
+    "ρ is the same on every set of episodes in 𝔅: the reward fit has nothing to tell apart (a "
+    "success indicator or a threshold no episode has reached) — add a graded component to "
+    "metric.components (e.g. the distance to the goal) and weigh it in metric.aggregator"
+)
 
 
 class RunReport:
@@ -43,7 +55,8 @@ class RunReport:
         #: one plain line per evaluation instead of the live bar (the console is no terminal)
         self.plain = show and not console.is_terminal
         self.heldout = math.nan  # the latest fit's held-out error
-        self.warned = False
+        self.flat = False  # the latest fit found ρ the same on every set
+        self.warned: set[str] = set()
 
     def say(self, line: str) -> None:
         self.rd.log(line)
@@ -53,8 +66,8 @@ class RunReport:
     def iteration(self, stats: dict[str, Any]) -> None:
         """Take in one iteration's stats (the reward fit's held-out error, if it fitted)."""
         heldout = stats.get("reward/heldout")
-        if heldout is not None and math.isfinite(heldout):
-            self.heldout = float(heldout)
+        if heldout is not None:
+            self.heldout, self.flat = float(heldout), bool(stats.get("reward/flat"))
 
     def evaluation(self, trainer: Any) -> None:
         """The evaluation line, and the fit warning the first time the fit is off."""
@@ -70,6 +83,13 @@ class RunReport:
         self.rd.log(line)
         if self.plain:
             self.console.print(line, highlight=False, markup=False, soft_wrap=True)
-        if self.heldout > 1 and not self.warned:
-            self.warned = True
-            self.say(f"warning: {heldout_warning(self.heldout)}")
+        if self.flat:
+            self._once("flat", FLAT_WARNING)
+        elif self.heldout > 1:
+            decompose = trainer.spec.reward.decompose
+            self._once("heldout", heldout_warning(self.heldout, decompose))
+
+    def _once(self, kind: str, warning: str) -> None:
+        if kind not in self.warned:
+            self.warned.add(kind)
+            self.say(f"warning: {warning}")
