@@ -64,10 +64,15 @@ REFUSE = [
     ("sum(reward - mean(reward))", "reads a trajectory value (mean(reward))"),
     ("sum(reward * length())", "reads a trajectory value (length())"),
     ("sum(next_obs[0])", "next_obs"),
-    ("sum(reward[0])", "reward[0], an entry of a vector field"),
-    ("sum(info.v[1])", "info.v[1], an entry of a vector field"),
+    ("sum(info.v[1])", "info.v[1], an entry of a vector info field"),
     ("sum(reward) / (c - 2)", "divides by zero"),
 ]
+
+
+def test_an_objective_of_a_vector_reward_decomposes():
+    d = decompose(NuExpr("sum(reward[1]) + 2 * sum(reward[0])", PARAMS))
+    assert d.decomposes and d.step_source() == "reward[1] + 2 * reward[0]"
+    assert d.reads_reward_entries and not decompose(NuExpr("sum(reward)")).reads_reward_entries
 
 
 @pytest.mark.parametrize("source, step, gamma", DECOMPOSE)

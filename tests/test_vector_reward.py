@@ -11,6 +11,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.vector import AutoresetMode
 
 from metricwrap.data.trajectory import EpisodeRecorder, autoreset_mode
@@ -339,3 +340,32 @@ def test_a_per_step_reward_reads_one_objective_of_a_vector_reward(tmp_path):
     )
     result = train(load_spec_text(text), seed=0, run_dir=tmp_path / "run", progress=False)
     assert result.env_steps >= 256 and result.final_metric is not None
+
+
+def test_objectives_of_a_vector_reward_get_their_exact_rewards(tmp_path):
+    # ν = (sum(reward[0]), mean(reward[1])) decomposes: r_t = (reward[0], reward[1] / L), read
+    # from the step's vector reward, in ν's order
+    from metricwrap.loader import load_plan_text
+    from metricwrap.train.loop import Trainer
+
+    (tmp_path / "two_obj_env.py").write_text(ENV_MODULE)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        text = SPEC.replace(
+            'id: "two_obj_env:TwoObjective-v0"', 'id: "two_obj_env:TwoObjective-v0"\n  '
+            "max_episode_steps: 5"
+        )  # a mean needs its fixed length
+        plan = load_plan_text(text, "two.yaml")
+        assert plan.reward.exact.index == [0, 1] and not plan.reward.learns
+        trainer = Trainer(plan, seed=0)
+        try:
+            trainer.runner.reset(0)
+            rollout = trainer.agent.collect(trainer.runner)
+            r = trainer.method.loop.reward.rollout(rollout)
+            vector = rollout.info["vector_reward"]  # (T, N, 2): what the env returned
+            assert torch.equal(r[..., 0], vector[..., 0].float())
+            assert torch.allclose(r[..., 1], vector[..., 1].float() / 5)
+        finally:
+            trainer.close()
+    finally:
+        sys.path.remove(str(tmp_path))

@@ -40,15 +40,20 @@ def ppo_advantages(
 ) -> tuple[torch.Tensor, torch.Tensor, float]:
     """The scalar advantages Â ``(T, N)``, the vector λ-returns G ``(T, N, D)`` of `rewards`
     ``(T, N, D)``, and ρ̂(Ĵ) (``cfg.advantage``: paper or chain_rule)."""
+    ends = rollout.terminated if cfg.bootstrap_timeouts else rollout.terminated | rollout.truncated
+
+    def to_go() -> torch.Tensor:  # Σ_k γ^k r_{t+k} within the rollout, no value bootstrapped
+        zero = torch.zeros_like(rollout.values)
+        return gae(rewards.detach().float(), zero, zero, zero[0], ends, rollout.truncated,
+                   cfg.gamma, 1.0)[1]  # fmt: skip
+
     with torch.no_grad():
         vector_adv, returns = gae(
             rewards.detach().float(),
             rollout.values,
             rollout.bootstrap_values,
             rollout.next_value,
-            rollout.terminated
-            if cfg.bootstrap_timeouts
-            else rollout.terminated | rollout.truncated,
+            ends,
             rollout.truncated,
             cfg.gamma,
             cfg.gae_lambda,
@@ -58,7 +63,7 @@ def ppo_advantages(
             advantages = paper_advantage(returns, rollout.values, rho_hat)
         else:
             j_hat = (
-                start_j_hat(rho_hat, rollout.values, returns, rollout.episode_start)
+                start_j_hat(rho_hat, rollout.values, returns, rollout.episode_start, to_go)
                 if cfg.j_hat == "critic"
                 else critic_j_hat(returns, rollout.episode_start)
             )

@@ -16,8 +16,9 @@ length()``, ``sum(a) * sum(b)``); functions of them (``log(sum(e))``, ``square(.
 term (``sum(e) + 1``) or a constant component; terms with different discounts; a per-step
 expression that itself reads a trajectory value (``sum(reward - mean(reward))``). A per-step
 expression must be evaluable on a training rollout's steps, which keep ``obs``, ``action``,
-``reward`` (the env's scalar), ``terminated``, ``truncated`` and scalar ``info.<key>`` fields:
-``next_obs`` and entries of vector fields (``reward[i]``, ``info.k[i]``) are refused for now.
+``reward`` (the env's scalar, or its vector where the env's reward is a vector: ``reward[i]``
+is objective i), ``terminated``, ``truncated`` and scalar ``info.<key>`` fields: ``next_obs``
+and entries of vector info fields (``info.k[i]``) are refused.
 
 Example:
     >>> from metricwrap.expr import NuExpr
@@ -83,6 +84,15 @@ class Decomposition:
     def per_length(self) -> bool:
         """Does r_t divide by the episode length L (a ``mean``)?"""
         return any(t.per_length for t in self.terms)
+
+    @property
+    def reads_reward_entries(self) -> bool:
+        """Does r_t read entries of a vector reward (``reward[i]``)?"""
+        nodes = (n for t in self.terms if t.node is not None for n in ast.walk(t.node))
+        return any(
+            isinstance(n, ast.Subscript) and getattr(n.value, "id", None) == "reward"
+            for n in nodes
+        )
 
     @property
     def info_keys(self) -> frozenset[str]:
@@ -239,10 +249,8 @@ def _per_step(nu: NuExpr, node: ast.AST) -> None:
             )
         if isinstance(sub, ast.Name) and sub.id == "next_obs":
             raise _Refused("it reads next_obs, which a training rollout does not keep per step")
-        if isinstance(sub, ast.Subscript) and isinstance(sub.value, (ast.Attribute, ast.Name)):
-            base = sub.value
-            if isinstance(base, ast.Attribute) or base.id == "reward":
-                raise _Refused(
-                    f"it reads {ast.unparse(sub)}, an entry of a vector field, which a training "
-                    "rollout does not keep per step"
-                )
+        if isinstance(sub, ast.Subscript) and isinstance(sub.value, ast.Attribute):
+            raise _Refused(
+                f"it reads {ast.unparse(sub)}, an entry of a vector info field, which a "
+                "training rollout does not keep per step"
+            )

@@ -74,19 +74,31 @@ def defined_at(rho_hat: RhoHat, point: torch.Tensor) -> bool:
 
 
 def start_j_hat(
-    rho_hat: RhoHat, values: torch.Tensor, returns: torch.Tensor, episode_start: torch.Tensor
+    rho_hat: RhoHat,
+    values: torch.Tensor,
+    returns: torch.Tensor,
+    episode_start: torch.Tensor,
+    empirical: Callable[[], torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """The built-in PPO's Ĵ: the critic's (:func:`critic_j_hat`), or the mean λ-return at the
     episode starts where ρ̂ is not defined at the critic's (an untrained critic outputs ≈ 0,
-    outside a log's domain). ``values``, ``returns``: ``(T, N, D)``; ``episode_start``: ``(T, N)``.
+    outside a log's domain), or, where it is defined at neither (λ-returns mix the critic's
+    values in), the mean of ``empirical()`` there: the rollout's own discounted rewards to go,
+    no value bootstrapped. ``values``, ``returns``: ``(T, N, D)``; ``episode_start``: ``(T, N)``.
 
     Example:
         >>> v, g = torch.zeros(2, 1, 1), torch.full((2, 1, 1), 3.0)
-        >>> start_j_hat(lambda y: torch.log(y).sum(-1), v, g, torch.ones(2, 1, dtype=bool)).tolist()
+        >>> log, starts = lambda y: torch.log(y).sum(-1), torch.ones(2, 1, dtype=bool)
+        >>> start_j_hat(log, v, g, starts).tolist()
         [3.0]
+        >>> start_j_hat(log, v, -g, starts, lambda: torch.full((2, 1, 1), 0.5)).tolist()
+        [0.5]
     """
-    j_hat = critic_j_hat(values, episode_start)
-    return j_hat if defined_at(rho_hat, j_hat) else critic_j_hat(returns, episode_start)
+    for estimate in (values, returns):
+        j_hat = critic_j_hat(estimate, episode_start)
+        if defined_at(rho_hat, j_hat):
+            return j_hat
+    return j_hat if empirical is None else critic_j_hat(empirical(), episode_start)
 
 
 def critic_j_hat(values: torch.Tensor, episode_start: torch.Tensor) -> torch.Tensor:

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from ..envs.vector_reward import VECTOR_REWARD
 from ..errors import RunError
 from ..expr.decompose import Decomposition, decompose
 from .fields import rollout_fields, step_fields, with_info
@@ -94,6 +95,10 @@ class ExactTerms:
         self.parts = [parts[i] for i in self.index]
         self.dim, self.learned_dim = len(self.index), len(self.learned)
         self.info_keys = frozenset().union(*(d.info_keys for d in self.parts))
+        #: r_t reads objectives of a vector reward: the step's ``reward`` is its vector
+        self.reward_entries = any(d.reads_reward_entries for d in self.parts)
+        if self.reward_entries:
+            self.info_keys |= {VECTOR_REWARD}
         self._per_length = [(metric.names[i], d) for i, d in zip(self.index, self.parts)
                             if d.per_length]  # fmt: skip
 
@@ -129,13 +134,21 @@ class ExactTerms:
 
     def rollout_fields(self, rollout: Rollout) -> dict[str, np.ndarray]:
         """A rollout's steps as flat ``(T·N, ...)`` fields."""
-        return with_info(*rollout_fields(rollout), self.info_keys, "reward.decompose: auto")
+        fields = with_info(*rollout_fields(rollout), self.info_keys, "reward.decompose: auto")
+        return self._vector_reward(fields)
 
     def step_fields(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> dict:
         """One vector step's fields, ``(N, ...)``."""
-        return with_info(
+        fields = with_info(
             *step_fields(obs, actions, result), self.info_keys, "reward.decompose: auto"
         )
+        return self._vector_reward(fields)
+
+    def _vector_reward(self, fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        # as ν reads it: on a vector-reward env ``reward`` is the vector, ``reward[i]`` one entry
+        if self.reward_entries:
+            fields["reward"] = fields[f"info.{VECTOR_REWARD}"]
+        return fields
 
     def merge(self, exact: torch.Tensor, learned: torch.Tensor | None) -> torch.Tensor:
         """``(..., k)`` exact and ``(..., D − k)`` learned values as ``(..., D)`` in ν's order."""

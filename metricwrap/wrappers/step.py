@@ -24,7 +24,8 @@ Step = tuple[Any, Any, Any, Mapping[str, Any]]
 
 
 def step_info(info: Mapping[str, Any], keys: frozenset[str], rows: int) -> dict[str, np.ndarray]:
-    """The ``keys`` of a step's ``info`` as ``(rows,)`` float64 arrays; where an episode ended
+    """The ``keys`` of a step's ``info`` as ``(rows,)`` float64 arrays (``(rows, k)`` for a
+    vector, such as a vector reward); where an episode ended
     under SAME_STEP autoreset, the value in ``info["final_info"]`` (absent keys are left out:
     the exact terms name them).
 
@@ -42,9 +43,13 @@ def step_info(info: Mapping[str, Any], keys: frozenset[str], rows: int) -> dict[
     for key in keys:
         if key not in info and key not in final:
             continue
-        value = np.array(info.get(key, np.zeros(rows)), dtype=np.float64).reshape(rows)
-        if key in final and ended.any():
-            value[ended] = np.asarray(final[key], dtype=np.float64).reshape(rows)[ended]
+        ending = np.asarray(final[key], dtype=np.float64) if key in final else None
+        given = np.array(info[key], dtype=np.float64) if key in info else None  # a copy
+        size = (given if given is not None else ending).size
+        shape = (rows,) if size == rows else (rows, -1)  # a number a row, or a vector (a reward)
+        value = np.zeros_like(ending.reshape(shape)) if given is None else given.reshape(shape)
+        if ending is not None and ended.any():
+            value[ended] = ending.reshape(shape)[ended]
         out[key] = value
     return out
 
