@@ -55,6 +55,7 @@ from .selection import Arena, Entrant, selector
 if TYPE_CHECKING:
     from ..agents.protocol import AgentBackend, Backend
     from ..metrics import Metric
+    from ..reward.chain_rule import RhoHat
     from ..spec import Spec
 
 
@@ -132,12 +133,14 @@ class LR4GPM(MethodBase):
         )
         o = ctx.spec.outer
         self.selector = selector(o, ctx.metric.set_size, self.loop.learns)
-        self.last_rollout: Any = None  # the inner loop's last rollout (candidate_data: rollout)
+        # the inner loop's last rollout (candidate_data: rollout)
+        self.last_rollout: Rollout | None = None
         self.last_rollout_steps = 0  # its env steps (a fresh candidate's rollout costs as much)
         self.last_length: float | None = None  # mean length of the policy's latest episodes
         # episodes of the candidates not kept and of their rollouts (outer.candidate_episodes)
         self._candidates_episodes: list = []
-        self.reuse: Any = None  # the kept policy's selection rollout, its next batch's start
+        # the kept policy's selection rollout, its next batch's start
+        self.reuse: Rollout | None = None
         self.reused_steps = 0  # env steps that served selection and training both
 
     def start(self) -> None:
@@ -183,7 +186,7 @@ class LR4GPM(MethodBase):
         self.loop.add(new)
         return Outcome(agent, {**fit.as_dict(), **stats, **cand_stats, **timing})
 
-    def _inner(self, agent: AgentBackend, rho_hat: Any) -> tuple[dict[str, float], list]:
+    def _inner(self, agent: AgentBackend, rho_hat: RhoHat) -> tuple[dict[str, float], list]:
         """``outer.inner_iterations`` policy iterations on the target-smoothed reward, the
         kept policy's selection rollout opening the first batch where there is one; returns
         their stats and the episodes they finished."""
@@ -227,7 +230,7 @@ class LR4GPM(MethodBase):
         _, phases, _ = self.budget(self.ctx.spec, rollout, longest, self.loop.learns)
         return phases["candidate"] + phases["select"]
 
-    def _candidate_update(self, cand: AgentBackend, rho_hat: Any) -> dict[str, float]:
+    def _candidate_update(self, cand: AgentBackend, rho_hat: RhoHat) -> dict[str, float]:
         """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
         of the last training rollout (no extra env steps). Returns its timings."""
         c = self.ctx
@@ -248,7 +251,9 @@ class LR4GPM(MethodBase):
         checked(cand.update(part, self.loop.reward.rollout(part), rho_hat), "candidate update")
         return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
-    def _play(self, agent: AgentBackend, count: int, seed: int) -> tuple[list, list, Any]:
+    def _play(
+        self, agent: AgentBackend, count: int, seed: int
+    ) -> tuple[list, list, Rollout | None]:
         """``count`` fresh selection episodes of ``agent`` (ν attached), from a reset with
         ``seed``: ``(scored, extra, rollout)``. With ``outer.selection_reuse`` they are collected
         as a rollout (kept, to open the next training batch if this agent is kept); ``extra``
@@ -281,7 +286,7 @@ class LR4GPM(MethodBase):
         return winner.agent, winner.episodes + winner.extra
 
     def _candidates(
-        self, agent: AgentBackend, iteration: int, count: int, rho_hat: Any
+        self, agent: AgentBackend, iteration: int, count: int, rho_hat: RhoHat
     ) -> tuple[list[Entrant], dict[str, float]]:
         """``count`` candidates cloned from ``agent``, each updated on its own data."""
         entrants, timing = [], {}
@@ -292,7 +297,9 @@ class LR4GPM(MethodBase):
             entrants.append(Entrant(k, cand))
         return entrants, timing
 
-    def _select(self, agent: AgentBackend, iteration: int, rho_hat: Any) -> tuple[Any, list, dict]:
+    def _select(
+        self, agent: AgentBackend, iteration: int, rho_hat: RhoHat
+    ) -> tuple[AgentBackend, list, dict]:
         """The optimistic update by the selector ``outer`` asks for (:mod:`.selection`), from
         ``agent``: (the policy kept, its episodes for 𝔅, stats)."""
         c = self.ctx

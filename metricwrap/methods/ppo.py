@@ -3,20 +3,22 @@ or on ``train.engineered_reward`` (a per-step expression: just another reward so
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from ..reward.source import EngineeredReward, EnvReward
 from .base import Context, MethodBase, Outcome, checked, identity_rho
 
 if TYPE_CHECKING:
     from ..agents.protocol import AgentBackend
+    from ..metrics import Metric
+    from ..spec import Spec
 
 
 class PPO(MethodBase):
     name = "ppo"
 
     @classmethod
-    def reward_dim(cls, spec: Any, metric: Any) -> int:
+    def reward_dim(cls, spec: Spec, metric: Metric) -> int:
         return 1
 
     def __init__(self, ctx: Context):

@@ -9,7 +9,7 @@ the variance), standardised over the episodes, and the backend takes one REINFOR
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -18,16 +18,21 @@ from ..data.collection import attach_nu
 from ..errors import MethodError
 from .base import MethodBase, Outcome, checked
 
+if TYPE_CHECKING:
+    from ..agents.protocol import AgentBackend, Backend
+    from ..metrics import Metric
+    from ..spec import Spec
+
 
 class Reinforce(MethodBase):
     name = "reinforce"
 
     @classmethod
-    def reward_dim(cls, spec: Any, metric: Any) -> int:
+    def reward_dim(cls, spec: Spec, metric: Metric) -> int:
         return 1
 
     @classmethod
-    def check(cls, spec: Any, backend: Any) -> None:
+    def check(cls, spec: Spec, backend: Backend) -> None:
         if not backend.rollouts:
             raise MethodError(
                 ["train", "method"],
@@ -35,7 +40,7 @@ class Reinforce(MethodBase):
                 f"(the built-in ppo); agent.backend {backend.name!r} runs its own loop",
             )
 
-    def iterate(self, agent: Any, iteration: int) -> Outcome:
+    def iterate(self, agent: AgentBackend, iteration: int) -> Outcome:
         runner, metric = self.ctx.runner, self.ctx.metric
         start = runner.steps
         rollout = agent.collect(runner, phase="train")

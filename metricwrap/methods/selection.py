@@ -36,11 +36,18 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..errors import RunError
+
+if TYPE_CHECKING:
+    from ..agents.protocol import AgentBackend
+    from ..agents.rollout import Rollout
+    from ..data.runner import StepCounter
+    from ..metrics import Metric
+    from ..spec import OuterSpec
 
 
 @dataclass(frozen=True)
@@ -80,19 +87,19 @@ class Entrant:
     they were collected as rollouts, those rollouts (to reuse as its training batch)."""
 
     index: int
-    agent: Any
+    agent: AgentBackend
     episodes: list = field(default_factory=list)  # the scored ones
     extra: list = field(default_factory=list)  # finished meanwhile by other envs: for 𝔅 only
     rollouts: list = field(default_factory=list)
 
-    def add(self, scored: list, extra: list, rollout: Any = None) -> None:
+    def add(self, scored: list, extra: list, rollout: Rollout | None = None) -> None:
         """What one more play gave: scored episodes, the others' episodes, its rollout."""
         self.episodes += scored
         self.extra += extra
         if rollout is not None:
             self.rollouts.append(rollout)
 
-    def score(self, metric: Any) -> float:
+    def score(self, metric: Metric) -> float:
         """ρ(mean ν) over every episode played; −∞ before the first one finishes."""
         if not self.episodes:
             return -math.inf
@@ -106,7 +113,7 @@ class Entrant:
         return score
 
 
-def survivors(entrants: list[Entrant], metric: Any) -> list[Entrant]:
+def survivors(entrants: list[Entrant], metric: Metric) -> list[Entrant]:
     """The better half (rounded up) by score; ties keep the earlier candidate.
 
     Example:
@@ -131,9 +138,9 @@ class Arena:
     ``steps_left`` what ``train.total_steps`` still allows; ``affordable`` whether the paper's
     update fits it at the conservative length."""
 
-    metric: Any
-    counter: Any
-    incumbent: Any
+    metric: Metric
+    counter: StepCounter
+    incumbent: AgentBackend
     spawn: Callable[[int], tuple[list[Entrant], dict[str, float]]]
     play: Callable[..., None]
     length: float
@@ -204,7 +211,7 @@ class Race:
     set_size: int
     share: float
 
-    def allowance(self, counter: Any) -> float:
+    def allowance(self, counter: StepCounter) -> float:
         s = self.share
         return s / (1 - s) * (counter["train"] + counter["candidate"]) - counter["select"]
 
@@ -249,7 +256,7 @@ class Race:
         })
 
 
-def selector(outer: Any, set_size: int, learns: bool) -> Selector:
+def selector(outer: OuterSpec, set_size: int, learns: bool) -> Selector:
     """The strategy ``outer`` asks for: the race with ``outer.selection_budget``, else the
     paper's optimistic update."""
     if outer.selection_budget is not None:
