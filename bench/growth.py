@@ -52,6 +52,7 @@ def run(spec: str, steps: int, sets: list[str], out: Path) -> dict:
     command = [sys.executable, "-m", "metricwrap.cli", "train", spec, "--steps", str(steps),
                "--out", str(out), "--no-progress"] + [a for s in sets for a in ("--set", s)]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    commit = git_commit("metricwrap", "agents", "metrics")  # the code the run runs
     t0 = time.time()
     proc = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -68,7 +69,8 @@ def run(spec: str, steps: int, sets: list[str], out: Path) -> dict:
         raise SystemExit(f"the run failed ({proc.returncode}): {proc.stderr.read()[-2000:]}")
     with open(out / "metrics.csv") as fh:
         rows = list(csv.DictReader(fh))
-    return {"command": " ".join(command[1:]), "wall": time.time() - t0, "rss": samples,
+    return {"command": " ".join(command[1:]), "commit": commit, "wall": time.time() - t0,
+            "rss": samples,
             "size": sizes + [(time.time() - t0, dir_mib(out))], "rows": rows}  # fmt: skip
 
 
@@ -82,7 +84,7 @@ def report(result: dict, spec: str, steps: int) -> str:
         "",
         f"- command: `.venv/bin/python -m bench.growth --spec {spec} --steps {steps}` "
         f"(runs `{result['command']}`)",
-        f"- commit: {git_commit('metricwrap', 'agents', 'metrics')}",
+        f"- commit: {result['commit']} (at the run's start)",
         f"- date: {time.strftime('%Y-%m-%d')}",
         f"- machine: {machine()}",
         f"- wall: {result['wall']:.0f} s, {len(result['rows'])} iterations (rows)",
