@@ -26,6 +26,7 @@ from .metrics import Certificate, Metric
 from .metrics.metric import ComponentError
 from .plan import Plan
 from .reward.exact import decompositions, fixed_length
+from .reward.source import EngineeredReward
 from .spec import Spec
 
 #: ν's scale beyond which check warns; the longest random episode train's preflight plays
@@ -67,10 +68,17 @@ def resolved_config(spec: Spec) -> dict:
 
 
 def random_episodes(
-    spec: Spec, metric: Metric, episodes: int, seed: int, max_steps: int = 100_000
+    spec: Spec,
+    metric: Metric,
+    episodes: int,
+    seed: int,
+    max_steps: int = 100_000,
+    also: frozenset[str] = frozenset(),
 ) -> list[Trajectory]:
-    """``episodes`` whole episodes of a uniformly random policy in one env."""
-    runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), metric.info_keys)
+    """``episodes`` whole episodes of a uniformly random policy in one env, with the info
+    fields ν reads and those in ``also``."""
+    keys = metric.info_keys | also
+    runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), keys)
     try:
         return collect_episodes(RandomPolicy(runner), runner, episodes, "random", seed, max_steps)
     finally:
@@ -123,10 +131,18 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     is left to the run where its time limit ends episodes within ``train.total_steps``, and
     refused (naming ``env.max_episode_steps``) where it does not. Returns the env steps it
     played."""
-    spec = plan.spec
-    trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps)
+    spec, engineered = plan.spec, plan.training.engineered
+    step_keys = EngineeredReward(engineered).info_keys if engineered else frozenset()
+    trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps, step_keys)
     if trajs:
         validate(plan, trajs)
+        missing = sorted(k for k in step_keys if f"info.{k}" not in trajs[0].fields)
+        if missing:
+            raise plan.source.error(
+                ["train", "engineered_reward"],
+                f"reads info.{missing[0]}, which {spec.env.id}'s steps do not carry (on a "
+                "random episode): name a field its step's info holds",
+            )
         return trajs[0].length
     limit = time_limit(spec.env)
     if limit is None or limit > spec.train.total_steps:  # episodes that may outlast the run

@@ -9,6 +9,7 @@ backend's own model accepts ``agent.params``, the learning rates are ordered.
 
 from __future__ import annotations
 
+import ast
 import keyword
 import warnings
 from collections.abc import Sequence
@@ -270,6 +271,13 @@ def _resolve_metric(spec: Spec, src: SpecSource) -> Metric:
             parts = ["metric", "catalog"]
             raise src.error(parts, err.message) from None
         raise src.error(parts, err.message, err.col) from None
+    unused = _unused_params(m, metric)
+    if unused is not None:
+        raise src.error(
+            ["metric", "params", unused],
+            f"no expression uses parameter '{unused}' (components: "
+            f"{', '.join(metric.names)}; a misspelt name?) — use it or remove it",
+        )
     if m.dim is not None and m.dim != metric.dim:
         raise src.error(
             ["metric", "dim"],
@@ -298,6 +306,18 @@ def _resolve_metric(spec: Spec, src: SpecSource) -> Metric:
             f"got {r.dim}; change reward.dim or use reward.fit_loss: sets",
         )
     return metric
+
+
+def _unused_params(m: Any, metric: Metric) -> str | None:
+    """The first of a metric's own ``params`` that none of its expressions names (None: all
+    named). A catalog metric's parameters shape its expressions when it is built, and a
+    component of user code may read any: neither is checked."""
+    trees = [c.tree for c in metric.components.values() if hasattr(c, "tree")]
+    if m.catalog is not None or len(trees) < len(metric.components):
+        return None
+    trees.append(metric.aggregator.tree)
+    named = {n.id for t in trees for n in ast.walk(t) if isinstance(n, ast.Name)}
+    return next((k for k in m.params if k not in named), None)
 
 
 def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Backend, BaseModel]:

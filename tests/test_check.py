@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from metricwrap.check import metric_warnings
+from metricwrap.errors import SpecError
 from metricwrap.loader import load_plan_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,3 +98,17 @@ def test_train_validates_as_check_does_before_it_makes_a_run_directory(tmp_path)
     assert proc.returncode == 2
     assert f"{spec}:3:21: metric.components.far: obs[99] is out of range" in proc.stderr
     assert not out.exists()
+
+
+def test_train_refuses_an_engineered_reward_reading_an_info_field_the_env_lacks(tmp_path):
+    from metricwrap.check import preflight
+
+    plan = load_plan_text(
+        "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
+        "train: {method: ppo, engineered_reward: 'reward + info.speed'}\n",
+        "eng.yaml",
+    )
+    with pytest.raises(SpecError) as err:
+        preflight(plan)
+    assert str(err.value).startswith("eng.yaml:3:41: train.engineered_reward: reads info.speed")
+    assert "CartPole-v1's steps do not carry" in str(err.value)

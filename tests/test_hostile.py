@@ -324,6 +324,9 @@ BASE = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
          "agent.params.num_steps: input should be less than or equal to 1000000"),
         (BASE.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}"), "2:19",
          "gamma must be a number in (0, 1]; got -5.0"),
+        ("env: {id: CartPole-v1}\nmetric:\n  components: {a: 'discounted_sum(reward, gamma)'}\n"
+         "  params: {gamma: 0.9, gama: 0.5}\n  aggregator: a\n", "4:30",
+         "metric.params.gama: no expression uses parameter 'gama'"),
         (BASE + "train: {out: /proc/self}\n", "3:14",
          "train.out: a run directory cannot be made under /proc/"),
     ],
