@@ -29,8 +29,9 @@ from .reward.exact import decompositions, fixed_length
 from .reward.source import EngineeredReward
 from .spec import Spec
 
-#: ν's scale beyond which check warns; the longest random episode train's preflight plays
-SCALE_MOST, PREFLIGHT_STEPS = 1e6, 2_000
+#: ν's scale beyond which check warns; the longest random episode train's preflight plays; the
+#: largest rollout (its observations) a run may allocate
+SCALE_MOST, PREFLIGHT_STEPS, MOST_ROLLOUT_BYTES = 1e6, 2_000, 4 * 2**30
 
 
 @dataclass
@@ -136,6 +137,7 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps, step_keys)
     if trajs:
         validate(plan, trajs)
+        _check_rollout_size(plan, trajs[0].obs.shape[-1])
         missing = sorted(k for k in step_keys if f"info.{k}" not in trajs[0].fields)
         if missing:
             raise plan.source.error(
@@ -148,6 +150,23 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     if limit is None or limit > spec.train.total_steps:  # episodes that may outlast the run
         raise _endless(plan, max_steps)
     return max_steps
+
+
+def _check_rollout_size(plan: Plan, obs_dim: int) -> None:
+    """One rollout's observations must fit in memory: T·N·obs_dim float32 values, where the
+    backend says T (its buffers are allocated whole)."""
+    training, envs = plan.training, plan.spec.env.num_envs
+    if training.backend.rollout_steps is None:
+        return
+    steps = int(training.backend.rollout_steps(training.agent_config))
+    size = steps * envs * obs_dim * 4
+    if size > MOST_ROLLOUT_BYTES:
+        raise plan.source.error(
+            ["agent", "params"],
+            f"one rollout of {steps:,} steps × {envs} envs × {obs_dim} observation values needs "
+            f"{size / 2**30:.1f} GiB for its observations alone (at most "
+            f"{MOST_ROLLOUT_BYTES / 2**30:.0f} GiB): fewer rollout steps or env.num_envs",
+        )
 
 
 def _endless(plan: Plan, max_steps: int) -> SpecError:

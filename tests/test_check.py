@@ -112,3 +112,17 @@ def test_train_refuses_an_engineered_reward_reading_an_info_field_the_env_lacks(
         preflight(plan)
     assert str(err.value).startswith("eng.yaml:3:41: train.engineered_reward: reads info.speed")
     assert "CartPole-v1's steps do not carry" in str(err.value)
+
+
+def test_train_refuses_a_rollout_whose_observations_cannot_fit_in_memory():
+    from metricwrap.check import preflight
+
+    # 1,000,000 steps × 1,024 envs × 4 CartPole values × 4 bytes = 15.3 GiB
+    plan = load_plan_text(
+        "env: {id: CartPole-v1, num_envs: 1024}\nmetric: {catalog: standard_rl}\n"
+        "agent: {params: {num_steps: 1000000}}\n",
+        "big.yaml",
+    )
+    with pytest.raises(SpecError, match=r"big.yaml:3:9: agent.params: one rollout of "
+                       r"1,000,000 steps × 1024 envs × 4 observation values needs 15.3 GiB"):
+        preflight(plan)  # fmt: skip
