@@ -78,7 +78,7 @@ def random_episodes(
 ) -> list[Trajectory]:
     """``episodes`` whole episodes of a uniformly random policy in one env, with the info
     fields ν reads and those in ``also``."""
-    keys = metric.info_keys | also
+    keys = None if metric.info_keys is None else metric.info_keys | also  # None: every key
     runner = EnvRunner(make_vector_env(spec.env, num_envs=1), StepCounter(), keys)
     try:
         return collect_episodes(RandomPolicy(runner), runner, episodes, "random", seed, max_steps)
