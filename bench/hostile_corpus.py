@@ -125,6 +125,25 @@ def build_cases() -> list[Case]:
         ("power 1e308", "  components: {r: 'sum(reward)'}\n  aggregator: 'power(r, 1e308)'\n"),
     ]:
         cases.append(Case(f"cartpole/{cid}", "cartpole.yaml", (cart + body).encode(), []))
+    base = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
+    for cid, text in [  # values of the wrong kind, sizes that cannot fit, keys twice
+        ("key twice", "env: {id: CartPole-v1}\n" + base),
+        ("component x", "env: {id: CartPole-v1}\nmetric:\n  components: {x: 'sum(reward)'}\n"
+         "  aggregator: x\n"),
+        ("param x", "env: {id: CartPole-v1}\nmetric:\n  components: {a: 'sum(reward)'}\n"
+         "  params: {x: 2.0}\n  aggregator: a * x\n"),
+        ("param unused", "env: {id: CartPole-v1}\nmetric:\n  components: {a: 'sum(reward)'}\n"
+         "  params: {gama: 0.9}\n  aggregator: a\n"),
+        ("render_mode 5", base.replace("CartPole-v1}", "CartPole-v1, kwargs: {render_mode: 5}}")),
+        ("num_envs true", base.replace("CartPole-v1}", "CartPole-v1, num_envs: true}")),
+        ("max_episode_steps '100'",
+         base.replace("CartPole-v1}", "CartPole-v1, max_episode_steps: '100'}")),
+        ("num_steps 1e12", base + "agent: {params: {num_steps: 1000000000000}}\n"),
+        ("minibatch 1e12", base + "agent: {params: {minibatch_size: 1000000000000}}\n"),
+        ("gamma -5", base.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}")),
+        ("out /proc", base + "train: {out: /proc/self}\n"),
+    ]:  # fmt: skip
+        cases.append(Case(f"cartpole/{cid}", "cartpole.yaml", text.encode(), []))
     for argv in (
         ["check"],
         ["check", "--bogus"],
