@@ -36,6 +36,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -302,8 +303,17 @@ def trials(task: Task, arm: str) -> list[dict]:
                 total_steps=int(row["total_steps"]),
                 wall=float(row["wall_time"]),
             )
+        t["commit"] = run_commit(run)
         found.append(t)
     return found
+
+
+def run_commit(run: Path) -> str:
+    """The commit a run's code was (log.txt's ``code:`` line), ``*`` where it had changes."""
+    log = run / "log.txt"
+    text = log.read_text() if log.exists() else ""
+    m = re.search(r"\(git ([0-9a-f]+)(, uncommitted changes)?", text)
+    return (m.group(1) + ("*" if m.group(2) else "")) if m else "?"
 
 
 def random_rows(task: Task) -> list[dict]:
@@ -345,6 +355,7 @@ class Arm:
     wall: float
     failed: list[str]
     config: str = ""
+    per_seed: str = ""  # "value (commit)" per finished seed
 
 
 def summarise(task: Task) -> dict[str, Arm | None]:
@@ -361,6 +372,7 @@ def summarise(task: Task) -> dict[str, Arm | None]:
             float(np.mean([r["eval_steps"] for r in rand])),
             float(np.mean([r["wall_time"] for r in rand])),
             [],
+            per_seed=", ".join(f"{r['metric']:.4g}" for r in rand),
         )
         if rand
         else None
@@ -391,6 +403,7 @@ def summarise(task: Task) -> dict[str, Arm | None]:
                 float(np.mean([t["wall"] for t in done])),
                 failed,
                 config,
+                ", ".join(f"{t['metric']:.4g} ({t['commit']})" for t in done),
             )
             if best is None or not best.seeds or a.metric[0] > best.metric[0]:
                 best = a
@@ -447,25 +460,27 @@ def task_section(task: Task) -> tuple[list[str], dict]:
         f"{spec.train.eval_every:,} steps.",
         "",
         "| arm | final metric (mean ± s.e.) | seeds (ids) | env steps (budget) | eval steps "
-        "| wall s |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| wall s | per seed (commit of its code) |",
+        "|---|---:|---:|---:|---:|---:|---|",
     ]
     for key in ARMS:
         a = arms.get(key)
         if a is None:
-            lines.append(f"| {key} | not run | 0 | | | |")
+            lines.append(f"| {key} | not run | 0 | | | | |")
             continue
         label = key if key != "ppo-grid" or not a.seeds else f"{key} (best weighting)"
         if not a.seeds:
-            lines.append(f"| {label} | failed: {'; '.join(a.failed)[:300]} | 0 | | | |")
+            lines.append(f"| {label} | failed: {'; '.join(a.failed)[:300]} | 0 | | | | |")
             continue
         steps = "—" if a.env_steps is None else f"{a.env_steps:,.0f}"
         failed = f" ({len(a.failed)} failed)" if a.failed else ""
         ids = ",".join(map(str, a.seeds))
         lines.append(
             f"| {label} | {show(a.metric)} | {len(a.seeds)} ({ids}){failed} | {steps} "
-            f"| {a.eval_steps:,.0f} | {a.wall:,.1f} |"
+            f"| {a.eval_steps:,.0f} | {a.wall:,.1f} | {a.per_seed} |"
         )
+    fails = [f"  - {a.label} {f[:400]}" for a in arms.values() if a is not None for f in a.failed]
+    lines += ["", "Trials that stopped:", *fails] if fails else []
     made = "; ".join(f"{a} {', '.join(c)}" for a in ARMS[1:] if (c := commits(task, a)))
     lines += ["", f"Grid ({task.grid_note}):", *grid_rows(task), ""]
     lines += [f"Runs started at: {made}.", ""] if made else []
@@ -622,19 +637,17 @@ def plot(rows: list[dict]) -> Path | None:
     return path
 
 
-FINDINGS = "## What the suite found"
+#: the page's hand-written sections (the reading of the numbers; the library problems the
+#: suite met, each with its spec, command and message), carried over when the tables are rewritten
+KEPT = ("## Reading the numbers", "## What the suite found")
 
 
-def kept_findings() -> str:
-    """The page's hand-written section :data:`FINDINGS` (library problems the suite met, each
-    with its spec, command and message), carried over when the tables are rewritten."""
-    if not PAGE.exists():
-        return f"{FINDINGS}\n\n(none recorded yet)\n"
-    text = PAGE.read_text()
-    if FINDINGS not in text:
-        return f"{FINDINGS}\n\n(none recorded yet)\n"
-    rest = text.split(FINDINGS, 1)[1]
-    return FINDINGS + rest.split("\n## ", 1)[0].rstrip("\n") + "\n"
+def kept(heading: str) -> str:
+    """Section ``heading`` of the page as it stands (up to the next ``## ``), or a stub."""
+    text = PAGE.read_text() if PAGE.exists() else ""
+    if heading not in text:
+        return f"{heading}\n\n(none written yet)\n"
+    return heading + text.split(heading, 1)[1].split("\n## ", 1)[0].rstrip("\n") + "\n"
 
 
 def report() -> None:
@@ -647,7 +660,7 @@ def report() -> None:
         rows.append(row)
     curves_path, png = curves(), plot(rows)
     starts = sorted({c for task in TASKS for arm in ARMS[1:] for c in commits(task, arm)})
-    notes = kept_findings()
+    notes = [kept(h) for h in KEPT]
     text = [
         "# The third-party metric suite: default LR4GPM against what a user has without it",
         "",
@@ -670,7 +683,7 @@ def report() -> None:
         "",
         *([f"![normalised scores]({png.name})", ""] if png else []),
         *targets(rows),
-        notes,
+        *notes,
         "## Tasks",
         "",
         *sections,
