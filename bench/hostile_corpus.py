@@ -142,6 +142,8 @@ def build_cases() -> list[Case]:
         ("minibatch 1e12", base + "agent: {params: {minibatch_size: 1000000000000}}\n"),
         ("gamma -5", base.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}")),
         ("out /proc", base + "train: {out: /proc/self}\n"),
+        ("engineered info.speed", base + "train: {method: ppo, engineered_reward: "
+         "'reward + info.speed'}\n"),
     ]:  # fmt: skip
         cases.append(Case(f"cartpole/{cid}", "cartpole.yaml", text.encode(), []))
     for argv in (

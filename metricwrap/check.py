@@ -94,18 +94,33 @@ def run_check(
     episode ends within ``max_steps`` steps."""
     spec, metric = plan.spec, plan.metric
     seed = spec.train.seed if seed is None else seed
-    trajs = random_episodes(spec, metric, episodes, seed, max_steps)
+    trajs = random_episodes(spec, metric, episodes, seed, max_steps, _step_keys(plan))
     if not trajs:
         raise _endless(plan, max_steps)
     nus, rho = validate(plan, trajs)
     return CheckReport(metric, metric.certificate(), trajs, nus, rho)
 
 
+def _step_keys(plan: Plan) -> frozenset[str]:
+    """The info fields the engineered reward reads per step (``train.engineered_reward``)."""
+    engineered = plan.training.engineered
+    return EngineeredReward(engineered).info_keys if engineered else frozenset()
+
+
 def validate(plan: Plan, trajectories: list[Trajectory]) -> tuple[np.ndarray, float]:
     """ν of each trajectory and ρ of their mean, or a SpecError located in the spec: a
     component that cannot be evaluated (an index beyond the env's spaces, a missing info
-    field, NaN), or a ρ that is not finite there."""
+    field, NaN), a ρ that is not finite there, an engineered reward reading an info field the
+    env's steps do not carry, a rollout too large for memory."""
     spec, metric, src = plan.spec, plan.metric, plan.source
+    _check_rollout_size(plan, trajectories[0].obs.shape[-1])
+    missing = sorted(k for k in _step_keys(plan) if f"info.{k}" not in trajectories[0].fields)
+    if missing:
+        raise src.error(
+            ["train", "engineered_reward"],
+            f"reads info.{missing[0]}, which {spec.env.id}'s steps do not carry (on a "
+            "random episode): name a field its step's info holds",
+        )
     try:
         nus = np.stack([metric.nu(t.fields) for t in trajectories])
     except ComponentError as err:
@@ -132,19 +147,10 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     is left to the run where its time limit ends episodes within ``train.total_steps``, and
     refused (naming ``env.max_episode_steps``) where it does not. Returns the env steps it
     played."""
-    spec, engineered = plan.spec, plan.training.engineered
-    step_keys = EngineeredReward(engineered).info_keys if engineered else frozenset()
-    trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps, step_keys)
+    spec = plan.spec
+    trajs = random_episodes(spec, plan.metric, 1, spec.train.seed, max_steps, _step_keys(plan))
     if trajs:
         validate(plan, trajs)
-        _check_rollout_size(plan, trajs[0].obs.shape[-1])
-        missing = sorted(k for k in step_keys if f"info.{k}" not in trajs[0].fields)
-        if missing:
-            raise plan.source.error(
-                ["train", "engineered_reward"],
-                f"reads info.{missing[0]}, which {spec.env.id}'s steps do not carry (on a "
-                "random episode): name a field its step's info holds",
-            )
         return trajs[0].length
     limit = time_limit(spec.env)
     if limit is None or limit > spec.train.total_steps:  # episodes that may outlast the run

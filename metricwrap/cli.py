@@ -149,6 +149,12 @@ def train(
         f"(+ {result.eval_steps} evaluation steps)",
         highlight=False,
     )
+    if result.best:
+        console.print(
+            f"best metric: {result.best['metric']} at iteration {result.best['iteration']} "
+            f"({result.best['env_steps']} env steps; best.pt, metricwrap eval --best)",
+            highlight=False,
+        )
 
 
 def _resume_spec(spec: Path, run: Path, sets: list[str] | None, extra: dict):

@@ -4,6 +4,7 @@ import csv
 import json
 import os
 import platform
+import random
 import signal
 import subprocess
 import sys
@@ -376,9 +377,14 @@ SIGNALLED = [sys.executable, "-m", "metricwrap.cli", "train", "specs/tiny.yaml",
              "12000", "--seed", "5", "--no-progress"]  # fmt: skip
 
 
-@pytest.mark.parametrize(
-    "sig,after", [(signal.SIGINT, 3), (signal.SIGTERM, 2), (signal.SIGTERM, 6)]
-)
+# ten moments of the run (iterations 1 to 40 of its 47), drawn once, each signal at five
+MOMENTS = [
+    (signal.SIGINT if k % 2 else signal.SIGTERM, after)
+    for k, after in enumerate(sorted(random.Random(0).sample(range(1, 40), 10)))
+]
+
+
+@pytest.mark.parametrize("sig,after", MOMENTS)
 def test_a_signal_stops_the_run_after_a_checkpoint_and_it_resumes_exactly(
     tmp_path, sig, after, uninterrupted
 ):

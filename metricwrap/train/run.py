@@ -57,6 +57,7 @@ class RunResult:
     env_steps: int
     eval_steps: int
     act: Callable[..., np.ndarray] | None = field(default=None, repr=False)
+    best: dict[str, float] = field(default_factory=dict)  # best.pt's metric and iteration
 
     def records(self) -> list[dict[str, float | None]]:
         """metrics.csv as one dict a row, every value a number (None where a row has none)."""
@@ -147,7 +148,7 @@ def train(
         f"{best.get('iteration')})"
     )
     c = trainer.counter
-    return RunResult(rd.path, final, c.method, c["eval"], trainer.agent.act)
+    return RunResult(rd.path, final, c.method, c["eval"], trainer.agent.act, dict(best))
 
 
 def _plan_of(spec: Spec | Plan | str | Path, overrides: dict[str, Any]) -> Plan:
