@@ -30,6 +30,7 @@ from bench.provenance import ROOT, git_commit, machine
 from metricwrap.data.replay import TrajectoryBuffer
 from metricwrap.data.trajectory import Trajectory
 from metricwrap.loader import load_spec, resolve
+from metricwrap.plan import Plan
 from metricwrap.reward.loop import RewardLoop
 from metricwrap.spec import Spec
 
@@ -99,15 +100,15 @@ def measure(env_id: str, seed: int, steps: int, train: int, test: int) -> list[d
         plan = plan_with(ENVS[env_id], reward)
         env = gym.make(env_id)
         loop = RewardLoop(
-            plan, env.observation_space, env.action_space, learner_seed=seed, rng_seed=seed
+            plan.reward, env.observation_space, env.action_space, learner_seed=seed, rng_seed=seed
         )
-        held = RewardLoop(plan, env.observation_space, env.action_space)
+        held = RewardLoop(plan.reward, env.observation_space, env.action_space)
         loop.buffer = TrajectoryBuffer(train)
         held.buffer = TrajectoryBuffer(test)
         loop.add([Trajectory(t.fields, t.final_obs) for t in train_eps])
         held.add([Trajectory(t.fields, t.final_obs) for t in test_eps], observe=False)
         t0 = time.perf_counter()
-        for _ in range(-(-steps // plan.reward.updates)):  # ⌈steps / H⌉ fits
+        for _ in range(-(-steps // plan.reward.settings.updates)):  # ⌈steps / H⌉ fits
             stats = loop.fit()
         rows.append(
             {

@@ -38,10 +38,7 @@ import torch  # noqa: E402
 from bench.provenance import git_commit, machine  # noqa: E402
 from metricwrap.data.runner import EnvRunner, StepCounter  # noqa: E402
 from metricwrap.envs import make_vector_env  # noqa: E402
-from metricwrap.loader import (
-    load_spec,  # noqa: E402
-    resolve,
-)
+from metricwrap.loader import load_spec, resolve  # noqa: E402
 from metricwrap.reward.loop import RewardLoop  # noqa: E402
 from metricwrap.reward.source import EnvReward  # noqa: E402
 
@@ -113,12 +110,13 @@ def ours(spec, n: int, iterations: int, learned: bool) -> float:
     # the info fields the metric reads, as the trainer records them (none for standard_rl)
     runner = EnvRunner(make_vector_env(spec.env, num_envs=n), StepCounter(), plan.metric.info_keys)
     runner.reset(0)
-    agent = plan.training.backend.create(
-        runner.single_observation_space, runner.single_action_space, 1, plan.training.agent_config, 0
+    training = plan.training
+    agent = training.backend.create(
+        runner.single_observation_space, runner.single_action_space, 1, training.agent_config, 0
     )
     reward, rho_hat = EnvReward(), (lambda v: v[..., 0])
     if learned:
-        loop = RewardLoop(plan, runner.single_observation_space, runner.single_action_space)
+        loop = RewardLoop(plan.reward, runner.single_observation_space, runner.single_action_space)
         reward = loop.reward
     t0 = time.perf_counter()
     for _ in range(iterations):
