@@ -114,7 +114,8 @@ def validate(plan: Plan, trajectories: list[Trajectory]) -> tuple[np.ndarray, fl
     env's steps do not carry, a rollout too large for memory."""
     spec, metric, src = plan.spec, plan.metric, plan.source
     _check_rollout_size(plan, trajectories[0].obs.shape[-1])
-    missing = sorted(k for k in _step_keys(plan) if f"info.{k}" not in trajectories[0].fields)
+    wanted = _step_keys(plan)
+    missing = sorted(wanted - _info_keys_seen(spec, PREFLIGHT_STEPS)) if wanted else []
     if missing:
         raise src.error(
             ["train", "engineered_reward"],
@@ -156,6 +157,24 @@ def preflight(plan: Plan, max_steps: int = PREFLIGHT_STEPS) -> int:
     if limit is None or limit > spec.train.total_steps:  # episodes that may outlast the run
         raise _endless(plan, max_steps)
     return max_steps
+
+
+def _info_keys_seen(spec: Spec, max_steps: int) -> set[str]:
+    """The info keys one env's steps carry over a random episode (its final step's included),
+    scalar or not: what a per-step reward may read."""
+    envs = make_vector_env(spec.env, num_envs=1)
+    try:
+        envs.reset(seed=spec.train.seed)
+        envs.action_space.seed(spec.train.seed)
+        seen: set[str] = set()
+        for _ in range(max_steps):
+            *_, terminated, truncated, info = envs.step(envs.action_space.sample())
+            seen |= {k for k in info if not k.startswith("_")} | set(info.get("final_info", {}))
+            if (terminated | truncated).any():
+                break
+        return seen
+    finally:
+        envs.close()
 
 
 def _check_rollout_size(plan: Plan, obs_dim: int) -> None:
