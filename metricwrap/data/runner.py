@@ -14,6 +14,7 @@ finished at that step — whoever steps the runner gets them back in the return 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -128,26 +129,11 @@ class EnvRunner:
             np.asarray(reward, dtype=np.float32),
             np.asarray(term, dtype=bool),
             np.asarray(trunc, dtype=bool),
-            self._step_info(info, done) if self.step_info_keys else {},
+            step_info(info, self.step_info_keys, self.num_envs, done)
+            if self.step_info_keys
+            else {},
             episodes,
         )
-
-    def _step_info(self, info: dict[str, Any], done: np.ndarray) -> dict[str, np.ndarray]:
-        # Under SAME_STEP the final step of an episode has its info in info["final_info"].
-        final = info.get("final_info", {})
-        out = {}
-        for key in self.step_info_keys:
-            if key not in info and key not in final:
-                continue  # absent: the reward that reads it says so, naming the env's keys
-            ending = np.asarray(final[key], dtype=np.float64) if key in final else None
-            # a per-env vector (a vector reward, (N, k)) keeps its shape where only the final
-            # step has it
-            shape = (self.num_envs,) if ending is None else ending.shape
-            value = np.array(info.get(key, np.zeros(shape)), dtype=np.float64)
-            if done.any() and ending is not None:
-                value[done] = ending[done]
-            out[key] = value
-        return out
 
     def _where(self, sub_env: int | None = None) -> str:
         """ "env X, step t, episode k" — the step counted per sub-env, the episode 1-based."""
@@ -168,3 +154,38 @@ class EnvRunner:
                 f"non-finite observation at {where} (indices {bad[:3].tolist()})"
             )
         return obs
+
+
+def step_info(
+    info: Mapping[str, Any], keys: frozenset[str], rows: int, ended: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """The ``keys`` of a step's ``info`` as ``(rows,)`` float64 arrays (``(rows, k)`` for a
+    vector, such as a vector reward); where an episode ended (``ended``, by default
+    ``info["_final_info"]``)
+    under SAME_STEP autoreset, the value in ``info["final_info"]`` (absent keys are left out:
+    the exact terms name them).
+
+    Example:
+        >>> info = {"a": np.array([1.0, 2.0]), "final_info": {"a": np.array([0.0, 9.0]),
+        ...         "_a": np.array([False, True])}, "_final_info": np.array([False, True])}
+        >>> step_info(info, frozenset({"a"}), 2)["a"].tolist()
+        [1.0, 9.0]
+        >>> step_info({"a": 3}, frozenset({"a"}), 1)["a"].tolist()
+        [3.0]
+    """
+    final = info.get("final_info", {})
+    if ended is None:
+        ended = np.asarray(info.get("_final_info", np.zeros(rows, bool)), bool)
+    out = {}
+    for key in keys:
+        if key not in info and key not in final:
+            continue
+        ending = np.asarray(final[key], dtype=np.float64) if key in final else None
+        given = np.array(info[key], dtype=np.float64) if key in info else None  # a copy
+        size = (given if given is not None else ending).size
+        shape = (rows,) if size == rows else (rows, -1)  # a number a row, or a vector (a reward)
+        value = np.zeros_like(ending.reshape(shape)) if given is None else given.reshape(shape)
+        if ending is not None and ended.any():
+            value[ended] = ending.reshape(shape)[ended]
+        out[key] = value
+    return out

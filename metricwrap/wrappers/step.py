@@ -15,43 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from ..data.runner import StepResult
+from ..data.runner import StepResult, step_info
 from ..reward.exact import ExactTerms
 
 #: what a wrapper's step returned besides the observation: (env reward, terminated, truncated,
 #: info), one env's values or a vector env's ``(N,)`` arrays
 Step = tuple[Any, Any, Any, Mapping[str, Any]]
-
-
-def step_info(info: Mapping[str, Any], keys: frozenset[str], rows: int) -> dict[str, np.ndarray]:
-    """The ``keys`` of a step's ``info`` as ``(rows,)`` float64 arrays (``(rows, k)`` for a
-    vector, such as a vector reward); where an episode ended
-    under SAME_STEP autoreset, the value in ``info["final_info"]`` (absent keys are left out:
-    the exact terms name them).
-
-    Example:
-        >>> info = {"a": np.array([1.0, 2.0]), "final_info": {"a": np.array([0.0, 9.0]),
-        ...         "_a": np.array([False, True])}, "_final_info": np.array([False, True])}
-        >>> step_info(info, frozenset({"a"}), 2)["a"].tolist()
-        [1.0, 9.0]
-        >>> step_info({"a": 3}, frozenset({"a"}), 1)["a"].tolist()
-        [3.0]
-    """
-    final = info.get("final_info", {})
-    ended = np.asarray(info.get("_final_info", np.zeros(rows, bool)), bool)
-    out = {}
-    for key in keys:
-        if key not in info and key not in final:
-            continue
-        ending = np.asarray(final[key], dtype=np.float64) if key in final else None
-        given = np.array(info[key], dtype=np.float64) if key in info else None  # a copy
-        size = (given if given is not None else ending).size
-        shape = (rows,) if size == rows else (rows, -1)  # a number a row, or a vector (a reward)
-        value = np.zeros_like(ending.reshape(shape)) if given is None else given.reshape(shape)
-        if ending is not None and ended.any():
-            value[ended] = ending.reshape(shape)[ended]
-        out[key] = value
-    return out
 
 
 def exact_rewards(
