@@ -25,6 +25,7 @@ from .agents import registry
 from .agents.protocol import Backend
 from .document import SpecSource
 from .errors import ExprError, MethodError, SpecError
+from .expr import NuExpr
 from .methods import Method, get_method
 from .metrics import Metric, certify
 from .plan import Plan, RewardPlan, TrainingPlan
@@ -312,7 +313,7 @@ def _unused_params(m: Any, metric: Metric) -> str | None:
     """The first of a metric's own ``params`` that none of its expressions names (None: all
     named). A catalog metric's parameters shape its expressions when it is built, and a
     component of user code may read any: neither is checked."""
-    trees = [c.tree for c in metric.components.values() if hasattr(c, "tree")]
+    trees = [c.tree for c in metric.components.values() if isinstance(c, NuExpr)]
     if m.catalog is not None or len(trees) < len(metric.components):
         return None
     trees.append(metric.aggregator.tree)

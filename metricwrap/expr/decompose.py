@@ -89,10 +89,7 @@ class Decomposition:
     def reads_reward_entries(self) -> bool:
         """Does r_t read entries of a vector reward (``reward[i]``)?"""
         nodes = (n for t in self.terms if t.node is not None for n in ast.walk(t.node))
-        return any(
-            isinstance(n, ast.Subscript) and getattr(n.value, "id", None) == "reward"
-            for n in nodes
-        )
+        return any(_is_reward_entry(n) for n in nodes)
 
     @property
     def info_keys(self) -> frozenset[str]:
@@ -235,6 +232,15 @@ def _const(nu: NuExpr, node: ast.AST) -> float:
         raise AssertionError(name)
 
     return float(_Walker(nu.kinds, nu.scope, _Numpy, lookup).ev(node))
+
+
+def _is_reward_entry(node: ast.AST) -> bool:
+    """``reward[i]``: an entry of a vector reward."""
+    return (
+        isinstance(node, ast.Subscript)
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "reward"
+    )
 
 
 def _per_step(nu: NuExpr, node: ast.AST) -> None:
