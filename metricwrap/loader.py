@@ -25,7 +25,7 @@ from .agents import registry
 from .agents.protocol import Backend
 from .document import SpecSource
 from .errors import ExprError, MethodError, SpecError
-from .expr import NuExpr
+from .expr import NuExpr, StepExpr
 from .methods import Method, get_method
 from .metrics import Metric, certify
 from .plan import Plan, RewardPlan, TrainingPlan
@@ -164,8 +164,6 @@ def resolve(spec: Spec, source: SpecSource | None = None) -> Plan:
     metric = _resolve_metric(spec, src)
     engineered = None
     if spec.train.engineered_reward is not None:
-        from .expr import StepExpr
-
         try:
             engineered = StepExpr(spec.train.engineered_reward, metric.params)
         except ExprError as err:
