@@ -149,6 +149,9 @@ class Backend:
             0.99).
         rollout_steps: env steps per env of one ``learn`` call, from the config (None: not
             declared; budgets then say so).
+        check_rollout: ``check_rollout(config, num_envs)``: the parameter that a rollout of
+            ``num_envs`` envs cannot serve and why, as ``(name, message)`` (None: all can);
+            the loader refuses the spec there, located at ``agent.params.<name>``.
     """
 
     name: str
@@ -160,6 +163,7 @@ class Backend:
     rollouts: bool = False
     discount: Callable[[Any], float] | None = None
     rollout_steps: Callable[[Any], int] | None = None
+    check_rollout: Callable[[Any, int], tuple[str, str] | None] | None = None
 
     @property
     def vector_rewards(self) -> bool:

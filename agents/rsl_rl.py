@@ -403,6 +403,18 @@ class RslRlAgent:
         self._rng = state["rng"].clone()
 
 
+def _check_rollout(config: RslRlConfig, num_envs: int) -> tuple[str, str] | None:
+    """rsl-rl splits a rollout into num_mini_batches: at most one a sample."""
+    samples = config.num_steps_per_env * num_envs
+    if config.num_mini_batches <= samples:
+        return None
+    return "num_mini_batches", (
+        f"{config.num_mini_batches:,} minibatches are more than the {samples:,} samples of a "
+        f"rollout (num_steps_per_env {config.num_steps_per_env:,} × env.num_envs "
+        f"{num_envs}): at most {samples:,}, or raise num_steps_per_env"
+    )
+
+
 BACKEND = Backend(
     name="rsl_rl",
     config_model=RslRlConfig,
@@ -411,6 +423,7 @@ BACKEND = Backend(
     scalarizes_rewards=True,
     discount=lambda config: config.gamma,
     rollout_steps=lambda config: config.num_steps_per_env,
+    check_rollout=lambda config, num_envs: _check_rollout(config, num_envs),
     description="rsl-rl's PPO on the chain-rule scalarised learned reward (pip install "
     "'metricwrap[rsl-rl]')",
 )

@@ -140,6 +140,9 @@ def build_cases() -> list[Case]:
          base.replace("CartPole-v1}", "CartPole-v1, max_episode_steps: '100'}")),
         ("num_steps 1e12", base + "agent: {params: {num_steps: 1000000000000}}\n"),
         ("minibatch 1e12", base + "agent: {params: {minibatch_size: 1000000000000}}\n"),
+        ("minibatch > rollout", base + "agent: {params: {num_steps: 64, minibatch_size: 65}}\n"),
+        ("rsl_rl minibatches > rollout", base + "agent: {backend: rsl_rl, params: "
+         "{num_steps_per_env: 8, num_mini_batches: 9}}\n"),
         ("gamma -5", base.replace("standard_rl}", "standard_rl, params: {gamma: -5.0}}")),
         ("out /proc", base + "train: {out: /proc/self}\n"),
         ("engineered info.speed", base + "train: {method: ppo, engineered_reward: "

@@ -334,6 +334,11 @@ def _resolve_agent(spec: Spec, src: SpecSource) -> tuple[Backend, BaseModel]:
                 loc, backend.config_model.model_fields, f"parameter of backend '{backend.name}':"
             ) from None
         raise src.error(loc, format_validation(first)) from None
+    refused = (
+        None if backend.check_rollout is None else backend.check_rollout(config, spec.env.num_envs)
+    )
+    if refused is not None:
+        raise src.error(["agent", "params", refused[0]], refused[1])
     return backend, config
 
 

@@ -329,6 +329,11 @@ BASE = "env: {id: CartPole-v1}\nmetric: {catalog: standard_rl}\n"
          "metric.params.gama: no expression uses parameter 'gama'"),
         (BASE + "train: {out: /proc/self}\n", "3:14",
          "train.out: a run directory cannot be made under /proc/"),
+        (BASE + "agent: {params: {num_steps: 64, minibatch_size: 129}}\n", "3:49",
+         "agent.params.minibatch_size: 129 samples per gradient step are more than a rollout "
+         "holds (num_steps 64 × env.num_envs 1 = 64): at most 64"),
+        (BASE + "agent: {backend: rsl_rl, params: {num_steps_per_env: 8, num_mini_batches: 9}}\n",
+         "3:75", "agent.params.num_mini_batches: 9 minibatches are more than the 8 samples"),
     ],
 )  # fmt: skip
 def test_hostile_values_are_located_refusals(text, where, message):

@@ -499,3 +499,99 @@ def test_optuna_search_writes_best_spec(ray_address, tmp_path):
         )
         == 3
     )
+
+
+def _rows(run: Path) -> list[dict]:
+    import csv
+
+    with open(run / "metrics.csv") as fh:
+        return [
+            {k: v for k, v in r.items() if k not in ("wall_time", "fps") and "time/" not in k}
+            for r in csv.DictReader(fh)
+        ]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signalled_sweep_stops_its_trials_at_a_checkpoint_and_resumes_them_exactly(
+    ray_address, tmp_path, sig
+):
+    """The driver's first signal (a scheduler's SIGTERM, Ctrl-C's SIGINT to the process group)
+    stops the running trial after its iteration's checkpoint and starts no other; the exit
+    status is 128 + signal; ``--resume`` continues both trials to the numbers of an
+    uninterrupted run, bit for bit."""
+    from metricwrap.loader import load_plan
+    from metricwrap.train import checkpoint, train
+
+    out = tmp_path / "sweep"
+    args = ["sweep", str(TINY), "--seeds", "2", "--set", "train.total_steps=12000",
+            "--out", str(out), "--max-concurrent", "1"]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "metricwrap.cli", *args, "--address", ray_address],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    first = out / "base" / "seed0"
+    deadline = time.monotonic() + 120
+    while not ((first / "metrics.csv").exists() and len(_rows(first)) > 4):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the first trial did not start"
+        time.sleep(0.05)
+    os.killpg(proc.pid, sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    name = signal.Signals(sig).name
+    assert proc.returncode == 128 + sig, stdout + stderr
+    assert f"stopped by {name}: 2 trials did not finish" in " ".join(stdout.split())
+    assert "--resume" in stdout and "Traceback" not in stderr
+    state = checkpoint.load(first / "checkpoint.pt")
+    assert state["iteration"] == int(_rows(first)[-1]["iteration"])  # nothing trained is lost
+    assert f"stopped: stopped by {name} at iteration" in (first / "log.txt").read_text()
+    assert not (out / "base" / "seed1" / "metrics.csv").exists()  # not started once stopping
+    assert not (out / ".stop").exists()
+    (row,) = _summary(out)["configurations"]
+    assert (row["n"], row["failed"], row["unfinished"]) == (0, 0, 2)
+
+    _cli(*args, "--resume")
+    (row,) = _summary(out)["configurations"]
+    assert (row["n"], row["failed"], row["unfinished"]) == (2, 0, 0)
+    log = (first / "log.txt").read_text()
+    assert log.count("start:") == 1 and log.count("resumed at iteration") == 1
+    plan = load_plan(TINY, {"train.total_steps": 12000})
+    whole = train(plan, seed=0, run_dir=tmp_path / "whole", progress=False)
+    assert _rows(first) == _rows(whole.run_dir)  # bit for bit, wall times aside
+
+
+def test_a_signalled_search_keeps_its_trial_running_and_a_rerun_resumes_it(ray_address, tmp_path):
+    import optuna
+
+    out = tmp_path / "tune"
+    args = ["tune", str(TINY), "--space", str(SPACE), "--trials", "2", "--out", str(out),
+            "--set", "train.total_steps=12000", "--max-concurrent", "1"]  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "metricwrap.cli", *args, "--address", ray_address],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    first = out / "trial0000" / "seed0"
+    deadline = time.monotonic() + 120
+    while not ((first / "metrics.csv").exists() and len(_rows(first)) > 4):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the first run did not start"
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stdout + stderr
+    assert "stopped by SIGINT" in stdout and "Traceback" not in stderr
+    study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
+    assert [t.state.name for t in study.trials] == ["RUNNING"]  # no second trial proposed
+    assert "stopped: stopped by SIGINT" in (first / "log.txt").read_text()
+
+    _cli(*args)
+    study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")
+    assert [t.state.name for t in study.trials] == ["COMPLETE", "COMPLETE"]
+    assert (first / "log.txt").read_text().count("resumed at iteration") == 1

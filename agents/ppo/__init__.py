@@ -18,6 +18,26 @@ from .agent import PPOAgent
 from .config import FINITE_ASYMMETRIC_DEFAULT, PPOConfig, resolve_distribution
 from .storage import RolloutStorage
 
+
+def check_rollout(config: PPOConfig, num_envs: int) -> tuple[str, str] | None:
+    """A minibatch must fit in a rollout of num_steps × num_envs samples.
+
+    Example:
+        >>> check_rollout(PPOConfig(num_steps=256, minibatch_size=64), num_envs=2) is None
+        True
+        >>> check_rollout(PPOConfig(num_steps=256, minibatch_size=4096), num_envs=2)[0]
+        'minibatch_size'
+    """
+    samples = config.num_steps * num_envs
+    if config.minibatch_size <= samples:
+        return None
+    return "minibatch_size", (
+        f"{config.minibatch_size:,} samples per gradient step are more than a rollout holds "
+        f"(num_steps {config.num_steps:,} × env.num_envs {num_envs} = {samples:,}): at most "
+        f"{samples:,}, or raise num_steps"
+    )
+
+
 BACKEND = Backend(
     name="ppo",
     config_model=PPOConfig,
@@ -27,6 +47,7 @@ BACKEND = Backend(
     rollouts=True,
     discount=lambda config: config.gamma,
     rollout_steps=lambda config: config.num_steps,
+    check_rollout=check_rollout,
 )
 
 __all__ = [

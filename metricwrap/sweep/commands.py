@@ -105,8 +105,9 @@ def sweep(
     """Run SPEC over a grid of --set values × seeds on Ray Tune; summarise per configuration."""
     require_extra("sweep", ("ray.tune",))
     from ..train.rundir import resolved as resolved_doc
+    from ..train.stop import SweepStop
     from .grid import expand_grid
-    from .ray_runner import ray_session, run_sweep
+    from .ray_runner import STOP_FLAG, ray_session, run_sweep
     from .summary import FAILED, INTERRUPTED, TrialOutcome
 
     text = _read(spec)
@@ -129,7 +130,8 @@ def sweep(
         f"{seeds} seeds) → {out}",
         highlight=False,
     )
-    with ray_session(address, num_cpus):
+    # after ray.init, whose own SIGTERM handler would exit the driver at once
+    with ray_session(address, num_cpus), SweepStop(out / STOP_FLAG) as stop:
         ran = {
             o.run_dir: o
             for o in run_sweep(
@@ -153,11 +155,13 @@ def sweep(
     _report(outcomes, out, "sweep", last)
     unfinished = sum(o.status == INTERRUPTED for o in outcomes)
     if unfinished:
+        why = f"stopped by {stop.name}: " if stop.signum else ""
         console.print(
-            f"{unfinished} trials did not finish: run the same command with --resume",
+            f"{why}{unfinished} trials did not finish, each at its last checkpoint: run the "
+            "same command with --resume to continue them",
             highlight=False,
         )
-        sys.exit(130)  # as an interrupted command
+        sys.exit(128 + (stop.signum or 2))  # as an interrupted command: 130, 143
 
 
 def _check_same_trials(trials: list[Any], resolved: dict[str, Any]) -> None:
@@ -225,7 +229,8 @@ def tune(
     best configuration to OUT/best.yaml."""
     require_extra("tune", ("ray", "optuna"))
     from ..loader import load_spec_text, parse_override
-    from .ray_runner import ray_session
+    from ..train.stop import SweepStop
+    from .ray_runner import STOP_FLAG, ray_session
     from .space import check_against_spec, load_space
     from .tune import run_search
 
@@ -235,7 +240,7 @@ def tune(
     threads = load_spec_text(text, str(spec), fixed).train.torch_threads
     search_space = load_space(space)
     check_against_spec(search_space, text, str(spec), fixed)
-    with ray_session(address, num_cpus):
+    with ray_session(address, num_cpus), SweepStop(out / STOP_FLAG) as stop:
         result = run_search(
             text,
             str(spec),
@@ -251,8 +256,16 @@ def tune(
             sampler_seed=sampler_seed,
             start_at_spec=start_at_spec,
             console=console,
+            stop=stop,
         )
     _report(result.outcomes, out, "tune", last)
+    if stop.signum:
+        console.print(
+            f"stopped by {stop.name}: the runs in flight stopped at their last checkpoint; "
+            "run the same command to continue the study",
+            highlight=False,
+        )
+        sys.exit(128 + stop.signum)
     if result.best_file is None:
         raise UserError(f"no trial of {out} completed: see {out / 'summary.csv'} for the errors")
     over = f"{seeds} seed{'s' * (seeds > 1)}"

@@ -4,7 +4,8 @@
   run directory whose ``outcome.json`` says *done* is not trained again, and one with a
   ``checkpoint.pt`` resumes from it, so a retried trial (a crash, a lost node) or a resumed
   sweep continues where the run stopped. A lock on the run directory keeps a straggler of a
-  killed sweep and its replacement from writing the same files.
+  killed sweep and its replacement from writing the same files. A stop flag (the driver's
+  :class:`~metricwrap.train.stop.SweepStop`) ends it at its next checkpoint, *interrupted*.
 - :func:`run_sweep` executes a list of trials with Ray Tune (a function trainable, one grid
   entry per trial, retries by ``FailureConfig``) and shows a live view of the trials.
 - :func:`ray_session` starts Ray locally or joins a cluster by address.
@@ -29,10 +30,12 @@ from typing import Any
 
 from ..errors import SpecError, UserError
 from ..train import checkpoint
+from ..train.stop import Stopped
 from .grid import Trial
 from .summary import DONE, FAILED, INTERRUPTED, TrialOutcome, objective_of, read_evaluations
 
 LOCK_FILE = ".sweep.lock"
+STOP_FLAG = ".stop"  # in the sweep's folder: written by the driver on SIGINT / SIGTERM
 
 
 def run_trial(
@@ -41,6 +44,7 @@ def run_trial(
     spec_file: str,
     last: int = 3,
     expected: dict[str, Any] | None = None,
+    stop_flag: str | None = None,
 ) -> TrialOutcome:
     """Train one trial here, resuming from its run directory; a user error (the spec rejects
     an override, a :class:`RunError`) is returned as a failed outcome, anything else raises
@@ -49,7 +53,10 @@ def run_trial(
     ``expected`` is the driver's resolution of the trial's configuration (JSON data): the
     trial resolves the spec again where it runs, and one that resolves otherwise — metricwrap
     upgraded or edited under a running sweep, another version on a node — fails before it
-    trains, so that no sweep mixes two versions' defaults in one summary."""
+    trains, so that no sweep mixes two versions' defaults in one summary.
+
+    ``stop_flag``: the driver's stop file; where it exists the trial does not start, and
+    where it appears the run stops at its next checkpoint — both *interrupted*, to resume."""
     import torch
 
     from ..loader import load_plan_text
@@ -62,6 +69,11 @@ def run_trial(
         previous = TrialOutcome.load(run_dir)
         if previous is not None and previous.status == DONE:
             return previous
+        interrupted = TrialOutcome(
+            trial.label, trial.seed, trial.run_dir, INTERRUPTED, trial.overrides, error="stopped"
+        )
+        if stop_flag is not None and Path(stop_flag).exists():
+            return interrupted  # the sweep is stopping: start nothing new
 
         def failed(err: Exception) -> TrialOutcome:
             outcome = TrialOutcome(
@@ -90,7 +102,16 @@ def run_trial(
         torch.set_num_threads(plan.spec.train.torch_threads)  # 1 by default: one core per trial
         resume = checkpoint.exists(run_dir / "checkpoint.pt")  # or its .prev copy
         try:
-            result = train(plan, seed=trial.seed, run_dir=run_dir, resume=resume, progress=False)
+            result = train(
+                plan,
+                seed=trial.seed,
+                run_dir=run_dir,
+                resume=resume,
+                progress=False,
+                stop_flag=stop_flag,
+            )
+        except Stopped:  # at a checkpoint, as the driver asked
+            return interrupted
         except UserError as err:  # a RunError, or a refused resume / a locked directory
             return failed(err)
         outcome = TrialOutcome(
@@ -152,12 +173,18 @@ def _tune_trainable(
     spec_file: str,
     last: int,
     expected: dict[str, dict[str, Any]] | None = None,
+    stop_flag: str | None = None,
 ) -> None:
     from ray import tune
 
     trial = Trial(**config["trial"])
     outcome = run_trial(
-        trial, spec_text, spec_file, last, expected=(expected or {}).get(trial.label)
+        trial,
+        spec_text,
+        spec_file,
+        last,
+        expected=(expected or {}).get(trial.label),
+        stop_flag=stop_flag,
     )
     tune.report(
         {
@@ -184,7 +211,9 @@ def run_sweep(
     """Run every trial not already done (per its ``outcome.json``) with Ray Tune; return
     the outcomes of all of them, in order. Needs a Ray session (:func:`ray_session`).
     ``expected``: the driver's resolved spec of each configuration, by label (see
-    :func:`run_trial`)."""
+    :func:`run_trial`). SIGINT is left to the caller (Tune's own handler would kill the
+    trials' workers): its :class:`~metricwrap.train.stop.SweepStop` writes the stop flag,
+    ``OUT/.stop``, that every trial reads."""
     from ray import tune
 
     outcomes: dict[tuple[str, int], TrialOutcome] = {}
@@ -203,10 +232,12 @@ def run_sweep(
                 spec_file=spec_file,
                 last=last,
                 expected=expected,
+                stop_flag=str(Path(out).resolve() / STOP_FLAG),
             ),
             {"cpu": cpus_per_trial},
         )
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our view replaces Tune's reporter
+        os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"  # the driver's SweepStop handles it
         tuner = tune.Tuner(
             trainable,
             param_space={"trial": tune.grid_search([asdict(t) for t in pending])},
@@ -276,6 +307,9 @@ class TrialView:
         self.state[key] = "running"
 
     def finish(self, key: tuple[str, int], outcome: TrialOutcome) -> None:
+        if outcome.status == INTERRUPTED:  # stopped at a checkpoint: pending a --resume
+            self.state.pop(key, None)
+            return
         self.state[key] = "done" if outcome.status == DONE else "failed"
         value = getattr(outcome, self.score)
         if value is not None and (self.best is None or value > self.best[0]):

@@ -81,8 +81,9 @@ class ConfigSummary:
     mean: float | None  # mean final metric over them
     se: float | None  # standard error s/√n (None below two seeds)
     objective: float | None  # mean over seeds of the last-k objective
-    failed: int
+    failed: int  # seeds that stopped with an error
     errors: list[str]
+    unfinished: int = 0  # seeds stopped at a checkpoint (a signal, a killed sweep): --resume
 
 
 def summarize(outcomes: list[TrialOutcome]) -> list[ConfigSummary]:
@@ -97,7 +98,7 @@ def summarize(outcomes: list[TrialOutcome]) -> list[ConfigSummary]:
         objectives = [o.objective for o in done if o.objective is not None]
         # se = s / √n with the sample standard deviation s (ddof = 1)
         se = float(finals.std(ddof=1) / math.sqrt(len(finals))) if len(finals) > 1 else None
-        errors = list(dict.fromkeys(o.error for o in group if o.status != DONE and o.error))
+        errors = list(dict.fromkeys(o.error for o in group if o.status == FAILED and o.error))
         rows.append(
             ConfigSummary(
                 label=label,
@@ -106,14 +107,25 @@ def summarize(outcomes: list[TrialOutcome]) -> list[ConfigSummary]:
                 mean=float(finals.mean()) if len(finals) else None,
                 se=se,
                 objective=float(np.mean(objectives)) if objectives else None,
-                failed=sum(o.status != DONE for o in group),
+                failed=sum(o.status == FAILED for o in group),
                 errors=errors,
+                unfinished=sum(o.status == INTERRUPTED for o in group),
             )
         )
     return rows
 
 
-CSV_COLUMNS = ["label", "n", "mean", "se", "objective", "failed", "error", "overrides"]
+CSV_COLUMNS = [
+    "label",
+    "n",
+    "mean",
+    "se",
+    "objective",
+    "failed",
+    "unfinished",
+    "error",
+    "overrides",
+]
 
 
 def write_summary(
@@ -136,6 +148,7 @@ def write_summary(
                     _cell(r.se),
                     _cell(r.objective),
                     r.failed,
+                    r.unfinished,
                     " | ".join(r.errors),
                     json.dumps(r.overrides),
                 ]
@@ -163,6 +176,7 @@ def print_summary(
         ("± s.e.", "right"),
         (f"mean of last {last} evals", "right"),
         ("failed", "right"),
+        ("unfinished", "right"),
         ("error", "left"),
     ]:
         table.add_column(name, justify=justify, overflow="fold")
@@ -176,6 +190,7 @@ def print_summary(
             _show(r.se),
             _show(r.objective),
             str(r.failed) if r.failed else "",
+            str(r.unfinished) if r.unfinished else "",
             "; ".join(r.errors),
             style=style,
         )

@@ -26,10 +26,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
+from ..train.stop import StopRequest
 from .grid import Trial
 from .ray_runner import TrialView, cluster_cpus, run_trial
 from .space import SearchSpace, spec_point
-from .summary import DONE, FAILED, TrialOutcome
+from .summary import DONE, FAILED, INTERRUPTED, TrialOutcome
 
 STUDY = "metricwrap"
 
@@ -63,9 +64,15 @@ def run_search(
     sampler_seed: int = 0,
     start_at_spec: bool = True,
     console: Any = None,
+    stop: StopRequest | None = None,
 ) -> SearchResult:
     """Run (or continue) the study in ``out`` until it has ``trials`` finished trials; write
-    ``out/best.yaml``. Needs a Ray session (:func:`.ray_runner.ray_session`)."""
+    ``out/best.yaml``. Needs a Ray session (:func:`.ray_runner.ray_session`).
+
+    ``stop`` (the driver's :class:`~metricwrap.train.stop.SweepStop`): once it is asked, no
+    trial is proposed, the runs in flight stop at their next checkpoint, and their trials stay
+    *running* in the study — a rerun submits them again with the same parameters and run
+    directories, where they resume."""
     fixed = fixed or {}
     out.mkdir(parents=True, exist_ok=True)
     with _only_search_in(out):
@@ -84,6 +91,7 @@ def run_search(
             sampler_seed,
             start_at_spec,
             console,
+            stop,
         )
 
 
@@ -113,6 +121,7 @@ def _search(
     sampler_seed: int,
     start_at_spec: bool,
     console: Any,
+    stop: StopRequest | None,
 ) -> SearchResult:
     import optuna
     import ray
@@ -136,12 +145,16 @@ def _search(
     crashed: dict[tuple[int, int], TrialOutcome] = {}  # outcomes no run directory holds
     view = TrialView(trials * seeds, score="objective")
     concurrency = max_concurrent or max(1, cluster_cpus() // cpus_per_trial)
+    flag = None if stop is None or stop.flag is None else str(stop.flag)
 
     def submit(number: int, params: dict[str, Any]) -> None:
         results[number] = []
         for seed in range(seeds):
             t = Trial(trial_label(number), {**fixed, **params}, seed, run_dir(number, seed))
-            in_flight[remote.remote(t, spec_text, spec_file, last)] = (number, seed)
+            in_flight[remote.remote(t, spec_text, spec_file, last, stop_flag=flag)] = (
+                number,
+                seed,
+            )
             view.start(t.key)
 
     finished_states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
@@ -158,7 +171,11 @@ def _search(
 
     with view.live(console):
         while True:
-            while len(in_flight) < concurrency and finished() + len(results) < trials:
+            while (
+                not (stop and stop.asked())
+                and len(in_flight) < concurrency
+                and finished() + len(results) < trials
+            ):
                 trial = study.ask()
                 submit(trial.number, space.suggest(trial))
             if not in_flight:
@@ -175,7 +192,9 @@ def _search(
             view.finish((trial_label(number), seed), outcome)
             results[number].append(outcome)
             if len(results[number]) == seeds:
-                _tell(study, number, results.pop(number))
+                outcomes = results.pop(number)
+                if all(o.status != INTERRUPTED for o in outcomes):
+                    _tell(study, number, outcomes)  # else it stays running, to resume
     return _result(study, seeds, run_dir, crashed, spec_text, fixed, out)
 
 
@@ -273,14 +292,14 @@ def _result(
                 run_dir(frozen.number, seed)
             )
             if outcome is None:
-                error = "interrupted" if frozen.state.name == "RUNNING" else "crashed"
+                running = frozen.state.name == "RUNNING"
                 outcome = TrialOutcome(
                     trial_label(frozen.number),
                     seed,
                     run_dir(frozen.number, seed),
-                    FAILED,
+                    INTERRUPTED if running else FAILED,
                     frozen.params,
-                    error=error,
+                    error="interrupted" if running else "crashed",
                 )
             outcomes.append(outcome)
     done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))

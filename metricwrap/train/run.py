@@ -78,12 +78,15 @@ def train(
     run_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
+    stop_flag: str | Path | None = None,
     **overrides: Any,
 ) -> RunResult:
     """Train per ``spec`` — a spec file, its loaded plan, or a spec built in code (resolved
     here) — as ``metricwrap train`` does (also as ``metricwrap.train(...)``); a plain function
     of (spec, seed, run directory) for sweep engines. ``overrides`` set fields of a spec file,
     ``__`` for the dot: ``train__total_steps=3000`` is ``--set train.total_steps=3000``.
+    ``stop_flag``: a file whose appearance stops the run as SIGTERM does (:mod:`.stop`; a
+    sweep's trials, which get no signals).
 
     Example (a tiny run):
         >>> import tempfile, metricwrap
@@ -125,7 +128,7 @@ def train(
         rd.log(f"code: {describe(software())}")
         tb = rd.tensorboard()
     try:
-        with StopRequest() as stop:
+        with StopRequest(flag=stop_flag) as stop:
             _loop(trainer, rd, log, tb, progress, stop)
     except Stopped as err:
         rd.log(f"stopped: {err}")
@@ -261,11 +264,12 @@ class _Loop:
                     t.next_eval += self.schedule.every
             else:
                 self.row(stats, fps, evaluated=False)
-            if t.iteration % spec.train.checkpoint_every == 0 or done or self.stop.signum:
+            asked = self.stop.asked()
+            if t.iteration % spec.train.checkpoint_every == 0 or done or asked:
                 self.save()
-            if self.stop.signum and not done:
+            if asked and not done:
                 raise Stopped(
-                    self.stop.signum,
+                    asked,
                     f"stopped by {self.stop.name} at iteration {t.iteration} "
                     f"({t.counter.method:,} env steps), its checkpoint saved: continue "
                     f"with metricwrap train {t.plan.source.file} --resume {self.rd.path}",
