@@ -452,3 +452,29 @@ def test_a_metric_the_same_on_every_set_is_said_to_be_flat_not_a_poor_fit(tmp_pa
     log = (result.run_dir / "log.txt").read_text()
     assert log.count("warning: ρ is the same on every set of episodes in 𝔅") == 1
     assert "reward fit does worse" not in log
+
+
+def test_a_phase_s_time_is_summed_over_the_inner_iterations_and_the_fill_is_timed(
+    tmp_path, monkeypatch
+):
+    """metrics.csv's time/rollout is the iteration's whole rollout time (two inner
+    iterations: twice one's), and the first row holds the random fill's, inside wall_time."""
+    from metricwrap.agents.ppo.agent import PPOAgent
+
+    learn = PPOAgent.learn
+
+    def timed(self, *args, **kwargs):
+        learned = learn(self, *args, **kwargs)
+        if "time/rollout" in learned.stats:
+            learned.stats["time/rollout"] = 0.25  # a known time per inner iteration
+        return learned
+
+    monkeypatch.setattr(PPOAgent, "learn", timed)
+    spec = load_spec_text(TINY.replace("inner_iterations: 1", "inner_iterations: 2"))
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        table = list(csv.DictReader(fh))
+    inner = [float(r["time/rollout"]) for r in table[1:] if r["time/rollout"]]
+    assert inner and set(inner[:-1]) == {0.5}  # the last iteration may shrink to one
+    fill = float(table[0]["time/random_fill"])
+    assert 0 < fill <= float(table[0]["wall_time"]) + 1e-3

@@ -203,7 +203,10 @@ class LR4GPM(MethodBase):
                 self.reuse = None
             else:
                 learned = agent.learn(c.runner, self.loop.reward, rho_hat)
-            stats.update(checked(learned.stats, "policy update"))
+            for key, value in checked(learned.stats, "policy update").items():
+                # a phase's time is the sum over the inner iterations, the rest their last
+                timed = key.startswith("time/") and key in stats
+                stats[key] = stats[key] + value if timed else value
             finished += learned.episodes
             self.last_rollout = learned.rollout
             # what a fresh candidate rollout costs: the batch, reused steps included

@@ -244,10 +244,13 @@ class _Loop:
         t, spec = self.trainer, self.trainer.spec
         total = spec.train.total_steps
         if t.iteration == 0:
+            t0 = time.perf_counter()
             t.start()
+            fill = time.perf_counter() - t0
+            t.wall += fill  # the random fill's steps are the run's; so is its time
             for line in estimate(t.plan, t.method.episode_length()).lines():
                 self.report.say(line)
-            self.evaluate({}, 0.0, final=False)
+            self.evaluate({"time/random_fill": fill}, 0.0, final=False)
             t.next_eval = self.schedule.every
             self.save()
         while t.counter.method < total:
