@@ -9,15 +9,19 @@ Run from the repository root:
 Writes ``bench/results/wrapper_overhead.md`` (``--part all``), else
 ``bench/results/wrapper_overhead_<part>.md``, or ``--out``.
 
-- ``step``: µs per env step of the raw env and of the same env wrapped (``MetricReward``, refits
-  off: the per-step path alone), on the same random action sequence, raw and wrapped
-  interleaved in one process, ``--repeats`` rounds; reported as the median of the paired
-  ratios wrapped / raw and the overhead in µs. Envs: MountainCarContinuous-v0 (a 3 µs step),
-  Reacher-v5, Hopper-v5.
+- ``step``: µs per env step of the raw env and of the same env wrapped with refits off (the
+  per-step path alone), with the default refits (``refit_budget`` at its default) and with the
+  trainer's full refits (``refit_budget=None``), on the same random actions, the four
+  interleaved in one process, ``--repeats`` rounds; reported as medians of µs and of the paired
+  ratios to raw, with the refits done. Cases: Reacher-v5 under specs/reacher.yaml (ν learned)
+  and specs/reacher_fairness.yaml (ν exact, read from info), Acrobot-v1 under
+  bench/suite/acrobot_risk.yaml (ν = (R, R²): R exact, R² learned). Then a per-part profile of
+  the step on Reacher-v5 under the first two.
 - ``sb3``: wall time of SB3 PPO (default hyperparameters, 1 env) for the same env steps on the
   raw env and on the wrapped env with the specs' reward settings (specs/reacher.yaml,
-  specs/hopper.yaml: their refit schedule, reward net and updates), with the refits
-  synchronous (deterministic, the default), in a background thread and in a child process;
+  specs/hopper.yaml: their refit schedule, reward net and updates) and the wrapper's default
+  refit budget, with the refits synchronous (deterministic, the default), in a background
+  thread and in a child process;
   paired ratios over ``--repeats`` interleaved repeats (raw, then each mode, per repeat), with
   the refits each mode did (a background fit that outlasts k episodes delays the next refit
   point), and the CPU time of the training process (and of the fit process): on a loaded
@@ -48,66 +52,92 @@ import torch  # noqa: E402
 import metricwrap  # noqa: E402
 from bench.provenance import git_commit, machine  # noqa: E402
 from bench.timing import time_steps  # noqa: E402
-from metricwrap.loader import load_spec, load_spec_text  # noqa: E402
+from metricwrap.loader import load_spec  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "wrapper_overhead.md"
-STEP_ENVS = [("MountainCarContinuous-v0", 20_000), ("Reacher-v5", 5_000), ("Hopper-v5", 5_000)]
+#: (env, spec, random steps per round): a learned ν (r_ψ, the paper's reward fit), an all-exact
+#: ν reading info fields, and ν = (R, R²) with R exact and R² learned
+STEP_CASES = [
+    ("Reacher-v5", "specs/reacher.yaml", 5_000),
+    ("Reacher-v5", "specs/reacher_fairness.yaml", 5_000),
+    ("Acrobot-v1", "bench/suite/acrobot_risk.yaml", 10_000),
+]
 SB3_ENVS = {"Reacher-v5": "specs/reacher.yaml", "Hopper-v5": "specs/hopper.yaml"}
 MODES = ("sync", "background", "process")
-MEASURED = ("metricwrap/wrappers", "metricwrap/reward", "metricwrap/data")
+MEASURED = ("metricwrap/wrappers", "metricwrap/reward", "metricwrap/data", "metricwrap/expr")
 
-SPEC = """\
-env: {id: %s}
-metric: {components: {ret: "discounted_sum(reward, 0.99)"}, aggregator: ret}
-reward: {decompose: learned}  # r_ψ learns the return: the learned path is what is timed
-"""
+
+def random_actions(space: gym.Space, steps: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    if isinstance(space, gym.spaces.Discrete):
+        return rng.integers(0, space.n, steps)
+    return rng.uniform(space.low, space.high, (steps, *space.shape)).astype(np.float32)
 
 
 def step_part(repeats: int) -> list[str]:
+    """Raw, refits off, default refits and the trainer's full refits, interleaved per round."""
+    med = statistics.median
     lines = [
-        "## Per step, refits off",
+        "## Per step: raw, refits off, default refits",
         "",
-        "| env | raw µs/step | wrapped µs/step | overhead µs | wrapped / raw (median of "
-        f"{repeats} paired) | target |",
-        "|---|---:|---:|---:|---:|---|",
+        f"Random actions, a seeded reset, the four interleaved in each of {repeats} rounds (a "
+        "fresh wrapper per round where it refits); µs per step (median) and the paired ratios "
+        "to raw (median). *off*: `refit_every=10**9`; *default*: `metricwrap.wrap(env, spec)`; "
+        "*full*: `refit_budget=None`, every refit the spec's `reward.updates` on whole "
+        "trajectories, as `metricwrap train` fits. Targets: default ≤ 1.5× (Reacher-v5, "
+        "Acrobot-v1), off ≤ 1.15× (Reacher-v5).",
+        "",
+        "| env | spec | steps | raw µs | off µs | off / raw | default µs | default / raw "
+        "| default fits | full µs | full / raw | full fits |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for env_id, steps in STEP_ENVS:
+    for env_id, spec_path, steps in STEP_CASES:
+        spec = load_spec(ROOT / spec_path)
         raw_env = gym.make(env_id)
-        spec = load_spec_text(SPEC % env_id)
-        wrapped = metricwrap.wrap(gym.make(env_id), spec, refit_every=10**9)
-        rng = np.random.default_rng(0)
-        space = raw_env.action_space
-        actions = rng.uniform(space.low, space.high, (steps, *space.shape)).astype(np.float32)
-        time_steps(raw_env, actions[:500]), time_steps(wrapped, actions[:500])  # warm up
-        raw, wrap, ratios = [], [], []
+        off = metricwrap.wrap(gym.make(env_id), spec, refit_every=10**9)
+        actions = random_actions(raw_env.action_space, steps)
+        time_steps(raw_env, actions[:500]), time_steps(off, actions[:500])  # warm up
+        us: dict[str, list[float]] = {"raw": [], "off": [], "default": [], "full": []}
+        fits: dict[str, list[int]] = {"default": [], "full": []}
         for _ in range(repeats):
-            r = time_steps(raw_env, actions) / steps
-            w = time_steps(wrapped, actions) / steps
-            raw.append(r), wrap.append(w), ratios.append(w / r)
-        r_us, w_us = statistics.median(raw) * 1e6, statistics.median(wrap) * 1e6
-        target = "≤ 10 µs overhead" if r_us < 20 else "≤ 1.15×"
+            runs = {
+                "raw": raw_env,
+                "off": off,
+                "default": metricwrap.wrap(gym.make(env_id), spec),
+                "full": metricwrap.wrap(gym.make(env_id), spec, refit_budget=None),
+            }
+            for name, env in runs.items():
+                us[name].append(time_steps(env, actions) / steps * 1e6)
+                if name in fits:
+                    fits[name].append(env.online.refits)
+        ratio = {k: med(w / r for w, r in zip(v, us["raw"])) for k, v in us.items()}
         lines.append(
-            f"| {env_id} | {r_us:.1f} | {w_us:.1f} | {w_us - r_us:.1f} | "
-            f"{statistics.median(ratios):.3f} | {target} |"
+            f"| {env_id} | `{spec_path}` | {steps:,} | {med(us['raw']):.1f} | "
+            f"{med(us['off']):.1f} | {ratio['off']:.2f} | {med(us['default']):.1f} | "
+            f"{ratio['default']:.2f} | {med(fits['default']):g} | {med(us['full']):.1f} | "
+            f"{ratio['full']:.2f} | {med(fits['full']):g} |"
         )
         print(lines[-1], flush=True)
     return lines
 
 
-def profile_part() -> list[str]:
-    """Where the wrapper's per-step time goes, on MountainCarContinuous-v0 (µs per call,
-    the best of 5 rounds of 20,000 calls)."""
+def profile_part(spec_path: str) -> list[str]:
+    """Where the wrapper's per-step time goes on Reacher-v5 (µs per call, the best of 5
+    rounds of 20,000 calls), refits off."""
     import timeit
 
-    env_id = "MountainCarContinuous-v0"
-    wrapped = metricwrap.wrap(gym.make(env_id), load_spec_text(SPEC % env_id), refit_every=10**9)
+    from metricwrap.wrappers.step import one_step_fields
+
+    env_id = "Reacher-v5"
+    wrapped = metricwrap.wrap(gym.make(env_id), load_spec(ROOT / spec_path), refit_every=10**9)
     wrapped.reset(seed=0)
     online, rec = wrapped.online, wrapped.recorder
-    obs, act = np.zeros(2, np.float32), np.zeros(1, np.float32)
-    x = np.zeros((1, 4), np.float32)
+    act = wrapped.action_space.sample()
+    obs = np.zeros(wrapped.observation_space.shape, np.float32)
     raw = gym.make(env_id)
     raw.reset(seed=0)
-    info = {"TimeLimit.truncated": False}
+    _, reward, terminated, truncated, info = raw.step(act)
+    step_of = (reward, terminated, truncated, info)
 
     def best(fn) -> float:
         return min(timeit.repeat(fn, number=20_000, repeat=5)) / 20_000 * 1e6
@@ -123,26 +153,30 @@ def profile_part() -> list[str]:
             raw.reset()
 
     def recorded():
-        if rec.add(act, obs, 0.0, False, False, info) is None and rec.steps >= 999:
-            rec.start(obs)  # episodes of 1,000 steps, as the env's
+        if rec.add(act, obs, 0.0, False, False, info) is None and rec.steps >= 49:
+            rec.start(obs)  # episodes of 50 steps, as the env's
 
-    parts = [
-        ("one numpy ufunc call on a (1, 4) array (the unit of cost)", lambda: np.add(x, x)),
-        ("the raw env step (gymnasium's wrappers included)", raw_step),
-        ("the learned reward of one (s, a), action clip folded in (`NumpyReward.one`)",
-         lambda: online._current.one(obs, act)),
-        ("`online.reward_one`: the reward and w · r", lambda: online.reward_one(obs, act)),
-        ("recording the step (`StepRecorder.add`, amortised over 1,000-step episodes)",
-         recorded),
-        ("copying s_{t+1} to float32 (`np.array(obs, np.float32)`)",
-         lambda: np.array(obs, dtype=np.float32).reshape(-1)),
-        ("the info dict handed on (`dict(info)` + 2 keys)",
-         lambda: dict(info, vector_reward=obs, env_reward=0.0)),
-        ("the whole wrapped step, env included", step),
+    parts = [("the raw env step (gymnasium's wrappers included)", raw_step)]
+    if online.learner is not None:
+        parts.append(("the learned reward of one (s, a) (`NumpyReward.one`)",
+                      lambda: online._current.one(obs, act)))  # fmt: skip
+    if online.exact is not None:
+        fields = one_step_fields(online.exact, obs, act, step_of)
+        parts += [
+            ("the step's fields for the exact terms (`one_step_fields`)",
+             lambda: one_step_fields(online.exact, obs, act, step_of)),
+            ("the compiled exact terms (`ExactTerms.rewards_one`)",
+             lambda: online.exact.rewards_one(fields)),
+        ]  # fmt: skip
+    parts += [
+        ("`online.reward_one`: every component's reward and w · r",
+         lambda: online.reward_one(obs, act, step_of)),
+        ("recording the step (`StepRecorder.add`, amortised over 50-step episodes)", recorded),
+        ("the whole wrapped step, env included (episode ends and resets amortised)", step),
     ]  # fmt: skip
     lines = [
         "",
-        "## Where the per-step time goes (MountainCarContinuous-v0, µs per call)",
+        f"## Where the per-step time goes (Reacher-v5, `{spec_path}`, refits off, µs per call)",
         "",
         "| part | µs |",
         "|---|---:|",
@@ -251,7 +285,8 @@ def main() -> None:
     load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     parts = []
     if args.part in ("step", "all"):
-        parts += step_part(args.repeats) + profile_part()
+        parts += step_part(args.repeats)
+        parts += profile_part("specs/reacher.yaml") + profile_part("specs/reacher_fairness.yaml")
     if args.part in ("sb3", "all"):
         parts += [""] + sb3_part(args.repeats, args.sb3_steps, modes, envs)
     command = " ".join(["bench/wrapper_overhead.py", *sys.argv[1:]])

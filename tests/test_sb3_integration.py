@@ -104,7 +104,8 @@ def test_the_callback_logs_the_true_metric_and_the_refit_statistics(tmp_path):
 
     from metricwrap.sb3 import MetricCallback
 
-    env = wrap(gym.make("CartPole-v1"), load_spec_text(CALLBACK_SPEC, "cb.yaml"), refit_every=2)
+    spec = load_spec_text(CALLBACK_SPEC, "cb.yaml")  # every refit point fits: 256 steps
+    env = wrap(gym.make("CartPole-v1"), spec, refit_every=2, refit_budget=None)
     model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(256, callback=MetricCallback())

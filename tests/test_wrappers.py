@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import gymnasium as gym
@@ -137,7 +138,7 @@ def test_buffer_receives_nu_of_each_finished_episode():
 
 
 def test_refit_every_k_episodes_and_weights_from_j_hat():
-    env = wrap(Line(), spec(), refit_every=2)
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None)
     online = env.online
     history = []
     env.reset(seed=0)
@@ -167,7 +168,7 @@ def test_refit_every_k_episodes_and_weights_from_j_hat():
 
 
 def test_a_refit_changes_the_reward_only_at_the_kth_episode():
-    env = wrap(Line(), spec(), refit_every=2)
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None)
     probe_obs, probe_act = np.array([[1.0, 7.0]]), np.array([[0.3]])
     seen = []
     for _ in steps(env, [0.5] * 10):
@@ -218,11 +219,11 @@ def test_vector_wrapper_records_the_same_episodes_under_both_autoreset_modes():
 
 
 def test_state_round_trip_gives_identical_rewards(tmp_path):
-    a = wrap(Line(), spec(), refit_every=2, seed=3)
+    a = wrap(Line(), spec(), refit_every=2, refit_budget=None, seed=3)
     play(a, [0.5, -0.5, 0.25, 1.0, 0.0, 0.5, 0.5])  # 3 episodes, 1 refit
     assert a.online.refits == 1
     a.save(tmp_path / "reward.pt")
-    b = wrap(Line(first=4), spec(), refit_every=2, seed=99)  # the env where a's left off
+    b = wrap(Line(first=4), spec(), refit_every=2, refit_budget=None, seed=99)  # where a stopped
     b.load_state_dict(torch.load(tmp_path / "reward.pt", weights_only=True))
     acts = [0.1 * k for k in range(20)]
     ra, rb = play(a, acts, seed=5), play(b, acts, seed=5)
@@ -378,7 +379,7 @@ def test_the_wrapper_step_reward_is_the_batched_reward_for_discrete_and_box_acti
 def test_background_refit_never_exposes_a_half_updated_net(monkeypatch):
     import threading
 
-    env = wrap(Line(), spec(), refit_every=2, refit="background")
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None, refit="background")
     online = env.online
     inside, release = threading.Event(), threading.Event()
     real_fit = online.learner.fit
@@ -412,7 +413,7 @@ def test_background_refit_never_exposes_a_half_updated_net(monkeypatch):
 
 
 def test_background_refits_train_and_state_waits_for_them(tmp_path):
-    env = wrap(Line(), spec(), refit_every=2, refit="background")
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None, refit="background")
     for _ in steps(env, [0.5] * 60):
         pass
     state = env.state_dict()  # waits for a fit in progress
@@ -449,14 +450,19 @@ def assert_same_state(a, b, where="state"):
         assert a == b, where
 
 
-def test_process_refits_equal_sync_refits_and_close_stops_the_child():
-    a = wrap(Line(), spec(), refit_every=2, seed=3)
+@pytest.mark.parametrize("budget", [None, 1000.0])
+def test_process_refits_equal_sync_refits_and_close_stops_the_child(budget):
+    a = wrap(Line(), spec(), refit_every=2, refit_budget=budget, seed=3)
     play(a, [0.5, -0.5, 0.25, 1.0, 0.0, 0.5, 0.5])  # 3 episodes, 1 refit
-    b = wrap(Line(first=4), spec(), refit_every=2, seed=99, refit="process")
+    b = wrap(Line(first=4), spec(), refit_every=2, refit_budget=budget, seed=99, refit="process")
     b.load_state_dict(a.state_dict())  # the child's loop becomes a's too
     acts = [0.1 * k for k in range(20)]
     ra, rb = play(a, acts, seed=5), play_waiting(b, acts, seed=5)
-    assert a.online.refits == b.online.refits == 5  # 1 pending + 8 more episodes: 4 refits
+    # 1 pending + 8 more episodes: 4 refits (a budget of 1,000 rows a step pays for each: an
+    # episode earns 2,000–3,000 rows, a fit of 2 gradient steps costs 3,000 + 2 · ~610)
+    assert a.online.refits == b.online.refits == 5
+    assert a.online.component.spent == b.online.component.spent
+    assert (a.online.component.spent == 0) == (budget is None)
     assert [r for _, r, _ in ra] == [r for _, r, _ in rb]  # the fits are sync's, bit for bit
     np.testing.assert_array_equal(a.online.weights, b.online.weights)
     np.testing.assert_array_equal(a.online.j_hat, b.online.j_hat)
@@ -470,8 +476,8 @@ def test_process_refits_equal_sync_refits_and_close_stops_the_child():
 
 
 def test_process_refit_switches_the_reward_as_one_object_at_an_episode_end():
-    sync = wrap(Line(), spec(), refit_every=2)
-    env = wrap(Line(), spec(), refit_every=2, refit="process")
+    sync = wrap(Line(), spec(), refit_every=2, refit_budget=None)
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None, refit="process")
     online = env.online
     probe = (np.array([[1.0, 7.0]], np.float32), np.array([[0.3]], np.float32))
     old = (online.vector_rewards(*probe).copy(), online.weights.copy(), online.j_hat.copy())
@@ -502,7 +508,7 @@ def test_a_killed_reward_fit_process_raises_a_clear_error():
     import os
     import signal
 
-    env = wrap(Line(), spec(), refit_every=2, refit="process")
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=None, refit="process")
     process = env.online.server.process
     os.kill(process.pid, signal.SIGKILL)
     process.join(30)
@@ -630,7 +636,7 @@ def test_each_episode_end_carries_its_nu_by_name_and_the_running_rho():
     assert ends[1]["rho"] == pytest.approx(21.25 * 254.5 / 100)
     assert ends[2]["rho"] == pytest.approx((53.5 / 3) * (712 / 3) / 100)
     assert [e["refits"] for e in ends] == [0, 1, 1] and ends[1]["fit"] == {}
-    learned = wrap(Line(), spec(), refit_every=2)
+    learned = wrap(Line(), spec(), refit_every=2, refit_budget=None)
     ends = [info["metric"] for _, _, info in play(learned, [0.5] * 5) if "metric" in info]
     assert ends[0]["fit"] == {} and set(ends[1]["fit"]) >= {"reward/fit", "reward/loss"}
 
@@ -647,3 +653,166 @@ def test_the_vector_wrapper_reports_finished_episodes_masked_per_sub_env():
     # sub-env 0 plays 2-step episodes (ends at steps 2, 5), sub-env 1 3-step ones (step 3)
     assert seen == [([True, False], [11.0, 0.0]), ([False, True], [0.0, 31.5]),
                     ([True, False], [11.0, 0.0])]  # fmt: skip
+
+
+STEP_TERMS = {  # ν components that decompose, and what their per-step terms read
+    "plain": "sum(reward)",
+    "info": "discounted_sum(2 * info.a - obs[1] / 3, 0.9)",
+    "functions": "sum(exp(obs[0]) / (1 + abs(action[1])) - sqrt(abs(info.b)) * log(2))",
+    "flags": "sum((obs[0] > 0.5) * reward - terminated + 0.5 * truncated)",
+    "chain": "sum((0 < obs[2] <= 1) * power(obs[1], 2) + c * square(action[0]))",
+    "mean": "mean(tanh(obs[2]) - cos(info.a) + sin(-reward)) + 3 * length()",
+    "ratio": "sum(reward / info.b)",  # info.b may be 0: inf, as the walker gives
+}
+
+
+def random_steps(rng, rows):
+    """``rows`` random transitions as batched fields ``(R, ...)`` (the walker's input)."""
+    return {
+        "obs": rng.normal(size=(rows, 3)),
+        "action": rng.uniform(-1, 1, size=(rows, 2)),
+        "reward": np.float32(rng.normal(size=rows)).astype(np.float64),
+        "terminated": (rng.random(rows) < 0.3).astype(np.float64),
+        "truncated": (rng.random(rows) < 0.3).astype(np.float64),
+        "info.a": rng.normal(size=rows),
+        "info.b": np.where(rng.random(rows) < 0.1, 0.0, rng.normal(size=rows)),
+    }
+
+
+def test_the_compiled_step_terms_equal_the_walker_on_random_transitions():
+    from metricwrap.metrics import Metric
+    from metricwrap.reward.exact import decompositions, one_step
+    from metricwrap.spec import MetricSpec
+
+    metric = Metric(MetricSpec(components=STEP_TERMS, aggregator="plain", params={"c": 0.25}))
+    parts = decompositions(metric, 7)
+    assert all(d.decomposes for d in parts)
+    fields = random_steps(np.random.default_rng(0), 500)
+    for d in parts:
+        walker = d.evaluate(fields, 7)
+        compiled = one_step(d, 7)
+        assert compiled is not None, d.source
+        for row in range(500):
+            one = {k: v[row] if v.ndim == 1 else v[row].copy() for k, v in fields.items()}
+            got = compiled(one)
+            if np.isfinite(walker[row]):
+                assert abs(got - walker[row]) <= 1e-12 * max(1.0, abs(walker[row])), d.source
+            else:
+                assert not np.isfinite(got)
+
+
+def test_a_term_without_a_compiled_form_is_left_to_the_walker():
+    from metricwrap.expr.compile import NuExpr, step_function
+
+    nu = NuExpr("sum(ggf(obs, w) + info.tag)", {"w": [0.75, 0.25]})  # a vector inside
+    assert step_function(nu.tree.body.args[0], nu.kinds, nu.scope) is None
+    text = (
+        SPEC.replace("decompose: learned", "decompose: auto")
+        .replace('tagged: "sum(info.tag)"', 'tagged: "sum(ggf(obs, w) + info.tag)"')
+        .replace("set_size: 2", "set_size: 2\n  params: {w: [0.75, 0.25]}")
+    )
+    env = wrap(Line(), load_spec_text(text, "walker.yaml"), vector=True, refit_every=100)
+    for prev, r, info in play(env, [0.5, -0.25, 1.0]):
+        ggf = np.sort(prev.astype(np.float64)) @ np.array([0.75, 0.25])
+        assert r[1] == np.float32(ggf + info["tag"])  # the walker's number
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_the_wrapper_one_step_exact_rewards_are_the_batched_ones_bit_for_bit(discrete):
+    from metricwrap.wrappers.step import exact_rewards, one_step_fields
+
+    terms, params = dict(STEP_TERMS), "\n  params: {c: 0.25}"
+    if discrete:  # a Discrete action; a vector reward, read by entry
+        terms = {"entries": "sum(obs[0] * reward[1] - reward[0])", "plain": STEP_TERMS["info"]}
+        params = ""
+    text = (
+        "env: {id: CartPole-v1, max_episode_steps: 7}\nmetric:" + params
+        + f"\n  components: {json.dumps(terms)}\n  aggregator: plain\n"
+    )  # fmt: skip
+    online = wrap(
+        gym.make("CartPole-v1"), load_spec_text(text, "terms.yaml"), refit_every=100
+    ).online
+    exact = online.exact
+    assert exact is not None and exact.dim == len(terms)
+    rng = np.random.default_rng(1)
+    fields = random_steps(rng, 300)
+    for row in range(300):
+        obs = np.float32(fields["obs"][row])
+        action = int(rng.integers(2)) if discrete else np.float32(fields["action"][row])
+        info = {"a": fields["info.a"][row], "b": fields["info.b"][row]}
+        if discrete:
+            info["vector_reward"] = np.float32(rng.normal(size=2))
+        step = (fields["reward"][row], bool(fields["terminated"][row]), False, info)
+        one = exact.rewards_one(one_step_fields(exact, obs, action, step))
+        if "ratio" not in terms or info["b"] != 0.0:
+            batched = exact_rewards(exact, obs[None], np.asarray(action)[None], step)[0]
+            np.testing.assert_array_equal(one, batched)
+        else:  # reward / info.b is not finite: the batched path words the error
+            assert one is None
+            with pytest.raises(metricwrap.RunError, match="metric.components.ratio"):
+                online.reward_one(obs, action, step)
+
+
+def test_a_budget_pays_for_the_gradient_steps_it_counts():
+    from metricwrap.reward.refit import FIT_ROWS, STEP_ROWS
+
+    assert (FIT_ROWS, STEP_ROWS) == (3000, 600)  # the numbers worked out below
+    env = wrap(Line(), spec(), refit_every=2, refit_budget=700.0)
+    component = env.online.component
+    play(env, [0.5] * 5)  # episodes of 2 and 3 steps: 3,500 rows earned
+    # one step reads both trajectories (n = n_η = 2: drawn with probability 1), 2 + 3 rows:
+    # 605 rows a step; 3,500 − 3,000 < 605 pays for none
+    assert env.online.refits == 0 and component.spent == 0.0
+    play(env, [0.5] * 5)  # 2 more: 7,000 earned; drawn 1 − (1 − 2/4)² = 0.75 of 10 rows
+    # (7,000 − 3,000) // 607.5 = 6 steps, capped at reward.updates = 2
+    assert env.online.refits == 1 and component.spent == 3000 + 2 * 607.5
+    assert component.earned == 7000.0
+    with pytest.raises(ValueError, match="refit_budget"):
+        wrap(Line(), spec(), refit_budget=0.0)
+
+
+def test_budgeted_refits_are_the_same_given_the_seed_and_survive_a_state_round_trip(tmp_path):
+    acts = [0.1 * (k % 7) - 0.3 for k in range(40)]
+    a, b = (wrap(Line(), spec(), refit_every=2, refit_budget=1000.0, seed=3) for _ in range(2))
+    ra, rb = play(a, acts), play(b, acts)
+    assert a.online.refits == b.online.refits >= 4
+    assert [r for _, r, _ in ra] == [r for _, r, _ in rb]
+    other = wrap(Line(), spec(), refit_every=2, refit_budget=1000.0, seed=4)
+    assert [r for _, r, _ in play(other, acts)] != [r for _, r, _ in ra]
+    a.save(tmp_path / "reward.pt")
+    c = wrap(Line(first=a.env.unwrapped.episode + 1), spec(), refit_every=2,
+             refit_budget=1000.0, seed=99)  # fmt: skip
+    c.load(tmp_path / "reward.pt")
+    assert (c.online.component.earned, c.online.component.spent) == (
+        a.online.component.earned,
+        a.online.component.spent,
+    )
+    more = [0.2] * 15
+    first = a.env.unwrapped.episode + 1
+    a.env.unwrapped.episode = first - 1  # a continues where c starts
+    assert [r for _, r, _ in play(a, more)] == [r for _, r, _ in play(c, more)]
+    assert a.online.refits == c.online.refits
+
+
+def test_sampled_rows_estimate_the_learned_return_without_bias():
+    from metricwrap.data.replay import TrajectoryBuffer
+    from metricwrap.data.trajectory import Trajectory
+    from metricwrap.reward.refit import SampledRows
+
+    buf = TrajectoryBuffer(capacity=4)
+    for length in (5, 40):
+        f = {"obs": np.arange(length, dtype=np.float32)[:, None],
+             "action": np.zeros((length, 1), np.float32), "reward": np.zeros(length)}  # fmt: skip
+        buf.add(Trajectory(f, np.zeros(1, np.float32), nu=np.zeros(1)))
+    sampled = SampledRows(buf, 8, np.random.default_rng(0))
+    short = sampled.gather(np.array([[0]]), 0.9)  # 5 ≤ 8 rows: every step, weight 1
+    assert short.obs[:, 0].tolist() == [0, 1, 2, 3, 4]
+    np.testing.assert_allclose(short.discount.numpy(), 0.9 ** np.arange(5), rtol=1e-6)
+    # 40 steps in 8 blocks of 5: R̂ = Σ_j 5 · 0.9^t_j · t_j, whose mean is Σ_t 0.9^t · t
+    estimates = []
+    for _ in range(4000):
+        batch = sampled.gather(np.array([[1]]), 0.9)
+        assert len(batch.obs) == 8 and (batch.obs[:, 0].numpy() // 5).tolist() == list(range(8))
+        estimates.append(float((batch.discount * batch.obs[:, 0]).sum()))
+    exact = float(np.sum(0.9 ** np.arange(40) * np.arange(40)))
+    assert np.mean(estimates) == pytest.approx(exact, rel=0.01)

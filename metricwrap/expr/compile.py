@@ -446,3 +446,115 @@ class StepExpr:
         shape = np.shape(next(iter(fields.values()))) if fields else ()
         out = _Walker(self.kinds, self.scope, _Numpy, lookup, field=field).ev(self.tree.body)
         return np.broadcast_to(np.asarray(out, dtype=np.float64), shape[:1] or ()).copy()
+
+
+#: a per-step expression compiled for one step: the step's fields → its value
+StepFunction = Any
+
+
+def step_function(node: ast.AST, kinds: dict[int, Kind], scope: Scope) -> StepFunction | None:
+    """A scalar per-step expression of a checked tree compiled once into nested closures
+    over one step's fields: ``fn(fields) -> float``, where ``fields`` maps ``obs``,
+    ``action`` (1-D float64 arrays, or a scalar for a Discrete action), ``reward``,
+    ``terminated``, ``truncated`` and ``info.<key>`` (float64 scalars, or a 1-D array for a
+    vector reward) to that step's values. The numbers are the numpy walker's on the same
+    fields (the same float64 operations in the same order), without walking the tree at every
+    step. None where the expression holds a node this compiler leaves to the walker (a vector
+    value, an aggregate, a list): evaluate it with the walker.
+
+    Example:
+        >>> import numpy as np
+        >>> nu = NuExpr("sum(2 * obs[1] - abs(action[0]) * (reward > 0))")
+        >>> fn = step_function(nu.tree.body.args[0], nu.kinds, nu.scope)
+        >>> float(fn({"obs": np.array([0.0, 1.5]), "action": np.array([-0.5]),
+        ...           "reward": np.float64(1.0)}))
+        2.5
+    """
+    try:
+        return _closure(node, kinds, scope)
+    except _NotCompiled:
+        return None
+
+
+class _NotCompiled(Exception):
+    """A node :func:`step_function` leaves to the walker."""
+
+
+def _closure(node: ast.AST, kinds: dict[int, Kind], scope: Scope) -> StepFunction:  # noqa: C901
+    if kinds[id(node)].vector:
+        raise _NotCompiled
+    if isinstance(node, ast.Constant):
+        value = float(node.value)
+        return lambda f: value
+    if isinstance(node, ast.Name):
+        if node.id in scope.params:
+            param = scope.params[node.id]
+            if isinstance(param, list):
+                raise _NotCompiled
+            value = float(param)
+            return lambda f: value
+        if node.id in STEP_FIELDS:
+            name = node.id
+            return lambda f: f[name]
+        raise _NotCompiled
+    if isinstance(node, ast.Attribute):
+        key = f"info.{node.attr}"
+        return lambda f: f[key]
+    if isinstance(node, ast.Subscript):
+        if not isinstance(node.value, (ast.Name, ast.Attribute)):
+            raise _NotCompiled
+        inner = _field_closure(node.value, scope)
+        i = node.slice.value
+        return lambda f: inner(f)[i]
+    if isinstance(node, ast.UnaryOp):
+        operand = _closure(node.operand, kinds, scope)
+        if isinstance(node.op, ast.USub):
+            return lambda f: -operand(f)
+        return operand
+    if isinstance(node, ast.BinOp):
+        a, b = _closure(node.left, kinds, scope), _closure(node.right, kinds, scope)
+        op = node.op
+        if isinstance(op, ast.Add):
+            return lambda f: a(f) + b(f)
+        if isinstance(op, ast.Sub):
+            return lambda f: a(f) - b(f)
+        if isinstance(op, ast.Mult):
+            return lambda f: a(f) * b(f)
+        if isinstance(op, ast.Div):
+            return lambda f: a(f) / b(f)
+        return lambda f: a(f) ** b(f)
+    if isinstance(node, ast.Compare):
+        operands = [_closure(o, kinds, scope) for o in [node.left, *node.comparators]]
+        tests = [_CMP[type(op)] for op in node.ops]
+
+        def compare(f: Mapping[str, Any]) -> float:
+            vals = [o(f) for o in operands]
+            out = 1.0
+            for test, x, y in zip(tests, vals[:-1], vals[1:]):
+                out = out * float(test(x, y))
+            return out
+
+        return compare
+    if isinstance(node, ast.Call):
+        name = node.func.id
+        fn = FUNCTIONS.get(name)
+        if fn is None or name in REDUCERS or not (fn.kind == "elementwise" or name == "power"):
+            raise _NotCompiled
+        arg = _closure(node.args[0], kinds, scope)
+        impl = fn.numpy
+        if name == "power":
+            exponent = _closure(node.args[1], kinds, scope)
+            return lambda f: impl(np.float64(arg(f)), float(exponent(f)))
+        return lambda f: impl(np.float64(arg(f)))
+    raise _NotCompiled
+
+
+def _field_closure(node: ast.AST, scope: Scope) -> StepFunction:
+    """A field read whole (the value a subscript indexes)."""
+    if isinstance(node, ast.Attribute):
+        key = f"info.{node.attr}"
+        return lambda f: f[key]
+    if node.id in STEP_FIELDS:
+        name = node.id
+        return lambda f: f[name]
+    raise _NotCompiled

@@ -27,7 +27,9 @@ message (set ``reward.decompose: learned`` there, or remove ``env.max_episode_st
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import ast
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,7 +37,9 @@ import torch
 
 from ..envs.vector_reward import VECTOR_REWARD
 from ..errors import RunError
+from ..expr.compile import step_function
 from ..expr.decompose import Decomposition, decompose
+from ..expr.functions import STEP_FIELDS
 from .fields import rollout_fields, step_fields, with_info
 
 if TYPE_CHECKING:
@@ -101,6 +105,14 @@ class ExactTerms:
             self.info_keys |= {VECTOR_REWARD}
         self._per_length = [(metric.names[i], d) for i, d in zip(self.index, self.parts)
                             if d.per_length]  # fmt: skip
+        # one env's step: each part's r_t, compiled at the first call (closures do not pickle);
+        # None: some part is left to the walker
+        self._one: list[Callable[[Mapping], Any]] | None | bool = False
+        #: the fields the compiled per-step terms read (``obs``, ``info.<key>``, ...)
+        self.step_reads = frozenset().union(*(reads(d) for d in self.parts))
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_one": False}  # compiled again after a copy or a pickle
 
     @property
     def learns(self) -> bool:
@@ -117,6 +129,26 @@ class ExactTerms:
                 f"metric.components.{bad}: its per-step reward is not finite at some step "
                 "(reward.decompose: auto evaluates it per step; guard a division or a log)"
             )
+        return out
+
+    def rewards_one(self, fields: Mapping[str, Any]) -> np.ndarray | None:
+        """``(k,)`` float32 exact rewards of one env's step, from the per-step terms compiled
+        once (:func:`one_step`): :meth:`rewards` of that one row, to the bit. ``fields`` maps
+        :attr:`step_reads` to the step's values (``obs`` and ``action`` 1-D float64 arrays, the
+        rest float64 scalars; :func:`metricwrap.wrappers.step.one_step_fields`). None where
+        :meth:`rewards` must answer instead: a part without a compiled form, a field the step
+        lacks, a value that is not one finite number (its message names the component)."""
+        if self._one is False:
+            compiled = [one_step(d, self.length) for d in self.parts]
+            self._one = None if any(c is None for c in compiled) else compiled
+        if self._one is None:
+            return None
+        try:
+            out = np.array([r(fields) for r in self._one], dtype=np.float32)
+        except (KeyError, IndexError, TypeError, ValueError):  # a field missing or not a number
+            return None
+        if out.shape != (self.dim,) or not all(map(math.isfinite, out)):
+            return None
         return out
 
     def check_lengths(self, episodes: Iterable[Any]) -> None:
@@ -174,6 +206,46 @@ class ExactTerms:
                     f"rewards with γ = {self.gamma:g} (reward.gamma, else the agent's gamma)"
                 )
         return out
+
+
+def one_step(d: Decomposition, length: int | None) -> Callable[[Mapping], Any] | None:
+    """r_t of one decomposed component for one step, compiled once:
+    ``fields -> Σ_j c_j · e_j(fields)`` (``c_j / L`` for a mean), the float64 operations of
+    :meth:`Decomposition.evaluate` in its order; None where a term has no compiled form
+    (:func:`~metricwrap.expr.compile.step_function`). A term that divides, raises to a power
+    or calls a function runs with numpy's floating-point warnings off, as the walker does (an
+    overflow inside may still give a finite r_t)."""
+    assert d.nu is not None
+    terms = []
+    for t in d.terms:
+        fn = None if t.node is None else step_function(t.node, d.nu.kinds, d.nu.scope)
+        if t.node is not None and fn is None:
+            return None
+        terms.append((t.coef / length if t.per_length else t.coef, fn))
+
+    def reward(fields: Mapping[str, Any]) -> Any:
+        total = 0.0
+        for scale, fn in terms:
+            total = total + scale * (1.0 if fn is None else fn(fields))
+        return total
+
+    nodes = [n for t in d.terms if t.node is not None for n in ast.walk(t.node)]
+    if not any(isinstance(n, (ast.Div, ast.Pow, ast.Call)) for n in nodes):
+        return reward
+
+    def guarded(fields: Mapping[str, Any]) -> Any:
+        with np.errstate(all="ignore"):
+            return reward(fields)
+
+    return guarded
+
+
+def reads(d: Decomposition) -> frozenset[str]:
+    """The step fields a decomposed component's r_t reads: ``obs``, ``action``, ``reward``,
+    ``terminated``, ``truncated``, ``info.<key>``."""
+    nodes = [n for t in d.terms if t.node is not None for n in ast.walk(t.node)]
+    names = {n.id for n in nodes if isinstance(n, ast.Name) and n.id in STEP_FIELDS}
+    return frozenset(names | {f"info.{k}" for k in d.info_keys})
 
 
 def exact_terms(spec: Spec, metric: Metric, gamma: float) -> ExactTerms | None:

@@ -182,9 +182,15 @@ class RewardLearner:
         return self.set_error(buffer, pos[picks], sigma)
 
     def fit(
-        self, buffer: TrajectoryBuffer, rng: np.random.Generator, batch_sets: int, extra_sets: int
+        self,
+        buffer: TrajectoryBuffer,
+        rng: np.random.Generator,
+        batch_sets: int,
+        extra_sets: int,
+        updates: int | None = None,
     ) -> FitStats:
-        """H gradient steps on the reward loss; then soft-update the target."""
+        """H gradient steps on the reward loss (``updates`` of them where given, else
+        ``reward.updates``); then soft-update the target."""
         known = isinstance(self.rho_hat, KnownFormRhoHat)
         if self.fitted_added == 0 and known:
             self._anchor_known_form(buffer)
@@ -201,7 +207,7 @@ class RewardLearner:
             y_all = decomposition.targets(self.metric, nus, self.dim)
             s = torch.as_tensor(decomposition.spread(y_all), dtype=torch.float32)
         stats = []
-        for _ in range(self.spec.updates):
+        for _ in range(self.spec.updates if updates is None else updates):
             sets, scores, all_scores = optimistic_sets(
                 buffer, self.metric, rng, batch_sets, extra_sets
             )

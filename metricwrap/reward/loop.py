@@ -135,14 +135,19 @@ class RewardLoop:
             self.learner.observe(torch.cat(obs), torch.cat(act))
             self._unobserved = []
 
-    def fit(self, buffer: TrajectoryBuffer | None = None) -> FitStats:
-        """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it: ``buffer``) with ``outer.batch_sets``
-        n_B and ``outer.extra_sets`` K."""
+    def fit(self, buffer: TrajectoryBuffer | None = None, updates: int | None = None) -> FitStats:
+        """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it, or a view of it: ``buffer``) with
+        ``outer.batch_sets`` n_B and ``outer.extra_sets`` K, in ``updates`` gradient steps
+        (default ``reward.updates``)."""
         o = self.plan.outer
         if self.learner is None:
             return NO_FIT
         return self.learner.fit(
-            self.buffer if buffer is None else buffer, self.rng, o.batch_sets, o.extra_sets
+            self.buffer if buffer is None else buffer,
+            self.rng,
+            o.batch_sets,
+            o.extra_sets,
+            updates,
         )
 
     def rho_hat_fn(self):

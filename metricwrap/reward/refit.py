@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..data.replay import TrajectoryBuffer
+from ..data.replay import FlatBatch, TrajectoryBuffer
 from ..data.trajectory import Trajectory
 from ..errors import RunError
 from ..plan import RewardPlan
@@ -62,6 +62,77 @@ class Fitted:
     stats: FitStats | Any
 
 
+#: a budgeted fit reads, of each trajectory, one random step in each of this many blocks
+ROWS_PER_TRAJECTORY = 16
+#: what a gradient step costs besides its rows (set sampling, torch dispatch, Adam), in rows
+STEP_ROWS = 600
+#: what a fit costs besides its gradient steps (σ over 256 sets, the held-out error, Ĵ and w),
+#: in rows
+FIT_ROWS = 3000
+
+
+class SampledRows:
+    """𝔅 as a budgeted fit reads it: :meth:`gather` takes, of each trajectory of T steps, one
+    random step t_j in each of m = min(T, ``rows``) blocks [b_j, b_{j+1}), b_j = ⌊j·T/m⌋,
+    weighted by the block's size, so that the learned return is estimated without bias from m
+    rows instead of T:
+
+        R̂_ψ(η) = Σ_j (b_{j+1} − b_j) · γ^{t_j} · r_ψ(s_{t_j}, a_{t_j}),   E[R̂_ψ(η)] = R_ψ(η)
+
+    (T ≤ ``rows``: every step, R̂_ψ = R_ψ). The rest is the buffer's own (ν, sizes, set
+    sampling). The steps are drawn with ``rng``, the loop's generator of set sampling.
+
+    Example:
+        >>> import numpy as np, torch
+        >>> from metricwrap.data.trajectory import Trajectory
+        >>> buf = TrajectoryBuffer(capacity=4)
+        >>> buf.add(Trajectory({"obs": np.arange(8.0)[:, None], "action": np.zeros((8, 1)),
+        ...                     "reward": np.zeros(8)}, np.zeros(1), nu=np.zeros(1)))
+        >>> batch = SampledRows(buf, 4, np.random.default_rng(0)).gather(np.array([[0]]), 1.0)
+        >>> batch.obs[:, 0].tolist(), batch.discount.tolist()  # one step of each pair, weight 2
+        ([1.0, 2.0, 4.0, 6.0], [2.0, 2.0, 2.0, 2.0])
+    """
+
+    def __init__(self, buffer: TrajectoryBuffer, rows: int, rng: np.random.Generator):
+        self.buffer, self.rows, self.rng = buffer, rows, rng
+        self.capacity, self.added = buffer.capacity, buffer.added
+        self.obs, self.action = buffer.obs, buffer.action
+        # taken once per fit (𝔅 does not change during one): ν, and every row side by side
+        self.nus = buffer.nus
+        self._lengths = np.array([len(o) for o in self.obs])
+        self._starts = np.cumsum(self._lengths) - self._lengths
+        self._obs = np.concatenate([o.numpy() for o in self.obs])
+        self._action = np.concatenate([a.numpy() for a in self.action])
+
+    def __len__(self) -> int:
+        return len(self.buffer)
+
+    def sample_sets(self, rng: np.random.Generator, num_sets: int, set_size: int) -> np.ndarray:
+        return self.buffer.sample_sets(rng, num_sets, set_size)
+
+    def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:
+        """The sampled rows of the union of the trajectories in ``sets``, as one flat batch
+        whose ``discount`` is the block weight times γ^t."""
+        unique, inverse = np.unique(sets, return_inverse=True)
+        lengths = self._lengths[unique]
+        m = np.minimum(lengths, self.rows)
+        traj = np.repeat(np.arange(len(unique)), m)
+        j = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)  # block within trajectory
+        size, blocks = lengths[traj], m[traj]
+        lo, hi = j * size // blocks, (j + 1) * size // blocks
+        t = lo + (self.rng.random(len(j)) * (hi - lo)).astype(np.int64)
+        rows = self._starts[unique][traj] + t  # positions among every row of 𝔅
+        discount = ((hi - lo) * np.power(gamma, t.astype(np.float64))).astype(np.float32)
+        return FlatBatch(
+            obs=torch.from_numpy(self._obs[rows]),
+            action=torch.from_numpy(self._action[rows]),
+            discount=torch.from_numpy(discount),
+            row_traj=torch.from_numpy(traj),
+            sets=torch.as_tensor(inverse.reshape(sets.shape)),
+            nu=self.nus[sets],
+        )
+
+
 class RewardRefit:
     """Episodes in → fit → :class:`Fitted` out; :meth:`state_dict` in and out.
 
@@ -71,6 +142,15 @@ class RewardRefit:
         observation_space, action_space: one env's spaces.
         window: n_η·k, the latest trajectories Ĵ is the mean over.
         seed: seeds r_ψ's initial weights and the sampling of sets.
+        budget: the fit's work per env step, in rows of r_ψ's forward and backward passes
+            (None: every fit makes ``reward.updates`` gradient steps on whole trajectories,
+            as the trainer's). Each finished episode of T steps earns ``budget``·T rows; a
+            fit spends what it has earned: it reads ``ROWS_PER_TRAJECTORY`` sampled steps of
+            each trajectory (:class:`SampledRows`) and makes as many gradient steps as the
+            rows earned and not yet spent pay for (at most ``reward.updates``), each costing
+            its expected rows plus ``STEP_ROWS``, the fit ``FIT_ROWS`` besides; a refit point
+            that cannot pay for one step fits nothing (its rows stay earned). Counted in
+            env steps, not time: the fits are the same on any machine, given the seed.
     """
 
     def __init__(
@@ -81,16 +161,27 @@ class RewardRefit:
         *,
         window: int,
         seed: int = 0,
+        budget: float | None = None,
     ):
+        if budget is not None and not budget > 0:
+            raise ValueError(
+                f"refit_budget: expected a positive number of rows per env step, or None; "
+                f"got {budget!r}"
+            )
         self.loop = RewardLoop(
             plan, observation_space, action_space, learner_seed=seed, rng_seed=seed
         )
         self.plan, self.metric, self.window = plan, plan.metric, window
         self.exact, self.learner, self.learns = self.loop.exact, self.loop.learner, self.loop.learns
         self.buffer, self.dim = self.loop.buffer, self.loop.dim
+        self.budget = budget
+        self.earned = 0.0  # rows the finished episodes earned (budget · their steps)
+        self.spent = 0.0  # rows the fits spent
 
     def add(self, episodes: list[Trajectory]) -> list[Trajectory]:
         """Store finished episodes with their ν (r_ψ's statistics wait for :meth:`observe`)."""
+        if self.budget is not None:
+            self.earned += self.budget * sum(ep.length for ep in episodes)
         return self.loop.add(episodes, observe=False)
 
     def observe(self) -> None:
@@ -102,11 +193,38 @@ class RewardRefit:
         """Does 𝔅 hold a set (n_η trajectories) to fit on?"""
         return len(self.buffer) >= self.metric.set_size
 
-    def fit(self, buffer: TrajectoryBuffer | None = None) -> Fitted:
-        """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it), then Ĵ and w at the new reward."""
-        stats = self.loop.fit(buffer)
-        j_hat, weights = self.weights(buffer)
+    def fit(self, buffer: TrajectoryBuffer | None = None) -> Fitted | None:
+        """Refit r_ψ and ρ̂_ξ on 𝔅 (or a frozen copy of it), then Ĵ and w at the new reward;
+        None where the budget pays for no gradient step (nothing changed). Under a budget the
+        fit and Ĵ's learned returns read sampled rows (:class:`SampledRows`)."""
+        b = self.buffer if buffer is None else buffer
+        if self.budget is None or self.learner is None:
+            stats = self.loop.fit(buffer)
+            j_hat, weights = self.weights(buffer)
+            return Fitted(j_hat, weights, stats)
+        step = self.step_rows(b)
+        updates = min(self.plan.settings.updates, int((self.available - FIT_ROWS) // step))
+        if updates < 1:
+            return None
+        self.spent += FIT_ROWS + updates * step
+        sampled = SampledRows(b, ROWS_PER_TRAJECTORY, self.loop.rng)
+        stats = self.loop.fit(sampled, updates)
+        j_hat, weights = self.weights(sampled)
         return Fitted(j_hat, weights, stats)
+
+    @property
+    def available(self) -> float:
+        """Rows earned and not yet spent."""
+        return self.earned - self.spent
+
+    def step_rows(self, buffer: TrajectoryBuffer) -> float:
+        """What one budgeted gradient step costs, in rows: ``STEP_ROWS`` plus the rows it is
+        expected to read, each trajectory of 𝔅 being in the union of n_B sets of n_η with
+        probability 1 − (1 − n_η/n)^n_B, with min(T, ``ROWS_PER_TRAJECTORY``) rows."""
+        n, size = len(buffer), self.metric.set_size
+        drawn = 1.0 - (1.0 - min(size, n) / n) ** self.plan.outer.batch_sets
+        rows = np.minimum([len(o) for o in buffer.obs], ROWS_PER_TRAJECTORY).sum()
+        return STEP_ROWS + drawn * float(rows)
 
     def weights(self, buffer: TrajectoryBuffer | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(Ĵ, w = ∇ρ̂(Ĵ)), float32 ``(D,)`` each; raises RunError where ρ̂ has no finite
@@ -120,13 +238,18 @@ class RewardRefit:
 
     def j_hat(self, buffer: TrajectoryBuffer | None = None) -> torch.Tensor:
         """Ĵ = mean of [ν_exact ; R_ψ(η)] over the ``window`` latest trajectories of 𝔅 (or
-        ``buffer``), in ν's order: ``(D,)``."""
+        ``buffer``; R̂_ψ(η) where it is a :class:`SampledRows`), in ν's order: ``(D,)``."""
         b = self.buffer if buffer is None else buffer
         idx = np.sort(self.loop.recent(self.window, b))
         if len(idx) == 0:
             raise RuntimeError("j_hat() needs finished episodes in the buffer")
         learned = None
-        if self.learner is not None:
+        if isinstance(b, SampledRows):  # R̂_ψ(η) from the sampled rows of each trajectory
+            batch = b.gather(idx[None, :], self.plan.gamma)
+            rows = self.learner.rewards(batch.obs, batch.action) * batch.discount[:, None]
+            returns = rows.new_zeros(len(idx), self.learner.dim).index_add_(0, batch.row_traj, rows)
+            learned = chain_rule.returns_j_hat(returns)
+        elif self.learner is not None:
             returns = chain_rule.episode_returns(
                 self.learner.rewards,
                 [b.obs[i] for i in idx],
@@ -152,20 +275,24 @@ class RewardRefit:
         """What a fit changes (r_ψ, ρ̂_ξ and their optimiser; the set-sampling generator): a
         component elsewhere hands it to its mirror (:meth:`load_fit_state`)."""
         state = self.loop.state_dict()
-        return {k: state[k] for k in ("reward", "rng") if k in state}
+        return {**{k: state[k] for k in ("reward", "rng") if k in state}, "spent": self.spent}
 
     def load_fit_state(self, state: dict) -> None:
         if self.learner is not None:
             self.learner.load_state_dict(state["reward"])
         self.loop.rng.bit_generator.state = state["rng"]
+        self.spent = float(state["spent"])
 
     def state_dict(self) -> dict:
-        """The loop's state: r_ψ and ρ̂_ξ (``reward``, absent where nothing is learned), 𝔅,
-        the generator, the count of episodes not yet observed."""
-        return self.loop.state_dict()
+        """The loop's state — r_ψ and ρ̂_ξ (``reward``, absent where nothing is learned), 𝔅,
+        the generator, the count of episodes not yet observed — and the budget's rows earned
+        and spent."""
+        return {**self.loop.state_dict(), "earned": self.earned, "spent": self.spent}
 
     def load_state_dict(self, state: dict) -> None:
         self.loop.load_state_dict(state)
+        self.earned = float(state.get("earned", 0.0))
+        self.spent = float(state.get("spent", 0.0))
 
 
 class InlineRefit:

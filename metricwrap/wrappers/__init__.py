@@ -21,7 +21,7 @@ from ..loader import load_plan, resolve
 from ..plan import Plan
 from ..spec import Spec
 from .env import MetricReward
-from .online import OnlineReward
+from .online import REFIT_BUDGET, OnlineReward
 from .vector import MetricRewardVector
 
 
@@ -33,6 +33,7 @@ def wrap(
     refit_every: int | None = None,
     seed: int = 0,
     refit: str = "sync",
+    refit_budget: float | None = REFIT_BUDGET,
 ) -> MetricReward | MetricRewardVector:
     """Wrap ``env`` so that its reward is learned online from ``spec``'s metric.
 
@@ -54,6 +55,12 @@ def wrap(
             while the caller keeps stepping with the previous reward) or ``"process"`` (the
             same in a child process, off this process's GIL; ``env.close()`` stops it); see
             :class:`OnlineReward`.
+        refit_budget: the refits' work per env step, in rows of the reward network's forward
+            and backward passes (about a microsecond each): each fit makes as many gradient
+            steps, on sampled steps of the buffer's trajectories, as the env steps since pay
+            for (:class:`~metricwrap.reward.refit.RewardRefit`). Counted in env steps, so the
+            refits are deterministic given the seed. None: every refit makes the spec's
+            ``reward.updates`` steps on whole trajectories, as ``metricwrap train`` does.
     """
     if isinstance(spec, (str, Path)):
         if not Path(spec).is_file():
@@ -73,11 +80,23 @@ def wrap(
         )
     if isinstance(env, gym.vector.VectorEnv):
         return MetricRewardVector(
-            env, plan, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            env,
+            plan,
+            vector=vector,
+            refit_every=refit_every,
+            seed=seed,
+            refit=refit,
+            refit_budget=refit_budget,
         )
     if isinstance(env, gym.Env):
         return MetricReward(
-            env, plan, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            env,
+            plan,
+            vector=vector,
+            refit_every=refit_every,
+            seed=seed,
+            refit=refit,
+            refit_budget=refit_budget,
         )
     raise TypeError(
         f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "

@@ -11,7 +11,7 @@ from ..data.trajectory import StepRecorder
 from ..envs.vector_reward import VECTOR_REWARD, with_vector_reward
 from ..plan import Plan
 from ..spec import Spec
-from .online import OnlineReward, OnlineState
+from .online import REFIT_BUDGET, OnlineReward, OnlineState
 
 
 class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -56,6 +56,7 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
         refit_every: int | None = None,
         seed: int = 0,
         refit: str = "sync",
+        refit_budget: float | None = REFIT_BUDGET,
     ):
         if not isinstance(env, gym.Env):
             raise TypeError(
@@ -66,7 +67,13 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
         # does not survive a copy (a re-made env resolves the spec again)
         recorded = spec.spec if isinstance(spec, Plan) else spec
         gym.utils.RecordConstructorArgs.__init__(
-            self, spec=recorded, vector=vector, refit_every=refit_every, seed=seed, refit=refit
+            self,
+            spec=recorded,
+            vector=vector,
+            refit_every=refit_every,
+            seed=seed,
+            refit=refit,
+            refit_budget=refit_budget,
         )
         # an MO-Gymnasium env's reward vector goes to info["vector_reward"], where the
         # recorder takes it (the env's step then returns its sum)
@@ -80,6 +87,7 @@ class MetricReward(OnlineState, gym.Wrapper, gym.utils.RecordConstructorArgs):
             refit_every=refit_every,
             seed=seed,
             refit=refit,
+            refit_budget=refit_budget,
         )
         self.vector = vector
         if vector:

@@ -7,7 +7,8 @@ the refit component :class:`~metricwrap.reward.refit.RewardRefit`:
 1. each finished episode η is recorded whole (the fields ν reads) and stored with ν(η) in the
    replay buffer 𝔅 (capacity ``outer.replay_capacity``);
 2. every k finished episodes (a *refit point*) r_ψ's input statistics take in the new episodes
-   and, once 𝔅 holds at least n_η trajectories, r_ψ and ρ̂_ξ are refitted;
+   and, once 𝔅 holds at least n_η trajectories, r_ψ and ρ̂_ξ are refitted, in as many gradient
+   steps as the refit budget (rows per env step, counted in env steps) pays for;
 3. each refit gives Ĵ and the chain-rule weights w = ∇ρ̂(Ĵ) (:mod:`metricwrap.reward.chain_rule`),
    published with the new reward as one object, so that the scalar reward w · r(s, a) has, to
    first order around Ĵ, the policy gradient of ρ̂(J(π)): ∇_θ ρ̂(J) = ∇ρ̂(J) · ∇_θ J. γ is the
@@ -25,6 +26,7 @@ optimistic policy update of Algorithm 1 is not done here: the policy belongs to 
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
@@ -40,11 +42,14 @@ from ..reward import FitStats
 from ..reward.network import NumpyReward
 from ..reward.refit import Fitted, InlineRefit, RewardRefit, ThreadRefit
 from ..spec import Spec
-from .step import Step, exact_rewards, merge
+from .step import Step, exact_rewards, merge, one_step_fields
 from .worker import ProcessRefit
 
 Refit = Literal["sync", "background", "process"]
 POLL_EVERY = 32  # asynchronous refits: steps between two looks for a finished fit
+#: the refits' default work per env step, in rows of r_ψ's forward and backward passes (about
+#: a microsecond each on one core): a fifth of a 40–50 µs env step (Reacher, Acrobot)
+REFIT_BUDGET = 8.0
 
 #: the refit servers by name: (the component, the spec, its spaces, seed) → server
 SERVERS: dict[str, Callable[..., Any]] = {
@@ -89,6 +94,9 @@ class OnlineReward:
             refit points (e.g. :meth:`wait` after each step), rewards, weights and state are
             the synchronous mode's exactly. :meth:`close` (the wrappers' ``env.close()``)
             stops a child; a failed or killed one raises RunError at the next look.
+        refit_budget: the refits' work per env step, in rows of r_ψ's forward and backward
+            passes (:class:`~metricwrap.reward.refit.RewardRefit`); None: every refit makes
+            ``reward.updates`` gradient steps on whole trajectories, as the trainer does.
 
     Example:
         >>> import gymnasium as gym, numpy as np
@@ -113,6 +121,7 @@ class OnlineReward:
         refit_every: int | None = None,
         seed: int = 0,
         refit: Refit = "sync",
+        refit_budget: float | None = REFIT_BUDGET,
     ):
         if refit not in SERVERS:
             raise ValueError(f"refit: expected 'sync', 'background' or 'process'; got {refit!r}")
@@ -129,7 +138,12 @@ class OnlineReward:
         self.refit_every = refit_every or plan.spec.outer.new_trajectories
         self.window = self.metric.set_size * self.refit_every  # n_η·k: Ĵ's and ρ's episodes
         self.component = RewardRefit(
-            wrapper_reward(plan), observation_space, action_space, window=self.window, seed=seed
+            wrapper_reward(plan),
+            observation_space,
+            action_space,
+            window=self.window,
+            seed=seed,
+            budget=refit_budget,
         )
         loop = self.component.loop
         self.learner, self.buffer, self.dim = loop.learner, loop.buffer, loop.dim
@@ -145,11 +159,17 @@ class OnlineReward:
         self._bounds = self.encoder.bounds
         self._encode_one = self.encoder.encode if self.encoder.discrete else None
         self._flat_action = not self.encoder.discrete and len(action_space.shape) != 1
+        if self.exact is not None:  # one step's exact and learned rewards, merged in ν's order
+            self._merged = np.empty(self.dim, np.float32)
+            self._exact_index = np.array(self.exact.index)
+            self._learned_index = np.array(self.exact.learned)
         self._publish(
             np.full(self.dim, 1.0 / self.dim, dtype=np.float32),
             np.zeros(self.dim, dtype=np.float32),
         )
         self._new: list[Trajectory] = []  # finished since the last refit point
+        # ν of the latest finished episodes that are still in 𝔅, newest last: the running ρ
+        self._latest: deque[np.ndarray] = deque(maxlen=min(self.window, self.buffer.capacity))
         self.server = SERVERS[refit](
             self.component, self.spec, observation_space, action_space, seed
         )
@@ -204,7 +224,8 @@ class OnlineReward:
         """``(r(s, a) (D,), w · r(s, a))`` of one step, ``obs`` a flat ``(obs_dim,)`` array and
         ``action`` one action of the space: the single-env wrapper's per-step path, the
         numbers of :meth:`rewards` at batch 1 (to float32 precision); the learned part in
-        about a third of its time (:meth:`NumpyReward.one`)."""
+        about a third of its time (:meth:`NumpyReward.one`), the exact terms from their
+        per-step expressions compiled once (:meth:`ExactTerms.rewards_one`)."""
         current = self._current  # read once: an asynchronous refit replaces it as a whole
         vec = None
         if current.one is not None:
@@ -215,8 +236,16 @@ class OnlineReward:
                 encoded = np.asarray(action).reshape(-1)
             vec = current.one(obs, encoded)
         if self.exact is not None:
-            values = exact_rewards(self.exact, obs[None], np.asarray(action)[None], step)
-            vec = merge(self.exact, values, None if vec is None else vec[None])[0]
+            values = self.exact.rewards_one(one_step_fields(self.exact, obs, action, step))
+            if values is None:  # left to the walker, or an error it words
+                values = exact_rewards(self.exact, obs[None], np.asarray(action)[None], step)[0]
+            if vec is None:
+                vec = values
+            else:
+                out = self._merged
+                out[self._exact_index] = values
+                out[self._learned_index] = vec
+                vec = out.copy()
         return vec, float(vec.dot(current.weights))
 
     def _polled(self, per_step: Callable) -> Callable:
@@ -257,10 +286,11 @@ class OnlineReward:
         self.episodes += len(trajectories)
         self.pending += len(trajectories)
         self._new += trajectories
+        self._latest.extend(t.nu for t in trajectories)
         self._collect()
         if self.pending >= self.refit_every:
             self._refit_point()
-        return float(self.metric.score(self.recent_nus(self.window)))
+        return float(self.metric.score(np.array(self._latest)))
 
     def recent_nus(self, count: int) -> np.ndarray:
         """ν of the ``count`` most recently finished episodes still in the buffer, newest
@@ -341,6 +371,7 @@ class OnlineReward:
             **learned,
             "buffer": loop["buffer"],
             "rng": loop["rng"],
+            "budget": torch.tensor([loop["earned"], loop["spent"]], dtype=torch.float64),
             "episodes": self.episodes,
             "pending": self.pending,
             "refits": self.refits,
@@ -358,6 +389,8 @@ class OnlineReward:
                 "same env and spec"
             )
         loop = {"buffer": state["buffer"], "rng": state["rng"], "unobserved": state["pending"]}
+        if "budget" in state:
+            loop["earned"], loop["spent"] = state["budget"].tolist()
         if "learner" in state:
             loop["reward"] = state["learner"]
         self.component.load_state_dict(loop)
@@ -367,6 +400,8 @@ class OnlineReward:
         self._publish(state["weights"].numpy().copy(), state["j_hat"].numpy().copy())
         # the episodes not yet sent to a refit process are in the state's 𝔅: it gets them there
         self._new = []
+        self._latest.clear()
+        self._latest.extend(self.recent_nus(self._latest.maxlen)[::-1])
         self.server.load(self.component.state_dict())
 
     def save(self, path: str | Path) -> None:

@@ -25,7 +25,7 @@ from ..data.trajectory import EpisodeRecorder, Trajectory, autoreset_mode
 from ..envs.vector_reward import VECTOR_REWARD
 from ..plan import Plan
 from ..spec import Spec
-from .online import OnlineReward, OnlineState
+from .online import REFIT_BUDGET, OnlineReward, OnlineState
 
 
 class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
@@ -63,6 +63,7 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
         refit_every: int | None = None,
         seed: int = 0,
         refit: str = "sync",
+        refit_budget: float | None = REFIT_BUDGET,
     ):
         if not isinstance(env, VectorEnv):
             raise TypeError(
@@ -77,6 +78,7 @@ class MetricRewardVector(OnlineState, gym.vector.VectorWrapper):
             refit_every=refit_every,
             seed=seed,
             refit=refit,
+            refit_budget=refit_budget,
         )
         self.vector = vector
         if vector:

@@ -5,8 +5,8 @@ dispatcher, holding the GIL. In a thread (``refit="background"``) it competes wi
 own Python loop (SB3's); in a child process it runs on the other core beside it.
 
 The child runs a :class:`~metricwrap.reward.refit.RewardRefit` of its own, built from the same
-spec (resolved there: a compiled metric does not cross a pipe), spaces, window and seed as the
-parent's (hence the same initial r_ψ). Messages on one pipe, in order:
+spec (resolved there: a compiled metric does not cross a pipe), spaces, window, seed and budget
+as the parent's (hence the same initial r_ψ). Messages on one pipe, in order:
 
 - parent → child ``("refit", episodes, fit)`` at a refit point: the finished episodes since the
   previous refit point (with their ν, computed once by the parent), which enter the child's 𝔅
@@ -102,7 +102,7 @@ class ProcessRefit:
         self.refit, self.poll_every = refit, poll_every
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        args = (child, spec, observation_space, action_space, refit.window, seed)
+        args = (child, spec, observation_space, action_space, refit.window, seed, refit.budget)
         self.process = ctx.Process(
             target=serve, args=args, daemon=True, name="metricwrap-reward-fit"
         )
@@ -236,12 +236,15 @@ def _serve(
     action_space: gym.Space,
     window: int,
     seed: int,
+    budget: float | None,
 ) -> None:
     """The child's loop (see the module docstring); returns when the parent closes or dies."""
     torch.set_num_threads(1)
     try:
         plan = wrapper_reward(resolve(spec))
-        refit = RewardRefit(plan, observation_space, action_space, window=window, seed=seed)
+        refit = RewardRefit(
+            plan, observation_space, action_space, window=window, seed=seed, budget=budget
+        )
     except Exception as err:
         with contextlib.suppress(OSError, ValueError):
             conn.send(("error", "".join(traceback.format_exception(err)), False))
