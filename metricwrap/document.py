@@ -294,10 +294,30 @@ class SpecSource:
     def error(
         self, path: Sequence[str | int], message: str, col_in_value: int | None = None
     ) -> SpecError:
+        """A located error at ``path``; a value an override set (``--set``, keyword overrides)
+        is not in the file: the message says so and points at no line of it."""
+        dotted = ".".join(str(p) for p in path) or None
+        overridden = self.overridden(path)
+        if overridden is not None:
+            return SpecError(
+                f"{message} (the value given by --set {overridden}, not in the file)",
+                file=self.file,
+                path=dotted,
+            )
         line, col = self.locate(path, col_in_value)
-        return SpecError(
-            message, file=self.file, line=line, col=col, path=".".join(str(p) for p in path) or None
-        )
+        return SpecError(message, file=self.file, line=line, col=col, path=dotted)
+
+    def overridden(self, path: Sequence[str | int]) -> str | None:
+        """The dotted key of the first mapping along ``path`` that an override set (it has no
+        position in the file), or None: every key of the path is the file's."""
+        node = self.doc
+        for i, part in enumerate(path):
+            if not (isinstance(node, CommentedMap) and part in node):
+                return None
+            if not _has_position(node, part):
+                return ".".join(str(p) for p in path[: i + 1])
+            node = node[part]
+        return None
 
 
 def _has_position(node: CommentedMap, key: Any) -> bool:

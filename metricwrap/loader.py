@@ -74,7 +74,8 @@ def yaml_rt() -> YAML:
 
 
 def apply_overrides(doc: Any, overrides: dict[str, Any]) -> None:
-    """Set dotted paths (``train.seed``) in the loaded document before validation."""
+    """Set dotted paths (``train.seed``) in the loaded document before validation. A value set
+    here has no position in the file (an error there names the override, not a line)."""
     for dotted, value in overrides.items():
         node = doc
         parts = dotted.split(".")
@@ -83,6 +84,8 @@ def apply_overrides(doc: Any, overrides: dict[str, Any]) -> None:
                 node[part] = CommentedMap()
             node = node[part]
         node[parts[-1]] = value
+        if isinstance(node, CommentedMap) and node.lc.data:
+            node.lc.data.pop(parts[-1], None)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

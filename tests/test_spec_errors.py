@@ -107,3 +107,31 @@ def test_cli_prints_one_line_and_exits_2(tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and f"{bad}:7:16: metric.aggregator" in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def test_a_value_given_by_an_override_is_named_as_such_not_located_at_a_line_of_the_file():
+    text = GOOD + "agent:\n  params: {learning_rate: 0.001}\ntrain:\n  method: ppo\n"
+    with pytest.raises(SpecError) as err:  # a key the file lacks
+        load_spec_text(text, "s.yaml", {"train.engineered_reward": "reward + (action == 2)"})
+    assert str(err.value) == (
+        "s.yaml: train.engineered_reward: a per-step reward must be a scalar; 'action' is a "
+        "vector here: index it, action[0] (a Discrete action's integer is action[0] too) "
+        "(the value given by --set train.engineered_reward, not in the file)"
+    )
+    with pytest.raises(SpecError) as err:  # a key the file has, its value replaced
+        load_spec_text(text, "s.yaml", {"agent.params.learning_rate": -1})
+    assert str(err.value).startswith("s.yaml: agent.params.learning_rate: input should be ")
+    assert str(err.value).endswith("(the value given by --set agent.params.learning_rate, "
+                                   "not in the file)")  # fmt: skip
+    with pytest.raises(SpecError) as err:  # the same value in the file: located there
+        load_spec_text(text.replace("0.001", "-1"), "s.yaml")
+    assert str(err.value).startswith("s.yaml:9:27: agent.params.learning_rate: ")
+
+
+def test_a_vector_field_used_whole_in_a_per_step_reward_is_located_with_its_index():
+    text = GOOD + "train:\n  method: ppo\n  engineered_reward: 'reward + 0.3 * (action == 2)'\n"
+    assert str(error_of(text)).startswith(
+        "specs/bad.yaml:10:39: train.engineered_reward: a per-step reward must be a scalar; "
+        "'action' is a vector here: index it, action[0]"
+    )
+    assert load_spec_text(text.replace("(action == 2)", "(action[0] == 2)"))

@@ -325,7 +325,7 @@ def parse(source: str, scope: Scope) -> tuple[ast.Expression, dict[int, Kind]]:
     _check_constants(tree.body, checker.kinds, scope)
     if scope.step_only:
         if kind.vector:
-            raise ExprError("a per-step reward must be a scalar", 1)
+            raise _vector_step(tree.body, checker.kinds)
     elif kind.level == STEP:
         raise ExprError(
             "a ν component must reduce per-step fields over the trajectory, "
@@ -337,6 +337,29 @@ def parse(source: str, scope: Scope) -> tuple[ast.Expression, dict[int, Kind]]:
             "the expression gives a vector; reduce it to one number (e.g. sum(...), x[0])", 1
         )
     return tree, checker.kinds
+
+
+def _vector_step(root: ast.AST, kinds: dict[int, Kind]) -> ExprError:
+    """A per-step reward that is a vector: at the first vector field used whole, saying how to
+    index it (``action`` is a vector even for a Discrete action space: ``action[0]``).
+
+    Example:
+        >>> scope = Scope(step_only=True)
+        >>> parse("reward + 0.3 * (action == 2)", scope)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        metricwrap.errors.ExprError: col 17: ... 'action' is a vector here: index it, action[0] ...
+    """
+    indexed = {id(n.value) for n in ast.walk(root) if isinstance(n, ast.Subscript)}
+    for node in ast.walk(root):
+        if isinstance(node, ast.Name) and id(node) not in indexed and kinds[id(node)].vector:
+            hint = " (a Discrete action's integer is action[0] too)" if node.id == "action" else ""
+            return ExprError(
+                f"a per-step reward must be a scalar; '{node.id}' is a vector here: index it, "
+                f"{node.id}[0]{hint}",
+                node.col_offset + 1,
+            )
+    return ExprError("a per-step reward must be a scalar", 1)
 
 
 def _check_depth(root: ast.AST) -> None:
