@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,29 @@ class _UserComponent:
         self.fields: set[str] = {"*"}  # user code may read any field: record them all
 
     def evaluate(self, trajectory: Mapping[str, np.ndarray]) -> float:
-        return float(self.fn(trajectory))
+        """The function's number for ``trajectory``; what it raises (its own bug, or a field
+        it reads that is not there: KeyError, left to :meth:`Metric.nu`) says where."""
+        try:
+            return float(self.fn(trajectory))
+        except KeyError:
+            raise
+        except Exception as err:  # user code: its error, located in its own file
+            raise UserCodeError(self.source, err) from err
+
+
+class UserCodeError(Exception):
+    """A ν function of user code raised: the function, the error and its innermost frame
+    of user code (the line to fix)."""
+
+    def __init__(self, source: str, err: Exception):
+        import traceback
+
+        ours = str(Path(__file__).resolve().parent)
+        frames = [f for f in traceback.extract_tb(err.__traceback__) if ours not in f.filename]
+        user = [f for f in frames if "site-packages" not in f.filename]  # not a library's
+        where = (user or frames or [None])[-1]
+        at = f" at {where.filename}:{where.lineno}" if where is not None else ""
+        super().__init__(f"'{source}' raised {type(err).__name__}: {err}{at}")
 
 
 def resolve_definition(spec: MetricSpec) -> tuple[dict[str, str], str, dict[str, Any]]:
@@ -132,6 +155,8 @@ class Metric:
                 out[i] = comp.evaluate(trajectory)
             except KeyError as err:
                 raise ComponentError(name, str(err.args[0] if err.args else err)) from None
+            except UserCodeError as err:
+                raise ComponentError(name, str(err)) from None
             if not math.isfinite(out[i]):
                 raise ComponentError(
                     name,

@@ -144,3 +144,29 @@ def test_an_agent_param_the_env_cannot_take_is_one_message(tmp_path):
         assert out.returncode == 2, out.stderr
         assert "Traceback" not in out.stderr
         assert out.stderr.endswith(message), out.stderr
+
+
+def test_a_nu_function_that_raises_is_one_located_line_naming_its_own_file_and_line(tmp_path):
+    """User code's bug, not ours: check and train print the spec's line, the function, the
+    error and the line of user code that raised — no traceback, exit status 2."""
+    (tmp_path / "raising_nu.py").write_text(
+        "import metricwrap\n\n\n@metricwrap.spec_function\ndef nu(trajectory):\n"
+        "    return float(trajectory['reward'].sum()) + None\n"
+    )
+    spec = tmp_path / "s.yaml"
+    spec.write_text(
+        "code: [raising_nu]\nenv: {id: CartPole-v1, max_episode_steps: 20}\nmetric:\n"
+        "  components: {ret: 'raising_nu:nu'}\n  aggregator: ret\n"
+    )
+    env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    for argv in (["check", str(spec)], ["train", str(spec), "--out", str(tmp_path / "run")]):
+        out = subprocess.run([sys.executable, "-m", "metricwrap.cli", *argv], cwd=tmp_path,
+                             capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+        assert out.returncode == 2, out.stderr
+        assert out.stderr.splitlines()[-1] == (
+            f"error: {spec}:4:21: metric.components.ret: 'raising_nu:nu' raised TypeError: "
+            "unsupported operand type(s) for +: 'float' and 'NoneType' at "
+            f"{tmp_path / 'raising_nu.py'}:6"
+        )
+        assert "Traceback" not in out.stderr
+    assert not (tmp_path / "run").exists()  # train refused before it made its directory
