@@ -101,3 +101,30 @@ def test_relative_links_resolve():
                 if anchor not in {_slug(h) for h in headings}:
                     broken.append(f"{page.relative_to(root)}: {target} (no such heading)")
     assert not broken, "\n".join(broken)
+
+
+def _example_block() -> str:
+    """The code bench/wrapper_example.py runs as the wrapper example (between its markers)."""
+    import textwrap
+    from pathlib import Path
+
+    source = (Path(__file__).resolve().parents[1] / "bench/wrapper_example.py").read_text()
+    block = re.search(r"# example:start\n(.*?)\n\s*# example:end", source, re.S).group(1)
+    return textwrap.dedent(block)
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/wrappers.md"])
+def test_wrapper_example_is_what_the_bench_runs(page):
+    """The README's and docs/wrappers.md's SB3 wrapper example is the code the bench measures:
+    the same lines, except the first (the bench passes seed and budget in) and the bench's own
+    evaluation callback beside MetricCallback."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / page).read_text()
+    shown = re.search(r"```python\n(seed, total_steps = .*?)```", text, re.S).group(1)
+    first, _, rest = shown.partition("\n")
+    assert first.startswith("seed, total_steps = 0, 60_000")
+    ran = _example_block().replace("callback=[MetricCallback(), callback]", "callback=MetricCallback()")
+    assert "[MetricCallback(), callback]" in _example_block()  # the substitution above applies
+    assert rest.rstrip("\n") == ran.rstrip("\n")
+    assert '"specs/pendulum_hybrid.yaml"' in rest and "bench/results/wrapper_example.md" in text
