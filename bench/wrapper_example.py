@@ -57,7 +57,9 @@ def sb3_wrapped(seed: int, steps: int, callback) -> tuple:
     from metricwrap.sb3 import MetricCallback
     from stable_baselines3 import PPO
 
-    env = metricwrap.wrap(gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed)
+    env = metricwrap.wrap(  # refit_budget=None: each refit is the full fit metricwrap train makes
+        gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed, refit_budget=None
+    )
     env.action_space.seed(seed)
     env.reset(seed=seed)
     for _ in range(40 * 200):  # 40 random episodes: r_ψ's first fits see varied actions
