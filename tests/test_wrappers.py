@@ -816,3 +816,31 @@ def test_sampled_rows_estimate_the_learned_return_without_bias():
         estimates.append(float((batch.discount * batch.obs[:, 0]).sum()))
     exact = float(np.sum(0.9 ** np.arange(40) * np.arange(40)))
     assert np.mean(estimates) == pytest.approx(exact, rel=0.01)
+
+
+def test_a_budgeted_refit_under_rrd_reads_every_step_of_each_trajectory(monkeypatch):
+    """RRD decomposes each ν over subsequences of the whole trajectory: a budgeted fit reads
+    all T rows of each trajectory it draws (it stopped on 16 sampled rows of T = 40)."""
+    from metricwrap.reward import refit
+
+    read = []
+    gather = refit.SampledRows.gather
+
+    def recorded(self, sets, gamma):
+        batch = gather(self, sets, gamma)
+        read.append((len(batch.obs), sum(len(self.obs[i]) for i in np.unique(sets))))
+        return batch
+
+    monkeypatch.setattr(refit.SampledRows, "gather", recorded)
+    components = {"total": "sum(reward)", "tagged": "sum(obs[0])"}
+    env = wrap(gym.make("Pendulum-v1", max_episode_steps=40),
+               spec(**{"reward.fit_loss": "rrd", "metric.components": components}),
+               refit_every=2, refit_budget=400.0)  # fmt: skip
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(8 * 40):  # 8 episodes of 40 steps
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    assert env.online.refits >= 1 and read
+    assert all(rows == whole for rows, whole in read) and read[0][0] >= 80

@@ -151,6 +151,8 @@ class RewardRefit:
             its expected rows plus ``STEP_ROWS``, the fit ``FIT_ROWS`` besides; a refit point
             that cannot pay for one step fits nothing (its rows stay earned). Counted in
             env steps, not time: the fits are the same on any machine, given the seed.
+            Under ``reward.fit_loss: rrd`` a fit reads every step (RRD decomposes each ν
+            over subsequences of the whole trajectory), and pays for each.
     """
 
     def __init__(
@@ -175,6 +177,8 @@ class RewardRefit:
         self.exact, self.learner, self.learns = self.loop.exact, self.loop.learner, self.loop.learns
         self.buffer, self.dim = self.loop.buffer, self.loop.dim
         self.budget = budget
+        # rows read of each trajectory: RRD's subsequences are of the whole trajectory
+        self.rows = ROWS_PER_TRAJECTORY if plan.settings.fit_loss != "rrd" else 2**62
         self.earned = 0.0  # rows the finished episodes earned (budget · their steps)
         self.spent = 0.0  # rows the fits spent
 
@@ -207,7 +211,7 @@ class RewardRefit:
         if updates < 1:
             return None
         self.spent += FIT_ROWS + updates * step
-        sampled = SampledRows(b, ROWS_PER_TRAJECTORY, self.loop.rng)
+        sampled = SampledRows(b, self.rows, self.loop.rng)
         stats = self.loop.fit(sampled, updates)
         j_hat, weights = self.weights(sampled)
         return Fitted(j_hat, weights, stats)
@@ -220,10 +224,11 @@ class RewardRefit:
     def step_rows(self, buffer: TrajectoryBuffer) -> float:
         """What one budgeted gradient step costs, in rows: ``STEP_ROWS`` plus the rows it is
         expected to read, each trajectory of 𝔅 being in the union of n_B sets of n_η with
-        probability 1 − (1 − n_η/n)^n_B, with min(T, ``ROWS_PER_TRAJECTORY``) rows."""
+        probability 1 − (1 − n_η/n)^n_B, with min(T, ``ROWS_PER_TRAJECTORY``) rows (every
+        row under RRD)."""
         n, size = len(buffer), self.metric.set_size
         drawn = 1.0 - (1.0 - min(size, n) / n) ** self.plan.outer.batch_sets
-        rows = np.minimum([len(o) for o in buffer.obs], ROWS_PER_TRAJECTORY).sum()
+        rows = np.minimum([len(o) for o in buffer.obs], self.rows).sum()
         return STEP_ROWS + drawn * float(rows)
 
     def weights(self, buffer: TrajectoryBuffer | None = None) -> tuple[np.ndarray, np.ndarray]:
