@@ -19,6 +19,7 @@ from metricwrap.data.runner import EnvRunner, StepCounter
 from metricwrap.envs import make_vector_env
 from metricwrap.envs.iroko import (
     AIMDController,
+    DCTCPController,
     MaxMinFairController,
     OracleController,
     ProportionalFairController,
@@ -52,6 +53,7 @@ def reference_scores(seed: int = 777) -> dict[str, tuple[float, float]]:
         ("proportional fair", ProportionalFairController()),
         ("max-min fair", MaxMinFairController()),
         ("AIMD (TCP-like)", AIMDController()),
+        ("DCTCP-like (RFC 8257)", DCTCPController()),
         ("uniform full rate", UniformController()),
     ]:
         runner = EnvRunner(make_vector_env(spec.env), StepCounter(), metric.info_keys)

@@ -8,13 +8,13 @@ not under ``nice``: the senders and the kernel's forwarding need the CPU on time
 
 Writes ``bench/results/iroko_fidelity.md``. Each case is one episode (seed 0) of
 ``EPISODE_S`` seconds on both envs with the same flows and paths (``ecmp="fluid"``): constant
-rates, the reference controllers of ``metricwrap.envs.iroko.reference`` (AIMD, proportional
-fair, the oracle) and a PPO policy trained here, in the fluid env, on Iroko's engineered reward
-(``TRAIN_STEPS`` steps of Stable-Baselines3 PPO on the dumbbell; no trained Iroko policy is kept
-in bench/runs/: their checkpoints are not committed). Per case: bytes delivered, mean per-byte
-delay, bytes dropped, the episode's native return, and the spec metric of specs/iroko.yaml
-(catalog ``networking``, δ = 1: log(throughput in Mbit/s) − log(delay in ms)); the gap is
-emulation − fluid.
+rates, the reference controllers of ``metricwrap.envs.iroko.reference`` (AIMD, DCTCP,
+proportional fair, the oracle) and a PPO policy trained here, in the fluid env, on Iroko's
+engineered reward (``TRAIN_STEPS`` steps of Stable-Baselines3 PPO on the dumbbell; no trained
+Iroko policy is kept in bench/runs/: their checkpoints are not committed). Per case: bytes
+delivered, mean per-byte delay, bytes dropped, the episode's native return, and the spec
+metric of specs/iroko.yaml (catalog ``networking``, δ = 1: log(throughput in Mbit/s) −
+log(delay in ms)); the gap is emulation − fluid.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 from bench.provenance import git_commit, machine  # noqa: E402 (after the sys.path insert)
 from metricwrap.envs.iroko import (  # noqa: E402
     AIMDController,
+    DCTCPController,
     IrokoEnv,
     OracleController,
     ProportionalFairController,
@@ -117,6 +118,7 @@ def controllers(topology: str, policy) -> list[tuple[str, object]]:
     cases = [(f"constant {r}", Constant(r)) for r in (0.3, 0.6, 1.0)]
     cases += [
         ("AIMD", Reference(AIMDController())),
+        ("DCTCP", Reference(DCTCPController())),
         ("proportional fair", Reference(ProportionalFairController())),
         ("oracle", Reference(OracleController(delta=DELTA))),
     ]

@@ -46,7 +46,7 @@ from bench.compare import (
     run_matrix,
     table,
 )
-from metricwrap.envs.iroko import AIMDController, Controller
+from metricwrap.envs.iroko import AIMDController, Controller, DCTCPController
 from metricwrap.evaluation import evaluate
 from metricwrap.loader import load_spec, resolve
 
@@ -119,6 +119,7 @@ def constant_rate_scores(
 
 
 AIMD = "AIMD (TCP-like, reads drops and queues)"
+DCTCP = "DCTCP-like (RFC 8257: cuts by α/2 of the marked fraction's EWMA)"
 # evaluation seeds of the fresh-episode table: the references' 777, `metricwrap eval`'s
 # default 12345, and 2, whose traffic congests a constant 0.2
 FRESH_SEEDS = (777, 12345, 2)
@@ -155,6 +156,7 @@ def fresh_episode_table(grouped: dict[str, list]) -> list[str]:
         lines.append(f"| {label} | {' | '.join(cells)} | {np.mean(scores):.3f} |")
     controllers = {f"constant rate {r}": ConstantRate(r) for r in (0.2, 0.225, 0.25)}
     controllers[AIMD] = AIMDController()
+    controllers[DCTCP] = DCTCPController()
     for name, controller in controllers.items():
         scores = [controller_score(RUN_SPEC, controller, seed) for seed in FRESH_SEEDS]
         cells = [f"{v:.3f} ± {se:.3f}" for v, se in scores]
@@ -244,6 +246,7 @@ def main() -> None:
     if args.study == "shared":  # make run's own metric and protocol, and a closed-loop reference
         refs = constant_rate_scores(spec_file=RUN_SPEC)
         refs[AIMD] = controller_score(RUN_SPEC, AIMDController(), 777)
+        refs[DCTCP] = controller_score(RUN_SPEC, DCTCPController(), 777)
     plot = ROOT / f"bench/results/iroko_tuned_{args.study}.png"
     plot_grouped(
         grouped,

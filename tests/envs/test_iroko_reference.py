@@ -8,6 +8,7 @@ import pytest
 
 from metricwrap.envs.iroko import (
     AIMDController,
+    DCTCPController,
     IrokoEnv,
     MaxMinFairController,
     OracleController,
@@ -168,3 +169,69 @@ def test_aimd_adds_then_halves_on_congestion():
     np.testing.assert_allclose(aimd.act(env), 0.75)  # all hosts add alpha
     env.step(np.ones(4, dtype=np.float32))  # full rate: s1->s2 queue 125 kB
     np.testing.assert_allclose(aimd.act(env), [0.375, 0.375, 1.0, 1.0])  # senders marked
+
+
+# DCTCP -----------------------------------------------------------------------------------------
+def test_dctcp_alpha_and_rates_by_hand_on_dumbbell_incast():
+    """Senders h0, h1 share s1->s2 (K = 0.05 * 400 kB = 20 kB); h2, h3 have no flows."""
+    env = env_for(topology="dumbbell", traffic="incast")
+    dctcp = DCTCPController(increase=0.25, initial=0.5)  # g = 1/16, α₀ = 1
+    dctcp.reset(env)
+    np.testing.assert_array_equal(dctcp.act(env), 0.5)  # nothing observed yet
+    full = np.ones(4, dtype=np.float32)
+    env.step(full)  # rates in force 0.001: no queue, F = 0
+    np.testing.assert_array_equal(dctcp.act(env), 0.75)  # every host adds 0.25
+    np.testing.assert_array_equal(dctcp.alpha, 15 / 16)  # α = (1 − g)·1
+    env.step(full)  # full rate: s1->s2 holds 125 kB > K, both senders' only flow marked, F = 1
+    rates = dctcp.act(env)
+    a1 = 15 / 16 * 15 / 16 + 1 / 16  # 241/256
+    np.testing.assert_array_equal(dctcp.alpha, [a1, a1, 225 / 256, 225 / 256])
+    r1 = 0.75 * (1 - a1 / 2)  # 0.39697265625, exact
+    np.testing.assert_array_equal(rates, [r1, r1, 1.0, 1.0])  # receivers add, capped at 1
+    env.step(full)  # 250 kB queued
+    a2 = 15 / 16 * a1 + 1 / 16  # 3871/4096
+    r2 = r1 * (1 - a2 / 2)  # 7026759/2^25, exact in float32
+    np.testing.assert_array_equal(dctcp.act(env), np.float32([r2, r2, 1.0, 1.0]))
+    np.testing.assert_array_equal(dctcp.alpha[:2], a2)
+    env.step(full)  # 375 kB
+    a3 = 15 / 16 * a2 + 1 / 16
+    r3 = r2 * (1 - a3 / 2)
+    np.testing.assert_allclose(dctcp.act(env), [r3, r3, 1.0, 1.0], rtol=1e-7)
+    env.step(full)  # 500 kB offered to a 400 kB queue: 50 kB lost per flow, so halve
+    np.testing.assert_array_equal(env.last_result.flow_dropped, [50_000.0, 50_000.0])
+    np.testing.assert_allclose(dctcp.act(env), [r3 / 2, r3 / 2, 1.0, 1.0], rtol=1e-7)
+    np.testing.assert_allclose(dctcp.alpha[:2], 15 / 16 * a3 + 1 / 16, rtol=1e-15)
+    np.testing.assert_allclose(dctcp.alpha[2:], (15 / 16) ** 5, rtol=1e-15)  # F = 0 throughout
+
+
+def test_dctcp_marked_fraction_is_the_share_of_a_hosts_bytes_on_marked_paths():
+    """all_to_all on the dumbbell at full rate: each host's 3 flows carry 1/3 each; the two
+    that cross s1<->s2 (4/3 offered: 41.7 kB queued > K) are marked, the local one is not."""
+    env = env_for(topology="dumbbell", traffic="all_to_all")
+    dctcp = DCTCPController(increase=0.25, initial=0.5)
+    dctcp.reset(env)
+    env.step(np.ones(4, dtype=np.float32))
+    dctcp.act(env)
+    env.step(np.ones(4, dtype=np.float32))
+    np.testing.assert_allclose(env.last_result.backlog[:2], 125_000 / 3)
+    rates = dctcp.act(env)
+    alpha = 15 / 16 * 15 / 16 + 1 / 16 * 2 / 3  # F = 2/3
+    np.testing.assert_allclose(dctcp.alpha, alpha, rtol=1e-15)
+    np.testing.assert_allclose(rates, 0.75 * (1 - alpha / 2), rtol=1e-7)  # 0.40478515625
+
+
+def test_dctcp_refuses_a_gain_outside_the_unit_interval():
+    with pytest.raises(ValueError, match=r"g=0 must be in \(0, 1\]"):
+        DCTCPController(g=0)
+
+
+def test_dctcp_and_aimd_metrics_on_the_fat_tree():
+    """Two 10-s episodes of make run's traffic (the metric in bytes/s and s): DCTCP's gentler
+    cut keeps the ports above K longer — more throughput, more delay — and scores below AIMD
+    at the same K and increase (the spec's protocol: docs/RESULTS.md, Iroko)."""
+    kwargs = {"topology": "fat_tree", "traffic": "stag_prob_0_2_3", "episode_s": 10.0}
+    aimd = evaluate_controller(kwargs, AIMDController(), episodes=2, seed=0)
+    dctcp = evaluate_controller(kwargs, DCTCPController(), episodes=2, seed=0)
+    assert aimd["metric"] == pytest.approx(20.624400151382993, abs=1e-9)
+    assert dctcp["metric"] == pytest.approx(20.388368770091866, abs=1e-9)
+    assert dctcp["throughput"] > aimd["throughput"] and dctcp["delay"] > aimd["delay"]

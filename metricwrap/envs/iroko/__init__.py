@@ -8,6 +8,7 @@ from metricwrap.envs.iroko.env import IrokoConfig, IrokoEnv
 from metricwrap.envs.iroko.reference import (
     AIMDController,
     Controller,
+    DCTCPController,
     MaxMinFairController,
     OracleController,
     ProportionalFairController,
@@ -18,6 +19,7 @@ from metricwrap.envs.iroko.reference import (
 __all__ = [
     "AIMDController",
     "Controller",
+    "DCTCPController",
     "IrokoConfig",
     "IrokoEnv",
     "MaxMinFairController",

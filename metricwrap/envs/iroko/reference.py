@@ -20,6 +20,8 @@ flows, so host rates ``x`` load the links linearly: ``load = A x`` with
   of each link that fills).
 * ``AIMDController`` — TCP-like, per host: halve on a loss of one of its flows or a queue above
   ``mark_fraction`` on its paths (an ECN mark), else add ``alpha``.
+* ``DCTCPController`` — DCTCP-like (RFC 8257), per host: an EWMA α of the fraction of its
+  traffic that crossed a marked port; cut by (1 − α/2) on a mark, halve on a loss, else add.
 * ``UniformController`` — every host at full rate.
 """
 
@@ -202,6 +204,64 @@ class AIMDController(Controller):
             marked = env.routing[:, : env.num_ports] @ marked_ports > 0
             signal = np.bincount(env.flows[:, 0], lost | marked, env.num_hosts) > 0
             self.rates = np.where(signal, self.rates * self.beta, self.rates + self.alpha)
+            self.rates = np.clip(self.rates, env.action_space.low, env.action_space.high)
+        return self.rates.astype(np.float32)
+
+
+class DCTCPController(Controller):
+    """DCTCP-style congestion control per host (RFC 8257), on the interval as its window.
+
+    A port marks (ECN) while its backlog at the end of the interval exceeds
+    K = ``mark_fraction`` · queue size. After each interval, for each host h:
+
+        F_h = Σ_{f of h, path marked} sent_f / Σ_{f of h} sent_f    (fraction of its traffic
+                                                                     that crossed a mark)
+        α_h ← (1 − g)·α_h + g·F_h                                   (g = 1/16, RFC 8257)
+        r_h ← r_h / 2             if one of h's flows lost bytes
+              r_h · (1 − α_h/2)   else if F_h > 0
+              r_h + ``increase``  otherwise
+
+    clipped to the action bounds. α starts at ``initial_alpha`` (1, as RFC 8257 initialises
+    DCTCP.Alpha), so a mark early in an episode cuts as hard as a loss, and ever less as
+    α decays over unmarked intervals. A host that sent nothing counts its flows instead of
+    bytes. Hosts with no flows see F = 0 and only add.
+    """
+
+    def __init__(
+        self,
+        increase: float = 0.02,
+        g: float = 1.0 / 16.0,
+        mark_fraction: float = 0.05,
+        initial: float = 0.1,
+        initial_alpha: float = 1.0,
+    ):
+        if not 0.0 < g <= 1.0:
+            raise ValueError(f"DCTCPController: g={g!r} must be in (0, 1] (RFC 8257: 1/16)")
+        self.increase, self.g, self.mark_fraction = increase, g, mark_fraction
+        self.initial, self.initial_alpha = initial, initial_alpha
+
+    def reset(self, env) -> None:
+        num_hosts = env.unwrapped.num_hosts
+        self.rates = np.full(num_hosts, self.initial)
+        self.alpha = np.full(num_hosts, self.initial_alpha)
+
+    def act(self, env) -> np.ndarray:
+        env = env.unwrapped
+        res = env.last_result
+        if res is not None:
+            src, h = env.flows[:, 0], env.num_hosts
+            lost = np.bincount(src, res.flow_dropped > 1e-9 * (res.flow_sent + 1.0), h) > 0
+            marked_ports = res.backlog > self.mark_fraction * env.queue_bytes
+            marked = env.routing[:, : env.num_ports] @ marked_ports > 0  # (F,) path marked
+            sent = np.bincount(src, res.flow_sent, h)
+            weight = np.where(sent[src] > 0, res.flow_sent, 1.0)  # bytes, else flows
+            total = np.bincount(src, weight, h)
+            fraction = np.bincount(src, weight * marked, h) / np.maximum(total, 1e-300)
+            # α ← (1 − g)·α + g·F
+            self.alpha = (1.0 - self.g) * self.alpha + self.g * fraction
+            signal = lost | (fraction > 0)
+            cut = np.where(lost, 0.5, 1.0 - self.alpha / 2.0)  # a loss halves, a mark cuts α/2
+            self.rates = np.where(signal, self.rates * cut, self.rates + self.increase)
             self.rates = np.clip(self.rates, env.action_space.low, env.action_space.high)
         return self.rates.astype(np.float32)
 
