@@ -184,11 +184,20 @@ def eval_(
         None, help="score on this spec's metric instead of the run's (same env)"
     ),
     best: bool = typer.Option(False, "--best", help="the policy of the run's best evaluation"),
+    env: str | None = typer.Option(
+        None, "--env", help="evaluate on this env id instead (same observation and action spaces)"
+    ),
+    set: list[str] | None = typer.Option(
+        None, "--set", help="override the run's env settings, env.key.path=value"
+    ),
 ):
-    """Evaluate RUN's saved policy on the true metric."""
+    """Evaluate RUN's saved policy on the true metric (on another env with --env / --set)."""
     from .evaluation import evaluate_run
 
-    plan, ev = evaluate_run(run, sets, seed, metric, best)
+    plan, ev = evaluate_run(run, sets, seed, metric, best, env, _overrides(set))
+    if env is not None or set:
+        given = [f"--env {env}"] if env is not None else []
+        console.print(f"on the run's env with {' '.join(given + (set or []))}", highlight=False)
     console.print(
         f"metric ρ = {ev.score:.6g} ± {ev.stderr:.3g} (s.e. over {sets} sets of "
         f"{plan.metric.set_size} trajectories)",

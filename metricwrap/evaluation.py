@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from .data.collection import Evaluation, attach_nu, collect_episodes, evaluate
@@ -71,12 +72,20 @@ def evaluate_run(
     seed: int = 12345,
     metric_spec: str | Path | None = None,
     best: bool = False,
+    env_id: str | None = None,
+    env_overrides: dict[str, Any] | None = None,
 ) -> tuple[Any, Evaluation]:
     """Load RUN's spec and final policy (or last checkpoint) and evaluate it on fresh episodes;
     with ``best``, the policy of its best evaluation (best.pt) instead.
 
     With ``metric_spec``, the policy is scored on that spec's metric instead (ν, ρ and n_η) —
     to compare runs trained on different declarations of one goal; its env must be the run's.
+
+    With ``env_id`` and ``env_overrides`` (dotted ``env.…`` keys), the policy is scored on
+    another env: the run's spec with ``env.id`` and those keys replaced, loaded and resolved
+    by the loader like any spec — sim-to-real (``metricwrap/IrokoEmu-v0`` for a run trained on
+    ``metricwrap/Iroko-v0``), or traffic it was not trained on (``env.kwargs.traffic``). The
+    env's observation and action spaces must be the run's (a located ``UserError`` otherwise).
 
     Returns the plan whose metric scored the policy, and the evaluation.
     """
@@ -85,7 +94,9 @@ def evaluate_run(
     if not spec_file.exists():
         raise UserError(f"{run}: not a run directory (no spec.yaml)")
     plan = load_plan(spec_file)
-    scorer = plan
+    changes = _env_changes(env_id, env_overrides)
+    target = load_plan(spec_file, changes) if changes else plan
+    scorer = target
     if metric_spec is not None:
         scorer = load_plan(Path(metric_spec))
         mine, theirs = plan.spec.env.model_dump(), scorer.spec.env.model_dump()
@@ -96,14 +107,75 @@ def evaluate_run(
                 f"{', '.join('env.' + k for k in differ)}; a metric compares policies only on "
                 "the env they were trained on"
             )
-    runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), scorer.metric.info_keys)
+    spaces = _run_spaces(plan) if changes else None
+    runner = EnvRunner(make_vector_env(target.spec.env), StepCounter(), scorer.metric.info_keys)
     try:
-        agent = load_run_agent(
-            run, plan, runner.single_observation_space, runner.single_action_space, best
+        observation_space, action_space = (
+            runner.single_observation_space,
+            runner.single_action_space,
         )
+        if spaces is not None:
+            _check_spaces(target, changes, spaces, (observation_space, action_space))
+        agent = load_run_agent(run, plan, observation_space, action_space, best)
         return scorer, evaluate(agent, runner, scorer.metric, sets, "eval", seed)
     finally:
         runner.envs.close()
+
+
+def _env_changes(env_id: str | None, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """The run's spec keys an evaluation on another env replaces; only ``env.…`` keys."""
+    changes = dict(overrides or {})
+    for key in changes:
+        if key.split(".")[0] != "env":
+            raise UserError(
+                f"--set {key}: eval replaces only the run's env settings (env.id, env.kwargs.…, "
+                "env.max_episode_steps, …); the policy and the metric are the run's "
+                "(another metric: --metric SPEC)"
+            )
+    if env_id is not None:
+        changes["env.id"] = env_id
+    return changes
+
+
+def _run_spaces(plan: Plan) -> tuple[Any, Any]:
+    """The single-env observation and action spaces of the env RUN was trained on."""
+    envs = make_vector_env(plan.spec.env, num_envs=1)
+    try:
+        return envs.single_observation_space, envs.single_action_space
+    finally:
+        envs.close()
+
+
+def _check_spaces(
+    target: Plan, changes: dict[str, Any], run_spaces: tuple[Any, Any], spaces: tuple[Any, Any]
+) -> None:
+    """Refuse, located at the spec's ``env``, an env whose spaces are not the run's."""
+    differ = []
+    for what, theirs, mine in zip(("observation", "action"), run_spaces, spaces):
+        if mine == theirs:
+            continue
+        new, old = _describe(mine), _describe(theirs)
+        differ.append(
+            f"{what} space {new} with other bounds than the run's"
+            if new == old
+            else f"{what} space {new} where the run's policy has {old}"
+        )
+    if differ:
+        given = " ".join(
+            f"--env {v}" if k == "env.id" else f"--set {k}={v}" for k, v in changes.items()
+        )
+        raise target.source.error(
+            ["env"],
+            f"{given} gives {target.spec.env.id} an {' and an '.join(differ)}; a policy is "
+            "evaluated only on an env with the observation and action spaces it was trained on",
+        )
+
+
+def _describe(space: gym.Space) -> str:
+    """A space in one short phrase: a Box as its shape and dtype (bounds elided)."""
+    if isinstance(space, gym.spaces.Box):
+        return f"Box{space.shape} {space.dtype}"
+    return repr(space)
 
 
 def load_run_agent(
