@@ -10,8 +10,9 @@ metricwrap/IrokoEmu-v0``) in code: :func:`metricwrap.evaluation.evaluate_run` wi
 spec changed only there, and the controllers on the same envs, seeds and protocol. Fluid:
 ``--sets`` sets of n_η = 10 fresh episodes at evaluation seed 12345 (the spec's protocol);
 emulation: ``--emu-sets`` sets (real time: 10 s an episode), with the fluid env at the same
-sets beside it. Writes ``bench/results/iroko_generalisation.md``; each part's numbers are kept
-in ``RUN/../generalise_<part>.json`` so that ``--parts`` reruns one part alone.
+sets beside it; ``marking``: AIMD and DCTCP at each marking threshold K on the trained traffic.
+Writes ``bench/results/iroko_generalisation.md``; each part's numbers, commit and date are
+kept in ``RUN/../generalise_<part>.json`` so that ``--parts`` reruns one part alone.
 """
 
 from __future__ import annotations
@@ -49,11 +50,23 @@ PATTERNS = [
 ]
 CONTROLLERS = {"AIMD": AIMDController, "DCTCP": DCTCPController}
 EMU = "metricwrap/IrokoEmu-v0"
+MARKS = (0.0025, 0.005, 0.01, 0.02, 0.05)  # K as a fraction of the 400 kB queue; 0.05 default
+MEASURED = ("metricwrap", "specs", "bench/iroko_generalise.py")
 
 
 def env_changes(env_id: str | None, traffic: str | None) -> dict:
     changes = {} if env_id is None else {"env.id": env_id}
     return changes | ({} if traffic is None else {"env.kwargs.traffic": traffic})
+
+
+def controller_score(plan, controller, sets: int) -> tuple[float, float]:
+    """(metric, s.e.) of a reference controller on ``plan``'s env, metric and protocol."""
+    runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), plan.metric.info_keys)
+    try:
+        ev = evaluate(ControllerPolicy(controller, runner), runner, plan.metric, sets, "eval", SEED)
+    finally:
+        runner.envs.close()
+    return ev.score, ev.stderr
 
 
 def score_all(run: Path, sets: int, env_id: str | None = None, traffic: str | None = None):
@@ -65,13 +78,7 @@ def score_all(run: Path, sets: int, env_id: str | None = None, traffic: str | No
     row = {"policy": (ev.score, ev.stderr)}
     plan = load_plan(run / "spec.yaml", changes)  # the same spec evaluate_run scored on
     for name, controller in CONTROLLERS.items():
-        runner = EnvRunner(make_vector_env(plan.spec.env), StepCounter(), plan.metric.info_keys)
-        try:
-            policy = ControllerPolicy(controller(), runner)
-            ev = evaluate(policy, runner, plan.metric, sets, "eval", SEED)
-        finally:
-            runner.envs.close()
-        row[name] = (ev.score, ev.stderr)
+        row[name] = controller_score(plan, controller(), sets)
     print(
         f"{env_id or 'fluid'} {traffic or TRAINED}: "
         + ", ".join(f"{k} {v:.3f} ± {se:.3f}" for k, (v, se) in row.items())
@@ -104,11 +111,25 @@ def emu_part(run: Path, sets: int) -> dict:
     return {"sets": sets, "rows": rows, "load": [load, os.getloadavg()[0]]}
 
 
+def marking_part(run: Path, sets: int) -> dict:
+    """AIMD and DCTCP at each marking threshold K on the trained traffic (fluid env)."""
+    plan = load_plan(run / "spec.yaml")
+    rows = {}
+    for mark in MARKS:
+        rows[str(mark)] = {
+            name: controller_score(plan, controller(mark_fraction=mark), sets)
+            for name, controller in CONTROLLERS.items()
+        }
+        print(f"K = {mark}: {rows[str(mark)]}", flush=True)
+    return {"sets": sets, "rows": rows}
+
+
 def cell(value: tuple[float, float]) -> str:
     return f"{value[0]:.3f} ± {value[1]:.3f}"
 
 
-def write(run: Path, fluid: dict | None, emu: dict | None, command: str) -> None:
+def write(run: Path, parts: dict[str, dict | None], command: str) -> None:
+    fluid, emu, marking = parts["fluid"], parts["emu"], parts["marking"]
     log = (run / "log.txt").read_text().splitlines() if (run / "log.txt").exists() else []
     code = next((line.partition("code: ")[2] for line in log if "code: " in line), "unknown")
     lines = [
@@ -116,9 +137,9 @@ def write(run: Path, fluid: dict | None, emu: dict | None, command: str) -> None
         "",
         f"- command: `{command}` (as root), after `.venv/bin/metricwrap train specs/iroko.yaml "
         f"--out {run.relative_to(ROOT)}`",
-        f"- commit: {git_commit('metricwrap', 'specs', 'bench/iroko_generalise.py')}; the run "
-        f"trained with {code}",
-        f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        "- measured (each part: commit, date): "
+        + "; ".join(f"{k} at {v['commit']}, {v['date']}" for k, v in parts.items() if v),
+        f"- the run trained with {code}",
         f"- machine: {machine()} (2 cores shared with other jobs)",
         "",
         "The policy: `make run` (`specs/iroko.yaml`, 200k env steps, seed 0: one actor shared by "
@@ -180,6 +201,23 @@ def write(run: Path, fluid: dict | None, emu: dict | None, command: str) -> None
                 "end (2 cores): the senders compete with other jobs for the CPU",
                 "",
             ]
+    if marking is not None:
+        lines += [
+            f"## The references' marking threshold K (fluid env, `{TRAINED}`, "
+            f"{marking['sets']} sets of 10 episodes)",
+            "",
+            "A port marks while its backlog exceeds K (a fraction of the 400 kB queue; 0.05 is "
+            "both controllers' default, as in the tables above).",
+            "",
+            "| K | AIMD | DCTCP |",
+            "|---:|---:|---:|",
+        ]
+        for mark, row in marking["rows"].items():
+            lines.append(
+                f"| {float(mark):g} ({float(mark) * 400:g} kB) | {cell(row['AIMD'])} | "
+                f"{cell(row['DCTCP'])} |"
+            )
+        lines.append("")
     OUT.write_text("\n".join(lines))
     print(f"wrote {OUT}")
 
@@ -189,25 +227,30 @@ def main() -> None:
     ap.add_argument("--run", type=Path, default=RUN)
     ap.add_argument("--sets", type=int, default=5, help="fluid: sets of n_η episodes")
     ap.add_argument("--emu-sets", type=int, default=2, help="emulation: sets (10 s an episode)")
-    ap.add_argument("--parts", default="fluid,emu", help="fluid, emu or both; others are read")
+    ap.add_argument(
+        "--parts", default="fluid,emu,marking", help="which to measure; the others are read"
+    )
     args = ap.parse_args()
     run = args.run.resolve()
     parts = {}
     jobs = {
         "fluid": lambda: fluid_part(run, args.sets),
         "emu": lambda: emu_part(run, args.emu_sets),
+        "marking": lambda: marking_part(run, args.sets),
     }
     for part, job in jobs.items():
         kept = run.parent / f"generalise_{part}.json"
         if part in args.parts.split(","):
-            kept.write_text(json.dumps(job(), indent=1))
+            commit, date = git_commit(*MEASURED), time.strftime("%Y-%m-%d %H:%M %Z")
+            kept.write_text(json.dumps({**job(), "commit": commit, "date": date}, indent=1))
         parts[part] = json.loads(kept.read_text()) if kept.exists() else None
     command = ".venv/bin/python -m bench.iroko_generalise"
     if args.run != RUN:
         command += f" --run {args.run}"
     command += f" --sets {args.sets}" if args.sets != 5 else ""
     command += f" --emu-sets {args.emu_sets}" if args.emu_sets != 2 else ""
-    write(run, parts["fluid"], parts["emu"], command)
+    command += f" --parts {args.parts}" if args.parts != "fluid,emu,marking" else ""
+    write(run, parts, command)
 
 
 if __name__ == "__main__":
