@@ -228,7 +228,9 @@ def main() -> None:
     ap.add_argument("--sets", type=int, default=5, help="fluid: sets of n_η episodes")
     ap.add_argument("--emu-sets", type=int, default=2, help="emulation: sets (10 s an episode)")
     ap.add_argument(
-        "--parts", default="fluid,emu,marking", help="which to measure; the others are read"
+        "--parts",
+        default="fluid,emu,marking",
+        help="which to measure; the others are read from their kept numbers ('' : none)",
     )
     args = ap.parse_args()
     run = args.run.resolve()
@@ -249,7 +251,6 @@ def main() -> None:
         command += f" --run {args.run}"
     command += f" --sets {args.sets}" if args.sets != 5 else ""
     command += f" --emu-sets {args.emu_sets}" if args.emu_sets != 2 else ""
-    command += f" --parts {args.parts}" if args.parts != "fluid,emu,marking" else ""
     write(run, parts, command)
 
 
