@@ -64,14 +64,14 @@ def default_outer_spec(env: str, out: Path) -> Path:
     return path
 
 
-def run_arm(spec: Path, arm: str, steps: int, seed: int, run: Path) -> dict:
+def run_arm(spec: Path, arm: str, steps: int, seed: int, run: Path, sets: list[str]) -> dict:
     """Train one arm (kept when finished); its wall clock as the bench saw it."""
     done = run / "bench.json"
     if done.exists():
         return json.loads(done.read_text())
     cmd = [sys.executable, "-m", "metricwrap.cli", "train", str(spec), "--no-progress",
            "--seed", str(seed), "--steps", str(steps), "--out", str(run)]  # fmt: skip
-    for s in ARMS[arm]:
+    for s in ARMS[arm] + (sets if arm == "lr4gpm" else []):
         cmd += ["--set", s]
     if run.exists():  # an interrupted run starts again: its wall clock must be whole
         subprocess.run(["rm", "-rf", str(run)], check=True)
@@ -194,15 +194,19 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", type=int, default=0, help="cProfile an LR4GPM run of STEPS")
     ap.add_argument("--page", default=str(PAGE))
+    ap.add_argument("--lr4gpm-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a setting of the LR4GPM arm only")  # fmt: skip
     args = ap.parse_args()
     command = "python -m bench.wall_time " + " ".join(sys.argv[1:])
     results: dict[str, dict] = {}
     for env in args.envs.split(","):
-        out = RUNS / f"{env}-{args.steps}"
+        out = RUNS / "-".join([env, str(args.steps), *args.lr4gpm_set])
         spec = default_outer_spec(env, out)
         with ThreadPoolExecutor(2) as pool:  # the pair at once: one core each
             futures = {
-                arm: pool.submit(run_arm, spec, arm, args.steps, args.seed, out / arm)
+                arm: pool.submit(
+                    run_arm, spec, arm, args.steps, args.seed, out / arm, args.lr4gpm_set
+                )
                 for arm in ARMS
             }
             walls = {arm: f.result() for arm, f in futures.items()}

@@ -50,7 +50,8 @@ class SpecError(UserError):
             where += f":{self.line}"
             if self.col is not None:
                 where += f":{self.col}"
-        field = f" {self.path}:" if self.path else ""
+        named = self.path and self.message.startswith(f"{self.path}:")  # said once
+        field = f" {self.path}:" if self.path and not named else ""
         return f"{where}:{field} {self.message}"
 
 

@@ -300,6 +300,12 @@ def _resolve_metric(spec: Spec, src: SpecSource) -> Metric:
             f"the known_form aggregator needs reward.dim == "
             f"{metric.dim} (the metric's D), got {r.dim}",
         )
+    if r.fit_loss == "rrd" and r.fit_rows is not None:
+        raise src.error(
+            ["reward", "fit_rows"],
+            "RRD decomposes each ν over subsequences of the whole trajectory: with "
+            "reward.fit_loss: rrd leave reward.fit_rows null (every step)",
+        )
     if r.fit_loss == "rrd" and r.dim not in (None, 1, metric.dim):
         # each learned component decomposes its ν component, or one scalar reward ρ(ν)
         raise src.error(

@@ -240,6 +240,14 @@ class RewardSpec(Strict):
         "rest (nothing at all when every component decomposes; train.method lr4gpm); "
         "'learned': r_ψ learns every component (the paper's LR4GPM)",
     )
+    fit_rows: StrictInt | None = Field(
+        None,
+        ge=1,
+        le=MAX_COUNT,
+        description="steps of each trajectory a reward gradient step reads in the trainer: one "
+        "random step of each of fit_rows equal blocks, weighted by the block's length (an "
+        "unbiased estimate of the learned return); null: every step",
+    )
     fit_loss: Literal["sets", "rrd"] = Field(
         "sets",
         description="'sets': the paper's loss on sets only; 'rrd': plus λ_RRD times randomized "

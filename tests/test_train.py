@@ -478,3 +478,26 @@ def test_a_phase_s_time_is_summed_over_the_inner_iterations_and_the_fill_is_time
     assert inner and set(inner[:-1]) == {0.5}  # the last iteration may shrink to one
     fill = float(table[0]["time/random_fill"])
     assert 0 < fill <= float(table[0]["wall_time"]) + 1e-3
+
+
+def test_reward_fit_rows_has_each_gradient_step_read_that_many_steps_of_a_trajectory(
+    tmp_path, monkeypatch
+):
+    from metricwrap.reward import refit
+
+    read = []
+    gather = refit.SampledRows.gather
+
+    def recorded(self, sets, gamma):
+        batch = gather(self, sets, gamma)
+        lengths = [len(self.obs[i]) for i in np.unique(sets)]
+        read.append((len(batch.obs), sum(min(n, 8) for n in lengths), max(lengths)))
+        return batch
+
+    monkeypatch.setattr(refit.SampledRows, "gather", recorded)
+    spec = load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 8, "train.total_steps": 600})
+    train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    assert read and all(rows == expected for rows, expected, _ in read)
+    assert max(longest for *_, longest in read) == 40  # episodes of 40 steps, 8 rows read
+    with pytest.raises(SpecError, match="reward.fit_rows: RRD decomposes"):
+        load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 8, "reward.fit_loss": "rrd"})

@@ -47,6 +47,7 @@ from ..data.collection import (
 )
 from ..errors import MethodError
 from ..reward.loop import RewardLoop
+from ..reward.refit import SampledRows
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
 from .base import Context, MethodBase, Outcome, checked
 from .fill import fill_plan
@@ -169,7 +170,10 @@ class LR4GPM(MethodBase):
         """fit → inner → select → add: one outer iteration from ``agent``."""
         o = self.ctx.spec.outer
         t0 = time.perf_counter()
-        fit = self.loop.fit()
+        rows = self.ctx.spec.reward.fit_rows  # None: every step of each trajectory
+        fit = self.loop.fit(
+            None if rows is None else SampledRows(self.loop.buffer, rows, self.loop.rng)
+        )
         timing = {"time/reward_fit": time.perf_counter() - t0}
         rho_hat = self.loop.rho_hat_fn()
         stats, finished = self._inner(agent, rho_hat)

@@ -306,7 +306,10 @@ def test_methods_needing_rollouts_are_refused_at_the_field(override, where):
 
     with pytest.raises(SpecError, match=where) as err:
         load_spec_text(TINY, "tiny.yaml", override)
-    assert err.value.line is not None
+    # the field once, and the override that set it (no line of the file holds the value)
+    assert str(err.value).startswith(f"tiny.yaml: {where}: ") and err.value.line is None
+    assert str(err.value).count(f"{where}:") == 1
+    assert str(err.value).endswith(f"(the value given by --set {where}, not in the file)")
 
 
 def test_discrete_actions_are_refused_with_the_fix():
