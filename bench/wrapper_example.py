@@ -1,17 +1,23 @@
-"""The wrapper example of the README and docs/wrappers.md, measured: Stable-Baselines3 PPO on
-``metricwrap.wrap`` against the same PPO on the env's own reward and ``metricwrap train``.
+"""The wrapper example of the README and docs/wrappers.md, measured: Stable-Baselines3 SAC on
+``metricwrap.wrap`` against the same SAC on the env's own reward and ``metricwrap train``, and
+SB3 PPO on the wrapped env against ``metricwrap train`` (the target: ≥ 0.9×).
 
     .venv/bin/python -m bench.wrapper_example --seeds 0,1,2            # every arm, then the page
     .venv/bin/python -m bench.wrapper_example --arms sb3_wrapped --seeds 1
     .venv/bin/python -m bench.wrapper_example --report                 # the page from the runs
 
-Arms, each for ``--steps`` env steps (every step counted, the wrapper's warm-up among them):
+Arms (every env step counted, the wrapper's warm-up among them), at ``--short-steps``:
 
 - ``sb3_wrapped``: the example's code (between the ``example`` markers below, which
-  tests/test_docs.py finds verbatim in the README and docs/wrappers.md);
-- ``sb3_raw``: the same PPO on the raw env's own reward (Pendulum's
+  tests/test_docs.py finds verbatim in the README and docs/wrappers.md): SB3 SAC, its
+  defaults, on the wrapped env with the default refits;
+- ``sb3_raw``: the same SAC on the raw env's own reward (Pendulum's
   −(θ² + 0.1 θ̇² + 0.001 u²)), no wrapper;
-- ``metricwrap``: ``metricwrap train`` on the same spec (``metricwrap.train``).
+- ``metricwrap_short``: ``metricwrap train`` on the same spec (``metricwrap.train``);
+
+and at ``--steps``: ``ppo_wrapped`` (SB3 PPO, rl-zoo's Pendulum settings, on the wrapped env,
+every refit the trainer's full fit), ``ppo_raw`` (the same PPO on the env's reward) and
+``metricwrap``.
 
 Every final policy is scored alike: ρ(mean ν) over ``--episodes`` fresh episodes
 (``metricwrap.score_policy``, seeds 1000…), the policy's mode (deterministic). Each run writes
@@ -42,37 +48,68 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "bench/runs/wrapper_example"
 PAGE = ROOT / "bench/results/wrapper_example.md"
 SPEC = "specs/pendulum_hybrid.yaml"
-ARMS = ("sb3_wrapped", "sb3_raw", "metricwrap")
+ARMS = ("sb3_wrapped", "sb3_raw", "metricwrap_short", "ppo_wrapped", "ppo_raw", "metricwrap")
+SHORT = ("sb3_wrapped", "sb3_raw", "metricwrap_short")  # the example's budget, --short-steps
+WARM_UP = 10 * 200  # the example's random steps before SAC learns (in its budget)
+PPO_WARM_UP = 40 * 200
 MEASURED = ("bench/wrapper_example.py", SPEC, "metricwrap", "agents")
 
 
 def sb3_wrapped(seed: int, steps: int, callback) -> tuple:
     """The README's example, with the bench's seed, budget and evaluation callback."""
-    from stable_baselines3 import PPO  # noqa: F401  (imported by the example below)
-
     total_steps = steps
     # example:start
     import gymnasium as gym
+    from stable_baselines3 import SAC
+
     import metricwrap
     from metricwrap.sb3 import MetricCallback
-    from stable_baselines3 import PPO
 
-    env = metricwrap.wrap(  # refit_budget=None: each refit is the full fit metricwrap train makes
-        gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed, refit_budget=None
-    )
+    env = metricwrap.wrap(gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed)
     env.action_space.seed(seed)
     env.reset(seed=seed)
-    for _ in range(40 * 200):  # 40 random episodes: r_ψ's first fits see varied actions
+    for _ in range(WARM_UP):  # 10 random episodes: r_ψ's first fits see varied actions
         *_, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
             env.reset()
-    model = PPO("MlpPolicy", env, n_steps=1024, gamma=0.9, learning_rate=1e-3, ent_coef=0.0, seed=seed)
-    model.learn(total_steps - 40 * 200, callback=[MetricCallback(), callback])
+    model = SAC("MlpPolicy", env, learning_starts=0, seed=seed)
+    model.learn(total_steps - WARM_UP, callback=[MetricCallback(), callback])
     # example:end
     return model, env
 
 
 def sb3_raw(seed: int, steps: int, callback) -> tuple:
+    """The same SAC on the env's own reward."""
+    from stable_baselines3 import SAC
+
+    env = gym.make("Pendulum-v1")
+    model = SAC("MlpPolicy", env, learning_starts=0, seed=seed)
+    model.learn(steps, callback=callback)
+    return model, env
+
+
+def ppo_wrapped(seed: int, steps: int, callback) -> tuple:
+    """SB3 PPO (rl-zoo's Pendulum settings) on the wrapped env, each refit the trainer's full
+    fit, after 40 random episodes: the issue's target arm (≥ 0.9× ``metricwrap train``)."""
+    from stable_baselines3 import PPO
+
+    env = metricwrap.wrap(
+        gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed, refit_budget=None
+    )
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    for _ in range(PPO_WARM_UP):
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    model = PPO(
+        "MlpPolicy", env, n_steps=1024, gamma=0.9, learning_rate=1e-3, ent_coef=0.0, seed=seed
+    )
+    model.learn(steps - PPO_WARM_UP, callback=callback)
+    return model, env
+
+
+def ppo_raw(seed: int, steps: int, callback) -> tuple:
     """The same PPO on the env's own reward."""
     from stable_baselines3 import PPO
 
@@ -118,7 +155,7 @@ def run_one(arm: str, seed: int, steps: int, every: int, episodes: int) -> dict:
     torch.set_num_threads(1)
     spec = metricwrap.load_spec(ROOT / SPEC)
     start = time.perf_counter()
-    if arm == "metricwrap":
+    if arm.startswith("metricwrap"):
         run = metricwrap.train(
             ROOT / SPEC, seed=seed, run_dir=out / "run", progress=False, train__total_steps=steps
         )
@@ -128,13 +165,15 @@ def run_one(arm: str, seed: int, steps: int, every: int, episodes: int) -> dict:
         env_steps, extra = run.env_steps, {"own_final_metric": run.final_metric}
     else:
         rows: list[tuple[int, float]] = []
-        offset = 40 * 200 if arm == "sb3_wrapped" else 0
+        offset = {"sb3_wrapped": WARM_UP, "ppo_wrapped": PPO_WARM_UP}.get(arm, 0)
         callback = _evaluator(spec, every, rows)(offset)
-        model, env = (sb3_wrapped if arm == "sb3_wrapped" else sb3_raw)(seed, steps, callback)
+        run_arm = {"sb3_wrapped": sb3_wrapped, "sb3_raw": sb3_raw, "ppo_wrapped": ppo_wrapped,
+                   "ppo_raw": ppo_raw}[arm]  # fmt: skip
+        model, env = run_arm(seed, steps, callback)
         final = score(spec, model, episodes)
         env_steps = offset + model.num_timesteps
         extra = {}
-        if arm == "sb3_wrapped":
+        if arm.endswith("_wrapped"):
             extra = {"refits": env.online.refits, "weights": env.online.weights.tolist()}
         with open(out / "metrics.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
@@ -206,7 +245,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arms", default=",".join(ARMS))
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--steps", type=int, default=60_000)
+    parser.add_argument("--steps", type=int, default=60_000, help="the PPO arms' budget")
+    parser.add_argument("--short-steps", type=int, default=20_000, help="the SAC example's")
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--report", action="store_true", help="only write the page")
@@ -215,11 +255,14 @@ def main() -> None:
     if not args.report:
         for seed in [int(s) for s in args.seeds.split(",")]:
             for arm in args.arms.split(","):
-                r = run_one(arm, seed, args.steps, args.eval_every, args.episodes)
+                short = arm in SHORT
+                steps = args.short_steps if short else args.steps
+                every = args.eval_every // 2 if short else args.eval_every
+                r = run_one(arm, seed, steps, every, args.episodes)
                 print(json.dumps(r), flush=True)
     report(
         ".venv/bin/python -m bench.wrapper_example --seeds 0,1,2 "
-        f"--steps {args.steps}",
+        f"--steps {args.steps} --short-steps {args.short_steps}",
         load,
     )
 

@@ -116,14 +116,16 @@ def _example_block() -> str:
 @pytest.mark.parametrize("page", ["README.md", "docs/wrappers.md"])
 def test_wrapper_example_is_what_the_bench_runs(page):
     """The README's and docs/wrappers.md's SB3 wrapper example is the code the bench measures:
-    the same lines, except the first (the bench passes seed and budget in) and the bench's own
-    evaluation callback beside MetricCallback."""
+    the same lines, except the first (the bench passes seed, budget and warm-up in, the same
+    values) and the bench's own evaluation callback beside MetricCallback."""
     from pathlib import Path
 
     text = (Path(__file__).resolve().parents[1] / page).read_text()
-    shown = re.search(r"```python\n(seed, total_steps = .*?)```", text, re.S).group(1)
+    shown = re.search(r"```python\n(seed, total_steps, WARM_UP = .*?)```", text, re.S).group(1)
     first, _, rest = shown.partition("\n")
-    assert first.startswith("seed, total_steps = 0, 60_000")
+    source = (Path(__file__).resolve().parents[1] / "bench/wrapper_example.py").read_text()
+    assert first == "seed, total_steps, WARM_UP = 0, 20_000, 10 * 200"
+    assert "WARM_UP = 10 * 200" in source and 'default=20_000, help="the SAC example' in source
     ran = _example_block().replace("callback=[MetricCallback(), callback]", "callback=MetricCallback()")
     assert "[MetricCallback(), callback]" in _example_block()  # the substitution above applies
     assert rest.rstrip("\n") == ran.rstrip("\n")
