@@ -404,9 +404,10 @@ class RslRlAgent:
 
 
 def _check_rollout(config: RslRlConfig, num_envs: int) -> tuple[str, str] | None:
-    """rsl-rl splits a rollout into num_mini_batches: at most one a sample."""
+    """rsl-rl splits a rollout into num_mini_batches: at most one a sample (where the spec
+    states them; the backend refuses a default too many when it binds its runner)."""
     samples = config.num_steps_per_env * num_envs
-    if config.num_mini_batches <= samples:
+    if config.num_mini_batches <= samples or "num_mini_batches" not in config.model_fields_set:
         return None
     return "num_mini_batches", (
         f"{config.num_mini_batches:,} minibatches are more than the {samples:,} samples of a "

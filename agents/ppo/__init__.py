@@ -20,16 +20,19 @@ from .storage import RolloutStorage
 
 
 def check_rollout(config: PPOConfig, num_envs: int) -> tuple[str, str] | None:
-    """A minibatch must fit in a rollout of num_steps × num_envs samples.
+    """A minibatch the spec states must fit in a rollout of num_steps × num_envs samples; the
+    default (128) beside a smaller rollout is the whole rollout, one step an epoch.
 
     Example:
         >>> check_rollout(PPOConfig(num_steps=256, minibatch_size=64), num_envs=2) is None
         True
         >>> check_rollout(PPOConfig(num_steps=256, minibatch_size=4096), num_envs=2)[0]
         'minibatch_size'
+        >>> check_rollout(PPOConfig(num_steps=64), num_envs=1) is None  # the default's 128
+        True
     """
     samples = config.num_steps * num_envs
-    if config.minibatch_size <= samples:
+    if config.minibatch_size <= samples or "minibatch_size" not in config.model_fields_set:
         return None
     return "minibatch_size", (
         f"{config.minibatch_size:,} samples per gradient step are more than a rollout holds "

@@ -52,11 +52,13 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False, strict=
         [64, 64], min_length=1, max_length=16, description="hidden layers of actor and critic"
     )
     activation: Literal["tanh", "relu"] = pydantic.Field("tanh", description="hidden activation")
-    update_epochs: int = pydantic.Field(
-        10, gt=0, le=10_000, description="passes over each rollout"
-    )
+    update_epochs: int = pydantic.Field(10, gt=0, le=10_000, description="passes over each rollout")
     minibatch_size: int = pydantic.Field(
-        128, gt=0, le=MOST_STEPS, description="samples per gradient step"
+        128,
+        gt=0,
+        le=MOST_STEPS,
+        description="samples per gradient step; a stated value at most num_steps × "
+        "env.num_envs (the default beside a smaller rollout: the whole rollout)",
     )
     gamma: float = pydantic.Field(0.99, gt=0, le=1, description="discount γ of the critic")
     gae_lambda: float = pydantic.Field(0.95, ge=0, le=1, description="GAE λ")
@@ -136,4 +138,3 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False, strict=
                 f"between 0 and 1; got {value.end}"
             )
         return value
-
