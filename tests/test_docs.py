@@ -126,7 +126,9 @@ def test_wrapper_example_is_what_the_bench_runs(page):
     source = (Path(__file__).resolve().parents[1] / "bench/wrapper_example.py").read_text()
     assert first == "seed, total_steps, WARM_UP = 0, 20_000, 10 * 200"
     assert "WARM_UP = 10 * 200" in source and 'default=20_000, help="the SAC example' in source
-    ran = _example_block().replace("callback=[MetricCallback(), callback]", "callback=MetricCallback()")
+    ran = _example_block().replace(
+        "callback=[MetricCallback(), callback]", "callback=MetricCallback()"
+    )
     assert "[MetricCallback(), callback]" in _example_block()  # the substitution above applies
     assert rest.rstrip("\n") == ran.rstrip("\n")
     assert '"specs/pendulum_hybrid.yaml"' in rest and "bench/results/wrapper_example.md" in text

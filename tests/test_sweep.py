@@ -511,6 +511,27 @@ def _rows(run: Path) -> list[dict]:
         ]
 
 
+def _signal_when_running(args: list[str], address: str, run: Path, sig: int):
+    """``metricwrap ARGS`` in its own process group, sent ``sig`` once ``run`` has written
+    five rows; the process and what it printed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "metricwrap.cli", *args, "--address", address],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not ((run / "metrics.csv").exists() and len(_rows(run)) > 4):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{run} did not start"
+        time.sleep(0.05)
+    os.killpg(proc.pid, sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    return proc, stdout, stderr
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signalled_sweep_stops_its_trials_at_a_checkpoint_and_resumes_them_exactly(
     ray_address, tmp_path, sig
@@ -525,22 +546,8 @@ def test_a_signalled_sweep_stops_its_trials_at_a_checkpoint_and_resumes_them_exa
     out = tmp_path / "sweep"
     args = ["sweep", str(TINY), "--seeds", "2", "--set", "train.total_steps=12000",
             "--out", str(out), "--max-concurrent", "1"]  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "metricwrap.cli", *args, "--address", ray_address],
-        cwd=ROOT,
-        start_new_session=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
     first = out / "base" / "seed0"
-    deadline = time.monotonic() + 120
-    while not ((first / "metrics.csv").exists() and len(_rows(first)) > 4):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the first trial did not start"
-        time.sleep(0.05)
-    os.killpg(proc.pid, sig)
-    stdout, stderr = proc.communicate(timeout=120)
+    proc, stdout, stderr = _signal_when_running(args, ray_address, first, sig)
     name = signal.Signals(sig).name
     assert proc.returncode == 128 + sig, stdout + stderr
     assert f"stopped by {name}: 2 trials did not finish" in " ".join(stdout.split())
@@ -569,22 +576,8 @@ def test_a_signalled_search_keeps_its_trial_running_and_a_rerun_resumes_it(ray_a
     out = tmp_path / "tune"
     args = ["tune", str(TINY), "--space", str(SPACE), "--trials", "2", "--out", str(out),
             "--set", "train.total_steps=12000", "--max-concurrent", "1"]  # fmt: skip
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "metricwrap.cli", *args, "--address", ray_address],
-        cwd=ROOT,
-        start_new_session=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
     first = out / "trial0000" / "seed0"
-    deadline = time.monotonic() + 120
-    while not ((first / "metrics.csv").exists() and len(_rows(first)) > 4):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the first run did not start"
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    proc, stdout, stderr = _signal_when_running(args, ray_address, first, signal.SIGINT)
     assert proc.returncode == 130, stdout + stderr
     assert "stopped by SIGINT" in stdout and "Traceback" not in stderr
     study = optuna.load_study(study_name="metricwrap", storage=f"sqlite:///{out / 'optuna.db'}")

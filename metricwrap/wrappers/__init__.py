@@ -78,26 +78,13 @@ def wrap(
             f"spec: expected a metricwrap Spec or the path of a YAML spec; got "
             f"{type(spec).__name__}"
         )
+    options = dict(
+        vector=vector, refit_every=refit_every, seed=seed, refit=refit, refit_budget=refit_budget
+    )
     if isinstance(env, gym.vector.VectorEnv):
-        return MetricRewardVector(
-            env,
-            plan,
-            vector=vector,
-            refit_every=refit_every,
-            seed=seed,
-            refit=refit,
-            refit_budget=refit_budget,
-        )
+        return MetricRewardVector(env, plan, **options)
     if isinstance(env, gym.Env):
-        return MetricReward(
-            env,
-            plan,
-            vector=vector,
-            refit_every=refit_every,
-            seed=seed,
-            refit=refit,
-            refit_budget=refit_budget,
-        )
+        return MetricReward(env, plan, **options)
     raise TypeError(
         f"env: expected a gymnasium.Env or gymnasium.vector.VectorEnv; got "
         f"{type(env).__name__} (an SB3 VecEnv? wrap each env before vectorising it)"
