@@ -85,6 +85,10 @@ class StopRequest:
         if self.signum is not None:
             raise KeyboardInterrupt  # asked twice: at once
         self.signum = signum
+        self._first()
+
+    def _first(self) -> None:
+        """What the first signal does besides being noted: say so."""
         self._say(
             f"stopping after this iteration's checkpoint ({self.name}); a second signal "
             "stops at once"
@@ -108,14 +112,11 @@ class SweepStop(StopRequest):
         assert self.flag is not None
         self.flag.unlink(missing_ok=True)
 
-    def _handle(self, signum: int, frame: Any) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt
-        self.signum = signum
+    def _first(self) -> None:
         assert self.flag is not None
         self.flag.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.flag.with_name(self.flag.name + ".tmp")
-        tmp.write_text(str(signum))
+        tmp.write_text(str(self.signum))
         tmp.replace(self.flag)  # a trial never reads a half-written flag
         self._say(
             f"stopping the sweep ({self.name}): each running trial stops after its "
