@@ -3,7 +3,8 @@
 Trajectories are kept as per-trajectory tensors in a ring of capacity n_𝔅; a batch of sets is
 gathered into one flat ``(Σ T, obs_dim + act_dim)`` tensor plus a trajectory index per row, so
 that the learned returns R_ψ(η) = Σ_t γ^t r_ψ(s_t, a_t) of every sampled trajectory come from
-one batched forward pass and one ``index_add_``.
+one batched forward pass and one ``index_add_``. :class:`SampledRows` is the same buffer read
+through a sample of each trajectory's steps (a budgeted or ``reward.fit_rows`` fit).
 """
 
 from __future__ import annotations
@@ -148,3 +149,65 @@ class TrajectoryBuffer:
         self.obs = list(torch.split(state["obs"], lengths)) if lengths else []
         self.action = list(torch.split(state["action"], lengths)) if lengths else []
         self._nus = [row.numpy().copy() for row in state["nus"]] if lengths else []
+
+
+class SampledRows:
+    """𝔅 as a budgeted fit reads it: :meth:`gather` takes, of each trajectory of T steps, one
+    random step t_j in each of m = min(T, ``rows``) blocks [b_j, b_{j+1}), b_j = ⌊j·T/m⌋,
+    weighted by the block's size, so that the learned return is estimated without bias from m
+    rows instead of T:
+
+        R̂_ψ(η) = Σ_j (b_{j+1} − b_j) · γ^{t_j} · r_ψ(s_{t_j}, a_{t_j}),   E[R̂_ψ(η)] = R_ψ(η)
+
+    (T ≤ ``rows``: every step, R̂_ψ = R_ψ). The rest is the buffer's own (ν, sizes, set
+    sampling). The steps are drawn with ``rng``, the loop's generator of set sampling.
+
+    Example:
+        >>> import numpy as np, torch
+        >>> from metricwrap.data.trajectory import Trajectory
+        >>> buf = TrajectoryBuffer(capacity=4)
+        >>> buf.add(Trajectory({"obs": np.arange(8.0)[:, None], "action": np.zeros((8, 1)),
+        ...                     "reward": np.zeros(8)}, np.zeros(1), nu=np.zeros(1)))
+        >>> batch = SampledRows(buf, 4, np.random.default_rng(0)).gather(np.array([[0]]), 1.0)
+        >>> batch.obs[:, 0].tolist(), batch.discount.tolist()  # one step of each pair, weight 2
+        ([1.0, 2.0, 4.0, 6.0], [2.0, 2.0, 2.0, 2.0])
+    """
+
+    def __init__(self, buffer: TrajectoryBuffer, rows: int, rng: np.random.Generator):
+        self.buffer, self.rows, self.rng = buffer, rows, rng
+        self.capacity, self.added = buffer.capacity, buffer.added
+        self.obs, self.action = buffer.obs, buffer.action
+        # taken once per fit (𝔅 does not change during one): ν, and every row side by side
+        self.nus = buffer.nus
+        self._lengths = np.array([len(o) for o in self.obs])
+        self._starts = np.cumsum(self._lengths) - self._lengths
+        self._obs = np.concatenate([o.numpy() for o in self.obs])
+        self._action = np.concatenate([a.numpy() for a in self.action])
+
+    def __len__(self) -> int:
+        return len(self.buffer)
+
+    def sample_sets(self, rng: np.random.Generator, num_sets: int, set_size: int) -> np.ndarray:
+        return self.buffer.sample_sets(rng, num_sets, set_size)
+
+    def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:
+        """The sampled rows of the union of the trajectories in ``sets``, as one flat batch
+        whose ``discount`` is the block weight times γ^t."""
+        unique, inverse = np.unique(sets, return_inverse=True)
+        lengths = self._lengths[unique]
+        m = np.minimum(lengths, self.rows)
+        traj = np.repeat(np.arange(len(unique)), m)
+        j = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)  # block within trajectory
+        size, blocks = lengths[traj], m[traj]
+        lo, hi = j * size // blocks, (j + 1) * size // blocks
+        t = lo + (self.rng.random(len(j)) * (hi - lo)).astype(np.int64)
+        rows = self._starts[unique][traj] + t  # positions among every row of 𝔅
+        discount = ((hi - lo) * np.power(gamma, t.astype(np.float64))).astype(np.float32)
+        return FlatBatch(
+            obs=torch.from_numpy(self._obs[rows]),
+            action=torch.from_numpy(self._action[rows]),
+            discount=torch.from_numpy(discount),
+            row_traj=torch.from_numpy(traj),
+            sets=torch.as_tensor(inverse.reshape(sets.shape)),
+            nu=self.nus[sets],
+        )

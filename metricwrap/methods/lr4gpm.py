@@ -45,9 +45,9 @@ from ..data.collection import (
     collect_steps,
     round_robin,
 )
+from ..data.replay import SampledRows
 from ..errors import MethodError
 from ..reward.loop import RewardLoop
-from ..reward.refit import SampledRows
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
 from .base import Context, MethodBase, Outcome, checked
 from .fill import fill_plan
