@@ -26,6 +26,7 @@ from .metrics import Certificate, Metric
 from .metrics.metric import ComponentError
 from .plan import Plan
 from .reward.exact import decompositions, fixed_length
+from .reward.shaping import flat_rho
 from .reward.source import EngineeredReward
 from .spec import Spec
 
@@ -294,10 +295,12 @@ def declared_rho_holds(metric: Metric, nus: np.ndarray) -> bool:
     return bool(torch.isfinite(value).all() and torch.isfinite(grad).all())
 
 
-def metric_warnings(metric: Metric, nus: np.ndarray) -> list[str]:
+def metric_warnings(metric: Metric, nus: np.ndarray, shaping: str | None = None) -> list[str]:
     """What check warns of in ν and ρ on its random episodes ``(episodes, D)``: a ρ that is the
-    same on every episode (nothing to learn from), a ν component of scale beyond 1e6, and
-    components whose scales differ more than 100×; each with the field to change.
+    same on every episode (nothing to learn from; with ``shaping``, the plan's
+    ``reward.shaping`` where it is on, what training does about it), a ν component of scale
+    beyond 1e6, and components whose scales differ more than 100×; each with the field to
+    change.
 
     Example:
         >>> from metricwrap.loader import load_plan_text
@@ -310,13 +313,20 @@ def metric_warnings(metric: Metric, nus: np.ndarray) -> list[str]:
     out = []
     nus = np.asarray(nus, dtype=np.float64)
     per_episode = metric.rho(nus)
-    if len(nus) > 1 and np.isfinite(per_episode).all() and np.ptp(per_episode) == 0:
+    if flat_rho(per_episode):
+        then = (
+            f"training gives the agent the env's own reward as exploration shaping while ρ "
+            f"stays flat (reward.shaping: {shaping}), fading once an episode's ρ differs; a "
+            "graded component in metric.components (e.g. the distance to the goal), weighed in "
+            "metric.aggregator, is the surer way"
+            if shaping is not None
+            else "add a graded component to metric.components (e.g. the distance to the goal) "
+            "and weigh it in metric.aggregator, or play more episodes (check --episodes)"
+        )
         out.append(
             f"ρ is {per_episode[0]:.6g} on every one of the {len(nus)} random episodes: nothing "
             "tells a better policy from a worse one yet (a success indicator or a threshold "
-            "never reached) — add a graded component to metric.components (e.g. the distance "
-            "to the goal) and weigh it in metric.aggregator, or play more episodes "
-            "(check --episodes)"
+            f"never reached) — {then}"
         )
     scale = np.abs(nus).max(axis=0)
     for name, v in zip(metric.names, scale):

@@ -80,7 +80,8 @@ def check(
     from .budget import estimate
     from .check import describe_reward, metric_warnings
 
-    for line in metric_warnings(m, report.nus):
+    shaping = loaded.spec.reward.shaping if loaded.reward.shaping is not None else None
+    for line in metric_warnings(m, report.nus, shaping):
         console.print(f"warning: {line}", highlight=False, markup=False)
     console.rule("[bold]reward")
     lengths = [t.length for t in report.trajectories]

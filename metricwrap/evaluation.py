@@ -190,14 +190,15 @@ def load_run_agent(
     if not source.exists():
         what = "best.pt (the run has not evaluated yet)" if best else "policy.pt or checkpoint.pt"
         raise UserError(f"{run}: no {what} to evaluate")
+    state = checkpoint.load(source)
     agent = plan.training.backend.create(
         observation_space,
         action_space,
-        plan.reward.dim,
+        state.get("agent_dim", plan.reward.dim),  # LR4GPM's shaping term adds one
         plan.training.agent_config,
         derive_seed(plan.spec.train.seed, AGENT),
     )
-    agent.load_state_dict(checkpoint.load(source)["agent"])
+    agent.load_state_dict(state["agent"])
     return agent
 
 

@@ -10,6 +10,7 @@ backend's own model accepts ``agent.params``, the learning rates are ordered.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import keyword
 import warnings
 from collections.abc import Sequence
@@ -30,6 +31,7 @@ from .methods import Method, get_method
 from .metrics import Metric, certify
 from .plan import Plan, RewardPlan, TrainingPlan
 from .reward.exact import exact_terms
+from .reward.shaping import shaping_expr
 from .spec import PolynomialAggregator, Spec
 
 
@@ -180,6 +182,7 @@ def resolve(spec: Spec, source: SpecSource | None = None) -> Plan:
         method.check(spec, backend)
     except MethodError as err:
         raise src.error(err.path, err.message) from None
+    reward = _with_shaping(spec, metric, method, reward, src)
     training = TrainingPlan(method, backend, config, engineered)
     plan = Plan(spec, src, reward, training)
     _warn_learning_rates(plan, src)
@@ -207,7 +210,7 @@ def resolve_reward(
     if gamma is None:
         gamma = float(backend.discount(config)) if backend.discount is not None else 0.99
     exact = None
-    if method.exact_rewards and backend.rollouts:
+    if method.exact_rewards and (backend.rollouts or backend.exact_rewards):
         exact = exact_terms(spec, metric, gamma)
     if exact is not None and settings.dim not in (None, metric.dim):
         raise MethodError(
@@ -217,6 +220,21 @@ def resolve_reward(
             "learned elsewhere): drop reward.dim, or set reward.decompose: learned",
         )
     return RewardPlan(metric, settings, spec.outer, gamma, dim, exact)
+
+
+def _with_shaping(
+    spec: Spec, metric: Metric, method: type[Method], reward: RewardPlan, src: SpecSource
+) -> RewardPlan:
+    """``reward`` with ``reward.shaping`` compiled where ``method`` shapes and it is not
+    'none' (:mod:`metricwrap.reward.shaping`); a located SpecError where it does not parse."""
+    text = shaping_expr(spec.reward.shaping)
+    if text is None or not getattr(method, "shapes", False):
+        return reward
+    try:
+        expr = StepExpr(text, metric.params)
+    except ExprError as err:
+        raise src.error(["reward", "shaping"], err.message, err.col) from None
+    return dataclasses.replace(reward, shaping=expr)
 
 
 def wrapper_reward(plan: Plan) -> RewardPlan:

@@ -51,6 +51,8 @@ class RewardPlan:
     gamma: float
     dim: int
     exact: ExactTerms | None = None
+    #: ``reward.shaping`` compiled, for a method that shapes (lr4gpm, single_reward); None: off
+    shaping: StepExpr | None = None
 
     @property
     def learned_dim(self) -> int:

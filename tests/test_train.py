@@ -446,7 +446,8 @@ def test_a_metric_the_same_on_every_set_is_said_to_be_flat_not_a_poor_fit(tmp_pa
     flat = TINY.replace('upright: "mean(obs[0] > 0.9)"', 'upright: "max(obs[0] > 5)"')
     flat = flat.replace('aggregator: "ret / 100 + upright"', 'aggregator: "upright"')
     assert 'aggregator: "upright"' in flat
-    result = train(load_spec_text(flat), seed=0, run_dir=tmp_path / "run", progress=False)
+    spec = load_spec_text(flat, overrides={"reward.shaping": "none"})  # tests/test_shaping.py
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
     fits = [r for r in rows(result.run_dir) if r.get("reward/loss")]
     assert fits and all(r["reward/flat"] == "1.0" and r["reward/heldout"] == "nan" for r in fits)
     log = (result.run_dir / "log.txt").read_text()

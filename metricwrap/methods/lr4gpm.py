@@ -25,6 +25,15 @@ Under ``reward.decompose: auto`` the ν components with a known per-step reward 
 and r_ψ learns the rest (:mod:`metricwrap.reward.exact`); when every component decomposes there
 is nothing to learn: no random fill, no fit, no n_E top-up of 𝔅, and ρ̂ = ρ.
 
+An exact component whose declared discount is not the agent's (a ``sum`` under γ < 1) enters
+w = ∇ρ̂(Ĵ) at its mean ν over the kept policy's latest episodes, not at the critic's estimate of
+another quantity (:func:`~metricwrap.reward.chain_rule.pinned`): a budget on an undiscounted
+count is seen where the count really is.
+
+Where ρ is the same on every episode of the fill (a success never reached), the agent's reward
+gets the env's own reward as one more component, weighted in ρ̂ until the metric moves and then
+faded out (``reward.shaping``, :mod:`metricwrap.reward.shaping`).
+
 It starts with 𝔅 filled by a uniformly random policy. The last iteration shrinks to fit
 ``train.total_steps`` (:mod:`metricwrap.budget`): a policy iteration starts only while steps
 remain, and the optimistic update runs only if its estimated cost fits in what remains.
@@ -36,6 +45,7 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import torch
 
 from ..agents.rollout import Rollout
 from ..data.collection import (
@@ -47,7 +57,9 @@ from ..data.collection import (
 )
 from ..data.replay import SampledRows
 from ..errors import MethodError
+from ..reward.chain_rule import pinned
 from ..reward.loop import RewardLoop
+from ..reward.shaping import Shaping
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
 from .base import Context, MethodBase, Outcome, checked
 from .fill import fill_plan
@@ -64,6 +76,7 @@ class LR4GPM(MethodBase):
     name = "lr4gpm"
     two_timescale = True  # the reward learns while the policy does: warn on lr order
     exact_rewards = True  # reward.decompose: auto gives decomposing components their reward
+    shapes = True  # reward.shaping: the env's reward drives the policy while ρ is flat
 
     @classmethod
     def reward_dim(cls, spec: Spec, metric: Metric) -> int:
@@ -71,13 +84,15 @@ class LR4GPM(MethodBase):
 
     @classmethod
     def overrides(cls, spec: Spec, backend: Backend) -> dict[str, Any]:
-        """A backend that does not keep its rollouts gets fresh candidate rollouts and collects
-        its selection episodes anew, where the spec left those fields at their defaults."""
-        if backend.rollouts:
-            return {}
-        fallbacks = {"candidate_data": "fresh", "selection_reuse": False}
+        """The outer-loop defaults the backend states (``Backend.outer_defaults``: sac's
+        ``candidates: 0``); and a backend that does not keep its rollouts gets fresh candidate
+        rollouts and collects its selection episodes anew — each where the spec left the
+        field at its default."""
+        defaults = dict(backend.outer_defaults)
+        if not backend.rollouts:
+            defaults.update(candidate_data="fresh", selection_reuse=False)
         return {
-            f"outer.{k}": v for k, v in fallbacks.items() if k not in spec.outer.model_fields_set
+            f"outer.{k}": v for k, v in defaults.items() if k not in spec.outer.model_fields_set
         }
 
     @classmethod
@@ -143,6 +158,18 @@ class LR4GPM(MethodBase):
         # the kept policy's selection rollout, its next batch's start
         self.reuse: Rollout | None = None
         self.reused_steps = 0  # env steps that served selection and training both
+        shaping = ctx.reward.shaping
+        self.shaping = None if shaping is None else Shaping(shaping)
+        # the exact components the critic cannot estimate, read at the policy's own ν (pinned)
+        exact = ctx.reward.exact
+        paper = ctx.spec.agent.params.get("advantage") == "paper"  # ρ̂ of returns, not ∇ρ̂
+        self.pin_index = [] if exact is None or paper else exact.undiscounted_by_agent
+        self.pin_nu: np.ndarray | None = None  # their mean ν over the kept policy's episodes
+        self.reward, self.rho_hat = self.loop.reward, self.loop.rho_hat_fn()  # this iteration's
+
+    def agent_dim(self) -> int:
+        """The agent's reward components: D′, and one more where the shaping term is on."""
+        return self.ctx.reward.dim + int(self.shaping is not None and self.shaping.on)
 
     def start(self) -> None:
         """Fill 𝔅 with trajectories of a uniformly random policy (Algorithm 1's start)."""
@@ -161,6 +188,8 @@ class LR4GPM(MethodBase):
             most_steps=fill.most_steps,
         )
         self.loop.add(episodes)
+        if self.shaping is not None:
+            self.shaping.decide(c.metric, self.loop.buffer.nus)
 
     def episode_length(self) -> float | None:
         lengths = self.loop.buffer.lengths
@@ -175,12 +204,13 @@ class LR4GPM(MethodBase):
             None if rows is None else SampledRows(self.loop.buffer, rows, self.loop.rng)
         )
         timing = {"time/reward_fit": time.perf_counter() - t0}
-        rho_hat = self.loop.rho_hat_fn()
+        rho_hat = self._shaped()
         stats, finished = self._inner(agent, rho_hat)
         self._note_length(finished)
         t0 = time.perf_counter()
         agent, new, cand_stats = self._select(agent, iteration, rho_hat)
         timing["time/candidates"] = time.perf_counter() - t0
+        own = finished + new  # the kept policy's episodes: its training and selection ones
         new = (finished if o.rollout_trajectories else []) + new
         if o.candidate_episodes:
             new += self._candidates_episodes
@@ -188,7 +218,35 @@ class LR4GPM(MethodBase):
         cand_stats["buffer/added"] = float(len(new))
         cand_stats["steps/select_reused"] = float(self.reused_steps)
         self.loop.add(new)
+        self._pin(own)
+        if self.shaping is not None and self.shaping.on:  # β fades as 𝔅's ρ moves
+            per_episode = self.ctx.metric.rho(self.loop.buffer.nus)
+            beta = self.shaping.observe(per_episode, self.ctx.counter.method)
+            cand_stats["reward/shaping"] = beta
         return Outcome(agent, {**fit.as_dict(), **stats, **cand_stats, **timing})
+
+    def _pin(self, episodes: list) -> None:
+        """The pinned components' mean ν over ``episodes`` (kept from the last iteration that
+        finished any)."""
+        if self.pin_index and episodes:
+            attach_nu(self.ctx.metric, episodes)
+            nus = np.stack([np.asarray(t.nu, dtype=np.float64) for t in episodes])
+            self.pin_nu = nus[:, self.pin_index].mean(axis=0)
+
+    def _shaped(self) -> RhoHat:
+        """This iteration's reward source and ρ̂ (``self.reward``, returned): the reward loop's
+        ρ̂ with the pinned components at the policy's ν, and the shaping component and β where
+        shaping is on."""
+        self.reward, self.rho_hat = self.loop.reward, self.loop.rho_hat_fn()
+        if self.pin_nu is not None:
+            self.rho_hat = pinned(self.rho_hat, self.pin_index, torch.from_numpy(self.pin_nu))
+        s = self.shaping
+        if s is not None and s.on:
+            gamma = self.ctx.reward.gamma
+            horizon = min(self.episode_length() or 1.0, 1.0 / (1.0 - gamma) if gamma < 1 else 1e9)
+            self.reward = s.reward(self.loop.reward, horizon)
+            self.rho_hat = s.rho(self.rho_hat)
+        return self.rho_hat
 
     def _inner(self, agent: AgentBackend, rho_hat: RhoHat) -> tuple[dict[str, float], list]:
         """``outer.inner_iterations`` policy iterations on the target-smoothed reward, the
@@ -202,11 +260,11 @@ class LR4GPM(MethodBase):
             if c.steps_left <= 0:
                 break  # the last iteration shrinks to fit train.total_steps
             if self.reuse is not None:
-                learned = agent.learn(c.runner, self.loop.reward, rho_hat, reuse=self.reuse)
+                learned = agent.learn(c.runner, self.reward, rho_hat, reuse=self.reuse)
                 self.reused_steps += self.reuse.num_steps * self.reuse.num_envs
                 self.reuse = None
             else:
-                learned = agent.learn(c.runner, self.loop.reward, rho_hat)
+                learned = agent.learn(c.runner, self.reward, rho_hat)
             for key, value in checked(learned.stats, "policy update").items():
                 # a phase's time is the sum over the inner iterations, the rest their last
                 timed = key.startswith("time/") and key in stats
@@ -242,7 +300,7 @@ class LR4GPM(MethodBase):
         of the last training rollout (no extra env steps). Returns its timings."""
         c = self.ctx
         if c.spec.outer.candidate_data == "fresh":
-            learned = cand.learn(c.runner, self.loop.reward, rho_hat, "candidate")
+            learned = cand.learn(c.runner, self.reward, rho_hat, "candidate")
             stats = checked(learned.stats, "candidate update")
             self._candidates_episodes += learned.episodes
             return {
@@ -255,7 +313,7 @@ class LR4GPM(MethodBase):
         start = int(self.loop.rng.integers(0, last.num_steps - half + 1))
         part = last.window(start, half)
         t0 = time.perf_counter()
-        checked(cand.update(part, self.loop.reward.rollout(part), rho_hat), "candidate update")
+        checked(cand.update(part, self.reward.rollout(part), rho_hat), "candidate update")
         return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
     def _play(
@@ -339,6 +397,10 @@ class LR4GPM(MethodBase):
             "last_length": self.last_length,
             "reuse": None if self.reuse is None else self.reuse.state_dict(),
         }
+        if self.shaping is not None:
+            state["shaping"] = self.shaping.state_dict()
+        if self.pin_nu is not None:
+            state["pin_nu"] = torch.from_numpy(self.pin_nu)
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -348,6 +410,10 @@ class LR4GPM(MethodBase):
         self.last_length = selection.get("last_length")
         reuse = selection.get("reuse")
         self.reuse = None if reuse is None else Rollout.from_state_dict(reuse)
+        if self.shaping is not None and "shaping" in state:
+            self.shaping.load_state_dict(state["shaping"])
+        pin = state.get("pin_nu")
+        self.pin_nu = None if pin is None else np.asarray(pin, dtype=np.float64)
 
 
 class SingleReward(LR4GPM):

@@ -176,6 +176,41 @@ def stationary_j_hat(reward_sum: np.ndarray, count: int, gamma: float) -> torch.
     return torch.from_numpy(j).float()
 
 
+def pinned(rho_hat: RhoHat, index: Sequence[int], values: torch.Tensor) -> RhoHat:
+    """ρ̂ with the components ``index`` read at ``values`` ``(len(index),)`` whatever the point:
+
+        ρ̂_pin(x) = ρ̂(x + m ⊙ (v − sg(x))),   ∇ρ̂_pin(x) = ∇ρ̂(x with x_i = v_i for i in index)
+
+    (m the 0/1 mask of ``index``, sg no gradient), so w = ∇ρ̂_pin(Ĵ) is ∇ρ̂ at those
+    components' known values and the backend's Ĵ for the rest. LR4GPM pins an exact component
+    whose ν the agent's critic cannot estimate — a ``sum`` under γ < 1 — at its mean over the
+    policy's latest episodes.
+
+    Example:
+        >>> budget = lambda y: y[..., 0] - torch.relu(y[..., 1] - 100)  # ret − max(burn − 100, 0)
+        >>> rho_gradient(budget, torch.tensor([1.0, 60.0])).tolist()  # the critic's burn ≤ 100
+        [1.0, 0.0]
+        >>> at_nu = pinned(budget, [1], torch.tensor([600.0]))  # burn's ν: 600 steps
+        >>> rho_gradient(at_nu, torch.tensor([1.0, 60.0])).tolist()
+        [1.0, -1.0]
+    """
+    dim = None
+    mask: torch.Tensor | None = None
+    shift: torch.Tensor | None = None
+
+    def rho(x: torch.Tensor) -> torch.Tensor:
+        nonlocal dim, mask, shift
+        if dim != x.shape[-1]:
+            dim = x.shape[-1]
+            mask = torch.zeros(dim, dtype=x.dtype)
+            mask[list(index)] = 1.0
+            shift = torch.zeros(dim, dtype=x.dtype)
+            shift[list(index)] = values.to(x.dtype)
+        return rho_hat(x + mask * (shift - x.detach()))
+
+    return rho
+
+
 def apply_rho(rho_hat: RhoHat, x: torch.Tensor) -> torch.Tensor:
     """ρ̂(x) with its shape checked: ``(..., D)`` → ``(...)``."""
     y = rho_hat(x)

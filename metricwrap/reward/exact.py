@@ -195,6 +195,12 @@ class ExactTerms:
         """The exact components' ν averaged over each set: ``(S, n_η, D)`` → ``(S, k)``."""
         return torch.as_tensor(nu[..., self.index].mean(axis=-2))
 
+    @property
+    def undiscounted_by_agent(self) -> list[int]:
+        """ν positions of the components whose declared discount is not the plan's γ (a
+        ``sum`` under γ < 1): the agent's critic estimates another quantity than their ν."""
+        return [i for i, d in zip(self.index, self.parts) if d.gamma != self.gamma]
+
     def notes(self) -> list[str]:
         """The discount mismatches (r_t = e_t optimised under the plan's γ)."""
         out = []

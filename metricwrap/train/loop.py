@@ -32,6 +32,8 @@ class Trainer:
         step_keys = EngineeredReward(engineered).info_keys if engineered else frozenset()
         if exact is not None:  # the exact per-step rewards' info fields
             step_keys |= exact.info_keys
+        if plan.reward.shaping is not None:  # the shaping reward's (reward.shaping)
+            step_keys |= EngineeredReward(plan.reward.shaping).info_keys
         self.runner = EnvRunner(make_vector_env(self.spec.env), self.counter, keys, step_keys)
         # selection plays on it too, and with outer.selection_reuse the kept policy's episodes
         # open its next batch: the exact rewards must find their info fields there as well
@@ -42,10 +44,9 @@ class Trainer:
                 f"env.id: observations of shape {obs_space.shape} are not supported "
                 "(flatten them with gymnasium.wrappers.FlattenObservation)"
             )
+        self.agent_dim = plan.reward.dim
+        self.agent = self._agent(self.agent_dim)
         training = plan.training
-        self.agent = training.backend.create(
-            obs_space, act_space, plan.reward.dim, training.agent_config, derive_seed(seed, AGENT)
-        )
         self.method = training.method(
             Context(
                 self.spec, plan.reward, engineered, self.runner, self.eval_runner, self.counter,
@@ -57,6 +58,24 @@ class Trainer:
         self.eval_length: float | None = None  # the latest evaluation's mean episode length
         self.best: dict[str, float] = {}  # the best evaluation so far (best.pt holds its policy)
 
+    def _agent(self, dim: int):
+        """A fresh agent of the plan's backend with ``dim`` reward components."""
+        training, runner = self.plan.training, self.runner
+        return training.backend.create(
+            runner.single_observation_space,
+            runner.single_action_space,
+            dim,
+            training.agent_config,
+            derive_seed(self.seed, AGENT),
+        )
+
+    def _fit_agent(self) -> None:
+        """The agent rebuilt, untrained, where the method's start decided on another number
+        of reward components (LR4GPM's shaping term, :mod:`metricwrap.reward.shaping`)."""
+        dim = getattr(self.method, "agent_dim", lambda: self.agent_dim)()
+        if dim != self.agent_dim:
+            self.agent_dim, self.agent = dim, self._agent(dim)
+
     @property
     def steps_left(self) -> int:
         """Env steps the method may still use: ``train.total_steps`` minus those it used."""
@@ -65,6 +84,7 @@ class Trainer:
     def start(self) -> None:
         """Before the first iteration: the method's start (LR4GPM's random fill of 𝔅)."""
         self.method.start()
+        self._fit_agent()
 
     def iterate(self) -> dict[str, float]:
         """One outer iteration; returns the method's row for metrics.csv (no evaluation)."""
@@ -87,7 +107,12 @@ class Trainer:
     def policy_state(self) -> dict:
         """What policy.pt and best.pt hold: the agent, the spec, r_ψ where one is learned."""
         reward = {k: v for k, v in self.method.state_dict().items() if k == "reward"}
-        return {"agent": self.agent.state_dict(), "spec": self.spec.model_dump_json(), **reward}
+        return {
+            "agent": self.agent.state_dict(),
+            "agent_dim": self.agent_dim,
+            "spec": self.spec.model_dump_json(),
+            **reward,
+        }
 
     def note_best(self) -> bool:
         """Record the latest evaluation as the best (``self.best``) where it beats the best so
@@ -112,6 +137,7 @@ class Trainer:
             "wall": self.wall,
             "counter": dict(self.counter),
             "agent": self.agent.state_dict(),
+            "agent_dim": self.agent_dim,
             "last_eval": self.last_eval,
             "eval_length": self.eval_length,
             "best": self.best,
@@ -130,11 +156,12 @@ class Trainer:
         self.wall = state["wall"]
         self.counter.clear()
         self.counter.update(state["counter"])
+        self.method.load_state_dict(state)
+        self._fit_agent()
         self.agent.load_state_dict(state["agent"])
         self.last_eval = dict(state["last_eval"])
         self.eval_length = state.get("eval_length")  # a checkpoint without it: None
         self.best = dict(state.get("best", {}))
-        self.method.load_state_dict(state)
 
     def close(self) -> None:
         self.runner.envs.close()

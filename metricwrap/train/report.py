@@ -2,7 +2,8 @@
 by phase, metric ± s.e., the reward fit's held-out error), the same line on the console when
 it is not a terminal (a live bar is unreadable in a log file or a CI job), and a warning with
 what to change when the reward fit does worse on new episodes than predicting their mean, or
-when ρ is the same on every set it fits (nothing to learn from).
+when ρ is the same on every set it fits (nothing to learn from); and where LR4GPM's exploration
+shaping is on (``reward.shaping``), a line when it starts and one when it starts to fade.
 
 ``reward/heldout`` is the fit's error on sets of episodes no gradient step has seen, in units
 of the spread of the sets' true scores: 1 is no better than predicting every set's mean score.
@@ -47,6 +48,18 @@ FLAT_WARNING = (
 )
 
 
+SHAPING_ON = (
+    "shaping: ρ is the same on every episode of the random fill, so the agent's reward also "
+    "carries the env's own reward (reward.shaping: {shaping}) at weight 1 until an episode does "
+    "better than the random ones, then 1 less the share of 𝔅's episodes that do. "
+    "reward.shaping: none turns it off"
+)
+SHAPING_FADE = (
+    "shaping: an episode beat the random ones' ρ at {steps:,} env steps; the shaping weight "
+    "fades from here as more do"
+)
+
+
 class RunReport:
     """The run's lines to ``log.txt`` (``rd.log``) and, with ``show``, to ``console``."""
 
@@ -56,6 +69,7 @@ class RunReport:
         self.plain = show and not console.is_terminal
         self.heldout = math.nan  # the latest fit's held-out error
         self.flat = False  # the latest fit found ρ the same on every set
+        self.shaping: float | None = None  # the shaping weight β, where shaping is on
         self.warned: set[str] = set()
 
     def say(self, line: str) -> None:
@@ -68,6 +82,16 @@ class RunReport:
         heldout = stats.get("reward/heldout")
         if heldout is not None:
             self.heldout, self.flat = float(heldout), bool(stats.get("reward/flat"))
+        beta = stats.get("reward/shaping")
+        if beta is not None:
+            self.shaping = float(beta)
+
+    def shaping_started(self, spec: Any) -> None:
+        """The line that says the shaping term is on (once, at the first iteration)."""
+        self._once("shaping", SHAPING_ON.format(shaping=spec.reward.shaping), "")
+
+    def shaping_fades(self, steps: int) -> None:
+        self._once("shaping_fade", SHAPING_FADE.format(steps=steps), "")
 
     def evaluation(self, trainer: Any) -> None:
         """The evaluation line, and the fit warning the first time the fit is off."""
@@ -83,13 +107,13 @@ class RunReport:
         self.rd.log(line)
         if self.plain:
             self.console.print(line, highlight=False, markup=False, soft_wrap=True)
-        if self.flat:
+        if self.flat and self.shaping is None:
             self._once("flat", FLAT_WARNING)
         elif self.heldout > 1:
             decompose = trainer.spec.reward.decompose
             self._once("heldout", heldout_warning(self.heldout, decompose))
 
-    def _once(self, kind: str, warning: str) -> None:
+    def _once(self, kind: str, line: str, prefix: str = "warning: ") -> None:
         if kind not in self.warned:
             self.warned.add(kind)
-            self.say(f"warning: {warning}")
+            self.say(f"{prefix}{line}")

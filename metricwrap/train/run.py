@@ -261,6 +261,11 @@ class _Loop:
             t.wall += dt
             done = t.counter.method >= total
             self.report.iteration(stats)
+            beta = stats.get("reward/shaping")
+            if beta is not None:  # LR4GPM's exploration shaping is on (reward.shaping)
+                self.report.shaping_started(spec)
+                if beta < 1:
+                    self.report.shaping_fades(t.method.shaping.moved_at)
             if t.counter.method >= t.next_eval or done:
                 self.evaluate(stats, fps, final=done)
                 while t.next_eval <= t.counter.method:
