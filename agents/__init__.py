@@ -15,6 +15,7 @@ from .protocol import AgentBackend, Backend, Learned, RolloutAgent
 from .registry import UnknownBackendError
 
 registry.register(_PPO_BACKEND, replace=True)
+registry.register_lazy("sac", "metricwrap.agents.sac:BACKEND")
 registry.register_lazy("rsl_rl", "metricwrap.agents.rsl_rl:BACKEND")
 
 __all__ = [

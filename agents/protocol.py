@@ -152,6 +152,12 @@ class Backend:
         check_rollout: ``check_rollout(config, num_envs)``: the parameter that a rollout of
             ``num_envs`` envs cannot serve and why, as ``(name, message)`` (None: all can);
             the loader refuses the spec there, located at ``agent.params.<name>``.
+        exact_rewards: its agents take their rewards from ``RewardSource.rollout`` on the
+            steps' fields, so ``reward.decompose: auto`` may feed them exact per-step terms
+            (a backend that keeps its rollouts does too).
+        outer_defaults: ``(field, value)`` pairs of ``outer`` whose default this backend
+            changes (sac: ``("candidates", 0)``); LR4GPM applies them where the spec did not
+            set the field.
     """
 
     name: str
@@ -164,6 +170,8 @@ class Backend:
     discount: Callable[[Any], float] | None = None
     rollout_steps: Callable[[Any], int] | None = None
     check_rollout: Callable[[Any, int], tuple[str, str] | None] | None = None
+    exact_rewards: bool = False
+    outer_defaults: tuple[tuple[str, Any], ...] = ()
 
     @property
     def vector_rewards(self) -> bool:

@@ -133,8 +133,9 @@ def _builtin_backends() -> list[Any]:
     what else is installed); their modules import their libraries lazily."""
     from .agents.ppo import BACKEND as PPO
     from .agents.rsl_rl import BACKEND as RSL_RL
+    from .agents.sac import BACKEND as SAC
 
-    return [PPO, RSL_RL]
+    return [PPO, SAC, RSL_RL]
 
 
 def render(text: str) -> str:

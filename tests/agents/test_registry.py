@@ -121,9 +121,9 @@ def test_entry_point_backend_is_discovered(clean_registry, monkeypatch):
         ),
         importlib.metadata.EntryPoint("elsewhere", "toy_entry_module:BACKEND", "other.group"),
     )
-    assert registry.names() == ["ppo", "rsl_rl", "thirdparty"]
+    assert registry.names() == ["ppo", "rsl_rl", "sac", "thirdparty"]
     assert registry.get("thirdparty") is module.BACKEND
-    with pytest.raises(UnknownBackendError, match="known backends: ppo, rsl_rl, thirdparty"):
+    with pytest.raises(UnknownBackendError, match="known backends: ppo, rsl_rl, sac, thirdparty"):
         registry.get("elsewhere")
 
 

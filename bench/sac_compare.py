@@ -1,0 +1,317 @@
+"""The sac backend against Stable-Baselines3's SAC on HalfCheetah-v5: speed side by side, and
+(optionally) 100k-step runs of each on the env's reward.
+
+Run from the repository root, one process at a time (each step is resumable: re-run the same
+command after an interruption):
+
+    .venv/bin/python bench/sac_compare.py speed --steps 3000 --rounds 2   # env steps/s
+    .venv/bin/python bench/sac_compare.py run ours --steps 100000 --seed 0
+    .venv/bin/python bench/sac_compare.py run sb3 --steps 100000 --seed 0
+    .venv/bin/python bench/sac_compare.py report                           # the results page
+
+``speed`` alternates the two learners in one process, ``rounds`` times: each does
+``--warmup`` steps of uniformly random actions (SAC's learning_starts; untimed) and then
+``--steps`` env steps, each followed by one gradient step, timed. Both use the SAC literature's
+settings (Adam 3·10⁻⁴, batch 256, 256×256 ReLU nets, τ 0.005, γ 0.99, automatic α, replay 10⁶)
+and one torch thread; ours runs through the backend's own ``learn`` on an EnvRunner exactly as
+the trainer calls it, SB3 through ``SAC.learn``. The raw env's step rate is measured in the same
+process as a ceiling.
+
+``run ours`` is ``metricwrap train`` of ``specs/halfcheetah.yaml``'s metric (ν = the γ = 0.999
+discounted return, ρ = identity) with ``train.method: ppo`` (the env's own reward) and
+``agent.backend: sac`` at its defaults, evaluated at the end on 2 sets of 5 fresh episodes
+(resumed with ``--resume`` if its run directory holds a checkpoint). ``run sb3`` is SB3's SAC
+with the same settings, saved with its replay buffer every 5,000 steps (resumed from there),
+evaluated on 10 fresh deterministic episodes with the same ν. Raw output goes to
+``bench/runs/sac/``; ``report`` writes ``bench/results/sac.md`` from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.provenance import git_commit, machine  # noqa: E402 (after the sys.path insert)
+
+ENV_ID = "HalfCheetah-v5"
+RAW = ROOT / "bench" / "runs" / "sac"
+RESULTS = ROOT / "bench" / "results" / "sac.md"
+NU_GAMMA = 0.999  # specs/halfcheetah.yaml's ν
+CODE = ("agents/sac",)
+
+
+def _threads() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _append(name: str, row: dict) -> None:
+    RAW.mkdir(parents=True, exist_ok=True)
+    row = {**row, "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+           "commit": git_commit(*CODE)}  # fmt: skip
+    with open(RAW / name, "a") as f:
+        f.write(json.dumps(row) + "\n")
+
+
+# ---- speed ---------------------------------------------------------------------------------
+
+
+def ours_speed(warmup: int, steps: int, seed: int) -> float:
+    """Env steps/s of the sac backend's learn loop after `warmup` random steps."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from metricwrap.agents.sac import BACKEND
+    from metricwrap.data.runner import EnvRunner, StepCounter
+    from metricwrap.methods.base import identity_rho
+    from metricwrap.reward.source import EnvReward
+
+    envs = SyncVectorEnv([lambda: gym.make(ENV_ID)], autoreset_mode=AutoresetMode.SAME_STEP)
+    runner = EnvRunner(envs, StepCounter(), set())
+    runner.reset(seed=seed)
+    chunk = 500
+    agent = BACKEND.create(
+        runner.single_observation_space, runner.single_action_space, 1,
+        {"learning_starts": warmup, "steps_per_learn": chunk}, seed,
+    )  # fmt: skip
+    reward = EnvReward()
+    for _ in range(warmup // chunk):
+        agent.learn(runner, reward, identity_rho)
+    t0 = time.perf_counter()
+    for _ in range(steps // chunk):
+        agent.learn(runner, reward, identity_rho)
+    dt = time.perf_counter() - t0
+    envs.close()
+    return (steps // chunk) * chunk / dt
+
+
+def sb3_speed(warmup: int, steps: int, seed: int) -> float:
+    """Env steps/s of SB3's SAC.learn after `warmup` random steps (learning_starts)."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Clock(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.start: float | None = None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == warmup:
+                self.start = time.perf_counter()
+            return True
+
+    model = SAC("MlpPolicy", gym.make(ENV_ID), learning_starts=warmup, seed=seed, device="cpu")
+    clock = Clock()
+    model.learn(warmup + steps, callback=clock)
+    dt = time.perf_counter() - clock.start
+    return steps / dt
+
+
+def raw_speed(steps: int, seed: int) -> float:
+    import gymnasium as gym
+
+    env = gym.make(ENV_ID)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def speed(args: argparse.Namespace) -> None:
+    _threads()
+    for r in range(args.rounds):
+        for name, fn in (("ours", ours_speed), ("sb3", sb3_speed)):
+            rate = fn(args.warmup, args.steps, r)
+            _append("speed.jsonl", {"learner": name, "round": r, "warmup": args.warmup,
+                                    "steps": args.steps, "steps_per_s": rate})  # fmt: skip
+            print(f"round {r} {name}: {rate:.1f} env steps/s", flush=True)
+        rate = raw_speed(5000, r)
+        _append("speed.jsonl", {"learner": "raw env", "round": r, "steps": 5000,
+                                "steps_per_s": rate})  # fmt: skip
+        print(f"round {r} raw env: {rate:.0f} env steps/s", flush=True)
+
+
+# ---- 100k runs -----------------------------------------------------------------------------
+
+
+def run_ours(steps: int, seed: int) -> dict:
+    from metricwrap.loader import load_plan
+    from metricwrap.train import train
+
+    out = RAW / f"ours_s{seed}_{steps}"
+    plan = load_plan(str(ROOT / "specs" / "halfcheetah.yaml"), {
+        "train.method": "ppo", "train.total_steps": steps, "train.eval_every": steps,
+        "train.eval_sets": 2, "agent.backend": "sac", "agent.params": {},
+        "train.torch_threads": 1,
+    })  # fmt: skip
+    resume = (out / "checkpoint.pt").exists()
+    t0 = time.perf_counter()
+    result = train(plan, seed=seed, run_dir=out, resume=resume, progress=False)
+    rows = result.records()
+    return {"metric": result.metric, "env_steps": result.env_steps,
+            "wall_s_this_segment": time.perf_counter() - t0,
+            "train_wall_s": float(rows[-1]["wall_time"]), "resumed": resume}  # fmt: skip
+
+
+def run_sb3(steps: int, seed: int) -> dict:
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import SAC
+
+    out = RAW / f"sb3_s{seed}_{steps}"
+    out.mkdir(parents=True, exist_ok=True)
+    env = gym.make(ENV_ID)
+    chunk, model_file, buffer_file = 5000, out / "model.zip", out / "replay.pkl"
+    clock_file = out / "wall.json"
+    wall = json.loads(clock_file.read_text())["wall"] if clock_file.exists() else 0.0
+    if model_file.exists():
+        model = SAC.load(model_file, env=env, device="cpu")
+        model.load_replay_buffer(buffer_file)
+    else:
+        model = SAC("MlpPolicy", env, seed=seed, device="cpu")
+    while model.num_timesteps < steps:
+        t0 = time.perf_counter()
+        model.learn(min(chunk, steps - model.num_timesteps), reset_num_timesteps=False)
+        wall += time.perf_counter() - t0
+        model.save(model_file)
+        model.save_replay_buffer(buffer_file)
+        clock_file.write_text(json.dumps({"wall": wall, "steps": model.num_timesteps}))
+    returns = []
+    eval_env = gym.make(ENV_ID)
+    for k in range(10):
+        obs, _ = eval_env.reset(seed=10_000 + k)
+        ret, disc, done = 0.0, 1.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, r, term, trunc, _ = eval_env.step(action)
+            ret += disc * float(r)
+            disc *= NU_GAMMA
+            done = term or trunc
+        returns.append(ret)
+    return {"metric": float(np.mean(returns)), "metric_se": float(np.std(returns) / 10**0.5),
+            "env_steps": int(model.num_timesteps), "train_wall_s": wall}  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> None:
+    _threads()
+    fn = run_ours if args.learner == "ours" else run_sb3
+    row = fn(args.steps, args.seed)
+    _append("runs.jsonl", {"learner": args.learner, "seed": args.seed, "steps": args.steps, **row})
+    print(json.dumps(row), flush=True)
+
+
+# ---- the results page ----------------------------------------------------------------------
+
+
+def _rows(name: str) -> list[dict]:
+    path = RAW / name
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def report(args: argparse.Namespace) -> None:
+    lines = [
+        "# SAC: the sac backend beside Stable-Baselines3's SAC (HalfCheetah-v5)",
+        "",
+        "Generated by `bench/sac_compare.py report` from the raw output of the commands below "
+        "(see the script's docstring for what each measures).",
+        "",
+        f"- machine: {machine()}",
+        f"- report written: {datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds')}",
+        "",
+        "## Env steps per second, side by side",
+        "",
+        "Command: `.venv/bin/python bench/sac_compare.py speed --steps S --warmup W --rounds R`. "
+        "One gradient step per env step, batch 256, 256×256 nets, one torch thread; the rate "
+        "counts the timed steps after the random warm-up, updates included. The learners "
+        "alternate in one process; the machine is shared with other work, so only the ratios "
+        "within a round are comparable.",
+        "",
+        "| date | commit | round | warm-up | timed steps | ours (steps/s) | SB3 SAC (steps/s) "
+        "| ours / SB3 | raw env (steps/s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    speed_rows = _rows("speed.jsonl")
+    by_round: dict[tuple, dict] = {}
+    for row in speed_rows:
+        by_round.setdefault((row["commit"], row["round"], row.get("date", "")[:13]), {})[
+            row["learner"]
+        ] = row
+    ratios = []
+    for (commit, r, _), group in by_round.items():
+        if "ours" not in group or "sb3" not in group:
+            continue
+        ours, sb3 = group["ours"], group["sb3"]
+        raw = group.get("raw env", {}).get("steps_per_s")
+        ratio = ours["steps_per_s"] / sb3["steps_per_s"]
+        ratios.append(ratio)
+        lines.append(
+            f"| {ours['date']} | {commit} | {r} | {ours['warmup']} | {ours['steps']} | "
+            f"{ours['steps_per_s']:.1f} | {sb3['steps_per_s']:.1f} | {ratio:.2f} | "
+            f"{'' if raw is None else f'{raw:.0f}'} |"
+        )
+    if ratios:
+        lines += ["", f"Median ratio ours / SB3 over {len(ratios)} rounds: "
+                  f"{statistics.median(ratios):.2f}."]  # fmt: skip
+    runs = _rows("runs.jsonl")
+    lines += [
+        "",
+        "## 100k-step runs on the env's reward",
+        "",
+        "Commands: `.venv/bin/python bench/sac_compare.py run ours|sb3 --steps 100000 --seed S`. "
+        "Metric: the mean γ = 0.999 discounted return (specs/halfcheetah.yaml's ν) of 10 fresh "
+        "deterministic episodes at the end.",
+        "",
+    ]
+    if runs:
+        lines += ["| date | commit | learner | seed | env steps | metric | train wall (s) "
+                  "| env steps/s |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for row in runs:
+            rate = row["env_steps"] / row["train_wall_s"] if row.get("train_wall_s") else 0.0
+            lines.append(
+                f"| {row['date']} | {row['commit']} | {row['learner']} | {row['seed']} | "
+                f"{row['env_steps']} | {row['metric']:.1f} | {row['train_wall_s']:.0f} | "
+                f"{rate:.1f} |"
+            )
+    else:
+        lines.append("Not run yet.")
+    lines += ["", *args.notes] if args.notes else []
+    RESULTS.write_text("\n".join(lines) + "\n")
+    print(f"wrote {RESULTS}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("speed")
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--warmup", type=int, default=1000)
+    p.add_argument("--rounds", type=int, default=2)
+    p.set_defaults(fn=speed)
+    p = sub.add_parser("run")
+    p.add_argument("learner", choices=["ours", "sb3"])
+    p.add_argument("--steps", type=int, default=100_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(fn=run)
+    p = sub.add_parser("report")
+    p.add_argument("--notes", nargs="*", default=[], help="paragraphs appended to the page")
+    p.set_defaults(fn=report)
+    args = parser.parse_args()
+    args.fn(args)
+
+
+if __name__ == "__main__":
+    main()
