@@ -235,7 +235,8 @@ def describe_reward(
             disc = "none (a sum)" if d.gamma == 1.0 else f"{d.gamma:g}"
             per = f" (L = {length})" if d.per_length else ""
             word = "exact" if applied else "decomposes"
-            out.append(f"  {name}: {word}, r_t = {d.step_source()}{per}, discount {disc}")
+            off = f", plus {d.offset:g} per episode" if d.offset else ""
+            out.append(f"  {name}: {word}, r_t = {d.step_source()}{per}{off}, discount {disc}")
         else:
             out.append(f"  {name}: learned — {d.reason}")
     if applied:

@@ -13,8 +13,8 @@ metric:
   aggregator: "ggf(x, weights)"             # generalised Gini welfare, worse-off first
   set_size: 10
   concave: required
-# reward.decompose is auto (the default): upright, a mean over Pendulum's fixed 200 steps, gets
-# its exact reward r_t = (obs[0] > 0.9) / 200; r_ψ learns frugal (its constant term 1 has no
-# per-step form)
+# reward.decompose is auto (the default): both components are means over Pendulum's fixed 200
+# steps, so both get exact rewards — upright r_t = (obs[0] > 0.9) / 200, frugal
+# r_t = −|action[0]| / 400 with the constant 1 as its offset — and nothing is learned
 train:
   total_steps: 200000

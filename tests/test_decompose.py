@@ -59,7 +59,6 @@ REFUSE = [
     ("sum(reward) > 0", "a comparison"),
     ("3.0", "a constant"),
     ("c * gamma", "a constant"),
-    ("sum(reward) + 1", "a constant term (1)"),
     ("sum(reward) + discounted_sum(reward, gamma)", "different discounts (0.99, 1)"),
     ("sum(reward - mean(reward))", "reads a trajectory value (mean(reward))"),
     ("sum(reward * length())", "reads a trajectory value (length())"),
@@ -67,6 +66,24 @@ REFUSE = [
     ("sum(info.v[1])", "info.v[1], an entry of a vector info field"),
     ("sum(reward) / (c - 2)", "divides by zero"),
 ]
+
+
+@pytest.mark.parametrize(
+    "source, step, offset",
+    [
+        ("sum(reward) + 1", "reward", 1.0),
+        ("1 + sum(obs[0]) / 19", "0.0526316 * obs[0]", 1.0),
+        ("2 * (3 - mean(obs[0]))", "-2 * obs[0] / L", 6.0),
+        ("sum(sum(reward), 4, sum(info.a))", "reward + info.a", 4.0),
+    ],
+)
+def test_a_constant_term_is_the_component_s_offset(source, step, offset):
+    d = decompose(NuExpr(source, PARAMS))
+    assert d.decomposes and (d.step_source(), d.offset) == (step, offset)
+    fields = {"reward": np.array([1.0, -2.0, 0.5]), "obs": np.array([[0.2], [0.4], [0.9]]),
+              "info.a": np.array([3.0, 0.0, 1.0])}  # fmt: skip
+    nu = NuExpr(source, PARAMS).evaluate(fields)
+    assert d.offset + d.evaluate(fields, length=3).sum() == pytest.approx(nu)
 
 
 def test_an_objective_of_a_vector_reward_decomposes():
@@ -239,7 +256,7 @@ def test_a_backend_without_rollouts_learns_every_component():
     spec, metric, config = plan.spec, plan.metric, plan.training.agent_config
 
     def exact(method, rollouts):
-        backend = SimpleNamespace(rollouts=rollouts, vector_rewards=True, discount=None)
+        backend = SimpleNamespace(rollouts=rollouts, vector_rewards=True, discount=None, exact_rewards=False)
         return resolve_reward(spec, metric, method, backend, config).exact
 
     assert exact(LR4GPM, True).index == [0, 1]

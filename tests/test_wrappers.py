@@ -257,7 +257,7 @@ def test_gamma_comes_from_the_agent_params():
     assert wrap(Line(), spec(**{"agent.params": {}})).online.gamma == 0.99
 
 
-@pytest.mark.parametrize("path", [None, "specs/pendulum_upright.yaml"])  # learned; mixed
+@pytest.mark.parametrize("path", [None, "specs/pendulum_hybrid.yaml"])  # learned; mixed
 def test_env_checkers_pass_on_the_wrapped_env(path):
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
@@ -537,19 +537,19 @@ def known_learned(online):
 
 
 def test_the_readme_pendulum_example_returns_both_components():
-    env = wrap(gym.make("Pendulum-v1"), "specs/pendulum_upright.yaml", vector=True)
+    env = wrap(gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", vector=True)
     assert env.reward_space.shape == (2,)
-    assert env.online.exact.index == [0] and env.online.learner.dim == 1  # upright exact
+    assert env.online.exact.index == [0] and env.online.learner.dim == 1  # height exact
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         action = env.action_space.sample()
         prev = obs
         obs, r, _, _, info = env.step(action)
-        # upright = mean(obs[0] > 0.9) over Pendulum's 200 steps: r_t = (cos θ_t > 0.9) / 200
-        assert r[0] == np.float32((prev[0] > 0.9) / 200)
+        # height = mean((1 + obs[0]) / 2) over Pendulum's 200 steps: r_t = (1 + cos θ_t) / 400
+        assert r[0] == pytest.approx((1 + prev[0]) / 2 / 200, rel=1e-6)
         learned = env.online.vector_rewards(prev[None], action[None])[0, 0]
-        assert r[1] == pytest.approx(learned, rel=1e-5)  # frugal (a constant term) from r_ψ
-    scalar = wrap(gym.make("Pendulum-v1"), "specs/pendulum_upright.yaml")
+        assert r[1] == pytest.approx(learned, rel=1e-5)  # frugal (a square root) from r_ψ
+    scalar = wrap(gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml")
     assert scalar.online.dim == 2 and scalar.online.weights.tolist() == [0.5, 0.5]
 
 

@@ -8,17 +8,22 @@ expression e:
     mean(e)                 = (1/L) Σ_t e_t                r_t = e_t / L   (episodes of fixed L)
     length()                = Σ_t 1                        r_t = 1
     a·X + b·Y (X, Y of the above with one γ′, a and b constants)   r_t = a·x_t + b·y_t
+    c + X (c a constant)    = c + Σ_t x_t                  r_t = x_t,      offset c
 
 ``sum(a, b, ...)`` and ``mean(a, b, ...)`` of such values are linear combinations too, and a
 constant coefficient may multiply or divide. Nothing else decomposes: max, min, first, last,
 any, all and std over time; products, ratios and powers of trajectory values (``sum(e) /
 length()``, ``sum(a) * sum(b)``); functions of them (``log(sum(e))``, ``square(...)``); a constant
-term (``sum(e) + 1``) or a constant component; terms with different discounts; a per-step
+component; terms with different discounts; a per-step
 expression that itself reads a trajectory value (``sum(reward - mean(reward))``). A per-step
 expression must be evaluable on a training rollout's steps, which keep ``obs``, ``action``,
 ``reward`` (the env's scalar, or its vector where the env's reward is a vector: ``reward[i]``
 is objective i), ``terminated``, ``truncated`` and scalar ``info.<key>`` fields: ``next_obs``
 and entries of vector info fields (``info.k[i]``) are refused.
+
+A constant term (``1 + sum(e) / 19``) is the component's ``offset``: the return of r_t is
+ν − c, and whatever reads ν from returns adds c back (LR4GPM reads such a component at its ν,
+:func:`metricwrap.reward.chain_rule.pinned`).
 
 Example:
     >>> from metricwrap.expr import NuExpr
@@ -27,6 +32,9 @@ Example:
     (True, 0.9, '2 * info.a - reward')
     >>> decompose(NuExpr("max(reward)")).reason
     'max() over time has no per-step reward'
+    >>> d = decompose(NuExpr("1 + sum(reward) / 19"))
+    >>> d.decomposes, d.offset, d.step_source()
+    (True, 1.0, '0.0526316 * reward')
 """
 
 from __future__ import annotations
@@ -75,6 +83,7 @@ class Decomposition:
     gamma: float | None = None
     reason: str | None = None
     nu: NuExpr | None = None
+    offset: float = 0.0  # c of ν = c + Σ_t γ′^t r_t
 
     @property
     def decomposes(self) -> bool:
@@ -158,6 +167,10 @@ def decompose(nu: NuExpr | Any) -> Decomposition:
         terms = _linear(nu, body, 1.0)
     except _Refused as why:
         return Decomposition(source, reason=str(why.args[0]))
+    constants = [t.coef for g, t in terms if g is None]  # the offset's parts
+    terms = [(g, t) for g, t in terms if g is not None]
+    if not terms:
+        return Decomposition(source, reason="a constant: it does not depend on the trajectory")
     gammas = sorted({g for g, _ in terms})
     if len(gammas) > 1:
         shown = ", ".join(f"{g:g}" for g in gammas)
@@ -168,16 +181,17 @@ def decompose(nu: NuExpr | Any) -> Decomposition:
     kept = tuple(t for _, t in terms if t.coef != 0.0)
     if not kept:
         return Decomposition(source, reason="every term has coefficient 0")
-    return Decomposition(source, kept, gammas[0], None, nu)
+    return Decomposition(source, kept, gammas[0], None, nu, sum(c for c in constants))
 
 
-def _linear(nu: NuExpr, node: ast.AST, coef: float) -> list[tuple[float, Term]]:  # noqa: C901
-    """``node`` (a trajectory value) times ``coef`` as (γ′, term) pairs, or _Refused."""
+def _linear(  # noqa: C901
+    nu: NuExpr, node: ast.AST, coef: float
+) -> list[tuple[float | None, Term]]:
+    """``node`` (a trajectory value) times ``coef`` as (γ′, term) pairs — (None, c) for a
+    constant term c, the offset — or _Refused."""
     kind = nu.kinds[id(node)]
     if kind.level == CONST:
-        raise _Refused(
-            f"a constant term ({ast.unparse(node)}) has no per-step reward: fold it into e"
-        )
+        return [(None, Term(coef * _const(nu, node), None))]
     if kind.vector:
         raise _Refused(f"{ast.unparse(node)} is a vector: select one entry inside the reducer")
     if isinstance(node, ast.UnaryOp):

@@ -57,7 +57,7 @@ from ..data.collection import (
 )
 from ..data.replay import SampledRows
 from ..errors import MethodError
-from ..reward.chain_rule import pinned
+from ..reward.chain_rule import pinned, shifted
 from ..reward.loop import RewardLoop
 from ..reward.shaping import Shaping
 from ..seeding import RANDOM, REPLAY, REWARD_NET, SELECT, derive_seed
@@ -163,7 +163,9 @@ class LR4GPM(MethodBase):
         # the exact components the critic cannot estimate, read at the policy's own ν (pinned)
         exact = ctx.reward.exact
         paper = ctx.spec.agent.params.get("advantage") == "paper"  # ρ̂ of returns, not ∇ρ̂
-        self.pin_index = [] if exact is None or paper else exact.undiscounted_by_agent
+        self.pin_index = [] if exact is None or paper else exact.read_at_nu
+        # ν = c + return for a component with a constant term: ρ̂ reads the return plus c
+        self.offsets = None if exact is None or not exact.offsets.any() else exact.offsets
         self.pin_nu: np.ndarray | None = None  # their mean ν over the kept policy's episodes
         self.reward, self.rho_hat = self.loop.reward, self.loop.rho_hat_fn()  # this iteration's
 
@@ -240,6 +242,8 @@ class LR4GPM(MethodBase):
         self.reward, self.rho_hat = self.loop.reward, self.loop.rho_hat_fn()
         if self.pin_nu is not None:
             self.rho_hat = pinned(self.rho_hat, self.pin_index, torch.from_numpy(self.pin_nu))
+        elif self.offsets is not None:  # no episode of the policy yet: the return plus c
+            self.rho_hat = shifted(self.rho_hat, self.offsets)
         s = self.shaping
         if s is not None and s.on:
             gamma = self.ctx.reward.gamma

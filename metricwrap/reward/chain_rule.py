@@ -211,6 +211,16 @@ def pinned(rho_hat: RhoHat, index: Sequence[int], values: torch.Tensor) -> RhoHa
     return rho
 
 
+def shifted(rho_hat: RhoHat, offsets: torch.Tensor) -> RhoHat:
+    """ρ̂(x + c), ``offsets`` c ``(D,)``: for returns that are ν less a constant.
+
+    Example:
+        >>> shifted(lambda y: y.prod(-1), torch.tensor([1.0, 0.0]))(torch.tensor([2.0, 5.0]))
+        tensor(15.)
+    """
+    return lambda x: rho_hat(x + offsets.to(x.dtype))
+
+
 def apply_rho(rho_hat: RhoHat, x: torch.Tensor) -> torch.Tensor:
     """ρ̂(x) with its shape checked: ``(..., D)`` → ``(...)``."""
     y = rho_hat(x)

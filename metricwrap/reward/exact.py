@@ -196,10 +196,21 @@ class ExactTerms:
         return torch.as_tensor(nu[..., self.index].mean(axis=-2))
 
     @property
-    def undiscounted_by_agent(self) -> list[int]:
-        """ν positions of the components whose declared discount is not the plan's γ (a
-        ``sum`` under γ < 1): the agent's critic estimates another quantity than their ν."""
-        return [i for i, d in zip(self.index, self.parts) if d.gamma != self.gamma]
+    def read_at_nu(self) -> list[int]:
+        """ν positions of the components whose return the agent's critic cannot take for ν:
+        a declared discount that is not the plan's γ (a ``sum`` under γ < 1), or a constant
+        term (the return is ν − c). LR4GPM reads them at the policy's own ν."""
+        return [
+            i for i, d in zip(self.index, self.parts) if d.gamma != self.gamma or d.offset
+        ]
+
+    @property
+    def offsets(self) -> torch.Tensor:
+        """``(D,)`` float64: c of each exact component (ν = c + its return), 0 elsewhere."""
+        out = torch.zeros(self.dim + self.learned_dim, dtype=torch.float64)
+        for i, d in zip(self.index, self.parts):
+            out[i] = d.offset
+        return out
 
     def notes(self) -> list[str]:
         """The discount mismatches (r_t = e_t optimised under the plan's γ)."""
