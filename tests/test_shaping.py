@@ -185,3 +185,38 @@ def test_a_shaped_run_resumes_exactly_with_its_wider_agent():
     assert timeless == [{k: v for k, v in r.items() if not k.startswith("time/")} for r in again]
     assert b.agent_dim == 3
     a.close(), b.close()
+
+
+# ---- w = ∇ρ̂ at the policy's own ν for exact undiscounted sums (chain_rule.pinned) ----------
+
+BUDGET = """\
+env: {id: Pendulum-v1, max_episode_steps: 40}
+metric:
+  params: {budget: 10}
+  components:
+    ret: "sum(reward) / 100"
+    burn: "sum(action[0] > 0)"
+  aggregator: "ret - 0.5 * max(burn - budget, 0)"
+  set_size: 2
+agent:
+  params: {num_steps: 64, minibatch_size: 64, update_epochs: 1, hidden_sizes: [8]}
+train: {total_steps: 400}
+"""
+
+
+def test_exact_sums_are_read_at_the_policy_s_nu_only_where_nothing_is_learned():
+    plan = load_plan_text(BUDGET)  # both exact, both sums under γ = 0.99
+    t = Trainer(plan, seed=0)
+    m = t.method
+    assert m.pin_index == [0, 1] and m.pin_nu is None
+    t.start()
+    out = t.iterate()  # the kept policy's episodes set ν̄
+    assert m.pin_nu is not None and m.pin_nu[1] > 10  # ~half of 40 steps burn
+    # at the critic's discounted Ĵ burn may sit under the budget; at ν̄ it is over: w_burn = −0.5
+    w = rho_gradient(m._shaped(), torch.tensor([0.0, 5.0]))
+    assert w.tolist() == [1.0, -0.5] and "rho_hat_of_j_hat" in out
+    t.close()
+    mixed = BUDGET.replace('burn: "sum(action[0] > 0)"', 'burn: "max(action[0] > 0) * 40"')
+    t = Trainer(load_plan_text(mixed), seed=0)  # burn learned: the critic's point stands
+    assert t.method.pin_index == []
+    t.close()

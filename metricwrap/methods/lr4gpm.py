@@ -25,10 +25,12 @@ Under ``reward.decompose: auto`` the ν components with a known per-step reward 
 and r_ψ learns the rest (:mod:`metricwrap.reward.exact`); when every component decomposes there
 is nothing to learn: no random fill, no fit, no n_E top-up of 𝔅, and ρ̂ = ρ.
 
-An exact component whose declared discount is not the agent's (a ``sum`` under γ < 1) enters
-w = ∇ρ̂(Ĵ) at its mean ν over the kept policy's latest episodes, not at the critic's estimate of
-another quantity (:func:`~metricwrap.reward.chain_rule.pinned`): a budget on an undiscounted
-count is seen where the count really is.
+Where every ν component is exact, one whose declared discount is not the agent's (a ``sum``
+under γ < 1) or that has a constant term enters w = ∇ρ̂(Ĵ) at its mean ν over the kept policy's
+latest episodes, not at the critic's estimate of another quantity
+(:func:`~metricwrap.reward.chain_rule.pinned`): a budget on an undiscounted count is seen where
+the count really is. Beside learned components the critic's point stands (a constant term is
+added back to the return).
 
 Where ρ is the same on every episode of the fill (a success never reached), the agent's reward
 gets the env's own reward as one more component, weighted in ρ̂ until the metric moves and then
@@ -161,9 +163,13 @@ class LR4GPM(MethodBase):
         shaping = ctx.reward.shaping
         self.shaping = None if shaping is None else Shaping(shaping)
         # the exact components the critic cannot estimate, read at the policy's own ν (pinned)
+        # where nothing is learned: beside r_ψ's returns, true values of some components meet
+        # estimates of others in ∇ρ̂, and a mean-variance ρ's near-cancelling weights turn the
+        # estimates' error into the policy's direction (cartpole_sharpe: 460 → 3.4 at 30k)
         exact = ctx.reward.exact
         paper = ctx.spec.agent.params.get("advantage") == "paper"  # ρ̂ of returns, not ∇ρ̂
-        self.pin_index = [] if exact is None or paper else exact.read_at_nu
+        pin = exact is not None and not exact.learns and not paper
+        self.pin_index = exact.read_at_nu if pin else []
         # ν = c + return for a component with a constant term: ρ̂ reads the return plus c
         self.offsets = None if exact is None or not exact.offsets.any() else exact.offsets
         self.pin_nu: np.ndarray | None = None  # their mean ν over the kept policy's episodes
