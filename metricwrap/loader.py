@@ -182,7 +182,7 @@ def resolve(spec: Spec, source: SpecSource | None = None) -> Plan:
         method.check(spec, backend)
     except MethodError as err:
         raise src.error(err.path, err.message) from None
-    reward = _with_shaping(spec, metric, method, reward, src)
+    reward = _with_shaping(spec, metric, method, backend, reward, src)
     training = TrainingPlan(method, backend, config, engineered)
     plan = Plan(spec, src, reward, training)
     _warn_learning_rates(plan, src)
@@ -223,12 +223,20 @@ def resolve_reward(
 
 
 def _with_shaping(
-    spec: Spec, metric: Metric, method: type[Method], reward: RewardPlan, src: SpecSource
+    spec: Spec,
+    metric: Metric,
+    method: type[Method],
+    backend: Backend,
+    reward: RewardPlan,
+    src: SpecSource,
 ) -> RewardPlan:
-    """``reward`` with ``reward.shaping`` compiled where ``method`` shapes and it is not
-    'none' (:mod:`metricwrap.reward.shaping`); a located SpecError where it does not parse."""
+    """``reward`` with ``reward.shaping`` compiled where ``method`` shapes on a backend that
+    trains on whole rollouts of vector rewards (the built-in ppo: the shaping term is one more
+    column of them) and it is not 'none' (:mod:`metricwrap.reward.shaping`); a located
+    SpecError where it does not parse."""
     text = shaping_expr(spec.reward.shaping)
-    if text is None or not getattr(method, "shapes", False):
+    shapes = getattr(method, "shapes", False) and backend.rollouts and backend.vector_rewards
+    if text is None or not shapes:
         return reward
     try:
         expr = StepExpr(text, metric.params)

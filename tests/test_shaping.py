@@ -133,6 +133,8 @@ def test_shaping_is_compiled_for_lr4gpm_only_and_a_bad_expression_is_located():
     assert set(load_plan_text(FLAT).reward.shaping.fields) == {"reward"}
     assert load_plan_text(FLAT, overrides={"train.method": "ppo"}).reward.shaping is None
     assert load_plan_text(FLAT, overrides={"reward.shaping": "none"}).reward.shaping is None
+    sac = load_plan_text(FLAT, overrides={"agent.backend": "sac", "agent.params": {}})
+    assert sac.reward.shaping is None  # a backend of its own loop: no shaping column
     bad = FLAT.replace("reward:\n", "reward:\n  shaping: 'reward +'\n", 1)
     with pytest.raises(SpecError) as err:
         load_plan_text(bad, "flat.yaml")
