@@ -7,6 +7,8 @@ command after an interruption):
     .venv/bin/python bench/sac_compare.py speed --steps 3000 --rounds 2   # env steps/s
     .venv/bin/python bench/sac_compare.py run ours --steps 100000 --seed 0
     .venv/bin/python bench/sac_compare.py run sb3 --steps 100000 --seed 0
+    .venv/bin/python bench/sac_compare.py run lr4gpm_sac --steps 20000 --seed 0
+    .venv/bin/python bench/sac_compare.py run lr4gpm_ppo --steps 20000 --seed 0
     .venv/bin/python bench/sac_compare.py report                           # the results page
 
 ``speed`` alternates the two learners in one process, ``rounds`` times: each does
@@ -21,8 +23,12 @@ process as a ceiling.
 discounted return, ρ = identity) with ``train.method: ppo`` (the env's own reward) and
 ``agent.backend: sac`` at its defaults, evaluated at the end on 2 sets of 5 fresh episodes
 (resumed with ``--resume`` if its run directory holds a checkpoint). ``run sb3`` is SB3's SAC
-with the same settings, saved with its replay buffer every 5,000 steps (resumed from there),
-evaluated on 10 fresh deterministic episodes with the same ν. Raw output goes to
+with the same settings (learning_starts 5,000 as ours, not SB3's default 100), saved with its
+replay buffer every 5,000 steps (resumed from there),
+evaluated on the same 10 fresh episodes with the same ν. ``run lr4gpm_sac`` / ``lr4gpm_ppo``
+are LR4GPM with r_ψ learning ν (``reward.decompose: learned``, the spec's) on either backend,
+metricwrap's default outer loop (default fill, selection within 20 % of the steps; ppo races 8
+candidates, sac has none), the spec's PPO parameters for ppo and sac's defaults. Raw output goes to
 ``bench/runs/sac/``; ``report`` writes ``bench/results/sac.md`` from it.
 """
 
@@ -46,6 +52,7 @@ RAW = ROOT / "bench" / "runs" / "sac"
 RESULTS = ROOT / "bench" / "results" / "sac.md"
 NU_GAMMA = 0.999  # specs/halfcheetah.yaml's ν
 CODE = ("agents/sac",)
+LEARNING_STARTS = 5000  # both learners: uniformly random steps before the first update
 
 
 def _threads() -> None:
@@ -148,6 +155,30 @@ def speed(args: argparse.Namespace) -> None:
 # ---- 100k runs -----------------------------------------------------------------------------
 
 
+def evaluate(act, episodes: int = 10) -> dict:
+    """ν (the γ = 0.999 discounted return) of `episodes` fresh episodes (seeds 10,000 + k) of
+    ``act(obs, deterministic)``, deterministic and sampled: means and standard errors."""
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make(ENV_ID)
+    out = {}
+    for name, deterministic in (("deterministic", True), ("sampled", False)):
+        returns = []
+        for k in range(episodes):
+            obs, _ = env.reset(seed=10_000 + k)
+            ret, disc, done = 0.0, 1.0, False
+            while not done:
+                obs, r, term, trunc, _ = env.step(act(obs, deterministic))
+                ret += disc * float(r)
+                disc *= NU_GAMMA
+                done = term or trunc
+            returns.append(ret)
+        out[f"metric_{name}"] = float(np.mean(returns))
+        out[f"metric_{name}_se"] = float(np.std(returns) / len(returns) ** 0.5)
+    return out
+
+
 def run_ours(steps: int, seed: int) -> dict:
     from metricwrap.loader import load_plan
     from metricwrap.train import train
@@ -159,17 +190,57 @@ def run_ours(steps: int, seed: int) -> dict:
         "train.torch_threads": 1,
     })  # fmt: skip
     resume = (out / "checkpoint.pt").exists()
-    t0 = time.perf_counter()
     result = train(plan, seed=seed, run_dir=out, resume=resume, progress=False)
     rows = result.records()
-    return {"metric": result.metric, "env_steps": result.env_steps,
-            "wall_s_this_segment": time.perf_counter() - t0,
-            "train_wall_s": float(rows[-1]["wall_time"]), "resumed": resume}  # fmt: skip
+    return {
+        "trainer_metric": result.final_metric,  # the trainer's evaluation: sampled actions
+        **evaluate(lambda obs, det: result.act(obs, deterministic=det)),
+        "env_steps": result.env_steps,
+        "train_wall_s": float(rows[-1]["wall_time"]),
+        "resumed": resume,
+    }
+
+
+#: LR4GPM on the learned reward (specs/halfcheetah.yaml: reward.decompose learned), metricwrap's
+#: default outer loop rather than the spec's paper settings, per backend
+LR4GPM_OUTER = {
+    "outer.initial_trajectories": None,  # the default fill (a share of the steps)
+    "outer.selection_budget": 0.2,
+    "outer.candidate_episodes": True,
+}
+LR4GPM_BACKENDS = {
+    "lr4gpm_sac": {"agent.backend": "sac", "agent.params": {}, "outer.candidates": 0,
+                   "outer.candidate_data": "fresh", "outer.selection_reuse": False},
+    "lr4gpm_ppo": {"outer.candidates": 8, "outer.candidate_data": "rollout",
+                   "outer.selection_reuse": True},  # the spec's PPO parameters
+}  # fmt: skip
+
+
+def run_lr4gpm(learner: str, steps: int, seed: int) -> dict:
+    from metricwrap.loader import load_plan
+    from metricwrap.train import train
+
+    out = RAW / f"{learner}_s{seed}_{steps}"
+    overrides = {
+        "train.method": "lr4gpm", "train.total_steps": steps, "train.eval_every": steps,
+        "train.eval_sets": 2, "train.torch_threads": 1, **LR4GPM_OUTER,
+        **LR4GPM_BACKENDS[learner],
+    }  # fmt: skip
+    plan = load_plan(str(ROOT / "specs" / "halfcheetah.yaml"), overrides)
+    resume = (out / "checkpoint.pt").exists()
+    result = train(plan, seed=seed, run_dir=out, resume=resume, progress=False)
+    rows = result.records()
+    return {
+        "trainer_metric": result.final_metric,
+        **evaluate(lambda obs, det: result.act(obs, deterministic=det)),
+        "env_steps": result.env_steps,
+        "train_wall_s": float(rows[-1]["wall_time"]),
+        "resumed": resume,
+    }
 
 
 def run_sb3(steps: int, seed: int) -> dict:
     import gymnasium as gym
-    import numpy as np
     from stable_baselines3 import SAC
 
     out = RAW / f"sb3_s{seed}_{steps}"
@@ -182,7 +253,8 @@ def run_sb3(steps: int, seed: int) -> dict:
         model = SAC.load(model_file, env=env, device="cpu")
         model.load_replay_buffer(buffer_file)
     else:
-        model = SAC("MlpPolicy", env, seed=seed, device="cpu")
+        # the SAC literature's 5,000 random steps, as ours (SB3's own default is 100)
+        model = SAC("MlpPolicy", env, seed=seed, device="cpu", learning_starts=LEARNING_STARTS)
     while model.num_timesteps < steps:
         t0 = time.perf_counter()
         model.learn(min(chunk, steps - model.num_timesteps), reset_num_timesteps=False)
@@ -190,26 +262,19 @@ def run_sb3(steps: int, seed: int) -> dict:
         model.save(model_file)
         model.save_replay_buffer(buffer_file)
         clock_file.write_text(json.dumps({"wall": wall, "steps": model.num_timesteps}))
-    returns = []
-    eval_env = gym.make(ENV_ID)
-    for k in range(10):
-        obs, _ = eval_env.reset(seed=10_000 + k)
-        ret, disc, done = 0.0, 1.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, r, term, trunc, _ = eval_env.step(action)
-            ret += disc * float(r)
-            disc *= NU_GAMMA
-            done = term or trunc
-        returns.append(ret)
-    return {"metric": float(np.mean(returns)), "metric_se": float(np.std(returns) / 10**0.5),
-            "env_steps": int(model.num_timesteps), "train_wall_s": wall}  # fmt: skip
+    return {
+        **evaluate(lambda obs, det: model.predict(obs, deterministic=det)[0]),
+        "env_steps": int(model.num_timesteps),
+        "train_wall_s": wall,
+    }
 
 
 def run(args: argparse.Namespace) -> None:
     _threads()
-    fn = run_ours if args.learner == "ours" else run_sb3
-    row = fn(args.steps, args.seed)
+    if args.learner in LR4GPM_BACKENDS:
+        row = run_lr4gpm(args.learner, args.steps, args.seed)
+    else:
+        row = (run_ours if args.learner == "ours" else run_sb3)(args.steps, args.seed)
     _append("runs.jsonl", {"learner": args.learner, "seed": args.seed, "steps": args.steps, **row})
     print(json.dumps(row), flush=True)
 
@@ -272,19 +337,27 @@ def report(args: argparse.Namespace) -> None:
         "## 100k-step runs on the env's reward",
         "",
         "Commands: `.venv/bin/python bench/sac_compare.py run ours|sb3 --steps 100000 --seed S`. "
-        "Metric: the mean γ = 0.999 discounted return (specs/halfcheetah.yaml's ν) of 10 fresh "
-        "deterministic episodes at the end.",
+        "ν: the γ = 0.999 discounted return (specs/halfcheetah.yaml's), mean of 10 fresh "
+        "episodes (seeds 10,000–10,009) of the final policy, with deterministic and with sampled "
+        "actions; train wall: the learner's training time (evaluation excluded for SB3; the "
+        "trainer's wall time, its two evaluations included, for ours).",
         "",
     ]
     if runs:
-        lines += ["| date | commit | learner | seed | env steps | metric | train wall (s) "
-                  "| env steps/s |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "| date | commit | learner | seed | env steps | ν deterministic (± se) "
+            "| ν sampled (± se) | train wall (s) | env steps/s |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for row in runs:
+            if "metric_deterministic" not in row:
+                continue
             rate = row["env_steps"] / row["train_wall_s"] if row.get("train_wall_s") else 0.0
             lines.append(
                 f"| {row['date']} | {row['commit']} | {row['learner']} | {row['seed']} | "
-                f"{row['env_steps']} | {row['metric']:.1f} | {row['train_wall_s']:.0f} | "
-                f"{rate:.1f} |"
+                f"{row['env_steps']} | {row['metric_deterministic']:.1f} ± "
+                f"{row['metric_deterministic_se']:.1f} | {row['metric_sampled']:.1f} ± "
+                f"{row['metric_sampled_se']:.1f} | {row['train_wall_s']:.0f} | {rate:.1f} |"
             )
     else:
         lines.append("Not run yet.")
@@ -302,7 +375,7 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=2)
     p.set_defaults(fn=speed)
     p = sub.add_parser("run")
-    p.add_argument("learner", choices=["ours", "sb3"])
+    p.add_argument("learner", choices=["ours", "sb3", *LR4GPM_BACKENDS])
     p.add_argument("--steps", type=int, default=100_000)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(fn=run)

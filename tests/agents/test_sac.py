@@ -272,6 +272,24 @@ def test_checkpoint_round_trip_continues_exactly():
     assert all(torch.equal(held_a[k], held_b[k]) for k in held_a)
 
 
+def test_acting_reads_the_weights_as_they_learn():
+    """The numpy actor holds views of the torch parameters: after updates (and a checkpoint
+    load) it acts as the torch actor does, with no copy taken."""
+    agent = make_agent(reward_dim=2, learning_starts=4)
+    obs = np.array([[1.0, 0.5], [2.0, -1.0]], np.float32)
+    before = agent.act(obs, deterministic=True)
+    _learn_twice(agent)
+    with torch.no_grad():
+        mean, _ = agent.actor(torch.from_numpy(obs))
+    after = agent.act(obs, deterministic=True)
+    np.testing.assert_allclose(after, 2.0 * np.tanh(mean.numpy()), atol=1e-6)
+    assert not np.allclose(after, before)
+    other = make_agent(reward_dim=2, seed=5)
+    other.act(obs)  # its views exist before the load
+    other.load_state_dict(agent.state_dict())
+    np.testing.assert_array_equal(other.act(obs, deterministic=True), after)
+
+
 def test_clone_is_independent_and_copies_the_replay():
     a = make_agent(reward_dim=2, learning_starts=4)
     _learn_twice(a)
