@@ -27,6 +27,7 @@ from ..rollout import Rollout
 from ..schedule import Schedule
 from .bounds import read_action_space
 from .config import PPOConfig
+from .per_agent import agent_advantages, agent_rewards, factorised_log_prob_entropy
 from .storage import RolloutStorage
 from .update import Batch, minibatch_epochs, ppo_advantages, reinforce_step, update_stats
 
@@ -68,6 +69,11 @@ class PPOAgent:
         )
         if reward_dim < 1:
             raise ValueError(f"reward_dim must be at least 1; got {reward_dim}")
+        if config.per_agent and self.discrete:
+            raise AgentConfigError(
+                "agent.params.per_agent makes each dimension of a Box action an agent; a "
+                "Discrete action has one dimension — remove per_agent"
+            )
         self.observation_space = observation_space
         self.action_space = action_space
         self.obs_dim = observation_space.shape[0]
@@ -83,7 +89,9 @@ class PPOAgent:
         )  # fmt: skip
         if config.actor.init_action is not None:
             self._set_initial_action(config.actor.init_action)
-        self.critic = MLP(self.obs_dim, hidden, reward_dim, activation, 1.0, self.generator)
+        # per agent: V_i,d(s) of every agent i and component d, laid out (A, D) row-major
+        self.value_dim = reward_dim * (self.act_dim if config.per_agent else 1)
+        self.critic = MLP(self.obs_dim, hidden, self.value_dim, activation, 1.0, self.generator)
         self.trained_steps = 0  # transitions updated on: the clock of the schedules
         self.log_std_schedule = self._log_std_schedule()
         self.lr_schedule: Schedule | None = (
@@ -232,8 +240,9 @@ class PPOAgent:
             last = self._normalize(torch.from_numpy(last_obs))
             values = self.critic(torch.cat([flat_obs, last])).reshape(T + 1, N, -1)
             flat_actions = actions.reshape(T * N, *actions.shape[2:])
-            logprobs = self.actor.log_prob_entropy(flat_obs, flat_actions)[0].reshape(T, N)
-            bootstrap = torch.zeros(T, N, self.reward_dim)
+            logprobs = self._log_prob(flat_obs, flat_actions)[0]  # (T·N,), per agent (T·N, A)
+            logprobs = logprobs.reshape(T, N, *logprobs.shape[1:])
+            bootstrap = torch.zeros(T, N, self.value_dim)
             if buf.truncated.any():
                 final_obs = self._normalize(torch.from_numpy(buf.final_obs[buf.truncated]))
                 bootstrap[truncated] = self.critic(final_obs)
@@ -263,8 +272,9 @@ class PPOAgent:
             rollout = reuse
         t1 = time.perf_counter()
         rewards = reward.rollout(rollout)
+        per_agent = agent_rewards(reward, rollout, self.act_dim) if self.config.per_agent else None
         t2 = time.perf_counter()
-        stats = self.update(rollout, rewards, rho_hat)
+        stats = self.update(rollout, rewards if per_agent is None else per_agent, rho_hat)
         t3 = time.perf_counter()
         stats.update(
             {
@@ -289,7 +299,7 @@ class PPOAgent:
         Args:
             rollout: from `collect` with the current parameters.
             rewards: ``(T, N, D)`` learned vector rewards (``env_reward.unsqueeze(-1)`` for plain
-                PPO).
+                PPO); with ``per_agent``, each agent's ``(T, N, A, D)`` (`agent_rewards`).
             rho_hat: ``(..., D) -> (...)``, differentiable (the chain-rule estimator needs ∇ρ̂).
 
         The observation normaliser stays frozen during the update — the networks see exactly the
@@ -298,21 +308,32 @@ class PPOAgent:
         """
         cfg = self.config
         T, N = rollout.num_steps, rollout.num_envs
-        if tuple(rewards.shape) != (T, N, self.reward_dim):
+        shape = (T, N, *((self.act_dim,) if cfg.per_agent else ()), self.reward_dim)
+        if tuple(rewards.shape) != shape:
             raise ValueError(
-                f"rewards must have shape {(T, N, self.reward_dim)}; got {tuple(rewards.shape)}"
+                f"rewards must have shape {shape}; got {tuple(rewards.shape)}"
+                + (
+                    " (agent.params.per_agent takes each agent's rewards: with "
+                    "outer.candidate_data: rollout a candidate is given their sum — use "
+                    "outer.candidate_data: fresh)"
+                    if cfg.per_agent
+                    else ""
+                )
             )
-        advantages, returns, rho_of_j = ppo_advantages(rollout, rewards, rho_hat, cfg)
+        advantage_of = agent_advantages if cfg.per_agent else ppo_advantages
+        advantages, returns, rho_of_j = advantage_of(rollout, rewards, rho_hat, cfg)
         B = T * N
         batch = Batch(
             obs=self._normalize(rollout.obs.reshape(B, self.obs_dim)),
             actions=rollout.actions.reshape(B, *rollout.actions.shape[2:]),
-            logprobs=rollout.logprobs.reshape(B),
-            advantages=advantages.reshape(B),
-            returns=returns.reshape(B, self.reward_dim),
+            logprobs=rollout.logprobs.reshape(B, *rollout.logprobs.shape[2:]),
+            advantages=advantages.reshape(B, *advantages.shape[2:]),
+            returns=returns.reshape(B, self.value_dim),
         )
         optimizers = (self.actor_optimizer, self.critic_optimizer)
-        stats = minibatch_epochs(batch, self.actor, self.critic, optimizers, cfg, self.generator)
+        stats = minibatch_epochs(
+            batch, self.actor, self.critic, optimizers, cfg, self.generator, self._log_prob
+        )
         self.trained_steps += B
         self._follow_schedules()
         self._after_parameter_change(rollout.obs.reshape(B, self.obs_dim))
@@ -342,6 +363,14 @@ class PPOAgent:
         self._follow_schedules()
         self._after_parameter_change(obs)
         return stats
+
+    def _log_prob(
+        self, obs: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """log π(a | s) ``(B,)`` and the entropy; per agent, log π_i(a_i | s) ``(B, A)``."""
+        if self.config.per_agent:
+            return factorised_log_prob_entropy(self.actor, obs, actions)
+        return self.actor.log_prob_entropy(obs, actions)
 
     def _set_initial_action(self, value: float | list[float]) -> None:
         """The mean head's bias b with mode(b) = ``value`` (``actor.init_action``)."""

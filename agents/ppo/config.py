@@ -97,6 +97,15 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False, strict=
         "mean V_φ(s_0) over the rollout's episode starts; returns: the mean λ-return there "
         "(the rollout's own rewards, leaning on the critic only through λ's bootstrap)",
     )
+    per_agent: bool = pydantic.Field(
+        False,
+        description="per-agent credit for a shared actor: action dimension i is agent i, "
+        "rewarded with its own exact term of every ν component (each a sum over agents, "
+        "sum(agents(info.<total>, info.<parts>))); a centralised critic of H·D outputs, GAE "
+        "per agent, Â_i = ∇ρ̂(Ĵ) · A^GAE_i at the global Ĵ, and the surrogate summed over "
+        "dimensions, each with its own ratio (agents/ppo/per_agent.py); needs advantage: "
+        "chain_rule",
+    )
     init_log_std: float = pydantic.Field(0.0, description="initial log σ of the Gaussian policy")
     log_std_anneal: Anneal | None = pydantic.Field(
         None,
@@ -128,6 +137,15 @@ class PPOConfig(pydantic.BaseModel, extra="forbid", allow_inf_nan=False, strict=
         description="map the Gaussian's [-1, 1] onto finite Box bounds [low, high] (the "
         "identity for MuJoCo's [-1, 1]); False clips samples to the bounds instead",
     )
+
+    @pydantic.model_validator(mode="after")
+    def _per_agent_chain_rule(self) -> PPOConfig:
+        if self.per_agent and self.advantage != "chain_rule":
+            raise ValueError(
+                "per_agent weights each agent's GAE by ∇ρ̂(Ĵ) (the chain rule); "
+                f"advantage: {self.advantage} has no per-agent form — use chain_rule"
+            )
+        return self
 
     @pydantic.field_validator("lr_anneal")
     @classmethod

@@ -3,6 +3,7 @@ diagnostics. The agent hands these functions its networks, optimisers and flat b
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -15,6 +16,10 @@ from ..protocol import RhoHat
 from ..rollout import Rollout
 from .config import PPOConfig
 
+#: ``(obs, actions) -> (log π(a | s), entropy)``: the actor's, or one log-probability per
+#: action dimension (:func:`~metricwrap.agents.ppo.per_agent.factorised_log_prob_entropy`)
+LogProb = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+
 
 @dataclass
 class Batch:
@@ -23,9 +28,10 @@ class Batch:
     Attributes:
         obs: ``(B, obs_dim)`` normalised observations.
         actions: ``(B, act_dim)`` float32 samples (Discrete: ``(B,)`` int64).
-        logprobs: ``(B,)`` log π_θ̄(a | s) of the behaviour policy.
-        advantages: ``(B,)`` scalar Â.
-        returns: ``(B, D)`` vector λ-returns G.
+        logprobs: ``(B,)`` log π_θ̄(a | s) of the behaviour policy (per agent: ``(B, A)``,
+            log π̄_i(a_i | s) of each action dimension).
+        advantages: ``(B,)`` scalar Â (per agent: ``(B, A)``, Â_i).
+        returns: ``(B, D)`` vector λ-returns G (per agent: ``(B, A·D)``).
     """
 
     obs: torch.Tensor
@@ -78,22 +84,30 @@ def minibatch_epochs(
     optimizers: tuple[torch.optim.Optimizer, torch.optim.Optimizer],
     cfg: PPOConfig,
     generator: torch.Generator,
+    log_prob: LogProb | None = None,
 ) -> list[torch.Tensor]:
     """``cfg.update_epochs`` passes over `batch` in minibatches drawn from `generator`, each
     one gradient step of actor and critic; stopped at the first minibatch whose approximate KL
     exceeds 1.5 × ``cfg.target_kl`` (after the first). Each step's (policy loss, value loss,
-    entropy, approx KL, clip fraction) ``(5,)``."""
+    entropy, approx KL, clip fraction) ``(5,)``. ``log_prob``: ``(obs, actions) -> (log-probs,
+    entropy)``, the actor's own by default; per agent, one log-probability per action
+    dimension ``(B, A)``, each with its own ratio and advantage."""
     B = batch.obs.shape[0]
+    log_prob = actor.log_prob_entropy if log_prob is None else log_prob
     stats: list[torch.Tensor] = []
     for _ in range(cfg.update_epochs):
         order = torch.randperm(B, generator=generator)
         for start in range(0, B, cfg.minibatch_size):
             idx = order[start : start + cfg.minibatch_size]
-            logprob, entropy = actor.log_prob_entropy(batch.obs[idx], batch.actions[idx])
+            logprob, entropy = log_prob(batch.obs[idx], batch.actions[idx])
             log_ratio = logprob - batch.logprobs[idx]
-            ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s)
+            ratio = log_ratio.exp()  # ω_t(θ) = π_θ(a|s) / π_θ̄(a|s), or ω_t,i per dimension
             with torch.no_grad():
-                approx_kl = ((ratio - 1) - log_ratio).mean()  # k3 estimator of KL(old || new)
+                if log_ratio.ndim == 1:
+                    approx_kl = ((ratio - 1) - log_ratio).mean()  # k3 estimator of KL(old‖new)
+                else:  # the joint ratio Π_i ω_t,i
+                    joint = log_ratio.sum(-1)
+                    approx_kl = ((joint.exp() - 1) - joint).mean()
                 clipped = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
             if cfg.target_kl is not None and stats and approx_kl > 1.5 * cfg.target_kl:
                 return stats
@@ -101,6 +115,23 @@ def minibatch_epochs(
             with torch.no_grad():
                 stats.append(torch.stack([*losses, approx_kl, clipped]))
     return stats
+
+
+def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip_coef: float) -> torch.Tensor:
+    """The clipped-surrogate loss (to minimise) of ratios and advantages ``(B,)``, or per
+    action dimension ``(B, A)`` (the diagonal Gaussian's ratio factorises).
+
+    eq. ePPO: maximise mean_t min(ω_t Â_t, clip_ε(ω_t) Â_t); per agent, maximise
+    mean_t Σ_i min(ω_t,i Â_t,i, clip_ε(ω_t,i) Â_t,i).
+
+    Example:
+        >>> ratio, adv = torch.tensor([1.5, 0.5]), torch.tensor([1.0, 1.0])
+        >>> clipped_surrogate(ratio, adv, 0.25).item()      # −(1.25 + 0.5) / 2
+        -0.875
+    """
+    clipped = ratio.clamp(1 - clip_coef, 1 + clip_coef)
+    loss = torch.max(-adv * ratio, -adv * clipped)
+    return (loss if loss.ndim == 1 else loss.sum(-1)).mean()
 
 
 def _step(
@@ -118,10 +149,7 @@ def _step(
     adv = batch.advantages[idx]
     if cfg.norm_adv and adv.numel() > 1:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    # eq. ePPO: maximise mean_t min(ω_t Â_t, clip_ε(ω_t) Â_t)
-    policy_loss = torch.max(
-        -adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)
-    ).mean()
+    policy_loss = clipped_surrogate(ratio, adv, cfg.clip_coef)
     entropy = entropy.mean()
     # eq. l2critic, componentwise and summed: Σ_d mean_t (V_φ,d(s_t) − G_t,d)²
     value_loss = (critic(batch.obs[idx]) - batch.returns[idx]).square().mean(0).sum()

@@ -245,6 +245,8 @@ class _Walker:
                 x = self._per_step(x)
             impl = red.numpy if self.b.name == "numpy" else red.torch
             return impl(x, *consts)
+        if name == "agents":  # its value is its total; its parts are the per-agent rewards
+            return self.ev(node.args[0])
         fn = FUNCTIONS[name]
         impl = getattr(fn, self.b.name)
         if fn.kind == "elementwise":
@@ -537,6 +539,8 @@ def _closure(node: ast.AST, kinds: dict[int, Kind], scope: Scope) -> StepFunctio
         return compare
     if isinstance(node, ast.Call):
         name = node.func.id
+        if name == "agents":  # agents(total, parts) is total
+            return _closure(node.args[0], kinds, scope)
         fn = FUNCTIONS.get(name)
         if fn is None or name in REDUCERS or not (fn.kind == "elementwise" or name == "power"):
             raise _NotCompiled

@@ -52,6 +52,12 @@ def _ggf_cvxpy(v: Any, w: np.ndarray) -> Any:
     return total
 
 
+def _agents_total(total: Any, parts: Any = None) -> Any:
+    # agents(total, parts) is total wherever it is evaluated; its parts are read only by the
+    # per-agent rewards (metricwrap.expr.agents)
+    return total
+
+
 @dataclass(frozen=True)
 class Function:
     """A function of the language.
@@ -195,6 +201,17 @@ FUNCTIONS: dict[str, Function] = {
             lambda v: np.exp(np.mean(np.log(v), axis=-1)),
             lambda v: torch.exp(torch.mean(torch.log(v), dim=-1)),
             _cp("geo_mean"),
+        ),
+        Function(
+            "agents",
+            "agents(total, parts)",
+            "a per-step total split over agents: its value is total; parts (an info field of "
+            "one entry per agent, summing to total) gives each agent its own term of the "
+            "component under agent.params.per_agent",
+            "special",
+            _agents_total,
+            _agents_total,
+            _agents_total,
         ),
         Function(
             "ggf",

@@ -260,6 +260,15 @@ class Checker:
             if len(args) != 2 or args[1].level != CONST or args[1].vector:
                 raise self.fail(node, "power(x, p) needs a constant scalar exponent p")
             return args[0]
+        if name == "agents":
+            if len(args) != 2 or any(a.level != STEP or a.vector for a in args):
+                raise self.fail(
+                    node,
+                    "agents(total, parts) takes two per-step values: the total and the info "
+                    "field of its per-agent parts, e.g. "
+                    "agents(info.bytes_delivered, info.bytes_delivered_per_host)",
+                )
+            return Kind(STEP)
         if name == "ggf":
             if len(args) != 2 or not args[0].vector or args[1].level != CONST or not args[1].vector:
                 raise self.fail(

@@ -37,6 +37,7 @@ import torch
 
 from ..envs.vector_reward import VECTOR_REWARD
 from ..errors import RunError
+from ..expr.agents import agent_form, agent_rewards
 from ..expr.compile import step_function
 from ..expr.decompose import Decomposition, decompose
 from ..expr.functions import STEP_FIELDS
@@ -149,6 +150,35 @@ class ExactTerms:
             return None
         if out.shape != (self.dim,) or not all(map(math.isfinite, out)):
             return None
+        return out
+
+    def agent_refusal(self) -> tuple[str, str] | None:
+        """The first ν component that is not an exact sum over agents, and why (None: every
+        one is): per-agent rewards (``agent.params.per_agent``) need each component's r_t to be
+        Σ_i r_t,i (:mod:`metricwrap.expr.agents`)."""
+        for i in self.learned:
+            return self.metric.names[i], "it has no exact per-step reward (r_ψ learns it)"
+        for i, d in zip(self.index, self.parts):
+            reason = agent_form(d)
+            if reason is not None:
+                return self.metric.names[i], reason
+        return None
+
+    def agent_rewards(self, fields: dict[str, np.ndarray]) -> np.ndarray:
+        """``(R, H, k)`` float32 per-agent exact rewards of R steps (each component's r_t,i,
+        Σ_i = :meth:`rewards`), where :meth:`agent_refusal` is None."""
+        cols = []
+        for i, d in zip(self.index, self.parts):
+            try:
+                cols.append(agent_rewards(d, fields, self.length))
+            except ValueError as err:  # parts of the wrong shape, or not summing to the total
+                raise RunError(f"metric.components.{self.metric.names[i]}: {err}") from None
+        out = np.stack(cols, axis=-1).astype(np.float32)
+        if not np.isfinite(out).all():
+            bad = self.metric.names[self.index[int(np.argwhere(~np.isfinite(out))[0][-1])]]
+            raise RunError(
+                f"metric.components.{bad}: its per-agent reward is not finite at some step"
+            )
         return out
 
     def check_lengths(self, episodes: Iterable[Any]) -> None:

@@ -80,6 +80,9 @@ INFO_KEYS = (
     "sim_time_s",
     "env_reward",
 )
+#: per-host fields of ``info`` with ``per_host_info=True``: ``(H,)`` arrays, the contribution
+#: of each host's flows (by source) to the sum of the same name, for per-agent credit
+PER_HOST_INFO_KEYS = ("bytes_delivered_per_host", "delay_bytes_per_host")
 
 
 def iroko_queue_bytes(link_bw_mbps: float) -> float:
@@ -123,6 +126,11 @@ class IrokoConfig(BaseModel):
         None, gt=0, le=1, description="every host's rate before the first action (None: lowest)"
     )
     prop_delay_ms: float = Field(0.05, ge=0)
+    per_host_info: bool = Field(
+        False,
+        description="also report PER_HOST_INFO_KEYS: each host's share (its flows, by source) "
+        "of bytes_delivered and delay_bytes, an (H,) array per step",
+    )
     render_mode: None = None
 
     @model_validator(mode="after")
@@ -268,6 +276,8 @@ class IrokoEnv(gym.Env):
         self._show(self.rates_in_force)
         info = dict.fromkeys(INFO_KEYS, 0.0)
         info["interval_s"] = config.interval_s
+        if config.per_host_info:
+            info.update({key: np.zeros(self.num_hosts) for key in PER_HOST_INFO_KEYS})
         return self._obs.copy(), info
 
     def _choose_paths(self, flows: np.ndarray, salt: int) -> list[tuple[int, ...]]:
@@ -364,5 +374,9 @@ class IrokoEnv(gym.Env):
             "sim_time_s": self.steps * interval,
             "env_reward": reward,
         }
+        if config.per_host_info:  # Σ_h of each is the scalar above (the flows grouped by source)
+            src = self.flows[:, 0]
+            info["bytes_delivered_per_host"] = np.bincount(src, res.flow_delivered, self.num_hosts)
+            info["delay_bytes_per_host"] = np.bincount(src, res.flow_delay, self.num_hosts)
         truncated = self.steps >= config.num_steps
         return self._obs.copy(), reward, False, truncated, info
