@@ -15,9 +15,11 @@ Arms (every env step counted, the wrapper's warm-up among them), at ``--short-st
   −(θ² + 0.1 θ̇² + 0.001 u²)), no wrapper;
 - ``metricwrap_short``: ``metricwrap train`` on the same spec (``metricwrap.train``);
 
-and at ``--steps``: ``ppo_wrapped`` (SB3 PPO, rl-zoo's Pendulum settings, on the wrapped env,
-every refit the trainer's full fit), ``ppo_raw`` (the same PPO on the env's reward) and
-``metricwrap``.
+and at ``--steps``: ``ppo_wrapped`` (SB3 PPO, part of rl-zoo's Pendulum settings, on the
+wrapped env, every refit the trainer's full fit), ``ppo_raw`` (the same PPO on the env's reward),
+``zoo_wrapped`` (SB3 PPO at RL-Zoo's published Pendulum-v1 hyperparameters, gSDE included, on
+the wrapped env at the wrapper's defaults, no warm-up: what a user takes), ``zoo_raw`` (the same
+PPO on the env's reward) and ``metricwrap``.
 
 Every final policy is scored alike: ρ(mean ν) over ``--episodes`` fresh episodes
 (``metricwrap.score_policy``, seeds 1000…), the policy's mode (deterministic). Each run writes
@@ -48,7 +50,16 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "bench/runs/wrapper_example"
 PAGE = ROOT / "bench/results/wrapper_example.md"
 SPEC = "specs/pendulum_hybrid.yaml"
-ARMS = ("sb3_wrapped", "sb3_raw", "metricwrap_short", "ppo_wrapped", "ppo_raw", "metricwrap")
+ARMS = (
+    "sb3_wrapped",
+    "sb3_raw",
+    "metricwrap_short",
+    "ppo_wrapped",
+    "ppo_raw",
+    "zoo_wrapped",
+    "zoo_raw",
+    "metricwrap",
+)
 SHORT = ("sb3_wrapped", "sb3_raw", "metricwrap_short")  # the example's budget, --short-steps
 WARM_UP = 10 * 200  # the example's random steps before SAC learns (in its budget)
 PPO_WARM_UP = 40 * 200
@@ -121,6 +132,42 @@ def ppo_raw(seed: int, steps: int, callback) -> tuple:
     return model, env
 
 
+#: RL-Zoo's published PPO hyperparameters for Pendulum-v1 (rl-baselines3-zoo, hyperparams/
+#: ppo.yml), its 4 envs × 1,024 steps per update taken as one env's 4,096 (one wrapper, one
+#: learned reward); batch size and everything else at SB3's defaults, as there
+ZOO_PPO = dict(
+    n_steps=4 * 1024,
+    gae_lambda=0.95,
+    gamma=0.9,
+    n_epochs=10,
+    ent_coef=0.0,
+    learning_rate=1e-3,
+    clip_range=0.2,
+    use_sde=True,
+    sde_sample_freq=4,
+)
+
+
+def zoo_wrapped(seed: int, steps: int, callback) -> tuple:
+    """SB3 PPO at RL-Zoo's Pendulum settings on the wrapped env, the wrapper at its defaults
+    (what a user takes: no warm-up, the default refits)."""
+    from stable_baselines3 import PPO
+
+    env = metricwrap.wrap(gym.make("Pendulum-v1"), "specs/pendulum_hybrid.yaml", seed=seed)
+    model = PPO("MlpPolicy", env, seed=seed, **ZOO_PPO)
+    model.learn(steps, callback=callback)
+    return model, env
+
+
+def zoo_raw(seed: int, steps: int, callback) -> tuple:
+    """The same PPO on the env's own reward."""
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", gym.make("Pendulum-v1"), seed=seed, **ZOO_PPO)
+    model.learn(steps, callback=callback)
+    return model, model.env
+
+
 def _evaluator(spec, every: int, rows: list, episodes: int = 10):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -167,8 +214,14 @@ def run_one(arm: str, seed: int, steps: int, every: int, episodes: int) -> dict:
         rows: list[tuple[int, float]] = []
         offset = {"sb3_wrapped": WARM_UP, "ppo_wrapped": PPO_WARM_UP}.get(arm, 0)
         callback = _evaluator(spec, every, rows)(offset)
-        run_arm = {"sb3_wrapped": sb3_wrapped, "sb3_raw": sb3_raw, "ppo_wrapped": ppo_wrapped,
-                   "ppo_raw": ppo_raw}[arm]  # fmt: skip
+        run_arm = {
+            "sb3_wrapped": sb3_wrapped,
+            "sb3_raw": sb3_raw,
+            "ppo_wrapped": ppo_wrapped,
+            "ppo_raw": ppo_raw,
+            "zoo_wrapped": zoo_wrapped,
+            "zoo_raw": zoo_raw,
+        }[arm]
         model, env = run_arm(seed, steps, callback)
         final = score(spec, model, episodes)
         env_steps = offset + model.num_timesteps
@@ -198,6 +251,16 @@ def _mean_se(values: list[float]) -> str:
     return f"{v.mean():.3f} ± {se:.3f}"
 
 
+def _commits(results: list[dict]) -> str:
+    """The commits the runs were made at (+: with uncommitted changes)."""
+    seen = []
+    for r in results:
+        mark = r["commit"].split()[0] + ("+" if "uncommitted" in r["commit"] else "")
+        if mark not in seen:
+            seen.append(mark)
+    return ", ".join(seen)
+
+
 def report(command: str, load: str) -> None:
     results = {
         arm: [json.loads(p.read_text()) for p in sorted((RUNS / arm).glob("seed*/result.json"))]
@@ -214,8 +277,9 @@ def report(command: str, load: str) -> None:
         f"- load average at the start (1 / 5 / 15 min): {load}",
         f"- spec: [`{SPEC}`](../../{SPEC})",
         "",
-        "| arm | seeds | env steps | final ρ (mean ± s.e.) | per seed | wall s (mean) |",
-        "|---|---:|---:|---:|---|---:|",
+        "| arm | seeds | env steps | final ρ (mean ± s.e.) | per seed | wall s (mean) | "
+        "measured at |",
+        "|---|---:|---:|---:|---|---:|---|",
     ]
     for arm, rs in results.items():
         if not rs:
@@ -224,7 +288,7 @@ def report(command: str, load: str) -> None:
             f"| {arm} | {len(rs)} | {int(np.mean([r['env_steps'] for r in rs])):,} | "
             f"{_mean_se([r['metric'] for r in rs])} | "
             f"{', '.join(f'{m:.3f}' for m in (r['metric'] for r in rs))} | "
-            f"{np.mean([r['wall_s'] for r in rs]):.0f} |"
+            f"{np.mean([r['wall_s'] for r in rs]):.0f} | {_commits(rs)} |"
         )
     rows = aggregate(RUNS.parent, [f"wrapper_example/{arm}" for arm in ARMS])
     rows = [r for r in rows if not r["arm"].endswith("/run")]  # metricwrap: seed<k>/metrics.csv

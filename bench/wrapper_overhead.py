@@ -10,10 +10,13 @@ Writes ``bench/results/wrapper_overhead.md`` (``--part all``), else
 ``bench/results/wrapper_overhead_<part>.md``, or ``--out``.
 
 - ``step``: µs per env step of the raw env and of the same env wrapped with refits off (the
-  per-step path alone), with the default refits (``refit_budget`` at its default) and with the
-  trainer's full refits (``refit_budget=None``), on the same random actions, the four
-  interleaved in one process, ``--repeats`` rounds; reported as medians of µs and of the paired
-  ratios to raw, with the refits done. Cases: Reacher-v5 under specs/reacher.yaml (ν learned)
+  per-step path alone), with the default refits (``refit_budget`` at its default), other
+  budgets (``--budgets``) or rows per trajectory (``--rows``) and the trainer's full refits
+  (``refit_budget=None``), on the same random actions, every arm interleaved in one process,
+  ``--repeats`` rounds; reported as medians of µs and of the paired ratios to raw; then each
+  arm's fit quality on fresh random episodes no fit saw (the held-out set error and the
+  correlation of each learned return with its ν component) beside its fits and gradient
+  steps. Cases: Reacher-v5 under specs/reacher.yaml (ν learned)
   and specs/reacher_fairness.yaml (ν exact, read from info), Acrobot-v1 under
   bench/suite/acrobot_risk.yaml (ν = (R, R²): R exact, R² learned). Then a per-part profile of
   the step on Reacher-v5 under the first two.
@@ -53,6 +56,8 @@ import metricwrap  # noqa: E402
 from bench.provenance import git_commit, machine  # noqa: E402
 from bench.timing import time_steps  # noqa: E402
 from metricwrap.loader import load_spec  # noqa: E402
+from metricwrap.reward.refit import ROWS_PER_TRAJECTORY  # noqa: E402
+from metricwrap.wrappers.online import REFIT_BUDGET  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results" / "wrapper_overhead.md"
 #: (env, spec, random steps per round): a learned ν (r_ψ, the paper's reward fit), an all-exact
@@ -74,22 +79,105 @@ def random_actions(space: gym.Space, steps: int) -> np.ndarray:
     return rng.uniform(space.low, space.high, (steps, *space.shape)).astype(np.float32)
 
 
-def step_part(repeats: int) -> list[str]:
-    """Raw, refits off, default refits and the trainer's full refits, interleaved per round."""
+def fresh_episodes(env_id: str, spec, steps: int):
+    """A replay buffer of fresh random episodes (actions seeded apart from the timed ones), with
+    their true ν: what the fit quality is measured on."""
+    env = metricwrap.wrap(gym.make(env_id), spec, refit_every=10**9)
+    rng = np.random.default_rng(1)
+    space = env.action_space
+    env.action_space.seed(1)
+    obs, _ = env.reset(seed=1)
+    for _ in range(steps):
+        if isinstance(space, gym.spaces.Discrete):
+            a = int(rng.integers(space.n))
+        else:
+            a = rng.uniform(space.low, space.high).astype(np.float32)
+        *_, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return env.online.buffer
+
+
+def heldout(env, fresh) -> float:
+    """The fit term of the wrapper's r_ψ and ρ̂ on 256 random sets of the fresh episodes,
+    1/S Σ_B ((ρ(mean_B ν) − ρ̂(mean_B R_ψ)) / σ)², σ the sets' spread of true scores (what a
+    fit's ``reward/heldout`` reports, on episodes no fit saw)."""
+    from metricwrap.reward.learner import metric_spread
+
+    online = env.online
+    rng = np.random.default_rng(7)
+    sigma = metric_spread(fresh, online.metric, rng)[1]
+    sets = fresh.sample_sets(rng, 256, online.metric.set_size)
+    return online.learner.set_error(fresh, sets, sigma)
+
+
+def correlation(env, fresh) -> float:
+    """Pearson's r between each learned return R_ψ(η) and its ν component over the fresh
+    episodes (the mean over learned components): whether r_ψ ranks trajectories as ν does,
+    whatever ρ̂'s offset (which the chain-rule weights do not read)."""
+    learner = env.online.learner
+    every = np.arange(len(fresh))[None, :]
+    returns = learner.learned_returns(fresh.gather(every, learner.gamma)).detach().numpy()
+    exact = env.online.exact
+    nus = fresh.nus[:, exact.learned] if exact is not None else fresh.nus
+    rs = [np.corrcoef(returns[:, k], nus[:, k])[0, 1] for k in range(returns.shape[1])]
+    return float(np.mean(rs))
+
+
+def wrapped(env_id: str, spec, arm: str, options: dict):
+    """The arm's wrapper: ``options[arm]`` passed to wrap, or ``"<r> rows"``: the rows a
+    gradient step reads of each trajectory set on its refit component."""
+    if arm.endswith(" rows"):
+        env = metricwrap.wrap(gym.make(env_id), spec)
+        env.online.component.rows = int(arm.split()[0])
+        return env
+    return metricwrap.wrap(gym.make(env_id), spec, **options[arm])
+
+
+def step_part(repeats: int, budgets: list[float], rows: list[int]) -> list[str]:
+    """Raw, refits off, default refits, other budgets and the trainer's full refits,
+    interleaved per round; the fit quality of each on fresh episodes."""
     med = statistics.median
+    arms = [
+        "default",
+        *[f"budget {b:g}" for b in budgets],
+        *[f"{r} rows" for r in rows],
+        "full",
+    ]
     lines = [
         "## Per step: raw, refits off, default refits",
         "",
-        f"Random actions, a seeded reset, the four interleaved in each of {repeats} rounds (a "
+        f"Random actions, a seeded reset, every arm interleaved in each of {repeats} rounds (a "
         "fresh wrapper per round where it refits); µs per step (median) and the paired ratios "
-        "to raw (median). *off*: `refit_every=10**9`; *default*: `metricwrap.wrap(env, spec)`; "
-        "*full*: `refit_budget=None`, every refit the spec's `reward.updates` on whole "
-        "trajectories, as `metricwrap train` fits. Targets: default ≤ 1.5× (Reacher-v5, "
-        "Acrobot-v1), off ≤ 1.15× (Reacher-v5).",
+        "to raw (median). *off*: `refit_every=10**9`; *default*: `metricwrap.wrap(env, spec)` "
+        f"(`refit_budget` {REFIT_BUDGET:g}); *budget b*: `refit_budget=b`; *r rows*: the "
+        "default budget, each gradient step reading r sampled steps of each trajectory "
+        "instead of "
+        f"{ROWS_PER_TRAJECTORY}; *full*: `refit_budget=None`, every refit the spec's "
+        "`reward.updates` on whole trajectories, as `metricwrap train` fits. Targets: default "
+        "≤ 1.5× (Reacher-v5, Acrobot-v1), off ≤ 1.15× (Reacher-v5).",
         "",
-        "| env | spec | steps | raw µs | off µs | off / raw | default µs | default / raw "
-        "| default fits | full µs | full / raw | full fits |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| env | spec | steps | raw µs | off / raw | "
+        + " | ".join(f"{a} / raw" for a in arms)
+        + " |",
+        "|---|---|---:|---:|---:|" + "---:|" * len(arms),
+    ]
+    quality = [
+        "",
+        "## Fit quality beside the cost",
+        "",
+        "Each arm's r_ψ and ρ̂ at the end of its run (the last round), scored on fresh random "
+        "episodes no fit saw: the fit term on 256 random sets of them, "
+        "((ρ(mean ν) − ρ̂(mean R_ψ)) / σ)² averaged, σ the spread of the sets' true scores (what "
+        "a fit's `reward/heldout` reports; lower is better; the untrained reward is *off*'s); "
+        "*r*: Pearson's correlation of each learned return R_ψ(η) with its ν component over "
+        "the same episodes (what the chain-rule reward needs, whatever ρ̂'s offset); then the "
+        "fits and gradient steps the arm made.",
+        "",
+        "| env | spec | fresh episodes | off (untrained) | "
+        + " | ".join(f"{a}: error, r, fits, steps" for a in arms)
+        + " |",
+        "|---|---|---:|---:|" + "---:|" * len(arms),
     ]
     for env_id, spec_path, steps in STEP_CASES:
         spec = load_spec(ROOT / spec_path)
@@ -97,27 +185,153 @@ def step_part(repeats: int) -> list[str]:
         off = metricwrap.wrap(gym.make(env_id), spec, refit_every=10**9)
         actions = random_actions(raw_env.action_space, steps)
         time_steps(raw_env, actions[:500]), time_steps(off, actions[:500])  # warm up
-        us: dict[str, list[float]] = {"raw": [], "off": [], "default": [], "full": []}
-        fits: dict[str, list[int]] = {"default": [], "full": []}
+        options = {"default": {}, "full": {"refit_budget": None}}
+        options.update({f"budget {b:g}": {"refit_budget": b} for b in budgets})
+        us: dict[str, list[float]] = {k: [] for k in ["raw", "off", *arms]}
+        last: dict[str, object] = {}
         for _ in range(repeats):
-            runs = {
-                "raw": raw_env,
-                "off": off,
-                "default": metricwrap.wrap(gym.make(env_id), spec),
-                "full": metricwrap.wrap(gym.make(env_id), spec, refit_budget=None),
-            }
+            runs = {"raw": raw_env, "off": off}
+            runs.update({a: wrapped(env_id, spec, a, options) for a in arms})
             for name, env in runs.items():
                 us[name].append(time_steps(env, actions) / steps * 1e6)
-                if name in fits:
-                    fits[name].append(env.online.refits)
+            last = runs
         ratio = {k: med(w / r for w, r in zip(v, us["raw"])) for k, v in us.items()}
         lines.append(
             f"| {env_id} | `{spec_path}` | {steps:,} | {med(us['raw']):.1f} | "
-            f"{med(us['off']):.1f} | {ratio['off']:.2f} | {med(us['default']):.1f} | "
-            f"{ratio['default']:.2f} | {med(fits['default']):g} | {med(us['full']):.1f} | "
-            f"{ratio['full']:.2f} | {med(fits['full']):g} |"
+            f"{ratio['off']:.2f} | " + " | ".join(f"{ratio[a]:.2f}" for a in arms) + " |"
         )
         print(lines[-1], flush=True)
+        if last["off"].online.learner is None:
+            continue  # nothing learned: no fit to score
+        fresh = fresh_episodes(env_id, spec, 2 * steps)
+        cells = []
+        for a in arms:
+            env = last[a]
+            comp = env.online.component
+            cells.append(
+                f"{heldout(env, fresh):.3g}, {correlation(env, fresh):.2f}, "
+                f"{env.online.refits}, {comp.gradient_steps}"
+            )
+        untrained = f"{heldout(last['off'], fresh):.3g}, {correlation(last['off'], fresh):.2f}"
+        quality.append(
+            f"| {env_id} | `{spec_path}` | {len(fresh)} | {untrained} | " + " | ".join(cells) + " |"
+        )
+        print(quality[-1], flush=True)
+    return lines + quality
+
+
+QUALITY_CASES = [
+    ("Reacher-v5", "specs/reacher.yaml", 20_000),
+    ("Acrobot-v1", "bench/suite/acrobot_risk.yaml", 20_000),
+]
+
+
+def quality_part(seeds: int, budgets: list[float], rows: list[int]) -> list[str]:
+    """The fit quality each refit schedule reaches after the same random steps, over seeds."""
+    arms = [("default", {}, None)]
+    arms += [(f"budget {b:g}", {"refit_budget": b}, None) for b in budgets]
+    arms += [(f"{r} rows", {}, r) for r in rows]
+    lines = [
+        "",
+        "## Fit quality over seeds",
+        "",
+        f"The wrapper's seed 0…{seeds - 1} (r_ψ's initial weights and the set sampling), the "
+        "same random actions shifted by the seed, then the fit scored on fresh random "
+        "episodes as above: the held-out set error (median over seeds) and the correlation r "
+        "of the learned return with its ν component (mean ± s.e. over seeds, then per seed), "
+        "with the gradient steps and fits made (the same for every seed: the budget counts "
+        "env steps).",
+        "",
+        "| env | spec | steps | arm | error (median) | r (mean ± s.e.) | r per seed "
+        "| steps, fits |",
+        "|---|---|---:|---|---:|---:|---|---:|",
+    ]
+    for env_id, spec_path, steps in QUALITY_CASES:
+        spec = load_spec(ROOT / spec_path)
+        fresh = fresh_episodes(env_id, spec, steps)
+        for name, options, row_count in arms:
+            errors, rs, made = [], [], set()
+            for seed in range(seeds):
+                env = metricwrap.wrap(gym.make(env_id), spec, seed=seed, **options)
+                if row_count is not None:
+                    env.online.component.rows = row_count
+                time_steps(env, random_actions(env.action_space, steps + seed)[seed:])
+                made.add((env.online.component.gradient_steps, env.online.refits))
+                errors.append(heldout(env, fresh) if env.online.refits else float("nan"))
+                rs.append(correlation(env, fresh) if env.online.refits else float("nan"))
+            r = np.asarray(rs)
+            lines.append(
+                f"| {env_id} | `{spec_path}` | {steps:,} | {name} | "
+                f"{statistics.median(errors):.3g} | "
+                f"{r.mean():.2f} ± {r.std(ddof=1) / np.sqrt(len(r)):.2f} | "
+                f"{', '.join(f'{x:.2f}' for x in r)} | "
+                f"{'; '.join(f'{g}, {f}' for g, f in sorted(made))} |"
+            )
+            print(lines[-1], flush=True)
+    return lines
+
+
+#: (label, module path suffix, function name) of the calls the refit profile reports
+REFIT_CALLS = [
+    ("the whole wrapped step (`MetricReward.step`)", "wrappers/env.py", "step"),
+    ("the raw env step inside it", "gymnasium/wrappers/common.py", "step"),
+    ("the learned reward of the step (`OnlineReward.reward_one`)", "wrappers/online.py",
+     "reward_one"),
+    ("recording the step (`StepRecorder.add`)", "data/trajectory.py", "add"),
+    ("finished episodes in (`OnlineReward.add_episodes`)", "wrappers/online.py", "add_episodes"),
+    ("  ν and 𝔅 (`RewardRefit.add`)", "reward/refit.py", "add"),
+    ("  the refits (`RewardRefit.fit`)", "reward/refit.py", "fit"),
+    ("    σ over 256 random sets (`metric_spread`)", "reward/learner.py", "metric_spread"),
+    ("    the held-out error (`heldout_error`)", "reward/learner.py", "heldout_error"),
+    ("    drawing the optimistic sets (`optimistic_sets`)", "reward/learner.py",
+     "optimistic_sets"),
+    ("    gathering the sampled rows (`SampledRows.gather`)", "data/replay.py", "gather"),
+    ("    r_ψ forward on the rows (`_discounted`)", "reward/learner.py", "_discounted"),
+    ("    backward (`Tensor.backward`)", "torch/_tensor.py", "backward"),
+    ("    Adam (`Optimizer.step`)", "torch/optim/optimizer.py", "wrapper"),
+    ("    Ĵ and w = ∇ρ̂(Ĵ) (`RewardRefit.weights`)", "reward/refit.py", "weights"),
+    ("  the numpy copy of the new reward (`_publish`)", "wrappers/online.py", "_publish"),
+]  # fmt: skip
+
+
+def refit_profile_part(env_id: str, spec_path: str, steps: int) -> list[str]:
+    """cProfile of the default wrapped env on random steps: where a default refit's time goes
+    (cumulative seconds of the named calls; cProfile's own overhead inflates every Python call,
+    so read the shares, not the seconds)."""
+    import cProfile
+    import pstats
+
+    env = metricwrap.wrap(gym.make(env_id), load_spec(ROOT / spec_path))
+    actions = random_actions(env.action_space, steps)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    time_steps(env, actions)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats  # {(file, line, name): (cc, nc, tt, ct, callers)}
+    comp = env.online.component
+    lines = [
+        "",
+        f"## Where a default refit's time goes ({env_id}, `{spec_path}`, {steps:,} random "
+        "steps, cProfile)",
+        "",
+        f"{env.online.refits} fits, {comp.gradient_steps} gradient steps. Cumulative seconds "
+        "of each call over the run and its share of the wrapped steps' time (cProfile "
+        "inflates every Python call: read the shares).",
+        "",
+        "| part | calls | s | share |",
+        "|---|---:|---:|---:|",
+    ]
+    total = None
+    for label, path, name in REFIT_CALLS:
+        found = [
+            (v[3], v[1])
+            for (file, _, fn), v in stats.items()
+            if fn == name and file.replace("\\", "/").endswith(path)
+        ]  # the outermost of nested calls of one name (gymnasium's wrappers) has the most time
+        seconds, calls = max(found, default=(0.0, 0))
+        total = total or seconds
+        lines.append(f"| {label} | {calls:,} | {seconds:.3f} | {seconds / total:.0%} |")
+    print("\n".join(lines), flush=True)
     return lines
 
 
@@ -270,11 +484,14 @@ def sb3_part(repeats: int, steps: int, modes: list[str], envs: list[str]) -> lis
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--part", choices=["step", "sb3", "all"], default="all")
+    p.add_argument("--part", choices=["step", "refit-profile", "sb3", "all"], default="all")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sb3-steps", type=int, default=20_480)
     p.add_argument("--modes", default=",".join(MODES), help="refit modes, comma-separated")
     p.add_argument("--envs", default=",".join(SB3_ENVS), help="SB3 envs, comma-separated")
+    p.add_argument("--budgets", default="4,6", help="refit budgets timed beside the default")
+    p.add_argument("--seeds", type=int, default=5, help="seeds of the fit quality part")
+    p.add_argument("--rows", default="64", help="rows per trajectory timed beside the default")
     p.add_argument("--out", type=Path, default=None, help="the results file (default: above)")
     args = p.parse_args()
     modes, envs = args.modes.split(","), args.envs.split(",")
@@ -285,8 +502,16 @@ def main() -> None:
     load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     parts = []
     if args.part in ("step", "all"):
-        parts += step_part(args.repeats)
+        budgets = [float(b) for b in args.budgets.split(",") if b]
+        rows = [int(r) for r in args.rows.split(",") if r]
+        parts += step_part(args.repeats, budgets, rows)
+        parts += quality_part(args.seeds, budgets, rows)
+        parts += refit_profile_part("Reacher-v5", "specs/reacher.yaml", 5_000)
+        parts += refit_profile_part("Acrobot-v1", "bench/suite/acrobot_risk.yaml", 10_000)
         parts += profile_part("specs/reacher.yaml") + profile_part("specs/reacher_fairness.yaml")
+    if args.part == "refit-profile":
+        parts += refit_profile_part("Reacher-v5", "specs/reacher.yaml", 5_000)
+        parts += refit_profile_part("Acrobot-v1", "bench/suite/acrobot_risk.yaml", 10_000)
     if args.part in ("sb3", "all"):
         parts += [""] + sb3_part(args.repeats, args.sb3_steps, modes, envs)
     command = " ".join(["bench/wrapper_overhead.py", *sys.argv[1:]])

@@ -771,6 +771,34 @@ def test_a_budget_pays_for_the_gradient_steps_it_counts():
         wrap(Line(), spec(), refit_budget=0.0)
 
 
+def test_a_discrete_action_s_looked_up_row_is_the_encoder_s_bit_for_bit():
+    """The one-pair path reads a Discrete action's one-hot row from rows the encoder made once:
+    the reward is the one of the encoder's own encoding of that action, bit for bit, for every
+    integer form an agent passes (and a float index, which the encoder casts)."""
+    env = wrap(gym.make("CartPole-v1"), spec(**{"metric.components.ret": "sum(reward)"}))
+    obs, _ = env.reset(seed=0)
+    online = env.online
+    obs = np.asarray(obs, np.float32)
+    for action in (0, 1, np.int64(1), np.array(0), 1.0):
+        expected = online._current.one(obs, online.encoder.encode(action))
+        got, _ = online.reward_one(obs, action, (1.0, False, False, {"tag": 0.0}))
+        np.testing.assert_array_equal(got, expected)
+
+
+def test_the_refit_component_counts_the_gradient_steps_its_fits_made():
+    env = wrap(Line(), spec(**{"reward.updates": 8}), refit_every=2, refit_budget=1000.0)
+    component = env.online.component
+    play(env, [0.5] * 5)  # 5,000 rows earned; (5,000 − 3,000) // 605 = 3 steps
+    assert env.online.refits == 1 and component.gradient_steps == 3
+    assert component.spent == 3000 + 3 * 605
+    play(env, [0.5] * 5)  # 185 left + 5,000: (5,185 − 3,000) // 607.5 = 3 more
+    assert env.online.refits == 2 and component.gradient_steps == 6
+    assert component.spent == 3000 + 3 * 605 + 3000 + 3 * 607.5
+    full = wrap(Line(), spec(), refit_every=2, refit_budget=None)
+    play(full, [0.5] * 10)  # every refit point: reward.updates = 2 steps on whole trajectories
+    assert full.online.refits == 2 and full.online.component.gradient_steps == 4
+
+
 def test_budgeted_refits_are_the_same_given_the_seed_and_survive_a_state_round_trip(tmp_path):
     acts = [0.1 * (k % 7) - 0.3 for k in range(40)]
     a, b = (wrap(Line(), spec(), refit_every=2, refit_budget=1000.0, seed=3) for _ in range(2))

@@ -119,6 +119,7 @@ class RewardRefit:
         self.rows = ROWS_PER_TRAJECTORY if plan.settings.fit_loss != "rrd" else 2**62
         self.earned = 0.0  # rows the finished episodes earned (budget · their steps)
         self.spent = 0.0  # rows the fits spent
+        self.gradient_steps = 0  # made by this component's fits (a count for benches)
 
     def add(self, episodes: list[Trajectory]) -> list[Trajectory]:
         """Store finished episodes with their ν (r_ψ's statistics wait for :meth:`observe`)."""
@@ -142,6 +143,8 @@ class RewardRefit:
         b = self.buffer if buffer is None else buffer
         if self.budget is None or self.learner is None:
             stats = self.loop.fit(buffer)
+            if self.learner is not None:
+                self.gradient_steps += self.plan.settings.updates
             j_hat, weights = self.weights(buffer)
             return Fitted(j_hat, weights, stats)
         step = self.step_rows(b)
@@ -149,6 +152,7 @@ class RewardRefit:
         if updates < 1:
             return None
         self.spent += FIT_ROWS + updates * step
+        self.gradient_steps += updates
         sampled = SampledRows(b, self.rows, self.loop.rng)
         stats = self.loop.fit(sampled, updates)
         j_hat, weights = self.weights(sampled)
@@ -218,13 +222,15 @@ class RewardRefit:
         """What a fit changes (r_ψ, ρ̂_ξ and their optimiser; the set-sampling generator): a
         component elsewhere hands it to its mirror (:meth:`load_fit_state`)."""
         state = self.loop.state_dict()
-        return {**{k: state[k] for k in ("reward", "rng") if k in state}, "spent": self.spent}
+        kept = {k: state[k] for k in ("reward", "rng") if k in state}
+        return {**kept, "spent": self.spent, "gradient_steps": self.gradient_steps}
 
     def load_fit_state(self, state: dict) -> None:
         if self.learner is not None:
             self.learner.load_state_dict(state["reward"])
         self.loop.rng.bit_generator.state = state["rng"]
         self.spent = float(state["spent"])
+        self.gradient_steps = int(state["gradient_steps"])
 
     def state_dict(self) -> dict:
         """The loop's state — r_ψ and ρ̂_ξ (``reward``, absent where nothing is learned), 𝔅,

@@ -155,9 +155,13 @@ class OnlineReward:
         self.refits = 0  # refits done
         self.refit = refit
         self.last_fit: FitStats | None = None
-        # a Box action's clip goes into the one-pair path's normaliser; Discrete is encoded
+        # a Box action's clip goes into the one-pair path's normaliser; a Discrete action's
+        # one-hot row is looked up in the encoder's own rows, made once (not an eye per step)
         self._bounds = self.encoder.bounds
-        self._encode_one = self.encoder.encode if self.encoder.discrete else None
+        self._one_hot = None
+        if self.encoder.discrete:
+            self._start = int(action_space.start)
+            self._one_hot = self.encoder.encode(np.arange(action_space.n) + self._start)
         self._flat_action = not self.encoder.discrete and len(action_space.shape) != 1
         if self.exact is not None:  # one step's exact and learned rewards, merged in ν's order
             self._merged = np.empty(self.dim, np.float32)
@@ -230,8 +234,11 @@ class OnlineReward:
         vec = None
         if current.one is not None:
             encoded = action
-            if self._encode_one is not None:
-                encoded = self._encode_one(action)
+            if self._one_hot is not None:
+                try:
+                    encoded = self._one_hot[action - self._start]
+                except (IndexError, TypeError):  # not an integer index: as the encoder takes it
+                    encoded = self.encoder.encode(action)
             elif self._flat_action:
                 encoded = np.asarray(action).reshape(-1)
             vec = current.one(obs, encoded)
