@@ -9,6 +9,7 @@ their mean ± s.e. from the trials' ``outcome.json``.
 
     nohup .venv/bin/python bench/iroko_per_host.py --seeds 3 > bench/runs/iroko_per_host.log &
     .venv/bin/python bench/iroko_per_host.py --report
+    .venv/bin/python bench/iroko_per_host.py --fresh     # final policies on fresh episodes
 """
 
 from __future__ import annotations
@@ -65,17 +66,61 @@ def run_until(arm: str, seeds: int, target: int) -> None:
     print(time.strftime("%H:%M:%S"), arm, "done:", sorted(outcomes(arm)), flush=True)
 
 
+def evaluations(arm: str, seed: int) -> list[tuple[int, float]]:
+    """(training env steps, metric) of each in-training evaluation of one finished seed."""
+    import csv
+
+    with open(OUT / arm / "base" / f"seed{seed}" / "metrics.csv") as f:
+        return [(int(r["env_steps"]), float(r["metric"])) for r in csv.DictReader(f) if r["metric"]]
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    n = len(values)
+    mean = sum(values) / n if n else float("nan")
+    var = sum((v - mean) ** 2 for v in values) / (n - 1) if n > 1 else float("nan")
+    return mean, math.sqrt(var / n) if n > 1 else float("nan")
+
+
 def report() -> None:
+    """Each arm's finals (mean ± s.e., s.d.) and its evaluations along training (mean over the
+    finished seeds at each evaluation)."""
     for arm, spec in ARMS.items():
         done = outcomes(arm)
         finals = [done[s]["final"] for s in sorted(done)]
-        n = len(finals)
-        mean = sum(finals) / n if n else float("nan")
-        se = (
-            math.sqrt(sum((f - mean) ** 2 for f in finals) / (n - 1) / n) if n > 1 else float("nan")
-        )
+        mean, se = mean_se(finals)
+        sd = se * math.sqrt(len(finals)) if len(finals) > 1 else float("nan")
         shown = ", ".join(f"seed {s}: {done[s]['final']:.4f}" for s in sorted(done))
-        print(f"{arm} ({spec}): n = {n}, mean {mean:.4f} ± {se:.4f} s.e.  [{shown}]")
+        print(f"{arm} ({spec}): n = {len(finals)}, final {mean:.4f} ± {se:.4f} s.e. "
+              f"(s.d. {sd:.4f})  [{shown}]")  # fmt: skip
+        if not done:
+            continue
+        curves = [dict(evaluations(arm, s)) for s in sorted(done)]
+        steps = sorted(set.intersection(*(set(c) for c in curves)))
+        row = ", ".join(f"{k // 1000}k {mean_se([c[k] for c in curves])[0]:.3f}" for k in steps)
+        print(f"  along training (mean over seeds): {row}")
+        best = [max(v for _, v in evaluations(arm, s)) for s in sorted(done)]
+        print(f"  best evaluation per seed: {', '.join(f'{b:.4f}' for b in best)}")
+
+
+FRESH_SEEDS = (777, 12345, 2)  # docs/RESULTS.md's fresh-episode protocol for make run
+
+
+def fresh() -> None:
+    """Each finished seed's final policy on fresh episodes: 5 sets of n_η at each evaluation
+    seed of FRESH_SEEDS, on the run's own metric (both specs' ν read the same totals)."""
+    from metricwrap.evaluation import evaluate_run
+
+    for arm in ARMS:
+        means = []
+        for s in sorted(outcomes(arm)):
+            run = OUT / arm / "base" / f"seed{s}"
+            scores = [evaluate_run(run, 5, seed)[1].score for seed in FRESH_SEEDS]
+            means.append(sum(scores) / len(scores))
+            shown = ", ".join(f"{x:.4f}" for x in scores)
+            print(f"{arm} seed {s}: fresh {means[-1]:.4f} ({shown})", flush=True)
+        if means:
+            mean, se = mean_se(means)
+            print(f"{arm}: fresh episodes, mean over seeds {mean:.4f} ± {se:.4f}", flush=True)
 
 
 def main() -> None:
@@ -83,9 +128,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--arms", default="on,off", help="the order within a round")
     parser.add_argument("--report", action="store_true")
+    parser.add_argument("--fresh", action="store_true", help="score the final policies anew")
     args = parser.parse_args()
     if args.report:
         report()
+        return
+    if args.fresh:
+        fresh()
         return
     OUT.mkdir(parents=True, exist_ok=True)
     for k in range(args.seeds):

@@ -292,3 +292,28 @@ def test_make_run_spec_unchanged_with_per_agent_off(tmp_path):
     table = rows(tmp_path / "run")
     for key, expected in PINNED.items():
         assert [float(r[key]) for r in table if r[key]] == expected, key
+
+
+def test_per_host_spec_is_make_runs_with_per_agent_credit():
+    """specs/iroko_per_host.yaml differs from specs/iroko.yaml only where per-agent credit
+    needs it, and its exact rewards are make run's to the bit; the hosts' parts sum to them."""
+    from metricwrap.envs.iroko import IrokoEnv
+    from metricwrap.loader import load_plan
+
+    base, per_host = load_plan("specs/iroko.yaml"), load_plan("specs/iroko_per_host.yaml")
+    a, b = base.spec.model_dump(), per_host.spec.model_dump()
+    assert b["env"]["kwargs"] == {**a["env"]["kwargs"], "per_host_info": True}
+    assert b["agent"]["params"] == {**a["agent"]["params"], "per_agent": True}
+    assert b["train"] == a["train"] and b["outer"] == a["outer"]
+    assert per_host.reward.exact.agent_refusal() is None
+
+    env = IrokoEnv(**per_host.spec.env.kwargs)
+    env.reset(seed=3)
+    steps = [env.step(np.full(16, rate))[4] for rate in (0.3, 1.0, 0.05, 0.6)]
+    fields = {f"info.{k}": np.array([s[k] for s in steps]) for k in steps[0]}
+    exact = base.reward.exact.rewards(fields)
+    assert np.array_equal(per_host.reward.exact.rewards(fields), exact)
+    parts = per_host.reward.exact.agent_rewards(fields)  # (4 steps, 16 hosts, 3 components)
+    assert parts.shape == (4, 16, 3)
+    assert np.allclose(parts.sum(1), exact, rtol=1e-5)
+    assert exact[1].tolist() != exact[0].tolist() and (parts[1] > 0).any()
