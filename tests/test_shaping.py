@@ -215,10 +215,16 @@ def test_exact_sums_are_read_at_the_policy_s_nu_only_where_nothing_is_learned():
     out = t.iterate()  # the kept policy's episodes set ν̄
     assert m.pin_nu is not None and m.pin_nu[1] > 10  # ~half of 40 steps burn
     # at the critic's discounted Ĵ burn may sit under the budget; at ν̄ it is over: w_burn = −0.5
-    w = rho_gradient(m._shaped(), torch.tensor([0.0, 5.0]))
+    w = rho_gradient(m._prepare(), torch.tensor([0.0, 5.0]))
     assert w.tolist() == [1.0, -0.5] and "rho_hat_of_j_hat" in out
     t.close()
     mixed = BUDGET.replace('burn: "sum(action[0] > 0)"', 'burn: "max(action[0] > 0) * 40"')
     t = Trainer(load_plan_text(mixed), seed=0)  # burn learned: the critic's point stands
     assert t.method.pin_index == []
+    t.close()
+    offset = mixed.replace('ret: "sum(reward) / 100"', 'ret: "1 + sum(reward) / 100"')
+    t = Trainer(load_plan_text(offset), seed=0)  # ret's return is ν − 1: ρ̂ reads it plus 1
+    assert t.method.offsets.tolist() == [1.0, 0.0]
+    rho_hat, x = t.method.loop.rho_hat_fn(), torch.tensor([0.25, 5.0])  # a learned ρ̂
+    assert float(t.method._prepare()(x)) == float(rho_hat(torch.tensor([1.25, 5.0])))
     t.close()

@@ -212,7 +212,7 @@ class LR4GPM(MethodBase):
             None if rows is None else SampledRows(self.loop.buffer, rows, self.loop.rng)
         )
         timing = {"time/reward_fit": time.perf_counter() - t0}
-        rho_hat = self._shaped()
+        rho_hat = self._prepare()
         stats, finished = self._inner(agent, rho_hat)
         self._note_length(finished)
         t0 = time.perf_counter()
@@ -241,14 +241,14 @@ class LR4GPM(MethodBase):
             nus = np.stack([np.asarray(t.nu, dtype=np.float64) for t in episodes])
             self.pin_nu = nus[:, self.pin_index].mean(axis=0)
 
-    def _shaped(self) -> RhoHat:
+    def _prepare(self) -> RhoHat:
         """This iteration's reward source and ρ̂ (``self.reward``, returned): the reward loop's
         ρ̂ with the pinned components at the policy's ν, and the shaping component and β where
         shaping is on."""
         self.reward, self.rho_hat = self.loop.reward, self.loop.rho_hat_fn()
         if self.pin_nu is not None:
             self.rho_hat = pinned(self.rho_hat, self.pin_index, torch.from_numpy(self.pin_nu))
-        elif self.offsets is not None:  # no episode of the policy yet: the return plus c
+        elif self.offsets is not None:  # beside learned ones, or before the policy's episodes
             self.rho_hat = shifted(self.rho_hat, self.offsets)
         s = self.shaping
         if s is not None and s.on:
