@@ -43,14 +43,19 @@ def test_a_method_states_its_overrides_and_the_loader_applies_them():
 
     bare = {"env": {"id": "CartPole-v1"}, "metric": {"catalog": "standard_rl"}}
     spec = Spec.model_validate(bare)
-    keeps = SimpleNamespace(rollouts=True)
-    loses = SimpleNamespace(rollouts=False)
+    keeps = SimpleNamespace(rollouts=True, outer_defaults=())
+    loses = SimpleNamespace(rollouts=False, outer_defaults=())
     assert LR4GPM.overrides(spec, keeps) == {}
     assert LR4GPM.overrides(spec, loses) == {
         "outer.candidate_data": "fresh", "outer.selection_reuse": False,
     }
     stated = Spec.model_validate({**bare, "outer": {"candidate_data": "rollout"}})
     assert LR4GPM.overrides(stated, loses) == {"outer.selection_reuse": False}
+    # the defaults a backend states for the outer loop (sac: no candidates), where not set
+    sac = SimpleNamespace(rollouts=False, outer_defaults=(("candidates", 0),))
+    assert LR4GPM.overrides(spec, sac)["outer.candidates"] == 0
+    told = Spec.model_validate({**bare, "outer": {"candidates": 3}})
+    assert "outer.candidates" not in LR4GPM.overrides(told, sac)
     assert resolve(stated).spec is stated  # the built-in ppo keeps its rollouts: nothing to do
 
 
