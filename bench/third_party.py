@@ -4,6 +4,7 @@ tuned for, against what a user has without it (issue 34, item 1).
     .venv/bin/python -m bench.third_party run --seeds 1                  # every task, every arm
     .venv/bin/python -m bench.third_party run --seeds 3 --tasks acrobot_risk --arms ppo,lr4gpm
     .venv/bin/python -m bench.third_party report                         # tables from what ran
+    .venv/bin/python -m bench.third_party wall --tasks dst_maxmin         # paired wall time
 
 Each task is one spec under ``bench/suite/`` (written from docs/authoring-specs.md alone, with
 the budget a user would give it: its ``train.total_steps``). Per task, the arms:
@@ -27,6 +28,13 @@ interrupted ones resumed from their checkpoints). Raw runs go to ``bench/runs/th
 steps, wall time; a summary with the normalised score, random = 0, best baseline = 1; the
 issue's targets beside what was measured), ``third_party.curves.csv`` (:mod:`bench.curves`'s
 rows) and ``third_party.png`` (the normalised scores).
+
+``wall`` times the two at once: per task, PPO on the env's reward and the default LR4GPM started
+together at seed 0, one torch thread each (the machine's two cores), so that a slow minute
+slows both; the page compares their wall time without periodic evaluation (its cost follows
+episode length, which a better policy lengthens). The arms' own wall times come from whatever
+minutes each ran in and are not comparable on a shared machine. Runs go to
+``bench/runs/third_party/_wall/<task>/``.
 """
 
 from __future__ import annotations
@@ -220,6 +228,87 @@ def run_trained(task: Task, arm: str, seeds: int) -> int:
         rc = subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
     record(out, {"finished": rc})
     return rc
+
+
+WALL = OUT / "_wall"
+WALL_ARMS = {"ppo": ["train.method=ppo"], "lr4gpm": []}
+
+
+def run_wall(task: Task, seed: int = 0) -> dict:
+    """PPO and the default LR4GPM on ``task`` started together; each arm's phases
+    (:func:`bench.wall_time.phases`), kept in ``wall.json`` once both finished."""
+    from bench.provenance import git_commit
+    from bench.wall_time import phases
+
+    out = WALL / task.name
+    done = out / "wall.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    procs = {}
+    for arm, sets in WALL_ARMS.items():
+        run = out / arm
+        subprocess.run(["rm", "-rf", str(run)], check=True)  # a wall clock must be whole
+        run.parent.mkdir(parents=True, exist_ok=True)
+        cmd = [str(ROOT / ".venv/bin/metricwrap"), "train", str(task.spec), "--no-progress",
+               "--seed", str(seed), "--out", str(run)]  # fmt: skip
+        for x in sets:
+            cmd += ["--set", x]
+        log = open(out / f"{arm}.log", "w")
+        procs[arm] = (subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                       env=env), log)  # fmt: skip
+    for arm, (proc, log) in procs.items():
+        if proc.wait() != 0:
+            raise SystemExit(f"wall {task.name} {arm}: exit {proc.returncode}, see {log.name}")
+        log.close()
+    result = {
+        "commit": git_commit("agents", "metrics", "metricwrap", "bench/suite", "bench/*.py"),
+        "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+        "seed": seed,
+        **{arm: phases(out / arm) for arm in WALL_ARMS},
+    }
+    done.write_text(json.dumps(result))
+    print(f"[third_party] wall {task.name}: {wall_ratio(result):.2f}x", flush=True)
+    return result
+
+
+def wall_ratio(w: dict) -> float:
+    return w["lr4gpm"]["wall_no_eval"] / w["ppo"]["wall_no_eval"]
+
+
+def walls() -> dict[str, dict]:
+    return {t.name: json.loads(p.read_text()) for t in TASKS
+            if (p := WALL / t.name / "wall.json").exists()}  # fmt: skip
+
+
+def wall_section() -> list[str]:
+    """The paired wall times: per task, both arms' wall without periodic evaluation, the
+    ratio, and where LR4GPM's time went."""
+    found = walls()
+    lines = [
+        "## Wall time, paired",
+        "",
+        "`.venv/bin/python -m bench.third_party wall`: PPO on the env's reward and the default "
+        "LR4GPM started together at seed 0, one torch thread each, on the same steps; wall "
+        "time without periodic evaluation (s). The machine was shared with other work while "
+        "they ran: the pair's ratio holds, the seconds do not.",
+        "",
+    ]
+    if not found:
+        return lines + ["Not measured yet.", ""]
+    lines += [
+        "| task | commit, date | PPO s | LR4GPM s | LR4GPM / PPO | LR4GPM's largest phases (s) |",
+        "|---|---|---:|---:|---:|---|",
+    ]
+    for name, w in found.items():
+        top = sorted(w["lr4gpm"]["sums"].items(), key=lambda kv: -kv[1])
+        shown = ", ".join(f"{k} {v:.0f}" for k, v in top if k != "eval" and v >= 1)[:120]
+        lines.append(
+            f"| {name} | {w['commit'].split(' ')[0]}, {w['date']} | "
+            f"{w['ppo']['wall_no_eval']:.0f} | {w['lr4gpm']['wall_no_eval']:.0f} | "
+            f"{wall_ratio(w):.2f} | {shown} |"
+        )
+    return lines + [""]
 
 
 def run_random(task: Task, seeds: int) -> None:
@@ -495,6 +584,7 @@ def beats(lr: Arm, base: Arm) -> bool:
 
 
 def summary(rows: list[dict]) -> list[str]:
+    paired = walls()
     lines = [
         "## Summary",
         "",
@@ -503,12 +593,12 @@ def summary(rows: list[dict]) -> list[str]:
         "random). Means over the seeds each arm finished.",
         "",
         "| task | random | best baseline | LR4GPM | normalised | LR4GPM ≥ best baseline "
-        "(1 s.e.) | LR4GPM > random | wall LR4GPM / PPO |",
+        "(1 s.e.) | LR4GPM > random | wall LR4GPM / PPO (paired) |",
         "|---|---:|---:|---:|---:|---|---|---:|",
     ]
     for r in rows:
         arms = r["arms"]
-        rand, lr, ppo = arms.get("random"), arms.get("lr4gpm"), arms.get("ppo")
+        rand, lr = arms.get("random"), arms.get("lr4gpm")
         base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
         best = max(base, key=lambda a: a.metric[0]) if base else None
         have_lr = lr is not None and bool(lr.seeds)
@@ -519,7 +609,7 @@ def summary(rows: list[dict]) -> list[str]:
             "—" if r["score"] is None else f"{r['score']:.3f}",
             ("yes" if beats(lr, best) else "no") if have_lr and best else "—",
             ("yes" if lr.metric[0] > rand.metric[0] else "no") if have_lr and rand else "—",
-            f"{lr.wall / ppo.wall:.2f}" if have_lr and ppo and ppo.seeds else "—",
+            f"{wall_ratio(w):.2f}" if (w := paired.get(r["task"])) else "—",
         ]
         lines.append(f"| {r['task']} | " + " | ".join(cells) + " |")
     return lines
@@ -546,11 +636,9 @@ def targets(rows: list[dict]) -> list[str]:
         for a in r["arms"].values()
         if a is not None and a.failed
     ]
-    walls = [
-        (r["task"], lr.wall / p.wall)
-        for r, lr, _ in compared
-        if (p := r["arms"].get("ppo")) is not None and p.seeds
-    ]
+    paired = walls()
+    walls_ = [(r["task"], wall_ratio(paired[r["task"]])) for r, _, _ in compared
+              if r["task"] in paired]  # fmt: skip
     n = len(compared)
     return [
         "## The issue's targets, against what was measured",
@@ -564,8 +652,13 @@ def targets(rows: list[dict]) -> list[str]:
         if scores
         else "- mean normalised score ≥ 1.0: no task has one yet",
         f"- no task stops with an error: {'; '.join(failed) or 'no trial failed'}",
-        "- wall time per task ≤ 2× PPO's: "
-        + (", ".join(f"{t} {w:.2f}×" for t, w in walls) or "nothing to compare yet"),
+        "- wall time per task ≤ 2× PPO's (paired, without periodic evaluation): "
+        + (", ".join(f"{t} {w:.2f}×" for t, w in walls_) or "nothing measured paired yet")
+        + (
+            f"; not measured paired: {', '.join(m)}"
+            if (m := [r["task"] for r, _, _ in compared if r["task"] not in paired])
+            else ""
+        ),
         "- MuJoCo 1M figures of docs/RESULTS.md: not measured here (the suite does not run them)",
         "",
     ]
@@ -683,6 +776,7 @@ def report() -> None:
         "",
         *([f"![normalised scores]({png.name})", ""] if png else []),
         *targets(rows),
+        *wall_section(),
         *notes,
         "## Tasks",
         "",
@@ -703,7 +797,7 @@ def report() -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("command", choices=("run", "report"))
+    ap.add_argument("command", choices=("run", "report", "wall"))
     ap.add_argument("--seeds", type=int, default=3, help="seeds 0 … N−1 per arm")
     ap.add_argument("--tasks", default=None, help="comma-separated (default: every task)")
     ap.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated of {ARMS}")
@@ -712,6 +806,9 @@ def main() -> None:
     arms = args.arms.split(",")
     if unknown := set(arms) - set(ARMS):
         raise SystemExit(f"--arms: unknown {sorted(unknown)} (known: {', '.join(ARMS)})")
+    if args.command == "wall":
+        for task in tasks:
+            run_wall(task)
     if args.command == "run":
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         # random everywhere first (seconds), then each task's PPO and LR4GPM, then the grids:

@@ -261,9 +261,9 @@ class RewardSpec(Strict):
         "fill (a success or a threshold never reached): the agent's reward gets one more "
         "component, this per-step reward scaled to returns of order one, mixed into ρ̂ as "
         "(1 − β)·ρ̂/σ_ρ + β·shaping: β is 1 until an episode does better than the random ones, "
-        "then 1 less the share of 𝔅's episodes that do, never rising again. 'auto': the env's own reward (a vector reward's "
-        "sum); a per-step expression over the step's fields; 'none': never (train.method "
-        "lr4gpm, single_reward, on the built-in ppo backend)",
+        "then 1 less the share of 𝔅's episodes that do, never rising again. 'auto': the env's "
+        "own reward (a vector reward's sum); a per-step expression over the step's fields; "
+        "'none': never (train.method lr4gpm, single_reward, on the built-in ppo backend)",
     )
 
     @field_validator("hidden_sizes")

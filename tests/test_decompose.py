@@ -256,7 +256,9 @@ def test_a_backend_without_rollouts_learns_every_component():
     spec, metric, config = plan.spec, plan.metric, plan.training.agent_config
 
     def exact(method, rollouts):
-        backend = SimpleNamespace(rollouts=rollouts, vector_rewards=True, discount=None, exact_rewards=False)
+        backend = SimpleNamespace(
+            rollouts=rollouts, vector_rewards=True, discount=None, exact_rewards=False
+        )
         return resolve_reward(spec, metric, method, backend, config).exact
 
     assert exact(LR4GPM, True).index == [0, 1]

@@ -38,7 +38,7 @@ class Trainer:
         # selection plays on it too, and with outer.selection_reuse the kept policy's episodes
         # open its next batch: the exact rewards must find their info fields there as well
         self.eval_runner = EnvRunner(make_vector_env(self.spec.env), self.counter, keys, step_keys)
-        obs_space, act_space = self.runner.single_observation_space, self.runner.single_action_space
+        obs_space = self.runner.single_observation_space
         if len(obs_space.shape) != 1:
             raise RunError(
                 f"env.id: observations of shape {obs_space.shape} are not supported "
