@@ -51,6 +51,7 @@ ENV_ID = "HalfCheetah-v5"
 RAW = ROOT / "bench" / "runs" / "sac"
 RESULTS = ROOT / "bench" / "results" / "sac.md"
 NU_GAMMA = 0.999  # specs/halfcheetah.yaml's ν
+NOTES = "<!-- written by hand below: report keeps it -->"
 CODE = ("agents/sac",)
 LEARNING_STARTS = 5000  # both learners: uniformly random steps before the first update
 
@@ -93,12 +94,13 @@ def ours_speed(warmup: int, steps: int, seed: int) -> float:
     reward = EnvReward()
     for _ in range(warmup // chunk):
         agent.learn(runner, reward, identity_rho)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps // chunk):
         agent.learn(runner, reward, identity_rho)
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
     envs.close()
-    return (steps // chunk) * chunk / dt
+    done = (steps // chunk) * chunk
+    return done / dt, done / dc
 
 
 def sb3_speed(warmup: int, steps: int, seed: int) -> float:
@@ -110,18 +112,18 @@ def sb3_speed(warmup: int, steps: int, seed: int) -> float:
     class Clock(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.start: float | None = None
+            self.start: tuple[float, float] | None = None
 
         def _on_step(self) -> bool:
             if self.num_timesteps == warmup:
-                self.start = time.perf_counter()
+                self.start = (time.perf_counter(), time.process_time())
             return True
 
     model = SAC("MlpPolicy", gym.make(ENV_ID), learning_starts=warmup, seed=seed, device="cpu")
     clock = Clock()
     model.learn(warmup + steps, callback=clock)
-    dt = time.perf_counter() - clock.start
-    return steps / dt
+    dt, dc = time.perf_counter() - clock.start[0], time.process_time() - clock.start[1]
+    return steps / dt, steps / dc
 
 
 def raw_speed(steps: int, seed: int) -> float:
@@ -142,10 +144,11 @@ def speed(args: argparse.Namespace) -> None:
     _threads()
     for r in range(args.rounds):
         for name, fn in (("ours", ours_speed), ("sb3", sb3_speed)):
-            rate = fn(args.warmup, args.steps, r)
+            rate, cpu_rate = fn(args.warmup, args.steps, r)
             _append("speed.jsonl", {"learner": name, "round": r, "warmup": args.warmup,
-                                    "steps": args.steps, "steps_per_s": rate})  # fmt: skip
-            print(f"round {r} {name}: {rate:.1f} env steps/s", flush=True)
+                                    "steps": args.steps, "steps_per_s": rate,
+                                    "steps_per_cpu_s": cpu_rate})  # fmt: skip
+            print(f"round {r} {name}: {rate:.1f} env steps/s, {cpu_rate:.1f} per CPU s", flush=True)
         rate = raw_speed(5000, r)
         _append("speed.jsonl", {"learner": "raw env", "round": r, "steps": 5000,
                                 "steps_per_s": rate})  # fmt: skip
@@ -306,37 +309,48 @@ def report(args: argparse.Namespace) -> None:
         "within a round are comparable.",
         "",
         "| date | commit | round | warm-up | timed steps | ours (steps/s) | SB3 SAC (steps/s) "
-        "| ours / SB3 | raw env (steps/s) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| ours / SB3 | ours (steps/CPU s) | SB3 (steps/CPU s) | ours / SB3 (CPU) "
+        "| raw env (steps/s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     speed_rows = _rows("speed.jsonl")
-    by_round: dict[tuple, dict] = {}
+    groups: list[dict] = []  # a round: ours, then SB3 and the raw env, in the order written
     for row in speed_rows:
-        by_round.setdefault((row["commit"], row["round"], row.get("date", "")[:13]), {})[
-            row["learner"]
-        ] = row
-    ratios = []
-    for (commit, r, _), group in by_round.items():
+        if row["learner"] == "ours" or not groups or groups[-1]["round"] != row["round"]:
+            groups.append({"round": row["round"]})
+        groups[-1][row["learner"]] = row
+    ratios, cpu_ratios = [], []
+    for group in groups:
         if "ours" not in group or "sb3" not in group:
             continue
-        ours, sb3 = group["ours"], group["sb3"]
+        ours, sb3, r, commit = group["ours"], group["sb3"], group["round"], group["ours"]["commit"]
         raw = group.get("raw env", {}).get("steps_per_s")
         ratio = ours["steps_per_s"] / sb3["steps_per_s"]
         ratios.append(ratio)
+        cpu = ["", "", ""]  # rounds measured before CPU time was recorded
+        if "steps_per_cpu_s" in ours and "steps_per_cpu_s" in sb3:
+            cpu_ratio = ours["steps_per_cpu_s"] / sb3["steps_per_cpu_s"]
+            cpu_ratios.append(cpu_ratio)
+            cpu = [f"{ours['steps_per_cpu_s']:.1f}", f"{sb3['steps_per_cpu_s']:.1f}",
+                   f"{cpu_ratio:.2f}"]  # fmt: skip
         lines.append(
             f"| {ours['date']} | {commit} | {r} | {ours['warmup']} | {ours['steps']} | "
             f"{ours['steps_per_s']:.1f} | {sb3['steps_per_s']:.1f} | {ratio:.2f} | "
-            f"{'' if raw is None else f'{raw:.0f}'} |"
+            f"{' | '.join(cpu)} | {'' if raw is None else f'{raw:.0f}'} |"
         )
     if ratios:
-        lines += ["", f"Median ratio ours / SB3 over {len(ratios)} rounds: "
-                  f"{statistics.median(ratios):.2f}."]  # fmt: skip
+        lines += ["", f"Median ratio ours / SB3 over {len(ratios)} rounds: wall "
+                  f"{statistics.median(ratios):.2f}"
+                  + (f", CPU time {statistics.median(cpu_ratios):.2f} over {len(cpu_ratios)}"
+                     if cpu_ratios else "") + "."]  # fmt: skip
     runs = _rows("runs.jsonl")
     lines += [
         "",
-        "## 100k-step runs on the env's reward",
+        "## Learning runs",
         "",
-        "Commands: `.venv/bin/python bench/sac_compare.py run ours|sb3 --steps 100000 --seed S`. "
+        "Commands: `.venv/bin/python bench/sac_compare.py run LEARNER --steps STEPS --seed S` "
+        "(ours and sb3: SAC on the env's reward; lr4gpm_sac and lr4gpm_ppo: LR4GPM with r_ψ "
+        "learning ν, `reward.decompose: learned`). "
         "ν: the γ = 0.999 discounted return (specs/halfcheetah.yaml's), mean of 10 fresh "
         "episodes (seeds 10,000–10,009) of the final policy, with deterministic and with sampled "
         "actions; train wall: the learner's training time (evaluation excluded for SB3; the "
@@ -362,7 +376,9 @@ def report(args: argparse.Namespace) -> None:
     else:
         lines.append("Not run yet.")
     lines += ["", *args.notes] if args.notes else []
-    RESULTS.write_text("\n".join(lines) + "\n")
+    # what follows the marker on the page (the reading of the numbers) is kept
+    kept = RESULTS.read_text().partition(NOTES)[2] if RESULTS.exists() else ""
+    RESULTS.write_text("\n".join(lines) + "\n\n" + NOTES + (kept or "\n"))
     print(f"wrote {RESULTS}")
 
 
