@@ -123,18 +123,43 @@ def fresh() -> None:
             print(f"{arm}: fresh episodes, mean over seeds {mean:.4f} ± {se:.4f}", flush=True)
 
 
+def shared_advantage(seed: int) -> None:
+    """Ablation, one run: specs/iroko_per_host.yaml with every host's advantage replaced by
+    their sum, Â_t,i := Σ_j Â_t,j = ∇ρ̂(Ĵ) · A^GAE_t of the summed rewards and values (GAE is
+    linear in both) — the scalar advantage of specs/iroko.yaml, but under the per-dimension
+    ratios and clip of the factorised surrogate. It separates what the per-agent credit buys
+    from what the per-dimension clip does. Patched in this process only; resumable."""
+    import metricwrap
+    from metricwrap.agents.ppo import agent as ppo_agent
+    from metricwrap.agents.ppo.per_agent import agent_advantages
+
+    def summed(rollout, rewards, rho_hat, cfg):
+        adv, returns, rho_of_j = agent_advantages(rollout, rewards, rho_hat, cfg)
+        return adv.sum(-1, keepdim=True).expand_as(adv).contiguous(), returns, rho_of_j
+
+    ppo_agent.agent_advantages = summed
+    run_dir = OUT / "shared_advantage" / f"seed{seed}"
+    resume = (run_dir / "checkpoint.pt").exists()
+    result = metricwrap.train(ARMS["on"], seed=seed, run_dir=run_dir, resume=resume, progress=False)
+    print(f"shared_advantage seed {seed}: final {result.final_metric:.4f}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--arms", default="on,off", help="the order within a round")
     parser.add_argument("--report", action="store_true")
     parser.add_argument("--fresh", action="store_true", help="score the final policies anew")
+    parser.add_argument("--ablation-seed", type=int, help="run shared_advantage at this seed")
     args = parser.parse_args()
     if args.report:
         report()
         return
     if args.fresh:
         fresh()
+        return
+    if args.ablation_seed is not None:
+        shared_advantage(args.ablation_seed)
         return
     OUT.mkdir(parents=True, exist_ok=True)
     for k in range(args.seeds):
