@@ -605,7 +605,9 @@ def summary(rows: list[dict]) -> list[str]:
         cells = [
             show(rand.metric) if rand else "not run",
             f"{show(best.metric)} ({best.label})" if best else "not run",
-            show(lr.metric) if have_lr else ("failed" if lr else "not run"),
+            show(lr.metric)
+            if have_lr
+            else (("failed" if lr.failed else "not finished") if lr else "not run"),
             "—" if r["score"] is None else f"{r['score']:.3f}",
             ("yes" if beats(lr, best) else "no") if have_lr and best else "—",
             ("yes" if lr.metric[0] > rand.metric[0] else "no") if have_lr and rand else "—",
