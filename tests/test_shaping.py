@@ -10,7 +10,7 @@ import torch
 
 from metricwrap.check import metric_warnings
 from metricwrap.data.runner import StepResult
-from metricwrap.errors import SpecError
+from metricwrap.errors import RunError, SpecError
 from metricwrap.expr import StepExpr
 from metricwrap.loader import load_plan_text, load_spec_text
 from metricwrap.reward.chain_rule import rho_gradient
@@ -102,6 +102,12 @@ def test_the_shaped_reward_is_the_inner_rewards_then_the_scaled_shaping_reward()
     assert out.tolist() == [[1.0, -1.0, 0.125], [1.0, -1.0, 0.375]]
     again = shaped.step(np.zeros((1, 1)), np.zeros((1, 1)), _step([8.0]))
     assert again.tolist() == [[1.0, -1.0, 1.0]] and shaped.dim == 3
+
+
+def test_a_shaping_reward_reading_an_info_key_the_env_lacks_names_reward_shaping():
+    s = Shaping(StepExpr("info.progress"))
+    with pytest.raises(RunError, match=r"^reward.shaping reads info.progress, which the env"):
+        s.reward(Fixed(), horizon=4.0).step(np.zeros((1, 1)), np.zeros((1, 1)), _step([1.0]))
 
 
 def test_the_shaped_rho_hat_mixes_the_metric_over_its_spread_and_the_last_component():

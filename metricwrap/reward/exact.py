@@ -230,9 +230,7 @@ class ExactTerms:
         """ν positions of the components whose return the agent's critic cannot take for ν:
         a declared discount that is not the plan's γ (a ``sum`` under γ < 1), or a constant
         term (the return is ν − c). LR4GPM reads them at the policy's own ν."""
-        return [
-            i for i, d in zip(self.index, self.parts) if d.gamma != self.gamma or d.offset
-        ]
+        return [i for i, d in zip(self.index, self.parts) if d.gamma != self.gamma or d.offset]
 
     @property
     def offsets(self) -> torch.Tensor:

@@ -73,7 +73,7 @@ class Shaping:
     """
 
     def __init__(self, expr: StepExpr):
-        self.source = EngineeredReward(expr)
+        self.source = EngineeredReward(expr, "reward.shaping")
         self.on = False  # decided on the random fill (:meth:`decide`)
         self.ref: float | None = None  # ρ's one value on the fill
         self.scale: float | None = None  # s_t's multiplier, fixed on the first rollout

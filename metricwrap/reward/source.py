@@ -84,12 +84,12 @@ class EngineeredReward:
 
     dim, flat = 1, None
 
-    def __init__(self, expr: StepExpr):
-        self.expr = expr
+    def __init__(self, expr: StepExpr, field: str = "train.engineered_reward"):
+        self.expr, self.field = expr, field  # the spec field it comes from, for messages
         self.info_keys = frozenset(f[5:] for f in expr.fields if f.startswith("info."))
 
     def _evaluate(self, fields: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
-        with_info(fields, info, self.info_keys, "train.engineered_reward")
+        with_info(fields, info, self.info_keys, self.field)
         return self.expr.evaluate(fields).astype(np.float32)
 
     def step(self, obs: np.ndarray, actions: np.ndarray, result: StepResult) -> np.ndarray:
