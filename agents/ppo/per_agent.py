@@ -36,11 +36,12 @@ from torch import nn
 from ...errors import RunError
 from ...reward.chain_rule import critic_j_hat, start_j_hat
 from ...reward.source import ExactReward
-from ..advantage import chain_rule_advantage, gae
+from ..advantage import chain_rule_advantage
 from ..networks import Actor, beta_concentrations, shared_forward
 from ..protocol import RhoHat
 from ..rollout import Rollout
 from .config import PPOConfig
+from .update import rollout_gae
 
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 FIELD = "agent.params.per_agent"
@@ -118,26 +119,13 @@ def agent_advantages(
     ``(T, N, A·D)`` (the critic's targets, its output layout) of `rewards` ``(T, N, A, D)``,
     and ρ̂(Ĵ) at the global Ĵ = Σ_i Ĵ_i. ``rollout.values``: ``(T, N, A·D)``."""
     T, N, A, D = rewards.shape
-    ends = rollout.terminated if cfg.bootstrap_timeouts else rollout.terminated | rollout.truncated
-    flat = rewards.detach().float().reshape(T, N, A * D)
+    # GAE of each agent's each component: the recursion is per column, so (A·D) columns
+    vector_adv, returns, columns_to_go = rollout_gae(rollout, rewards.reshape(T, N, A * D), cfg)
 
     def to_go() -> torch.Tensor:  # Σ_k γ^k r_{t+k}, summed over agents, nothing bootstrapped
-        zero = torch.zeros_like(rollout.values)
-        ret = gae(flat, zero, zero, zero[0], ends, rollout.truncated, cfg.gamma, 1.0)[1]
-        return ret.reshape(T, N, A, D).sum(2)
+        return columns_to_go().reshape(T, N, A, D).sum(2)
 
     with torch.no_grad():
-        # GAE of each agent's each component: the recursion is per column, so (A·D) columns
-        vector_adv, returns = gae(
-            flat,
-            rollout.values,
-            rollout.bootstrap_values,
-            rollout.next_value,
-            ends,
-            rollout.truncated,
-            cfg.gamma,
-            cfg.gae_lambda,
-        )
         values = rollout.values.reshape(T, N, A, D).sum(2)  # V(s) = Σ_i V_i(s)
         total = returns.reshape(T, N, A, D).sum(2)
         j_hat = (

@@ -41,21 +41,22 @@ class Batch:
     returns: torch.Tensor
 
 
-def ppo_advantages(
-    rollout: Rollout, rewards: torch.Tensor, rho_hat: RhoHat, cfg: PPOConfig
-) -> tuple[torch.Tensor, torch.Tensor, float]:
-    """The scalar advantages Â ``(T, N)``, the vector λ-returns G ``(T, N, D)`` of `rewards`
-    ``(T, N, D)``, and ρ̂(Ĵ) (``cfg.advantage``: paper or chain_rule)."""
+def rollout_gae(
+    rollout: Rollout, rewards: torch.Tensor, cfg: PPOConfig
+) -> tuple[torch.Tensor, torch.Tensor, Callable[[], torch.Tensor]]:
+    """GAE of `rewards` ``(T, N, K)`` against the rollout's values ``(T, N, K)``: the vector
+    advantages and λ-returns, and ``to_go()``, the rollout's own discounted rewards to go
+    Σ_k γ^k r_{t+k} with no value bootstrapped (the last fallback of Ĵ), computed on demand."""
     ends = rollout.terminated if cfg.bootstrap_timeouts else rollout.terminated | rollout.truncated
+    flat = rewards.detach().float()
 
-    def to_go() -> torch.Tensor:  # Σ_k γ^k r_{t+k} within the rollout, no value bootstrapped
+    def to_go() -> torch.Tensor:
         zero = torch.zeros_like(rollout.values)
-        return gae(rewards.detach().float(), zero, zero, zero[0], ends, rollout.truncated,
-                   cfg.gamma, 1.0)[1]  # fmt: skip
+        return gae(flat, zero, zero, zero[0], ends, rollout.truncated, cfg.gamma, 1.0)[1]
 
     with torch.no_grad():
         vector_adv, returns = gae(
-            rewards.detach().float(),
+            flat,
             rollout.values,
             rollout.bootstrap_values,
             rollout.next_value,
@@ -64,6 +65,16 @@ def ppo_advantages(
             cfg.gamma,
             cfg.gae_lambda,
         )
+    return vector_adv, returns, to_go
+
+
+def ppo_advantages(
+    rollout: Rollout, rewards: torch.Tensor, rho_hat: RhoHat, cfg: PPOConfig
+) -> tuple[torch.Tensor, torch.Tensor, float]:
+    """The scalar advantages Â ``(T, N)``, the vector λ-returns G ``(T, N, D)`` of `rewards`
+    ``(T, N, D)``, and ρ̂(Ĵ) (``cfg.advantage``: paper or chain_rule)."""
+    vector_adv, returns, to_go = rollout_gae(rollout, rewards, cfg)
+    with torch.no_grad():
         if cfg.advantage == "paper":
             j_hat = critic_j_hat(rollout.values, rollout.episode_start)
             advantages = paper_advantage(returns, rollout.values, rho_hat)
