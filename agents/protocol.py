@@ -6,7 +6,8 @@ What the trainer and the methods really call:
   data from an env runner, with rewards from a :class:`~metricwrap.reward.source.RewardSource`
   and the aggregator ρ̂, returning a :class:`Learned` (its diagnostics and the episodes that
   finished, and the rollout where the backend keeps it); ``clone``; ``state_dict`` /
-  ``load_state_dict``;
+  ``load_state_dict``; optionally ``policy_state_dict`` (what acting needs, for policy.pt
+  and best.pt: :func:`policy_state` falls back to ``state_dict``);
 - backends whose rollouts the method may hold (:class:`RolloutAgent`, ``Backend.rollouts``):
   also ``collect`` (a rollout, without updating), ``update`` (on a given rollout with given
   rewards) and ``policy_gradient_update`` (one weighted REINFORCE step). The candidates'
@@ -33,7 +34,15 @@ if TYPE_CHECKING:
     from ..data.trajectory import Trajectory
     from ..reward.source import RewardSource
 
-__all__ = ["AgentBackend", "AgentConfigError", "Backend", "Learned", "RhoHat", "RolloutAgent"]
+__all__ = [
+    "AgentBackend",
+    "AgentConfigError",
+    "Backend",
+    "Learned",
+    "RhoHat",
+    "RolloutAgent",
+    "policy_state",
+]
 
 
 class AgentConfigError(ValueError, UserError):
@@ -83,8 +92,17 @@ class AgentBackend(Protocol):
         ...
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore what `state_dict` returned."""
+        """Restore what `state_dict` returned (and, where the backend has one, what
+        ``policy_state_dict`` returned: enough to act, not to resume)."""
         ...
+
+
+def policy_state(agent: AgentBackend) -> dict:
+    """What a policy file keeps of `agent`: its ``policy_state_dict()`` where the backend
+    defines one (an off-policy backend leaves out its replay, hundreds of MB), else its whole
+    ``state_dict()``."""
+    own = getattr(agent, "policy_state_dict", None)
+    return own() if callable(own) else agent.state_dict()
 
 
 @runtime_checkable

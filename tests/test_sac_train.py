@@ -8,9 +8,11 @@ import csv
 import subprocess
 import sys
 
+import gymnasium as gym
 import pytest
 import torch
 
+from metricwrap.evaluation import load_run_agent
 from metricwrap.loader import load_plan_text
 from metricwrap.reward.source import ExactReward
 from metricwrap.train import checkpoint
@@ -125,7 +127,33 @@ def test_resume_through_the_cli_continues_exactly(tmp_path):
     b = checkpoint.load(part / "policy.pt")["agent"]
     for key in ("actor", "critic", "critic_target"):
         assert all(torch.equal(a[key][n], b[key][n]) for n in a[key])
+    a = checkpoint.load(tmp_path / "whole" / "checkpoint.pt")["agent"]
+    b = checkpoint.load(part / "checkpoint.pt")["agent"]
     assert torch.equal(a["replay"]["columns"]["obs"], b["replay"]["columns"]["obs"])
+
+
+def test_policy_file_keeps_the_policy_not_the_replay(tmp_path):
+    """policy.pt holds the networks and α but not the replay or the optimiser moments (the
+    checkpoint keeps those); the agent loaded from it acts as the trained one did."""
+    _train(tmp_path, PENDULUM, "run")
+    run = tmp_path / "run"
+    policy = checkpoint.load(run / "policy.pt")["agent"]
+    whole = checkpoint.load(run / "checkpoint.pt")["agent"]
+    assert "replay" not in policy and "critic_optimizer" not in policy
+    assert whole["replay"]["columns"]["obs"].shape[0] == 400
+    assert (run / "policy.pt").stat().st_size < (run / "checkpoint.pt").stat().st_size / 2
+    plan = load_plan_text(PENDULUM)
+    obs = torch.linspace(-1, 1, 30).reshape(10, 3).numpy()
+    from_policy = load_run_agent(run, plan, *_spaces())
+    from_checkpoint = plan.training.backend.create(*_spaces(), 1, plan.training.agent_config, 0)
+    from_checkpoint.load_state_dict(whole)
+    assert len(from_policy.replay) == 0
+    assert (from_policy.act(obs, True) == from_checkpoint.act(obs, True)).all()
+
+
+def _spaces():
+    env = gym.make("Pendulum-v1")
+    return env.observation_space, env.action_space
 
 
 if __name__ == "__main__":

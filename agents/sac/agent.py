@@ -327,9 +327,20 @@ class SACAgent:
             "replay": self.replay.state_dict(),
         }
 
+    def policy_state_dict(self) -> dict[str, Any]:
+        """`state_dict` without the replay and the optimiser moments: what policy.pt and
+        best.pt keep (the replay alone is ~190 MB at a 10⁶-transition buffer on MuJoCo).
+        Loading it gives an agent that acts, evaluates and can go on learning from an empty
+        replay; resuming a run exactly takes checkpoint.pt."""
+        state = self.state_dict()
+        for key in ("replay", "actor_optimizer", "critic_optimizer", "alpha_optimizer"):
+            del state[key]
+        return state
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore `state_dict`'s output (parameters copied in place: the numpy views of the
-        actor stay valid)."""
+        actor stay valid), or `policy_state_dict`'s: the optimisers then start fresh and the
+        replay empty."""
         if state["reward_dim"] != self.reward_dim:
             raise ValueError(
                 f"checkpoint has reward_dim={state['reward_dim']}; this agent {self.reward_dim}"
@@ -339,12 +350,14 @@ class SACAgent:
         self.critic_target.load_state_dict(state["critic_target"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        if "replay" in state:
+            self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+            self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+            self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
         self.generator.set_state(state["generator"])
         self.env_steps, self.updates = int(state["env_steps"]), int(state["updates"])
         self.update_debt = float(state["update_debt"])
         self.j_hat = None if state["j_hat"] is None else state["j_hat"].clone()
         self.weights = None if state["weights"] is None else state["weights"].clone()
-        self.replay.load_state_dict(state["replay"])
+        if "replay" in state:
+            self.replay.load_state_dict(state["replay"])

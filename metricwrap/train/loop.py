@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..agents.protocol import policy_state
 from ..data.collection import evaluate
 from ..data.runner import EnvRunner, StepCounter
 from ..envs import make_vector_env
@@ -49,7 +50,12 @@ class Trainer:
         training = plan.training
         self.method = training.method(
             Context(
-                self.spec, plan.reward, engineered, self.runner, self.eval_runner, self.counter,
+                self.spec,
+                plan.reward,
+                engineered,
+                self.runner,
+                self.eval_runner,
+                self.counter,
                 seed,
             )
         )
@@ -105,10 +111,11 @@ class Trainer:
         return row
 
     def policy_state(self) -> dict:
-        """What policy.pt and best.pt hold: the agent, the spec, r_ψ where one is learned."""
+        """What policy.pt and best.pt hold: the agent's policy (:func:`policy_state`), the
+        spec, r_ψ where one is learned."""
         reward = {k: v for k, v in self.method.state_dict().items() if k == "reward"}
         return {
-            "agent": self.agent.state_dict(),
+            "agent": policy_state(self.agent),
             "agent_dim": self.agent_dim,
             "spec": self.spec.model_dump_json(),
             **reward,
