@@ -1,5 +1,7 @@
-"""Per-agent credit on `make run`: specs/iroko_per_host.yaml (``agent.params.per_agent``) against
-specs/iroko.yaml (one scalar advantage per step), seed by seed, one training process at a time.
+"""Per-agent credit on `make run`'s policy: specs/iroko_per_host.yaml (``agent.params.per_agent``)
+against specs/iroko_shared.yaml (one scalar advantage per step), and make run itself
+(specs/iroko.yaml: per-host credit, σ annealed to 0.01), seed by seed, one training process at a
+time.
 
 Each arm is a ``metricwrap sweep`` (resumable: a finished trial is kept, an interrupted one
 resumes from its checkpoint). The arms take turns: round k runs each arm until k + 1 of its
@@ -7,7 +9,8 @@ seeds are done (the sweep is stopped with SIGINT once it starts the next seed), 
 arms have as many seeds as the time allowed. ``--report`` prints each arm's final metrics and
 their mean ± s.e. from the trials' ``outcome.json``.
 
-    nohup .venv/bin/python bench/iroko_per_host.py --seeds 3 > bench/runs/iroko_per_host.log &
+    nohup .venv/bin/python bench/iroko_per_host.py --seeds 5 > bench/runs/iroko_per_host.log &
+    nohup .venv/bin/python bench/iroko_per_host.py --seeds 5 --arms make_run > … &
     .venv/bin/python bench/iroko_per_host.py --report
     .venv/bin/python bench/iroko_per_host.py --fresh     # final policies on fresh episodes
 """
@@ -25,7 +28,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "bench" / "runs" / "iroko_per_host"
-ARMS = {"on": "specs/iroko_per_host.yaml", "off": "specs/iroko.yaml"}
+ARMS = {
+    "on": "specs/iroko_per_host.yaml",
+    "off": "specs/iroko_shared.yaml",
+    "make_run": "specs/iroko.yaml",
+}
 
 
 def outcomes(arm: str) -> dict[int, dict]:
@@ -126,7 +133,7 @@ def fresh() -> None:
 def shared_advantage(seed: int) -> None:
     """Ablation, one run: specs/iroko_per_host.yaml with every host's advantage replaced by
     their sum, Â_t,i := Σ_j Â_t,j = ∇ρ̂(Ĵ) · A^GAE_t of the summed rewards and values (GAE is
-    linear in both) — the scalar advantage of specs/iroko.yaml, but under the per-dimension
+    linear in both) — the scalar advantage of specs/iroko_shared.yaml, but under the per-dimension
     ratios and clip of the factorised surrogate. It separates what the per-agent credit buys
     from what the per-dimension clip does. Patched in this process only; resumable."""
     import metricwrap

@@ -21,12 +21,13 @@ then:
 
 Results: ``bench/results/iroko_tune.md`` (report) and ``bench/results/iroko_tune_confirm.md``.
 
-Those studies predate make run's policy (one actor shared by every host). ``--shared`` runs
-the search again on ``specs/iroko.yaml`` itself, where the target is: LR4GPM with the hybrid
-reward (throughput exact, r_ψ learns the delay, ρ̂ of the declared ρ — the LR4GPM arm whose
-seeds agreed best) against PPO on the engineered reward (ω searched too), over one set of policy
-knobs (``specs/spaces/iroko_shared_space.yaml``, and ``iroko_shared_engineered_space.yaml``
-with ω), side by side on the cores, trial 0 of each the spec's own values:
+Those studies predate make run's policy (one actor shared by every host). ``--shared`` runs the
+search again on ``specs/iroko_shared.yaml`` (make run's spec before per-host credit), where the
+target is: LR4GPM with the hybrid reward (throughput exact, r_ψ learns the delay, ρ̂ of the
+declared ρ — the LR4GPM arm whose seeds agreed best) against PPO on the engineered reward (ω
+searched too), over one set of policy knobs (``specs/spaces/iroko_shared_space.yaml``, and
+``iroko_shared_engineered_space.yaml`` with ω), side by side on the cores, trial 0 of each the
+spec's own values:
 
     .venv/bin/python -m bench.iroko_tune --shared --trials 6        # the studies, then the report
     .venv/bin/python -m bench.iroko_tune --shared --report

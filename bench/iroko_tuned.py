@@ -13,7 +13,7 @@ the measurement behind ``FINITE_ASYMMETRIC_DEFAULT`` in ``agents/ppo.py``.
 ``main``: ``specs/iroko_log.yaml`` (Iroko on log-scale rates) for LR4GPM and for PPO on the
 engineered reward (ω = 1; ``omega``: ω = 0.25), the constant-rate policies scored with
 the same protocol beside them.
-``shared``: ``make run`` (``specs/iroko.yaml``: one actor shared by
+``shared``: ``make run`` before per-host credit (``specs/iroko_shared.yaml``: one actor shared by
 every host, on ``observation: hosts``) for the exact gradient, for LR4GPM with r_ψ learning
 every component (metricwrap's default selection), for LR4GPM on the catalog's form of the
 metric (``reward.decompose: auto``: throughput exact, r_ψ learns the delay) and for PPO on
@@ -60,7 +60,7 @@ DEFAULT_SELECTION = (
     "outer.selection_reuse=true",
     "outer.candidate_episodes=true",
 )
-RUN_SPEC = "specs/iroko.yaml"  # make run
+RUN_SPEC = "specs/iroko_shared.yaml"  # make run before per-host credit, these studies' base
 # r_ψ learns every component, candidates race within 20 % of the steps (metricwrap's defaults)
 LEARNED_DEFAULT = (
     "reward.decompose=learned",

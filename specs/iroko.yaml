@@ -1,5 +1,5 @@
 # `make run`: the data-centre network (a fluid-level simulation of Iroko's fat-tree scenario,
-# see metricwrap/envs/iroko): a central controller sets each of the 16 hosts' sending rates.
+# see metricwrap/envs/iroko): 16 hosts, each setting its own sending rate.
 #
 # The metric is the paper's log(throughput) − δ·log(delay), δ = 1, written so that every ν
 # component decomposes into per-step terms (`metricwrap check specs/iroko.yaml` prints the
@@ -10,19 +10,26 @@
 # component exact, `reward.decompose: auto` learns nothing and the run is PPO on the exact
 # chain-rule gradient of ρ(J) (no random fill, no reward fit, no candidates).
 #
-# The policy (measured in docs/RESULTS.md, Iroko):
+# Each component is also a sum over hosts of per-host per-step terms (`agents(total, parts)` on
+# the env's `per_host_info` fields: the same ν to the bit), so every host is an agent with its
+# own exact reward (measured in docs/RESULTS.md, Iroko):
 # - one actor shared by every host (`actor.shared`, parameter sharing across homogeneous
 #   agents), reading its own block of `observation: hosts` — its rate and the largest backlog
-#   and link loads on its flows' paths — so each host's gradient is averaged over all 16 and
-#   the policy is closed-loop: it backs off where its own paths queue;
+#   and link loads on its flows' paths — so the policy is closed-loop: it backs off where its
+#   own paths queue;
+# - `per_agent`: host i gets its flows' share of bytes and byte-delay as its vector reward, its
+#   own GAE under a centralised critic of 16 × 3 values, Â_i = ∇ρ(Ĵ) · A^GAE_i at the global
+#   Ĵ, and its own ratio in the clipped surrogate (agents/ppo/per_agent.py) — MAPPO with
+#   individual rewards, a biased gradient where hosts share queues;
 # - it starts at 0.1 of capacity (`actor.init_action`): a clipped Gaussian started at the
 #   lowest rate loses hosts whose every sample is clipped;
-# - σ is scheduled 0.1 → 0.03, the learning rates decay linearly to 0 over the run
-#   (`lr_anneal`), updates are KL-bounded (`target_kl`), every 256 steps;
+# - σ is scheduled 0.1 → 0.005 and the learning rates decay linearly to 0 over the run
+#   (`log_std_anneal`, `lr_anneal`); updates are KL-bounded (`target_kl`), every 256 steps;
 # - γ 0.95 and no bootstrap at the 100-interval time limit (ν is a per-episode sum).
+# One scalar advantage for the 16-dimensional action instead (the spec before per-host credit):
+# specs/iroko_shared.yaml; per-host credit at its σ schedule (0.1 → 0.03): specs/iroko_per_host.yaml.
 # The paper's column: specs/iroko_paper.yaml. LR4GPM with r_ψ learning both components of the
-# catalog's form: specs/iroko_learned.yaml. It scores below this spec, and so does an
-# open-loop policy (Iroko's port view, one output per host, `actor.state_lr_scale: 0`, 300k steps).
+# catalog's form: specs/iroko_learned.yaml.
 name: iroko
 env:
   id: metricwrap/Iroko-v0
@@ -32,13 +39,15 @@ env:
     interval_s: 0.1
     episode_s: 10.0          # 100 control steps
     observation: hosts       # per host: its rate, then its paths' largest backlog, bw_rx, bw_tx
+    per_host_info: true      # info.bytes_delivered_per_host, info.delay_bytes_per_host: (16,)
   num_envs: 1
   max_episode_steps: 100     # = episode_s / interval_s: the length a mean() decomposes over
 metric:
   components:                # (this order is the critic's output order, as the runs had it)
-    bytes: "1e-6 * sum(info.bytes_delivered)"   # MB
-    delay_bytes: "1e-4 * sum(info.delay_bytes)"   # byte·s, in units of 10 kB·s
-    throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)"   # Mbit/s
+    # agents(total, parts): the total, split over the hosts as parts (the host's own flows)
+    bytes: "1e-6 * sum(agents(info.bytes_delivered, info.bytes_delivered_per_host))"   # MB
+    delay_bytes: "1e-4 * sum(agents(info.delay_bytes, info.delay_bytes_per_host))"   # 10 kB·s
+    throughput: "8e-6 * mean(agents(info.bytes_delivered, info.bytes_delivered_per_host) / info.interval_s)"
   aggregator: "log(throughput) - delta * log(10 * delay_bytes / max(bytes, 1e-6))"
   params: {delta: 1.0}
   set_size: 10               # n_η
@@ -63,8 +72,9 @@ agent:
     distribution: gaussian       # clipped to [0.001, 1]
     rescale_actions: false
     init_log_std: -2.3           # σ = 0.1 ...
-    log_std_anneal: {end: -3.5, steps: 150000}  # ... to 0.03 over the first 150k trained steps
+    log_std_anneal: {end: -5.3, steps: 200000}  # ... to 0.005 at train.total_steps
     target_kl: 0.1
+    per_agent: true              # host i: its own exact rewards, GAE and ratio
     lr_anneal: {end: 0.0, steps: 200000}        # both learning rates → 0 at train.total_steps
     actor:
       shared: true               # one network for every host, on that host's block

@@ -1,11 +1,12 @@
-# `make run`'s spec (specs/iroko.yaml) with per-agent credit for its shared actor: every host
-# is an agent with its own exact reward. Each ν component is written as a sum over hosts of
-# per-host per-step terms (`agents(total, parts)`, the env's per-host info fields from
-# `per_host_info`), the same numbers as specs/iroko.yaml's; `agent.params.per_agent` then gives
-# host i its own share of each component as its vector reward, its own GAE under a centralised
-# critic of 16 × 3 outputs, Â_i = ∇ρ(Ĵ) · A^GAE_i at the global Ĵ, and its own ratio in the
-# surrogate (agents/ppo/per_agent.py). Everything else is specs/iroko.yaml's. Measured against
-# it in bench/results/iroko_per_host.md.
+# specs/iroko_shared.yaml with per-agent credit for its shared actor: every host is an agent
+# with its own exact reward. Each ν component is written as a sum over hosts of per-host
+# per-step terms (`agents(total, parts)`, the env's per-host info fields from `per_host_info`),
+# the same numbers as specs/iroko_shared.yaml's; `agent.params.per_agent` then gives host i its
+# own share of each component as its vector reward, its own GAE under a centralised critic of
+# 16 × 3 outputs, Â_i = ∇ρ(Ĵ) · A^GAE_i at the global Ĵ, and its own ratio in the surrogate
+# (agents/ppo/per_agent.py). Everything else is specs/iroko_shared.yaml's. Measured against it
+# in bench/results/iroko_per_host.md; make run (specs/iroko.yaml) is this spec with σ annealed
+# to 0.005 over the whole run.
 name: iroko_per_host
 env:
   id: metricwrap/Iroko-v0
@@ -57,6 +58,6 @@ agent:
       init_action: 0.1           # every host starts at 0.1 of capacity (metric 1.10)
     bootstrap_timeouts: false    # the time limit ends the episode ν is summed over
 train:
-  total_steps: 200000        # make run: 200k env steps (README quotes its wall time)
+  total_steps: 200000        # make run's budget: 200k env steps
   eval_every: 25000
   eval_sets: 5                   # the protocol of docs/RESULTS.md: 5 sets of n_η

@@ -285,8 +285,10 @@ PINNED = {
 
 
 @pytest.mark.slow
-def test_make_run_spec_unchanged_with_per_agent_off(tmp_path):
-    out = cli("train", "specs/iroko.yaml", *DUMBBELL, *SHORT, "--no-progress",
+def test_shared_spec_unchanged_with_per_agent_off(tmp_path):
+    """specs/iroko_shared.yaml (make run's spec before per-host credit: one scalar advantage)
+    trains as it did before per_agent existed, to the bit."""
+    out = cli("train", "specs/iroko_shared.yaml", *DUMBBELL, *SHORT, "--no-progress",
               "--out", str(tmp_path / "run"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     table = rows(tmp_path / "run")
@@ -294,13 +296,14 @@ def test_make_run_spec_unchanged_with_per_agent_off(tmp_path):
         assert [float(r[key]) for r in table if r[key]] == expected, key
 
 
-def test_per_host_spec_is_make_runs_with_per_agent_credit():
-    """specs/iroko_per_host.yaml differs from specs/iroko.yaml only where per-agent credit
-    needs it, and its exact rewards are make run's to the bit; the hosts' parts sum to them."""
+def test_per_host_spec_is_the_shared_spec_with_per_agent_credit():
+    """specs/iroko_per_host.yaml differs from specs/iroko_shared.yaml only where per-agent
+    credit needs it, and its exact rewards are the shared spec's to the bit; the hosts' parts
+    sum to them."""
     from metricwrap.envs.iroko import IrokoEnv
     from metricwrap.loader import load_plan
 
-    base, per_host = load_plan("specs/iroko.yaml"), load_plan("specs/iroko_per_host.yaml")
+    base, per_host = load_plan("specs/iroko_shared.yaml"), load_plan("specs/iroko_per_host.yaml")
     a, b = base.spec.model_dump(), per_host.spec.model_dump()
     assert b["env"]["kwargs"] == {**a["env"]["kwargs"], "per_host_info": True}
     assert b["agent"]["params"] == {**a["agent"]["params"], "per_agent": True}
@@ -317,3 +320,18 @@ def test_per_host_spec_is_make_runs_with_per_agent_credit():
     assert parts.shape == (4, 16, 3)
     assert np.allclose(parts.sum(1), exact, rtol=1e-5)
     assert exact[1].tolist() != exact[0].tolist() and (parts[1] > 0).any()
+
+
+def test_make_run_is_the_per_host_spec_with_sigma_annealed_further():
+    """make run (specs/iroko.yaml) is specs/iroko_per_host.yaml with σ annealed to 0.005 over
+    the whole run instead of 0.03 over 150k steps (docs/RESULTS.md, Iroko)."""
+    from metricwrap.loader import load_plan
+
+    run, per_host = load_plan("specs/iroko.yaml"), load_plan("specs/iroko_per_host.yaml")
+    a, b = run.spec.model_dump(), per_host.spec.model_dump()
+    schedule = a["agent"]["params"].pop("log_std_anneal")
+    assert schedule == {"end": -5.3, "steps": a["train"]["total_steps"]}
+    assert b["agent"]["params"].pop("log_std_anneal") == {"end": -3.5, "steps": 150_000}
+    for key in ("env", "metric", "reward", "outer", "agent", "train"):
+        assert a[key] == b[key], key
+    assert run.training.agent_config.per_agent

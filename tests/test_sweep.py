@@ -185,8 +185,8 @@ SHIPPED_SPACES = {
     "iroko_space.yaml": [("iroko_exact.yaml", {})],
     "iroko_engineered_space.yaml": [("iroko_exact.yaml", {"train.method": "ppo"})],
     "driving_space.yaml": [("driving.yaml", {}), ("driving_rg2.yaml", {})],
-    "iroko_shared_space.yaml": [("iroko.yaml", {})],
-    "iroko_shared_engineered_space.yaml": [("iroko.yaml", {"train.method": "ppo"})],
+    "iroko_shared_space.yaml": [("iroko_shared.yaml", {})],
+    "iroko_shared_engineered_space.yaml": [("iroko_shared.yaml", {"train.method": "ppo"})],
 }
 
 

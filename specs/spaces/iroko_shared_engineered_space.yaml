@@ -1,7 +1,8 @@
-# The fair search of issue 14's baseline on make run's env and policy (specs/iroko.yaml): PPO
-# on Iroko's engineered reward, ω the weight of its queue penalty (best over ω, as in the
-# paper), the same policy knobs, trials and steps as specs/spaces/iroko_shared_space.yaml:
-#   metricwrap tune specs/iroko.yaml --space specs/spaces/iroko_shared_engineered_space.yaml \
+# The fair search of issue 14's baseline on make run's env and policy before per-host credit
+# (specs/iroko_shared.yaml): PPO on Iroko's engineered reward, ω the weight of its queue
+# penalty (best over ω, as in the paper), the same policy knobs, trials and steps as
+# specs/spaces/iroko_shared_space.yaml:
+#   metricwrap tune specs/iroko_shared.yaml --space specs/spaces/iroko_shared_engineered_space.yaml \
 #     --trials 5 --set train.method=ppo
 # Scored on the spec's metric, as every method is. Trial 0 is the spec's own values with the
 # env's default ω = 1 (`python -m bench.iroko_tune --shared` queues it: the spec leaves ω out).

@@ -1,9 +1,9 @@
-# The fair search of issue 14 on make run's env and policy (specs/iroko.yaml: one actor shared
-# by every host, on `observation: hosts`), for LR4GPM with the hybrid reward (throughput exact,
+# The fair search of issue 14 on make run's env and policy before per-host credit
+# (specs/iroko_shared.yaml: one actor shared by every host, on `observation: hosts`), for LR4GPM with the hybrid reward (throughput exact,
 # r_ψ learns the delay, ρ̂ of the declared ρ; the --set values below). The same policy knobs,
 # trials and steps as specs/spaces/iroko_shared_engineered_space.yaml, which searches PPO on
 # Iroko's engineered reward (`python -m bench.iroko_tune --shared --trials N` runs both):
-#   metricwrap tune specs/iroko.yaml --space specs/spaces/iroko_shared_space.yaml --trials 5 \
+#   metricwrap tune specs/iroko_shared.yaml --space specs/spaces/iroko_shared_space.yaml --trials 5 \
 #     --set 'metric.components={throughput: "8e-6 * mean(info.bytes_delivered / info.interval_s)", delay: "1000 * sum(info.delay_bytes) / max(sum(info.bytes_delivered), 1)"}' \
 #     --set 'metric.aggregator=log(throughput) - delta * log(delay)' \
 #     --set outer.candidates=8 --set outer.selection_budget=0.2 --set outer.selection_reuse=true \
