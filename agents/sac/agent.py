@@ -309,33 +309,32 @@ class SACAgent:
         """Tensors, numbers, strings, lists, dicts and None only (``weights_only=True``): the
         whole agent, the replay's rows included, so a resumed run continues exactly."""
         return {
+            **self.policy_state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "alpha_optimizer": self.alpha_optimizer.state_dict(),
+            "replay": self.replay.state_dict(),
+        }
+
+    def policy_state_dict(self) -> dict[str, Any]:
+        """What policy.pt and best.pt keep: `state_dict` without the replay (~190 MB at a
+        10⁶-transition buffer on MuJoCo) and the optimiser moments. Loading it gives an agent
+        that acts, evaluates and can go on learning from an empty replay; resuming a run
+        exactly takes checkpoint.pt."""
+        return {
             "config": self.config.model_dump(),
             "reward_dim": self.reward_dim,
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "critic_target": self.critic_target.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "alpha_optimizer": self.alpha_optimizer.state_dict(),
             "generator": self.generator.get_state(),
             "env_steps": self.env_steps,
             "update_debt": self.update_debt,
             "updates": self.updates,
             "j_hat": None if self.j_hat is None else self.j_hat.clone(),
             "weights": None if self.weights is None else self.weights.clone(),
-            "replay": self.replay.state_dict(),
         }
-
-    def policy_state_dict(self) -> dict[str, Any]:
-        """`state_dict` without the replay and the optimiser moments: what policy.pt and
-        best.pt keep (the replay alone is ~190 MB at a 10⁶-transition buffer on MuJoCo).
-        Loading it gives an agent that acts, evaluates and can go on learning from an empty
-        replay; resuming a run exactly takes checkpoint.pt."""
-        state = self.state_dict()
-        for key in ("replay", "actor_optimizer", "critic_optimizer", "alpha_optimizer"):
-            del state[key]
-        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore `state_dict`'s output (parameters copied in place: the numpy views of the
