@@ -349,14 +349,13 @@ class SACAgent:
         self.critic_target.load_state_dict(state["critic_target"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        if "replay" in state:
-            self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-            self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-            self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
         self.generator.set_state(state["generator"])
         self.env_steps, self.updates = int(state["env_steps"]), int(state["updates"])
         self.update_debt = float(state["update_debt"])
         self.j_hat = None if state["j_hat"] is None else state["j_hat"].clone()
         self.weights = None if state["weights"] is None else state["weights"].clone()
-        if "replay" in state:
+        if "replay" in state:  # a checkpoint, not a policy file
+            self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+            self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+            self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
             self.replay.load_state_dict(state["replay"])
