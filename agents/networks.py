@@ -200,7 +200,16 @@ class Actor(nn.Module):
         `actions`: the stored samples, ``(B, act_dim)`` float — u for ``gaussian`` and
         ``squashed``, x ∈ (0, 1) for ``beta`` — or ``(B,)`` int64 (categorical).
         """
-        out = shared_forward(self.net, obs, self.blocks)
+        return self.head(shared_forward(self.net, obs, self.blocks), actions, self.log_std)
+
+    def head(
+        self, out: torch.Tensor, actions: torch.Tensor, log_std: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """`log_prob_entropy` from the network's output `out` ``(..., out_dim)``: log π(a | s)
+        ``(...)`` and the entropy (``(...)`` categorical and beta; the Gaussians' is
+        state-independent, summed over `log_std`'s last axis). `log_std` broadcasts against
+        `out`: the actor's own ``(act_dim,)``, or a stack of m copies' ``(m, 1, act_dim)``
+        (:mod:`~metricwrap.agents.ppo.stacked`)."""
         if self.discrete:
             log_p = torch.log_softmax(out, dim=-1)
             entropy = -(log_p.exp() * log_p).sum(-1)
@@ -215,9 +224,9 @@ class Actor(nn.Module):
             entropy = torch.distributions.Beta(alpha, beta).entropy().sum(-1) + self.log_scale
             return log_density.sum(-1) - self.log_scale, entropy
         # log N(u; μ, σ) = −½((u − μ)/σ)² − log σ − ½ log 2π, summed over action dimensions
-        z = (actions - out) * torch.exp(-self.log_std)
-        log_prob = (-0.5 * z.square() - self.log_std - _LOG_SQRT_2PI).sum(-1)
-        entropy = (self.log_std + 0.5 + _LOG_SQRT_2PI).sum()
+        z = (actions - out) * torch.exp(-log_std)
+        log_prob = (-0.5 * z.square() - log_std - _LOG_SQRT_2PI).sum(-1)
+        entropy = (log_std + 0.5 + _LOG_SQRT_2PI).sum(-1)
         if self.distribution == "squashed":
             # log(1 − tanh² u) = 2·(log 2 − u − softplus(−2u)), stable for large |u|
             log_det = 2.0 * (math.log(2.0) - actions - nn.functional.softplus(-2.0 * actions))

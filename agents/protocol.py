@@ -12,7 +12,9 @@ What the trainer and the methods really call:
   also ``collect`` (a rollout, without updating), ``update`` (on a given rollout with given
   rewards) and ``policy_gradient_update`` (one weighted REINFORCE step). The candidates'
   ``outer.candidate_data: rollout`` and ``train.method: reinforce`` need them; the plan refuses
-  them for other backends, naming the field.
+  them for other backends, naming the field. Optionally a classmethod ``update_each`` (several
+  agents' updates at once, each on its own rollout: :func:`update_each` falls back to one
+  ``update`` after another).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ __all__ = [
     "RhoHat",
     "RolloutAgent",
     "policy_state",
+    "update_each",
 ]
 
 
@@ -103,6 +106,21 @@ def policy_state(agent: AgentBackend) -> dict:
     ``state_dict()``."""
     own = getattr(agent, "policy_state_dict", None)
     return own() if callable(own) else agent.state_dict()
+
+
+def update_each(
+    agents: list[RolloutAgent],
+    rollouts: list[Any],
+    rewards: list[torch.Tensor],
+    rho_hat: RhoHat,
+) -> list[dict[str, float]]:
+    """Each agent's ``update`` on its rollout and rewards (``(T, N, D)`` each), by the
+    backend's ``update_each`` classmethod where it has one (the built-in ppo stacks the
+    candidates' updates into one computation), else one after another; their diagnostics."""
+    own = getattr(type(agents[0]), "update_each", None) if agents else None
+    if callable(own):
+        return own(agents, rollouts, rewards, rho_hat)
+    return [a.update(ro, r, rho_hat) for a, ro, r in zip(agents, rollouts, rewards)]
 
 
 @runtime_checkable

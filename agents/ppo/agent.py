@@ -25,6 +25,7 @@ from ..normalizer import RunningNormalizer
 from ..protocol import AgentConfigError, Learned, RhoHat
 from ..rollout import Rollout
 from ..schedule import Schedule
+from . import stacked
 from .bounds import read_action_space
 from .config import PPOConfig
 from .per_agent import agent_advantages, agent_rewards, factorised_log_prob_entropy
@@ -306,6 +307,31 @@ class PPOAgent:
         inputs the behaviour policy saw, so the ratios start at 1 — and merges the rollout's
         observations afterwards.
         """
+        batch, rho_of_j = self.batch(rollout, rewards, rho_hat)
+        optimizers = (self.actor_optimizer, self.critic_optimizer)
+        stats = minibatch_epochs(
+            batch, self.actor, self.critic, optimizers, self.config, self.generator, self._log_prob
+        )
+        return self.after_update(rollout, batch, stats, rho_of_j)
+
+    @classmethod
+    def update_each(
+        cls,
+        agents: list[PPOAgent],
+        rollouts: list[Rollout],
+        rewards: list[torch.Tensor],
+        rho_hat: RhoHat,
+    ) -> list[dict[str, float]]:
+        """Each agent's `update` on its rollout and rewards, the minibatch steps of all taken
+        together where they can be (:mod:`.stacked`: the candidates of LR4GPM's optimistic
+        update, clones of one policy on windows of one size); each update's diagnostics."""
+        return stacked.update_each(agents, rollouts, rewards, rho_hat)
+
+    def batch(
+        self, rollout: Rollout, rewards: torch.Tensor, rho_hat: RhoHat
+    ) -> tuple[Batch, float]:
+        """`update`'s flat batch of `rollout` (advantages and λ-returns of `rewards`, the
+        observations normalised by the frozen normaliser) and ρ̂(Ĵ)."""
         cfg = self.config
         T, N = rollout.num_steps, rollout.num_envs
         shape = (T, N, *((self.act_dim,) if cfg.per_agent else ()), self.reward_dim)
@@ -330,14 +356,18 @@ class PPOAgent:
             advantages=advantages.reshape(B, *advantages.shape[2:]),
             returns=returns.reshape(B, self.value_dim),
         )
-        optimizers = (self.actor_optimizer, self.critic_optimizer)
-        stats = minibatch_epochs(
-            batch, self.actor, self.critic, optimizers, cfg, self.generator, self._log_prob
-        )
+        return batch, rho_of_j
+
+    def after_update(
+        self, rollout: Rollout, batch: Batch, stats: list[torch.Tensor], rho_of_j: float
+    ) -> dict[str, float]:
+        """What follows the minibatch steps on `batch`: the schedules' clock, the normaliser
+        merging the rollout's observations, and the update's diagnostics."""
+        B = batch.obs.shape[0]
         self.trained_steps += B
         self._follow_schedules()
         self._after_parameter_change(rollout.obs.reshape(B, self.obs_dim))
-        return update_stats(stats, rollout.values, batch.returns, rho_of_j, cfg, self.actor)
+        return update_stats(stats, rollout.values, batch.returns, rho_of_j, self.config, self.actor)
 
     def policy_gradient_update(
         self, obs: torch.Tensor, actions: torch.Tensor, weights: torch.Tensor

@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from ..agents.protocol import update_each
 from ..agents.rollout import Rollout
 from ..data.collection import (
     RandomPolicy,
@@ -305,25 +306,33 @@ class LR4GPM(MethodBase):
         _, phases, _ = self.budget(self.ctx.spec, rollout, longest, self.loop.learns)
         return phases["candidate"] + phases["select"]
 
-    def _candidate_update(self, cand: AgentBackend, rho_hat: RhoHat) -> dict[str, float]:
-        """One candidate update: on a fresh rollout (Algorithm 1) or on a random half-window
-        of the last training rollout (no extra env steps). Returns its timings."""
+    def _update_candidates(self, cands: list[AgentBackend], rho_hat: RhoHat) -> dict[str, float]:
+        """The candidates' updates: each on a fresh rollout (Algorithm 1), or each on a random
+        half-window of the last training rollout (no extra env steps; the backend may take
+        these updates together: :func:`~metricwrap.agents.protocol.update_each`). Returns
+        their timings, summed."""
         c = self.ctx
+        timing: dict[str, float] = {}
         if c.spec.outer.candidate_data == "fresh":
-            learned = cand.learn(c.runner, self.reward, rho_hat, "candidate")
-            stats = checked(learned.stats, "candidate update")
-            self._candidates_episodes += learned.episodes
-            return {
-                f"time/candidate_{k.split('/', 1)[1]}": v
-                for k, v in stats.items()
-                if k.startswith("time/")
-            }
+            for cand in cands:
+                learned = cand.learn(c.runner, self.reward, rho_hat, "candidate")
+                stats = checked(learned.stats, "candidate update")
+                self._candidates_episodes += learned.episodes
+                for k, v in stats.items():
+                    if k.startswith("time/"):
+                        key = f"time/candidate_{k.split('/', 1)[1]}"
+                        timing[key] = timing.get(key, 0.0) + v
+            return timing
         last = self.last_rollout
         half = max(1, last.num_steps // 2)
-        start = int(self.loop.rng.integers(0, last.num_steps - half + 1))
-        part = last.window(start, half)
+        parts = []
+        for _ in cands:  # each its window, drawn in the candidates' order
+            start = int(self.loop.rng.integers(0, last.num_steps - half + 1))
+            parts.append(last.window(start, half))
         t0 = time.perf_counter()
-        checked(cand.update(part, self.reward.rollout(part), rho_hat), "candidate update")
+        rewards = [self.reward.rollout(part) for part in parts]
+        for stats in update_each(cands, parts, rewards, rho_hat):
+            checked(stats, "candidate update")
         return {"time/candidate_ppo_update": time.perf_counter() - t0}
 
     def _play(
@@ -364,13 +373,10 @@ class LR4GPM(MethodBase):
         self, agent: AgentBackend, iteration: int, count: int, rho_hat: RhoHat
     ) -> tuple[list[Entrant], dict[str, float]]:
         """``count`` candidates cloned from ``agent``, each updated on its own data."""
-        entrants, timing = [], {}
-        for k in range(count):
-            cand = agent.clone(seed=derive_seed(self.ctx.seed, iteration, SELECT, 100 + k))
-            for key, dt in self._candidate_update(cand, rho_hat).items():
-                timing[key] = timing.get(key, 0.0) + dt
-            entrants.append(Entrant(k, cand))
-        return entrants, timing
+        seeds = [derive_seed(self.ctx.seed, iteration, SELECT, 100 + k) for k in range(count)]
+        cands = [agent.clone(seed=seed) for seed in seeds]
+        timing = self._update_candidates(cands, rho_hat)
+        return [Entrant(k, cand) for k, cand in enumerate(cands)], timing
 
     def _select(
         self, agent: AgentBackend, iteration: int, rho_hat: RhoHat
