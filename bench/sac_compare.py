@@ -1,5 +1,5 @@
-"""The sac backend against Stable-Baselines3's SAC on HalfCheetah-v5: speed side by side, and
-(optionally) 100k-step runs of each on the env's reward.
+"""The sac backend against Stable-Baselines3's SAC: speed side by side on HalfCheetah-v5, and
+100k-step runs of each on the env's reward (HalfCheetah-v5, or Hopper-v5 with ``--env hopper``).
 
 Run from the repository root, one process at a time (each step is resumable: re-run the same
 command after an interruption):
@@ -7,6 +7,7 @@ command after an interruption):
     .venv/bin/python bench/sac_compare.py speed --steps 3000 --rounds 2   # env steps/s
     .venv/bin/python bench/sac_compare.py run ours --steps 100000 --seed 0
     .venv/bin/python bench/sac_compare.py run sb3 --steps 100000 --seed 0
+    .venv/bin/python bench/sac_compare.py run ours --env hopper --steps 100000 --seed 0
     .venv/bin/python bench/sac_compare.py run lr4gpm_sac --steps 20000 --seed 0
     .venv/bin/python bench/sac_compare.py run lr4gpm_ppo --steps 20000 --seed 0
     .venv/bin/python bench/sac_compare.py report                           # the results page
@@ -19,10 +20,11 @@ and one torch thread; ours runs through the backend's own ``learn`` on an EnvRun
 the trainer calls it, SB3 through ``SAC.learn``. The raw env's step rate is measured in the same
 process as a ceiling.
 
-``run ours`` is ``metricwrap train`` of ``specs/halfcheetah.yaml``'s metric (ν = the γ = 0.999
-discounted return, ρ = identity) with ``train.method: ppo`` (the env's own reward) and
-``agent.backend: sac`` at its defaults, evaluated at the end on 2 sets of 5 fresh episodes
-(resumed with ``--resume`` if its run directory holds a checkpoint). ``run sb3`` is SB3's SAC
+``run ours`` is ``metricwrap train`` of ``specs/<env>.yaml``'s metric (ν = the discounted return
+at the spec's γ — 0.999 for halfcheetah, 0.99 for hopper — ρ = identity) with
+``train.method: ppo`` (the env's own reward) and ``agent.backend: sac`` at its defaults,
+evaluated at the end on 2 sets of 5 fresh episodes (resumed with ``--resume`` if its run
+directory holds a checkpoint). ``run sb3`` is SB3's SAC
 with the same settings (learning_starts 5,000 as ours, not SB3's default 100), saved with its
 replay buffer every 5,000 steps (resumed from there),
 evaluated on the same 10 fresh episodes with the same ν. ``run lr4gpm_sac`` / ``lr4gpm_ppo``
@@ -47,10 +49,11 @@ sys.path.insert(0, str(ROOT))
 
 from bench.provenance import git_commit, machine  # noqa: E402 (after the sys.path insert)
 
-ENV_ID = "HalfCheetah-v5"
+ENV_ID = "HalfCheetah-v5"  # the speed comparison's env
+#: the learning runs' envs: (env id, ν's γ as specs/<env>.yaml states it)
+ENVS = {"halfcheetah": ("HalfCheetah-v5", 0.999), "hopper": ("Hopper-v5", 0.99)}
 RAW = ROOT / "bench" / "runs" / "sac"
 RESULTS = ROOT / "bench" / "results" / "sac.md"
-NU_GAMMA = 0.999  # specs/halfcheetah.yaml's ν
 NOTES = "<!-- written by hand below: report keeps it -->"
 CODE = ("agents/sac",)
 LEARNING_STARTS = 5000  # both learners: uniformly random steps before the first update
@@ -158,13 +161,15 @@ def speed(args: argparse.Namespace) -> None:
 # ---- 100k runs -----------------------------------------------------------------------------
 
 
-def evaluate(act, episodes: int = 10) -> dict:
-    """ν (the γ = 0.999 discounted return) of `episodes` fresh episodes (seeds 10,000 + k) of
-    ``act(obs, deterministic)``, deterministic and sampled: means and standard errors."""
+def evaluate(act, env_name: str, episodes: int = 10) -> dict:
+    """ν (the discounted return at the spec's γ) of `episodes` fresh episodes (seeds
+    10,000 + k) of ``act(obs, deterministic)``, deterministic and sampled: means and standard
+    errors."""
     import gymnasium as gym
     import numpy as np
 
-    env = gym.make(ENV_ID)
+    env_id, nu_gamma = ENVS[env_name]
+    env = gym.make(env_id)
     out = {}
     for name, deterministic in (("deterministic", True), ("sampled", False)):
         returns = []
@@ -174,7 +179,7 @@ def evaluate(act, episodes: int = 10) -> dict:
             while not done:
                 obs, r, term, trunc, _ = env.step(act(obs, deterministic))
                 ret += disc * float(r)
-                disc *= NU_GAMMA
+                disc *= nu_gamma
                 done = term or trunc
             returns.append(ret)
         out[f"metric_{name}"] = float(np.mean(returns))
@@ -182,12 +187,18 @@ def evaluate(act, episodes: int = 10) -> dict:
     return out
 
 
-def run_ours(steps: int, seed: int) -> dict:
+def _run_dir(env_name: str, learner: str, seed: int, steps: int) -> Path:
+    """``bench/runs/sac/<learner>_s<seed>_<steps>``, prefixed ``<env>_`` beside halfcheetah."""
+    prefix = "" if env_name == "halfcheetah" else f"{env_name}_"
+    return RAW / f"{prefix}{learner}_s{seed}_{steps}"
+
+
+def run_ours(env_name: str, steps: int, seed: int) -> dict:
     from metricwrap.loader import load_plan
     from metricwrap.train import train
 
-    out = RAW / f"ours_s{seed}_{steps}"
-    plan = load_plan(str(ROOT / "specs" / "halfcheetah.yaml"), {
+    out = _run_dir(env_name, "ours", seed, steps)
+    plan = load_plan(str(ROOT / "specs" / f"{env_name}.yaml"), {
         "train.method": "ppo", "train.total_steps": steps, "train.eval_every": steps,
         "train.eval_sets": 2, "agent.backend": "sac", "agent.params": {},
         "train.torch_threads": 1,
@@ -197,7 +208,7 @@ def run_ours(steps: int, seed: int) -> dict:
     rows = result.records()
     return {
         "trainer_metric": result.final_metric,  # the trainer's evaluation: sampled actions
-        **evaluate(lambda obs, det: result.act(obs, deterministic=det)),
+        **evaluate(lambda obs, det: result.act(obs, deterministic=det), env_name),
         "env_steps": result.env_steps,
         "train_wall_s": float(rows[-1]["wall_time"]),
         "resumed": resume,
@@ -219,36 +230,36 @@ LR4GPM_BACKENDS = {
 }  # fmt: skip
 
 
-def run_lr4gpm(learner: str, steps: int, seed: int) -> dict:
+def run_lr4gpm(env_name: str, learner: str, steps: int, seed: int) -> dict:
     from metricwrap.loader import load_plan
     from metricwrap.train import train
 
-    out = RAW / f"{learner}_s{seed}_{steps}"
+    out = _run_dir(env_name, learner, seed, steps)
     overrides = {
         "train.method": "lr4gpm", "train.total_steps": steps, "train.eval_every": steps,
         "train.eval_sets": 2, "train.torch_threads": 1, **LR4GPM_OUTER,
         **LR4GPM_BACKENDS[learner],
     }  # fmt: skip
-    plan = load_plan(str(ROOT / "specs" / "halfcheetah.yaml"), overrides)
+    plan = load_plan(str(ROOT / "specs" / f"{env_name}.yaml"), overrides)
     resume = (out / "checkpoint.pt").exists()
     result = train(plan, seed=seed, run_dir=out, resume=resume, progress=False)
     rows = result.records()
     return {
         "trainer_metric": result.final_metric,
-        **evaluate(lambda obs, det: result.act(obs, deterministic=det)),
+        **evaluate(lambda obs, det: result.act(obs, deterministic=det), env_name),
         "env_steps": result.env_steps,
         "train_wall_s": float(rows[-1]["wall_time"]),
         "resumed": resume,
     }
 
 
-def run_sb3(steps: int, seed: int) -> dict:
+def run_sb3(env_name: str, steps: int, seed: int) -> dict:
     import gymnasium as gym
     from stable_baselines3 import SAC
 
-    out = RAW / f"sb3_s{seed}_{steps}"
+    out = _run_dir(env_name, "sb3", seed, steps)
     out.mkdir(parents=True, exist_ok=True)
-    env = gym.make(ENV_ID)
+    env = gym.make(ENVS[env_name][0])
     chunk, model_file, buffer_file = 5000, out / "model.zip", out / "replay.pkl"
     clock_file = out / "wall.json"
     wall = json.loads(clock_file.read_text())["wall"] if clock_file.exists() else 0.0
@@ -266,7 +277,7 @@ def run_sb3(steps: int, seed: int) -> dict:
         model.save_replay_buffer(buffer_file)
         clock_file.write_text(json.dumps({"wall": wall, "steps": model.num_timesteps}))
     return {
-        **evaluate(lambda obs, det: model.predict(obs, deterministic=det)[0]),
+        **evaluate(lambda obs, det: model.predict(obs, deterministic=det)[0], env_name),
         "env_steps": int(model.num_timesteps),
         "train_wall_s": wall,
     }
@@ -275,10 +286,11 @@ def run_sb3(steps: int, seed: int) -> dict:
 def run(args: argparse.Namespace) -> None:
     _threads()
     if args.learner in LR4GPM_BACKENDS:
-        row = run_lr4gpm(args.learner, args.steps, args.seed)
+        row = run_lr4gpm(args.env, args.learner, args.steps, args.seed)
     else:
-        row = (run_ours if args.learner == "ours" else run_sb3)(args.steps, args.seed)
-    _append("runs.jsonl", {"learner": args.learner, "seed": args.seed, "steps": args.steps, **row})
+        row = (run_ours if args.learner == "ours" else run_sb3)(args.env, args.steps, args.seed)
+    _append("runs.jsonl", {"env": args.env, "learner": args.learner, "seed": args.seed,
+                           "steps": args.steps, **row})  # fmt: skip
     print(json.dumps(row), flush=True)
 
 
@@ -292,7 +304,7 @@ def _rows(name: str) -> list[dict]:
 
 def report(args: argparse.Namespace) -> None:
     lines = [
-        "# SAC: the sac backend beside Stable-Baselines3's SAC (HalfCheetah-v5)",
+        "# SAC: the sac backend beside Stable-Baselines3's SAC (HalfCheetah-v5, Hopper-v5)",
         "",
         "Generated by `bench/sac_compare.py report` from the raw output of the commands below "
         "(see the script's docstring for what each measures).",
@@ -351,7 +363,8 @@ def report(args: argparse.Namespace) -> None:
         "Commands: `.venv/bin/python bench/sac_compare.py run LEARNER --steps STEPS --seed S` "
         "(ours and sb3: SAC on the env's reward; lr4gpm_sac and lr4gpm_ppo: LR4GPM with r_ψ "
         "learning ν, `reward.decompose: learned`). "
-        "ν: the γ = 0.999 discounted return (specs/halfcheetah.yaml's), mean of 10 fresh "
+        "ν: the discounted return at the spec's γ (specs/halfcheetah.yaml's 0.999, "
+        "specs/hopper.yaml's 0.99), mean of 10 fresh "
         "episodes (seeds 10,000–10,009) of the final policy, with deterministic and with sampled "
         "actions; train wall: the learner's training time (evaluation excluded for SB3; the "
         "trainer's wall time, its two evaluations included, for ours).",
@@ -359,16 +372,17 @@ def report(args: argparse.Namespace) -> None:
     ]
     if runs:
         lines += [
-            "| date | commit | learner | seed | env steps | ν deterministic (± se) "
+            "| date | commit | env | learner | seed | env steps | ν deterministic (± se) "
             "| ν sampled (± se) | train wall (s) | env steps/s |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for row in runs:
             if "metric_deterministic" not in row:
                 continue
             rate = row["env_steps"] / row["train_wall_s"] if row.get("train_wall_s") else 0.0
             lines.append(
-                f"| {row['date']} | {row['commit']} | {row['learner']} | {row['seed']} | "
+                f"| {row['date']} | {row['commit']} | {row.get('env', 'halfcheetah')} | "
+                f"{row['learner']} | {row['seed']} | "
                 f"{row['env_steps']} | {row['metric_deterministic']:.1f} ± "
                 f"{row['metric_deterministic_se']:.1f} | {row['metric_sampled']:.1f} ± "
                 f"{row['metric_sampled_se']:.1f} | {row['train_wall_s']:.0f} | {rate:.1f} |"
@@ -394,6 +408,7 @@ def main() -> None:
     p.add_argument("learner", choices=["ours", "sb3", *LR4GPM_BACKENDS])
     p.add_argument("--steps", type=int, default=100_000)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--env", choices=list(ENVS), default="halfcheetah")
     p.set_defaults(fn=run)
     p = sub.add_parser("report")
     p.add_argument("--notes", nargs="*", default=[], help="paragraphs appended to the page")
