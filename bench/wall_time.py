@@ -6,7 +6,8 @@ Per env and arm the page gives the run's wall time with and without periodic eva
 cost follows episode length, which a better policy lengthens), the time of every phase summed
 from metrics.csv's ``time/*`` columns, the milliseconds per training step by quarter of the
 run, and the ratio LR4GPM / PPO. ``--profile STEPS`` adds a cProfile of a short LR4GPM run of
-the first env: the functions that take the most time.
+the first env: the functions that take the most time; ``--profile-fit STEPS`` the same of
+its reward fits alone.
 
     .venv/bin/python -m bench.wall_time --envs hopper,halfcheetah,walker2d,reacher --steps 300000
 
@@ -16,6 +17,7 @@ Runs go to ``bench/runs/wall_time/<env>-<steps>/<arm>/`` and are kept: a rerun r
 from __future__ import annotations
 
 import argparse
+import cProfile
 import csv
 import io
 import json
@@ -138,6 +140,46 @@ def profile(env: str, steps: int, out: Path) -> list[str]:
             "```", body.rstrip().replace(str(ROOT) + "/", ""), "```", ""]  # fmt: skip
 
 
+def profile_fit(env: str, steps: int, out: Path) -> list[str]:
+    """The top of a cProfile of the reward fits alone (``RewardLearner.fit``) in a short LR4GPM
+    run of `env` (the default outer fields), in this process at one torch thread."""
+    import torch
+
+    from metricwrap.loader import load_plan
+    from metricwrap.reward import learner
+    from metricwrap.train import train
+
+    torch.set_num_threads(1)
+    spec = default_outer_spec(env, out / "specs")
+    run = out / f"profile-fit-{env}-{steps}"
+    subprocess.run(["rm", "-rf", str(run)], check=True)
+    prof, fits, fit = cProfile.Profile(), [0, 0.0], learner.RewardLearner.fit
+
+    def profiled(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        prof.enable()
+        try:
+            return fit(self, *args, **kwargs)
+        finally:
+            prof.disable()
+            fits[0] += 1
+            fits[1] += time.perf_counter() - t0
+
+    learner.RewardLearner.fit = profiled
+    try:
+        plan = load_plan(str(spec), {"train.total_steps": steps, "train.eval_every": 10**9})
+        train(plan, seed=0, run_dir=run, progress=False)
+    finally:
+        learner.RewardLearner.fit = fit
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(20)
+    text = buf.getvalue()
+    body = text[text.index("ncalls") :] if "ncalls" in text else text
+    return [f"### cProfile: the reward fits alone, LR4GPM on {env}, {steps:,} steps, by own "
+            f"time (top 20; {fits[0]} fits, {fits[1]:.1f} s under the profiler)", "",
+            "```", body.rstrip().replace(str(ROOT) + "/", ""), "```", ""]  # fmt: skip
+
+
 def report(results: dict, args: argparse.Namespace, command: str) -> list[str]:
     lines = header("Default LR4GPM against PPO: wall time, paired", command)
     lines += [
@@ -193,6 +235,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--profile", type=int, default=0, help="cProfile an LR4GPM run of STEPS")
+    ap.add_argument("--profile-fit", type=int, default=0,
+                    help="cProfile the reward fits alone in an LR4GPM run of STEPS")  # fmt: skip
     ap.add_argument("--page", default=str(PAGE))
     ap.add_argument("--lr4gpm-set", action="append", default=[], metavar="KEY=VALUE",
                     help="a setting of the LR4GPM arm only")  # fmt: skip
@@ -215,6 +259,8 @@ def main() -> None:
         Path(args.page).write_text("\n".join(lines) + "\n")  # after every env: a partial page
     if args.profile:
         lines += profile(args.envs.split(",")[0], args.profile, RUNS)
+    if args.profile_fit:
+        lines += profile_fit(args.envs.split(",")[0], args.profile_fit, RUNS)
     Path(args.page).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.page}")
 
