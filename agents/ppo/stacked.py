@@ -2,10 +2,12 @@
 
 Each candidate is a clone of one policy, updated on its own half-window of the last rollout
 (``outer.candidate_data: rollout``). Updated one after another, m candidates cost m × the
-update's minibatch steps, each a few dozen small torch calls whose fixed cost dominates at a
-64×64 MLP and a minibatch of 128. Here their parameters are stacked ``(m, ...)`` and every
-minibatch step is taken for all m at once: one autograd graph, each candidate's gradient
-clipped by its own norm, one Adam step over the stacked tensors.
+update's minibatch steps, each a few dozen small torch calls whose fixed costs, at a 64×64 MLP
+and a minibatch of 128, are as large as their arithmetic. Here their parameters are stacked
+``(m, ...)`` and every minibatch step is taken for all m at once: one autograd graph and one
+loss, each candidate's gradient clipped by its own norm, one Adam call over every candidate's
+slices. The candidates' updates take about half their sequential time
+(``bench/results/wall_time.md``).
 
 What each candidate computes is its own sequential update's, step for step and bit for bit
 (a test pins it):
