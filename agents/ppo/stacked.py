@@ -30,7 +30,7 @@ candidate after another.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import torch
 from torch import nn
@@ -42,7 +42,26 @@ from .update import Batch
 if TYPE_CHECKING:
     from ..protocol import RhoHat
     from ..rollout import Rollout
-    from .agent import PPOAgent
+    from .config import PPOConfig
+
+
+class PPOAgent(Protocol):
+    """What the stack reads and writes of an agent (the built-in ppo's `PPOAgent`)."""
+
+    config: PPOConfig
+    actor: nn.Module
+    critic: nn.Module
+    actor_optimizer: torch.optim.Optimizer
+    critic_optimizer: torch.optim.Optimizer
+    generator: torch.Generator
+
+    def update(self, rollout: Rollout, rewards: torch.Tensor, rho_hat: RhoHat) -> dict: ...
+
+    def batch(self, rollout: Rollout, rewards: torch.Tensor, rho_hat: RhoHat) -> tuple: ...
+
+    def after_update(
+        self, rollout: Rollout, batch: Batch, stats: list, rho_of_j: float
+    ) -> dict: ...
 
 
 def stackable(agents: list[PPOAgent], rollouts: list[Rollout]) -> bool:
