@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from .config import PPOConfig
 
 
-class PPOAgent(Protocol):
+class Candidate(Protocol):
     """What the stack reads and writes of an agent (the built-in ppo's `PPOAgent`)."""
 
     config: PPOConfig
@@ -64,7 +64,7 @@ class PPOAgent(Protocol):
     ) -> dict: ...
 
 
-def stackable(agents: list[PPOAgent], rollouts: list[Rollout]) -> bool:
+def stackable(agents: list[Candidate], rollouts: list[Rollout]) -> bool:
     """Whether `agents` can take their updates on `rollouts` stacked: two or more of one class
     and config, rollouts of one size, no early stop on the KL (its stop differs per
     candidate), one log-probability per sample (not ``per_agent``), the actor an unshared
@@ -86,7 +86,7 @@ def stackable(agents: list[PPOAgent], rollouts: list[Rollout]) -> bool:
 
 
 def update_each(
-    agents: list[PPOAgent],
+    agents: list[Candidate],
     rollouts: list[Rollout],
     rewards: list[torch.Tensor],
     rho_hat: RhoHat,
@@ -104,7 +104,7 @@ def update_each(
     ]
 
 
-def _adam_steps(agent: PPOAgent) -> tuple[float, ...]:
+def _adam_steps(agent: Candidate) -> tuple[float, ...]:
     """The step count of each parameter's Adam state (0 where it has none yet)."""
     counts = []
     for opt in (agent.actor_optimizer, agent.critic_optimizer):
@@ -249,7 +249,7 @@ class _Stack:
     """The agents' actor and critic stacked (`_StackedAdam` each); `epochs` runs the update
     and writes every candidate's parameters and Adam state back."""
 
-    def __init__(self, agents: list[PPOAgent]) -> None:
+    def __init__(self, agents: list[Candidate]) -> None:
         self.agents = agents
         first = agents[0]
         self.cfg = first.config
