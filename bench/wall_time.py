@@ -131,13 +131,7 @@ def profile(env: str, steps: int, out: Path) -> list[str]:
                "--out", str(run)]  # fmt: skip
         subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})  # fmt: skip
-    buf = io.StringIO()
-    stats = pstats.Stats(str(prof), stream=buf)
-    stats.sort_stats("tottime").print_stats(20)
-    text = buf.getvalue()
-    body = text[text.index("ncalls") :] if "ncalls" in text else text
-    return [f"### cProfile: LR4GPM on {env}, {steps:,} steps, by own time (top 20)", "",
-            "```", body.rstrip().replace(str(ROOT) + "/", ""), "```", ""]  # fmt: skip
+    return _top(str(prof), f"### cProfile: LR4GPM on {env}, {steps:,} steps, by own time (top 20)")
 
 
 def profile_fit(env: str, steps: int, out: Path) -> list[str]:
@@ -171,13 +165,21 @@ def profile_fit(env: str, steps: int, out: Path) -> list[str]:
         train(plan, seed=0, run_dir=run, progress=False)
     finally:
         learner.RewardLearner.fit = fit
+    title = (
+        f"### cProfile: the reward fits alone, LR4GPM on {env}, {steps:,} steps, by own time "
+        f"(top 20; {fits[0]} fits, {fits[1]:.1f} s under the profiler)"
+    )
+    return _top(prof, title)
+
+
+def _top(profile_source, title: str) -> list[str]:
+    """The page's lines for a profile (a file or a `cProfile.Profile`): `title`, then its 20
+    functions of most own time, paths relative to the repository."""
     buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(20)
+    pstats.Stats(profile_source, stream=buf).sort_stats("tottime").print_stats(20)
     text = buf.getvalue()
     body = text[text.index("ncalls") :] if "ncalls" in text else text
-    return [f"### cProfile: the reward fits alone, LR4GPM on {env}, {steps:,} steps, by own "
-            f"time (top 20; {fits[0]} fits, {fits[1]:.1f} s under the profiler)", "",
-            "```", body.rstrip().replace(str(ROOT) + "/", ""), "```", ""]  # fmt: skip
+    return [title, "", "```", body.rstrip().replace(str(ROOT) + "/", ""), "```", ""]
 
 
 def report(results: dict, args: argparse.Namespace, command: str) -> list[str]:
