@@ -327,7 +327,8 @@ class OuterSpec(Strict):
         description="random-policy trajectories to start with (the paper: n_𝔅). Default, with "
         "initial_steps unset too: whole random episodes until they hold 2% of "
         "train.total_steps and number 4 sets of metric.set_size, or 𝔅 is full, never past 10% "
-        "of train.total_steps; a stated fill stops at 50% of it",
+        "of train.total_steps; a stated fill stops at 50% of it; either way at least one whole "
+        "episode",
     )
     initial_steps: StrictInt | None = Field(
         None,

@@ -73,6 +73,43 @@ def test_a_stated_fill_stops_at_half_the_budget(tmp_path):
     assert first["steps/random"] == "300"  # one env: the fill stopped at its 300th step
 
 
+#: Pendulum never terminates: every episode lasts env.max_episode_steps
+LONG = {"env.id": "Pendulum-v1", "env.max_episode_steps": 50, "train.method": "lr4gpm",
+        "outer.initial_trajectories": None, "outer.candidates": 0}  # fmt: skip
+
+
+def test_an_episode_longer_than_the_fill_s_ceiling_is_taken_whole(tmp_path):
+    # 10 % of 300 steps is 30, shorter than one 50-step episode: the fill takes one whole
+    # (a fill that stopped at 30 would hold none, and the first fit would have nothing to read)
+    spec = load_spec_text(SPEC, overrides={**LONG, "train.total_steps": 300})
+    b = estimate(resolve(spec), episode_length=50)
+    assert b.random_fill == 50
+    (warning,) = [w for w in b.warnings() if "random fill" in w]
+    assert (
+        "one whole episode (~50 steps) is longer than the random fill's ceiling, 10% of "
+        "train.total_steps (30 steps)"
+        in warning
+        and "env.max_episode_steps" in warning
+    )
+    result = train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    with open(result.run_dir / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["steps/random"] == "50"
+    assert rows[1]["reward/loss"] not in ("", "nan")  # the first fit read the fill's episode
+    assert result.env_steps >= 300
+
+
+def test_a_budget_shorter_than_one_episode_stops_with_what_to_change(tmp_path):
+    from metricwrap.errors import RunError
+
+    spec = load_spec_text(SPEC, overrides={**LONG, "train.total_steps": 40})
+    with pytest.raises(RunError) as err:
+        train(spec, seed=0, run_dir=tmp_path / "run", progress=False)
+    message = str(err.value)
+    assert "no episode ended within 40 env steps (train.total_steps)" in message
+    assert "env.max_episode_steps" in message
+
+
 @pytest.mark.parametrize("total", [1500, 1833])
 def test_a_run_never_exceeds_total_steps_by_more_than_one_rollout(tmp_path, total):
     spec = load_spec_text(SPEC, overrides={"train.total_steps": total})

@@ -92,19 +92,28 @@ def collect_steps(
     most_episodes: int | None = None,
     least_episodes: int = 0,
     most_steps: int | None = None,
+    give_up: int | None = None,
 ) -> list[Trajectory]:
     """Whole episodes of ``policy`` from a fresh reset until they hold at least ``steps`` env
     steps and number at least ``least_episodes``, or number ``most_episodes``, or the env steps
-    taken reach ``most_steps`` (the episodes in progress then are dropped; their steps are
-    counted all the same)."""
+    taken reach ``most_steps`` once one episode has ended (the episodes in progress then are
+    dropped; their steps are counted all the same). ν needs whole episodes, so the first one is
+    always taken whole, past ``most_steps`` if it is longer; where none has ended within
+    ``give_up`` env steps, a :class:`RunError` says what to change."""
     runner.reset(seed)
     episodes: list[Trajectory] = []
     held, taken = 0, 0
     while held < steps or len(episodes) < least_episodes:
         if most_episodes is not None and len(episodes) >= most_episodes:
             break
-        if most_steps is not None and taken >= most_steps:
+        if most_steps is not None and taken >= most_steps and episodes:
             break
+        if give_up is not None and taken >= give_up and not episodes:
+            raise RunError(
+                f"the random fill: no episode ended within {give_up:,} env steps "
+                "(train.total_steps); ν is scored on whole episodes — set "
+                "env.max_episode_steps below train.total_steps, or raise train.total_steps"
+            )
         for t in runner.step(policy.act(runner.obs), phase).episodes:
             episodes.append(t)
             held += t.length

@@ -8,6 +8,9 @@ rule that the fill itself and the budget estimate both read.
 - ``outer.initial_trajectories`` n: n whole episodes; ``outer.initial_steps`` s: whole episodes
   until they hold s steps. A stated fill stops at half of ``train.total_steps`` (a budget the
   user states is a ceiling), with a warning.
+- Either way the fill ends with at least one whole episode (ν is scored on whole episodes, and
+  the first fit and the shaping decision read them): where one episode is longer than the
+  ceiling, it is taken whole all the same, and ``check`` and ``train`` say so.
 
 Example:
     >>> from metricwrap.loader import load_spec
@@ -50,11 +53,19 @@ class FillPlan:
         steps = max(self.target, self.least_episodes * length)
         if self.most_episodes is not None:
             steps = min(steps, self.most_episodes * length)
-        return round(min(steps, self.most_steps))
+        return round(max(min(steps, self.most_steps), length))  # one whole episode at least
 
     def warnings(self, episode_length: float, set_size: int) -> list[str]:
         """What the fill cannot do at episodes of ``episode_length`` steps, and the fix."""
         length = max(episode_length, 1.0)
+        if length > self.most_steps:
+            share = MOST_SHARE if self.field is None else STATED_CEILING
+            return [
+                f"one whole episode (~{length:,.0f} steps) is longer than the random fill's "
+                f"ceiling, {share:.0%} of train.total_steps ({self.most_steps:,} steps): the "
+                "fill takes one episode whole, and the first reward fits see only it — raise "
+                "train.total_steps, or shorten episodes (env.max_episode_steps)"
+            ]
         if self.field is None:
             held = int(self.most_steps // length)
             if held < self.least_episodes:

@@ -195,6 +195,7 @@ class LR4GPM(MethodBase):
             most_episodes=fill.most_episodes,
             least_episodes=fill.least_episodes,
             most_steps=fill.most_steps,
+            give_up=c.spec.train.total_steps,
         )
         self.loop.add(episodes)
         if self.shaping is not None:
