@@ -18,7 +18,10 @@ the budget a user would give it: its ``train.total_steps``). Per task, the arms:
   parts (``train.engineered_reward``, :data:`TASKS`), one ``metricwrap sweep`` configuration
   each; the table keeps the weighting whose final metric (mean over seeds) is best — chosen on
   the same metric and the same evaluations it reports, so it is an optimistic baseline;
-- ``lr4gpm``: the spec as written, ``train.method: lr4gpm``, every other field its default.
+- ``lr4gpm``: the spec as written, ``train.method: lr4gpm``, every other field its default;
+- ``lr4gpm-sac`` (asked for by name, continuous-action tasks only: its runs take about ten
+  times PPO's wall time): the same with ``agent.backend: sac`` at the backend's defaults (no
+  candidates, the reward fit and 𝔅 from every finished episode).
 
 Every trained arm runs through ``metricwrap sweep`` (one trial at a time, ``--max-concurrent
 1``), resumable: a folder that exists is continued with ``--resume`` (finished trials kept,
@@ -59,8 +62,11 @@ OUT = ROOT / "bench/runs/third_party"
 RESULTS = ROOT / "bench/results"
 PAGE = RESULTS / "third_party.md"
 PROVENANCE = "provenance.jsonl"
-ARMS = ("random", "ppo", "ppo-grid", "lr4gpm")
-TRAINED = {"ppo": ("train.method=ppo",), "ppo-grid": ("train.method=ppo",), "lr4gpm": ()}
+ARMS = ("random", "ppo", "ppo-grid", "lr4gpm")  # what ``run`` runs unless --arms says otherwise
+SAC = "lr4gpm-sac"  # the off-policy backend's arm: by name, on the continuous-action tasks
+ALL_ARMS = (*ARMS, SAC)
+TRAINED = {"ppo": ("train.method=ppo",), "ppo-grid": ("train.method=ppo",), "lr4gpm": (),
+           SAC: ("agent.backend=sac",)}  # fmt: skip
 
 HEIGHT = "(-obs[0] - (obs[0] * obs[2] - obs[1] * obs[3]))"  # Acrobot's tip height, in [-2, 2]
 
@@ -75,6 +81,11 @@ class Task:
     @property
     def spec(self) -> Path:
         return SUITE / f"{self.name}.yaml"
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        """The arms this task has: the sac arm only where the actions are continuous."""
+        return ALL_ARMS if self.name in CONTINUOUS else ARMS
 
 
 #: the suite, cheapest first (a first pass at one seed reaches the most tasks)
@@ -174,6 +185,11 @@ TASKS = (
     ),
 )  # fmt: skip
 BY_NAME = {t.name: t for t in TASKS}
+#: the tasks whose actions are a Box (the sac backend's)
+CONTINUOUS = frozenset({
+    "mcc_goal_per_fuel", "invpend_success", "pendulum_entropic", "lunarc_fuel_budget",
+    "swimmer_ratio", "mohopper_energy_budget",
+})  # fmt: skip
 
 
 def arm_dir(task: Task, arm: str) -> Path:
@@ -466,7 +482,7 @@ def summarise(task: Task) -> dict[str, Arm | None]:
         if rand
         else None
     )
-    for arm in ("ppo", "ppo-grid", "lr4gpm"):
+    for arm in task.arms[1:]:
         ts = trials(task, arm)
         by_config: dict[str, list[dict]] = {}
         for t in ts:
@@ -522,9 +538,9 @@ def _same(label: str, expr: str) -> bool:
     return label == _UNSAFE.sub("_", f"train.engineered_reward={expr}")
 
 
-def normalised(arms: dict[str, Arm | None]) -> tuple[float | None, str]:
-    """(LR4GPM − random) / (best baseline − random), and the baseline it took."""
-    rand, lr = arms.get("random"), arms.get("lr4gpm")
+def normalised(arms: dict[str, Arm | None], key: str = "lr4gpm") -> tuple[float | None, str]:
+    """(arm ``key`` − random) / (best baseline − random), and the baseline it took."""
+    rand, lr = arms.get("random"), arms.get(key)
     base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
     if rand is None or lr is None or not lr.seeds or not base:
         return None, ""
@@ -552,7 +568,7 @@ def task_section(task: Task) -> tuple[list[str], dict]:
         "| wall s | per seed (commit of its code) |",
         "|---|---:|---:|---:|---:|---:|---|",
     ]
-    for key in ARMS:
+    for key in task.arms:
         a = arms.get(key)
         if a is None:
             lines.append(f"| {key} | not run | 0 | | | | |")
@@ -570,7 +586,7 @@ def task_section(task: Task) -> tuple[list[str], dict]:
         )
     fails = [f"  - {a.label} {f[:400]}" for a in arms.values() if a is not None for f in a.failed]
     lines += ["", "Trials that stopped:", *fails] if fails else []
-    made = "; ".join(f"{a} {', '.join(c)}" for a in ARMS[1:] if (c := commits(task, a)))
+    made = "; ".join(f"{a} {', '.join(c)}" for a in task.arms[1:] if (c := commits(task, a)))
     lines += ["", f"Grid ({task.grid_note}):", *grid_rows(task), ""]
     lines += [f"Runs started at: {made}.", ""] if made else []
     score, base = normalised(arms)
@@ -666,12 +682,55 @@ def targets(rows: list[dict]) -> list[str]:
     ]
 
 
+def _cell(a: Arm | None) -> str:
+    return show(a.metric) if a is not None and a.seeds else "not run"
+
+
+def sac_section(rows: list[dict]) -> list[str]:
+    """The continuous-action tasks: the default LR4GPM (ppo) beside LR4GPM on the sac backend,
+    each normalised as the summary normalises (random = 0, best PPO baseline = 1)."""
+    lines = [
+        "## LR4GPM on the sac backend (the continuous-action tasks)",
+        "",
+        f"`--arms {SAC}`: the spec as written with `agent.backend: sac` at its defaults (one "
+        "gradient step per env step, no candidates; every env step counted as for the other "
+        "arms). Normalised as in the summary; *wall s* is each arm's own run (not paired).",
+        "",
+        "| task | random | best baseline | LR4GPM (ppo) | normalised | LR4GPM (sac) | normalised "
+        "| seeds (sac) | env steps (sac) | wall s (ppo, sac) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        if r["task"] not in CONTINUOUS:
+            continue
+        arms = r["arms"]
+        rand, ppo, sac = arms.get("random"), arms.get("lr4gpm"), arms.get(SAC)
+        base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
+        best = max(base, key=lambda a: a.metric[0]) if base else None
+        norm = {
+            k: "—" if (v := normalised(arms, k)[0]) is None else f"{v:.3f}" for k in ("lr4gpm", SAC)
+        }
+        ran = sac is not None and sac.seeds
+        lines.append(
+            f"| {r['task']} | {_cell(rand)} | {_cell(best)} | {_cell(ppo)} | {norm['lr4gpm']} "
+            f"| {_cell(sac)} | {norm[SAC]} | {len(sac.seeds) if ran else 0} "
+            f"| {f'{sac.env_steps:,.0f}' if ran else '—'} "
+            f"| {f'{ppo.wall:,.0f}' if ppo is not None and ppo.seeds else '—'}, "
+            f"{f'{sac.wall:,.0f}' if ran else '—'} |"
+        )
+    return lines + [""]
+
+
 def status() -> list[str]:
     """What ran and what did not, per task and arm (seeds finished, failed, absent)."""
-    lines = ["## What ran", "", "| task | " + " | ".join(ARMS) + " |", "|---|" + "---|" * len(ARMS)]
+    lines = ["## What ran", "", "| task | " + " | ".join(ALL_ARMS) + " |",
+             "|---|" + "---|" * len(ALL_ARMS)]  # fmt: skip
     for task in TASKS:
         cells = []
-        for arm in ARMS:
+        for arm in ALL_ARMS:
+            if arm not in task.arms:
+                cells.append("— (discrete actions)")
+                continue
             if arm == "random":
                 cells.append(f"{len(random_rows(task))} seed(s)")
                 continue
@@ -696,8 +755,8 @@ def curves() -> Path | None:
     arm (each grid weighting its own arm)."""
     from bench.curves import FIELDS, aggregate
 
-    rows = aggregate(ROOT / "bench/runs", ["third_party/*/ppo", "third_party/*/ppo-grid/*",
-                                           "third_party/*/lr4gpm"])  # fmt: skip
+    arms = ["ppo", "ppo-grid/*", "lr4gpm", SAC]
+    rows = aggregate(ROOT / "bench/runs", [f"third_party/*/{a}" for a in arms])
     if not rows:
         return None
     path = RESULTS / "third_party.curves.csv"
@@ -754,7 +813,7 @@ def report() -> None:
         sections += lines
         rows.append(row)
     curves_path, png = curves(), plot(rows)
-    starts = sorted({c for task in TASKS for arm in ARMS[1:] for c in commits(task, arm)})
+    starts = sorted({c for task in TASKS for arm in task.arms[1:] for c in commits(task, arm)})
     notes = [kept(h) for h in KEPT]
     text = [
         "# The third-party metric suite: default LR4GPM against what a user has without it",
@@ -779,6 +838,7 @@ def report() -> None:
         *([f"![normalised scores]({png.name})", ""] if png else []),
         *targets(rows),
         *wall_section(),
+        *sac_section(rows),
         *notes,
         "## Tasks",
         "",
@@ -802,12 +862,12 @@ def main() -> None:
     ap.add_argument("command", choices=("run", "report", "wall"))
     ap.add_argument("--seeds", type=int, default=3, help="seeds 0 … N−1 per arm")
     ap.add_argument("--tasks", default=None, help="comma-separated (default: every task)")
-    ap.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated of {ARMS}")
+    ap.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated of {ALL_ARMS}")
     args = ap.parse_args()
     tasks = [BY_NAME[n] for n in args.tasks.split(",")] if args.tasks else list(TASKS)
     arms = args.arms.split(",")
-    if unknown := set(arms) - set(ARMS):
-        raise SystemExit(f"--arms: unknown {sorted(unknown)} (known: {', '.join(ARMS)})")
+    if unknown := set(arms) - set(ALL_ARMS):
+        raise SystemExit(f"--arms: unknown {sorted(unknown)} (known: {', '.join(ALL_ARMS)})")
     if args.command == "wall":
         for task in tasks:
             run_wall(task)
@@ -824,6 +884,9 @@ def main() -> None:
         if "ppo-grid" in arms:
             for task in tasks:
                 run_trained(task, "ppo-grid", args.seeds)
+        if SAC in arms:
+            for task in (t for t in tasks if SAC in t.arms):
+                run_trained(task, SAC, args.seeds)
     report()
 
 
