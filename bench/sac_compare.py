@@ -10,6 +10,7 @@ command after an interruption):
     .venv/bin/python bench/sac_compare.py run ours --env hopper --steps 100000 --seed 0
     .venv/bin/python bench/sac_compare.py run lr4gpm_sac --steps 20000 --seed 0
     .venv/bin/python bench/sac_compare.py run lr4gpm_ppo --steps 20000 --seed 0
+    .venv/bin/python bench/sac_compare.py probe --seed 0                   # r_ψ off its data
     .venv/bin/python bench/sac_compare.py report                           # the results page
 
 ``speed`` alternates the two learners in one process, ``rounds`` times: each does
@@ -30,7 +31,15 @@ replay buffer every 5,000 steps (resumed from there),
 evaluated on the same 10 fresh episodes with the same ν. ``run lr4gpm_sac`` / ``lr4gpm_ppo``
 are LR4GPM with r_ψ learning ν (``reward.decompose: learned``, the spec's) on either backend,
 metricwrap's default outer loop (default fill, selection within 20 % of the steps; ppo races 8
-candidates, sac has none), the spec's PPO parameters for ppo and sac's defaults. Raw output goes to
+candidates, sac has none), the spec's PPO parameters for ppo and sac's defaults;
+``lr4gpm_sac_rrd`` is lr4gpm_sac with ``reward.fit_loss: rrd`` (each episode's own ν as the target
+of its sampled subsequences, instead of sets' ρ).
+
+``probe`` asks what the learned reward of a finished ``lr4gpm_sac`` run (HalfCheetah, its seed)
+would pay elsewhere: it plays fresh episodes of SAC trained on the env's reward (``run ours``, the
+same seed), of the lr4gpm_sac run's own policy and of uniformly random actions, and scores each
+with the true ν and with the run's r_ψ (its learned return R_ψ at ν's γ), with the per-step
+correlation of r_ψ with the env's reward and with the forward velocity. Raw output goes to
 ``bench/runs/sac/``; ``report`` writes ``bench/results/sac.md`` from it.
 """
 
@@ -228,6 +237,7 @@ LR4GPM_BACKENDS = {
     "lr4gpm_ppo": {"outer.candidates": 8, "outer.candidate_data": "rollout",
                    "outer.selection_reuse": True},  # the spec's PPO parameters
 }  # fmt: skip
+LR4GPM_BACKENDS["lr4gpm_sac_rrd"] = {**LR4GPM_BACKENDS["lr4gpm_sac"], "reward.fit_loss": "rrd"}
 
 
 def run_lr4gpm(env_name: str, learner: str, steps: int, seed: int) -> dict:
@@ -295,6 +305,68 @@ def run(args: argparse.Namespace) -> None:
 
 
 # ---- the results page ----------------------------------------------------------------------
+
+
+# ---- what the learned reward pays off its data --------------------------------------------
+
+
+def probe(args: argparse.Namespace) -> None:
+    """Score fresh episodes of three policies with the true ν and with a finished lr4gpm_sac
+    run's r_ψ (see the module docstring)."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    from metricwrap.evaluation import load_run_agent
+    from metricwrap.loader import load_plan
+    from metricwrap.reward.network import RewardNet
+    from metricwrap.train import checkpoint
+
+    _threads()
+    env_id, gamma = ENVS["halfcheetah"]
+    learned = _run_dir("halfcheetah", "lr4gpm_sac", args.seed, args.steps)
+    state = checkpoint.load(learned / "checkpoint.pt")["reward"]["net"]
+    env = gym.make(env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    widths = [v.shape[0] for k, v in state.items() if k.endswith("weight")]
+    net = RewardNet(obs_dim, act_dim, widths[-1], widths[:-1])
+    net.load_state_dict(state)
+
+    def policy(run: Path):
+        plan = load_plan(str(run / "spec.yaml"))
+        agent = load_run_agent(run, plan, env.observation_space, env.action_space)
+        return lambda obs: np.asarray(agent.act(obs[None], deterministic=True)).reshape(-1)
+
+    rng = np.random.default_rng(args.seed)
+    policies = {
+        "SAC on the env's reward (run ours)": policy(_run_dir("halfcheetah", "ours", args.seed,
+                                                              args.steps)),
+        "LR4GPM on sac (the run's own policy)": policy(learned),
+        "uniformly random actions": lambda obs: rng.uniform(-1.0, 1.0, act_dim),
+    }  # fmt: skip
+    discount = gamma ** np.arange(env.spec.max_episode_steps)
+    for name, act in policies.items():
+        for k in range(args.episodes):
+            obs, _ = env.reset(seed=20_000 + k)
+            rows, rewards, done = [], [], False
+            while not done:
+                action = np.asarray(act(obs), dtype=np.float32)
+                rows.append(np.concatenate([obs, action]))
+                obs, reward, terminated, truncated, _ = env.step(action)
+                rewards.append(reward)
+                done = terminated or truncated
+            x = torch.as_tensor(np.array(rows), dtype=torch.float32)
+            with torch.no_grad():
+                r_psi = net(x[:, :obs_dim], x[:, obs_dim:]).sum(-1).numpy()
+            r, d = np.array(rewards), discount[: len(rewards)]
+            velocity = x[:, 8].numpy()  # HalfCheetah's observation 8: the torso's x velocity
+            _append("probe.jsonl", {
+                "seed": args.seed, "steps": args.steps, "policy": name, "episode": k,
+                "nu": float(d @ r), "learned": float(d @ r_psi),
+                "corr_reward": float(np.corrcoef(r, r_psi)[0, 1]),
+                "corr_velocity": float(np.corrcoef(velocity, r_psi)[0, 1]),
+            })  # fmt: skip
+            print(f"{name} episode {k}: ν {d @ r:.1f}, R_ψ {d @ r_psi:.1f}", flush=True)
 
 
 def _rows(name: str) -> list[dict]:
@@ -389,6 +461,34 @@ def report(args: argparse.Namespace) -> None:
             )
     else:
         lines.append("Not run yet.")
+    probes = _rows("probe.jsonl")
+    if probes:
+        lines += [
+            "",
+            "## What the learned reward pays off its data",
+            "",
+            "Command: `.venv/bin/python bench/sac_compare.py probe --seed S` (HalfCheetah-v5). "
+            "The r_ψ of the finished lr4gpm_sac run of seed S scores fresh episodes (seeds "
+            "20,000…) of three policies, acting deterministically where they have a mode: ν "
+            "and R_ψ at ν's γ (0.999), and the per-step correlation of r_ψ with the env's reward "
+            "and with the forward velocity (observation 8). Means over the episodes.",
+            "",
+            "| date | seed | steps | policy | episodes | ν | R_ψ | corr(r_ψ, env reward) "
+            "| corr(r_ψ, velocity) |",
+            "|---|---:|---:|---|---:|---:|---:|---:|---:|",
+        ]
+        groups: dict[tuple, list[dict]] = {}
+        for row in probes:
+            groups.setdefault((row["date"][:13], row["seed"], row["steps"], row["policy"]),
+                              []).append(row)  # fmt: skip
+        for (_date, seed, steps, name), rs in groups.items():
+            mean = {k: statistics.mean(r[k] for r in rs)
+                    for k in ("nu", "learned", "corr_reward", "corr_velocity")}  # fmt: skip
+            lines.append(
+                f"| {rs[0]['date']} | {seed} | {steps} | {name} | {len(rs)} | {mean['nu']:.1f} "
+                f"| {mean['learned']:.1f} | {mean['corr_reward']:.2f} "
+                f"| {mean['corr_velocity']:.2f} |"
+            )
     lines += ["", *args.notes] if args.notes else []
     # what follows the marker on the page (the reading of the numbers) is kept
     kept = RESULTS.read_text().partition(NOTES)[2] if RESULTS.exists() else ""
@@ -410,6 +510,11 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env", choices=list(ENVS), default="halfcheetah")
     p.set_defaults(fn=run)
+    p = sub.add_parser("probe")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=100_000, help="the runs' train.total_steps")
+    p.add_argument("--episodes", type=int, default=3)
+    p.set_defaults(fn=probe)
     p = sub.add_parser("report")
     p.add_argument("--notes", nargs="*", default=[], help="paragraphs appended to the page")
     p.set_defaults(fn=report)
