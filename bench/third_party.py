@@ -538,13 +538,17 @@ def _same(label: str, expr: str) -> bool:
     return label == _UNSAFE.sub("_", f"train.engineered_reward={expr}")
 
 
+def best_baseline(arms: dict[str, Arm | None]) -> Arm | None:
+    """The better of PPO on the env's reward and the grid's best weighting (None: neither ran)."""
+    base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
+    return max(base, key=lambda a: a.metric[0]) if base else None
+
+
 def normalised(arms: dict[str, Arm | None], key: str = "lr4gpm") -> tuple[float | None, str]:
     """(arm ``key`` − random) / (best baseline − random), and the baseline it took."""
-    rand, lr = arms.get("random"), arms.get(key)
-    base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
-    if rand is None or lr is None or not lr.seeds or not base:
+    rand, lr, best = arms.get("random"), arms.get(key), best_baseline(arms)
+    if rand is None or lr is None or not lr.seeds or best is None:
         return None, ""
-    best = max(base, key=lambda a: a.metric[0])
     gap = best.metric[0] - rand.metric[0]
     if gap <= 0:
         return None, best.label
@@ -614,9 +618,7 @@ def summary(rows: list[dict]) -> list[str]:
     ]
     for r in rows:
         arms = r["arms"]
-        rand, lr = arms.get("random"), arms.get("lr4gpm")
-        base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
-        best = max(base, key=lambda a: a.metric[0]) if base else None
+        rand, lr, best = arms.get("random"), arms.get("lr4gpm"), best_baseline(arms)
         have_lr = lr is not None and bool(lr.seeds)
         cells = [
             show(rand.metric) if rand else "not run",
@@ -637,10 +639,9 @@ def targets(rows: list[dict]) -> list[str]:
     compared = []
     for r in rows:
         arms = r["arms"]
-        lr = arms.get("lr4gpm")
-        base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
-        if lr is not None and lr.seeds and base:
-            compared.append((r, lr, max(base, key=lambda a: a.metric[0])))
+        lr, best = arms.get("lr4gpm"), best_baseline(arms)
+        if lr is not None and lr.seeds and best is not None:
+            compared.append((r, lr, best))
     won = [r["task"] for r, lr, best in compared if beats(lr, best)]
     above = [
         r["task"]
@@ -705,8 +706,7 @@ def sac_section(rows: list[dict]) -> list[str]:
             continue
         arms = r["arms"]
         rand, ppo, sac = arms.get("random"), arms.get("lr4gpm"), arms.get(SAC)
-        base = [a for k in ("ppo", "ppo-grid") if (a := arms.get(k)) is not None and a.seeds]
-        best = max(base, key=lambda a: a.metric[0]) if base else None
+        best = best_baseline(arms)
         norm = {
             k: "—" if (v := normalised(arms, k)[0]) is None else f"{v:.3f}" for k in ("lr4gpm", SAC)
         }
