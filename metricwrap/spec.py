@@ -21,6 +21,10 @@ MAX_DIM = 1024  # ν components, learned reward components
 MAX_ENVS = 1024
 MAX_STEPS = 10**12
 MAX_COUNT = 10**6  # sets, trajectories, gradient steps, ...
+#: reward.fit_rows: 'auto' under fit_loss: sets. A fit's cost grows with the rows it reads, and
+#: episodes of 1,000 steps made it most of a MuJoCo run's wall time (bench/results/wall_time.md);
+#: episodes of at most this many steps are read whole.
+FIT_ROWS = 64
 
 
 class Strict(BaseModel):
@@ -240,13 +244,13 @@ class RewardSpec(Strict):
         "rest (nothing at all when every component decomposes; train.method lr4gpm); "
         "'learned': r_ψ learns every component (the paper's LR4GPM)",
     )
-    fit_rows: StrictInt | None = Field(
-        None,
-        ge=1,
-        le=MAX_COUNT,
+    fit_rows: Annotated[StrictInt, Field(ge=1, le=MAX_COUNT)] | Literal["auto"] | None = Field(
+        "auto",
         description="steps of each trajectory a reward gradient step reads in the trainer: one "
         "random step of each of fit_rows equal blocks, weighted by the block's length (an "
-        "unbiased estimate of the learned return); null: every step",
+        f"unbiased estimate of the learned return); 'auto': {FIT_ROWS} under fit_loss: sets, "
+        "every step under rrd (which decomposes ν over whole trajectories); null: every step "
+        "(the paper)",
     )
     fit_loss: Literal["sets", "rrd"] = Field(
         "sets",

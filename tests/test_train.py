@@ -502,3 +502,58 @@ def test_reward_fit_rows_has_each_gradient_step_read_that_many_steps_of_a_trajec
     assert max(longest for *_, longest in read) == 40  # episodes of 40 steps, 8 rows read
     with pytest.raises(SpecError, match="reward.fit_rows: RRD decomposes"):
         load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 8, "reward.fit_loss": "rrd"})
+
+
+def test_reward_fit_rows_auto_is_64_under_sets_and_every_step_under_rrd():
+    def rows(**sets):
+        return load_plan_text(TINY, "t.yaml", sets).reward.settings.fit_rows
+
+    assert load_spec_text(TINY, "t.yaml").reward.fit_rows == "auto"  # the spec as written
+    assert rows() == 64
+    assert rows(**{"reward.fit_loss": "rrd"}) is None
+    assert rows(**{"reward.fit_rows": None}) is None
+    assert rows(**{"reward.fit_rows": 8}) == 8
+    with pytest.raises(SpecError, match="reward.fit_rows"):
+        load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 0})
+
+
+CLOCKS = ("wall_time", "fps")  # metrics.csv's wall-clock columns (with every time/*)
+
+
+def _rows_read(tmp_path, monkeypatch, name: str, sets: dict) -> tuple[list[int], list[dict]]:
+    """Rows of each batch r_ψ's fit reads in a TINY run with ``sets``, and its metrics.csv."""
+    from metricwrap.reward import learner
+
+    read = []
+    discounted = learner.RewardLearner._discounted
+
+    def recorded(self, batch, *args, **kwargs):
+        read.append(len(batch.obs))
+        return discounted(self, batch, *args, **kwargs)
+
+    monkeypatch.setattr(learner.RewardLearner, "_discounted", recorded)
+    spec = load_spec_text(TINY, "t.yaml", {"train.total_steps": 1500, **sets})
+    train(spec, seed=0, run_dir=tmp_path / name, progress=False)
+    monkeypatch.undo()
+    with open(tmp_path / name / "metrics.csv") as fh:
+        rows = [
+            {k: v for k, v in row.items() if not k.startswith("time/") and k not in CLOCKS}
+            for row in csv.DictReader(fh)
+        ]
+    return read, rows
+
+
+def test_default_fit_reads_episodes_of_at_most_64_steps_whole_bit_for_bit(tmp_path, monkeypatch):
+    """TINY's 40-step episodes: fit_rows auto (64) and null (every step) are the same run."""
+    auto, auto_rows = _rows_read(tmp_path, monkeypatch, "auto", {})
+    every, every_rows = _rows_read(tmp_path, monkeypatch, "every", {"reward.fit_rows": None})
+    assert auto and auto == every and all(n % 40 == 0 for n in auto)
+    assert auto_rows == every_rows and len(auto_rows) > 1
+
+
+def test_default_fit_samples_64_rows_of_a_longer_episode(tmp_path, monkeypatch):
+    sets = {"env.max_episode_steps": 100}
+    auto, _ = _rows_read(tmp_path, monkeypatch, "auto", sets)
+    every, _ = _rows_read(tmp_path, monkeypatch, "every", {**sets, "reward.fit_rows": None})
+    assert auto and all(n % 64 == 0 for n in auto)  # 64 of each trajectory's 100 steps
+    assert every and all(n % 100 == 0 for n in every)

@@ -159,8 +159,10 @@ class SampledRows:
 
         R̂_ψ(η) = Σ_j (b_{j+1} − b_j) · γ^{t_j} · r_ψ(s_{t_j}, a_{t_j}),   E[R̂_ψ(η)] = R_ψ(η)
 
-    (T ≤ ``rows``: every step, R̂_ψ = R_ψ). The rest is the buffer's own (ν, sizes, set
-    sampling). The steps are drawn with ``rng``, the loop's generator of set sampling.
+    (T ≤ ``rows``: every step, R̂_ψ = R_ψ; where that holds for every trajectory of the
+    union, the batch is the buffer's own, bit for bit, and nothing is drawn). The rest is the
+    buffer's own (ν, sizes, set sampling). The steps are drawn with ``rng``, the loop's
+    generator of set sampling.
 
     Example:
         >>> import numpy as np, torch
@@ -195,6 +197,8 @@ class SampledRows:
         whose ``discount`` is the block weight times γ^t."""
         unique, inverse = np.unique(sets, return_inverse=True)
         lengths = self._lengths[unique]
+        if lengths.max() <= self.rows:  # every step read: the whole-trajectory batch, no draw
+            return self.buffer.gather(sets, gamma)
         m = np.minimum(lengths, self.rows)
         traj = np.repeat(np.arange(len(unique)), m)
         j = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)  # block within trajectory

@@ -209,7 +209,7 @@ class LR4GPM(MethodBase):
         """fit → inner → select → add: one outer iteration from ``agent``."""
         o = self.ctx.spec.outer
         t0 = time.perf_counter()
-        rows = self.ctx.spec.reward.fit_rows  # None: every step of each trajectory
+        rows = self.ctx.reward.settings.fit_rows  # resolved by the loader; None: every step
         fit = self.loop.fit(
             None if rows is None else SampledRows(self.loop.buffer, rows, self.loop.rng)
         )
