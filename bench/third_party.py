@@ -64,9 +64,12 @@ PAGE = RESULTS / "third_party.md"
 PROVENANCE = "provenance.jsonl"
 ARMS = ("random", "ppo", "ppo-grid", "lr4gpm")  # what ``run`` runs unless --arms says otherwise
 SAC = "lr4gpm-sac"  # the off-policy backend's arm: by name, on the continuous-action tasks
-ALL_ARMS = (*ARMS, SAC)
+#: the default LR4GPM with every step of each trajectory read by the fit (the default before
+#: reward.fit_rows: auto): by name, beside the default
+EVERY_ROW = "lr4gpm-every-row"
+ALL_ARMS = (*ARMS, EVERY_ROW, SAC)
 TRAINED = {"ppo": ("train.method=ppo",), "ppo-grid": ("train.method=ppo",), "lr4gpm": (),
-           SAC: ("agent.backend=sac",)}  # fmt: skip
+           EVERY_ROW: ("reward.fit_rows=null",), SAC: ("agent.backend=sac",)}  # fmt: skip
 
 HEIGHT = "(-obs[0] - (obs[0] * obs[2] - obs[1] * obs[3]))"  # Acrobot's tip height, in [-2, 2]
 
@@ -85,7 +88,7 @@ class Task:
     @property
     def arms(self) -> tuple[str, ...]:
         """The arms this task has: the sac arm only where the actions are continuous."""
-        return ALL_ARMS if self.name in CONTINUOUS else ARMS
+        return ALL_ARMS if self.name in CONTINUOUS else (*ARMS, EVERY_ROW)
 
 
 #: the suite, cheapest first (a first pass at one seed reaches the most tasks)
@@ -247,6 +250,8 @@ def run_trained(task: Task, arm: str, seeds: int) -> int:
 
 
 WALL = OUT / "_wall"
+#: the pairs measured with every row read (the default LR4GPM before reward.fit_rows: auto)
+WALL_EVERY_ROW = OUT / "_wall-every-row"
 WALL_ARMS = {"ppo": ["train.method=ppo"], "lr4gpm": []}
 
 
@@ -292,9 +297,9 @@ def wall_ratio(w: dict) -> float:
     return w["lr4gpm"]["wall_no_eval"] / w["ppo"]["wall_no_eval"]
 
 
-def walls() -> dict[str, dict]:
+def walls(root: Path = WALL) -> dict[str, dict]:
     return {t.name: json.loads(p.read_text()) for t in TASKS
-            if (p := WALL / t.name / "wall.json").exists()}  # fmt: skip
+            if (p := root / t.name / "wall.json").exists()}  # fmt: skip
 
 
 def wall_section() -> list[str]:
@@ -687,6 +692,49 @@ def _cell(a: Arm | None) -> str:
     return show(a.metric) if a is not None and a.seeds else "not run"
 
 
+def fit_rows_section(rows: list[dict]) -> list[str]:
+    """The default LR4GPM (``reward.fit_rows: auto``, 64 sampled steps of a longer trajectory)
+    beside the same with every step read: metric, normalised score, the difference in s.e.,
+    and each one's paired wall ratio."""
+    before = walls(WALL_EVERY_ROW)
+    if not before and not any(r["arms"].get(EVERY_ROW) for r in rows):
+        return []
+    after = walls()
+    lines = [
+        "## The fit's rows: `reward.fit_rows: auto` (the default) against every row",
+        "",
+        f"`--arms {EVERY_ROW}`: the default LR4GPM with `reward.fit_rows: null`, every step of "
+        "each trajectory read at each reward gradient step (the default before `auto`, which "
+        "reads 64 sampled steps of a longer trajectory). *difference* is auto − every row in "
+        "units of its standard error; the wall ratios are each default's own pair "
+        "(`wall`, seed 0; every row: the pairs kept under `bench/runs/third_party/"
+        "_wall-every-row/`).",
+        "",
+        "| task | every row | normalised | auto (the default) | normalised | difference (s.e.) "
+        "| wall / PPO, every row | wall / PPO, auto |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        arms, name = r["arms"], r["task"]
+        old, new = arms.get(EVERY_ROW), arms.get("lr4gpm")
+        norm = {
+            k: "—" if (v := normalised(arms, k)[0]) is None else f"{v:.3f}"
+            for k in ("lr4gpm", EVERY_ROW)
+        }
+        diff = "—"
+        if old is not None and old.seeds and new is not None and new.seeds:
+            se = math.hypot(old.metric[1] or 0.0, new.metric[1] or 0.0)
+            gap = new.metric[0] - old.metric[0]
+            diff = f"{gap:+.3g} ({gap / se:+.1f})" if se > 0 else f"{gap:+.3g}"
+        ratio = {k: f"{wall_ratio(w[name]):.2f}" if name in w else "—" for k, w in
+                 (("old", before), ("new", after))}  # fmt: skip
+        lines.append(
+            f"| {name} | {_cell(old)} | {norm[EVERY_ROW]} | {_cell(new)} | {norm['lr4gpm']} "
+            f"| {diff} | {ratio['old']} | {ratio['new']} |"
+        )
+    return lines + [""]
+
+
 def sac_section(rows: list[dict]) -> list[str]:
     """The continuous-action tasks: the default LR4GPM (ppo) beside LR4GPM on the sac backend,
     each normalised as the summary normalises (random = 0, best PPO baseline = 1)."""
@@ -755,7 +803,7 @@ def curves() -> Path | None:
     arm (each grid weighting its own arm)."""
     from bench.curves import FIELDS, aggregate
 
-    arms = ["ppo", "ppo-grid/*", "lr4gpm", SAC]
+    arms = ["ppo", "ppo-grid/*", "lr4gpm", EVERY_ROW, SAC]
     rows = aggregate(ROOT / "bench/runs", [f"third_party/*/{a}" for a in arms])
     if not rows:
         return None
@@ -838,6 +886,7 @@ def report() -> None:
         *([f"![normalised scores]({png.name})", ""] if png else []),
         *targets(rows),
         *wall_section(),
+        *fit_rows_section(rows),
         *sac_section(rows),
         *notes,
         "## Tasks",
@@ -879,7 +928,7 @@ def main() -> None:
             for task in tasks:
                 run_random(task, args.seeds)
         for task in tasks:
-            for arm in (a for a in ("ppo", "lr4gpm") if a in arms):
+            for arm in (a for a in ("ppo", "lr4gpm", EVERY_ROW) if a in arms):
                 run_trained(task, arm, args.seeds)
         if "ppo-grid" in arms:
             for task in tasks:
