@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from metricwrap.data.replay import TrajectoryBuffer
+from metricwrap.data.replay import TrajectoryBuffer, choose_sets
 from metricwrap.data.trajectory import Trajectory
 from metricwrap.metrics import Metric
 from metricwrap.reward import RewardLearner, diversity, optimistic_sets, soft_update
@@ -161,3 +161,21 @@ def test_rescaling_the_polynomial_keeps_its_function():
     before = p(y)
     set_scale(p, mu=3.0, sigma=4.0)
     torch.testing.assert_close(p(y), before)
+
+
+@pytest.mark.parametrize(
+    "n, k, count",
+    [(64, 5, 42), (64, 10, 256), (5, 5, 3), (7, 1, 9), (2, 2, 100), (200, 64, 4), (10_001, 300, 2)],
+)
+def test_choose_sets_draws_what_choice_draws_one_set_at_a_time(n, k, count):
+    """The sets of every fit: the same picks and the same generator state after, bit for bit
+    (Floyd's algorithm and its shuffle from one vectorised draw; numpy's tail shuffle, the
+    last case, one call at a time)."""
+    for seed in range(20):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        if seed % 2:  # a generator part-way through its stream (a cached 32-bit half)
+            a.integers(0, 5), b.integers(0, 5)
+        expected = np.stack([a.choice(n, k, replace=False) for _ in range(count)])
+        np.testing.assert_array_equal(choose_sets(b, n, k, count), expected)
+        assert a.bit_generator.state == b.bit_generator.state
+        assert a.integers(0, 2**40) == b.integers(0, 2**40)

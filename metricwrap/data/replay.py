@@ -34,6 +34,45 @@ class FlatBatch:
     nu: np.ndarray | None = None
 
 
+def choose_sets(rng: np.random.Generator, n: int, k: int, count: int) -> np.ndarray:
+    """``count`` draws of ``rng.choice(n, k, replace=False)`` stacked, ``(count, k)``: the same
+    numbers and the same generator state after, bit for bit, from one vectorised draw instead
+    of ``count`` calls (each ~9 µs of Python around a few nanoseconds of sampling).
+
+    For n ≤ 10,000 (or k ≤ n // 50), numpy's ``choice`` runs Floyd's algorithm and then
+    shuffles the k picks, each draw ``random_bounded_uint64(0, j)`` (Lemire's method on 32-bit
+    outputs) — the draw ``rng.integers(0, j + 1)`` makes for an array of bounds:
+
+        v_c ~ U{0 … j_c},  j_c = n − k + c,   pick_c = v_c if v_c ∉ {pick_0 … pick_{c−1}} else j_c
+        for i = k − 1 … 1:  swap pick_i with pick_u,  u ~ U{0 … i}
+
+    so one ``rng.integers`` over the ``count · (2k − 1)`` bounds in that order draws what the
+    calls would. Otherwise (numpy's tail shuffle) the calls are made one by one.
+
+    Example:
+        >>> a, b = np.random.default_rng(3), np.random.default_rng(3)
+        >>> one_by_one = np.stack([a.choice(64, 5, replace=False) for _ in range(42)])
+        >>> bool((choose_sets(b, 64, 5, 42) == one_by_one).all()), a.random() == b.random()
+        (True, True)
+    """
+    if n > 10_000 and k > n // 50:  # choice's tail shuffle, not Floyd's algorithm
+        return np.stack([rng.choice(n, k, replace=False) for _ in range(count)])
+    bounds = np.concatenate([np.arange(n - k + 1, n + 1), np.arange(k, 1, -1)])
+    draws = rng.integers(0, np.tile(bounds, count)).reshape(count, 2 * k - 1)
+    picks = np.empty((count, k), np.int64)
+    for c in range(k):  # Floyd: v_c, or j_c where v_c was picked before
+        v = draws[:, c]
+        taken = (picks[:, :c] == v[:, None]).any(axis=1)
+        picks[:, c] = np.where(taken, n - k + c, v)
+    rows = np.arange(count)
+    for step, i in enumerate(range(k - 1, 0, -1)):  # the shuffle, each set's own swaps
+        u = draws[:, k + step]
+        held = picks[rows, i].copy()
+        picks[rows, i] = picks[rows, u]
+        picks[rows, u] = held
+    return picks
+
+
 def flat_batch(obs: list[torch.Tensor], action: list[torch.Tensor], gamma: float) -> FlatBatch:
     """U trajectories' ``(T_u, obs_dim)`` / ``(T_u, act_dim)`` tensors as one flat batch with
     discounts γ^t and each row's trajectory index (``sets``/``nu`` left unset).
@@ -120,7 +159,7 @@ class TrajectoryBuffer:
         """``(num_sets, set_size)`` indices; within a set without replacement (when possible)."""
         n = len(self)
         if n >= set_size:
-            return np.stack([rng.choice(n, set_size, replace=False) for _ in range(num_sets)])
+            return choose_sets(rng, n, set_size, num_sets)
         return rng.integers(0, n, size=(num_sets, set_size))
 
     def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from ..data.replay import TrajectoryBuffer
+from ..data.replay import TrajectoryBuffer, choose_sets
 from ..errors import RunError
 from ..metrics import Metric
 from ..spec import RewardSpec
@@ -176,7 +176,7 @@ class RewardLearner:
         rng = np.random.default_rng(buffer.added)
         size = self.metric.set_size
         if new >= size:
-            picks = np.stack([rng.choice(new, size, replace=False) for _ in range(num_sets)])
+            picks = choose_sets(rng, new, size, num_sets)
         else:
             picks = rng.integers(0, new, size=(num_sets, size))
         return self.set_error(buffer, pos[picks], sigma)
