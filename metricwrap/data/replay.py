@@ -116,6 +116,7 @@ class TrajectoryBuffer:
         self.obs: list[torch.Tensor] = []
         self.action: list[torch.Tensor] = []
         self._nus: list[np.ndarray] = []
+        self._stacked: np.ndarray | None = None  # np.stack(self._nus), until the next write
         self._next = 0  # ring position of the next write once full
         self.added = 0
 
@@ -125,7 +126,10 @@ class TrajectoryBuffer:
     @property
     def nus(self) -> np.ndarray:
         """ν of every stored trajectory, ``(n, D)``."""
-        return np.stack(self._nus)
+        if self._stacked is None:  # read at every gradient step, written once per episode
+            self._stacked = np.stack(self._nus)
+            self._stacked.flags.writeable = False
+        return self._stacked
 
     @property
     def lengths(self) -> np.ndarray:
@@ -141,9 +145,11 @@ class TrajectoryBuffer:
             self.obs.append(obs)
             self.action.append(act)
             self._nus.append(np.asarray(traj.nu, dtype=np.float64))
+            self._stacked = None
         else:
             self.obs[self._next], self.action[self._next] = obs, act
             self._nus[self._next] = np.asarray(traj.nu, dtype=np.float64)
+            self._stacked = None
             self._next = (self._next + 1) % self.capacity
         self.added += 1
 
@@ -188,6 +194,7 @@ class TrajectoryBuffer:
         self.obs = list(torch.split(state["obs"], lengths)) if lengths else []
         self.action = list(torch.split(state["action"], lengths)) if lengths else []
         self._nus = [row.numpy().copy() for row in state["nus"]] if lengths else []
+        self._stacked = None
 
 
 class SampledRows:

@@ -210,8 +210,9 @@ class LR4GPM(MethodBase):
         o = self.ctx.spec.outer
         t0 = time.perf_counter()
         rows = self.ctx.reward.settings.fit_rows  # resolved by the loader; None: every step
+        sampled = rows is not None and self.loop.learner is not None  # 𝔅 stays empty if not
         fit = self.loop.fit(
-            None if rows is None else SampledRows(self.loop.buffer, rows, self.loop.rng)
+            SampledRows(self.loop.buffer, rows, self.loop.rng) if sampled else None
         )
         timing = {"time/reward_fit": time.perf_counter() - t0}
         rho_hat = self._prepare()
