@@ -179,3 +179,49 @@ def test_choose_sets_draws_what_choice_draws_one_set_at_a_time(n, k, count):
         np.testing.assert_array_equal(choose_sets(b, n, k, count), expected)
         assert a.bit_generator.state == b.bit_generator.state
         assert a.integers(0, 2**40) == b.integers(0, 2**40)
+
+
+def test_an_exact_loss_fit_values_every_row_and_takes_an_unbiased_gradient_from_a_sample():
+    """r_ψ(s, a) = w·s + c on 40-step trajectories whose s pays at one step of each block of
+    5, 8 sampled rows each: the returns the loss takes equal every row's bit for bit, and the
+    mean over draws of the gradient of L = Σ_u (R_u − y_u)² is the exact one (the sample
+    alone is biased: its E[L] adds Var R̂, whose gradient pulls w towards a flat reward)."""
+    from metricwrap.data.replay import SampledRows
+
+    metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=2))
+    spec = RewardSpec(dim=1, hidden_sizes=[], updates=1, use_target=False)
+    learner = RewardLearner(1, 1, metric, spec, gamma=1.0)
+    with torch.no_grad():
+        lin = learner.net.body[0]
+        lin.weight.copy_(torch.tensor([[1.0, 0.0]]))
+        lin.bias.fill_(0.5)
+    buf = TrajectoryBuffer(4)
+    steps = (np.arange(40) % 5 == 4) * 1.0  # one step of each block pays
+    for k in range(4):
+        buf.add(traj(steps * (k + 1), [float(k)]))
+    sets = np.array([[0, 1], [2, 3]])
+    y = torch.tensor([[10.0], [-5.0], [30.0], [0.0]])
+
+    def gradient(batch) -> np.ndarray:
+        learner.net.zero_grad()
+        _, returns = learner.fit_returns(batch)
+        ((returns - y) ** 2).sum().backward()
+        return learner.net.body[0].weight.grad[0, 0].item()
+
+    every = buf.gather(sets, 1.0)
+    exact_returns = learner.learned_returns(every)
+    exact = gradient(every)  # 2 Σ_u (R_u − y_u) Σ_t s_t, by hand below
+    r = (steps[None] * np.arange(1, 5)[:, None] + 0.5).sum(1)
+    by_hand = 2 * ((r - y[:, 0].numpy()) * steps.sum() * np.arange(1, 5)).sum()
+    assert exact == pytest.approx(by_hand, rel=1e-5)
+    unbiased = SampledRows(buf, 8, np.random.default_rng(0), exact_loss=True)
+    biased = SampledRows(buf, 8, np.random.default_rng(0))
+    batch = unbiased.gather(sets, 1.0)
+    assert batch.sampled is not None and len(batch.sampled.obs) == 32
+    assert torch.equal(learner.fit_returns(batch)[1], exact_returns)  # the loss's value
+    draws = 4000
+    g = np.array([gradient(unbiased.gather(sets, 1.0)) for _ in range(draws)])
+    b = np.array([gradient(biased.gather(sets, 1.0)) for _ in range(draws)])
+    se = g.std() / np.sqrt(draws)
+    assert abs(g.mean() - exact) < 4 * se  # unbiased
+    assert b.mean() - exact > 10 * b.std() / np.sqrt(draws)  # the sample alone: biased

@@ -481,7 +481,7 @@ def test_a_phase_s_time_is_summed_over_the_inner_iterations_and_the_fill_is_time
     assert 0 < fill <= float(table[0]["wall_time"]) + 1e-3
 
 
-def test_reward_fit_rows_has_each_gradient_step_read_that_many_steps_of_a_trajectory(
+def test_reward_fit_rows_has_each_gradient_step_back_propagate_that_many_steps_of_a_trajectory(
     tmp_path, monkeypatch
 ):
     from metricwrap.reward import refit
@@ -492,7 +492,8 @@ def test_reward_fit_rows_has_each_gradient_step_read_that_many_steps_of_a_trajec
     def recorded(self, sets, gamma):
         batch = gather(self, sets, gamma)
         lengths = [len(self.obs[i]) for i in np.unique(sets)]
-        read.append((len(batch.obs), sum(min(n, 8) for n in lengths), max(lengths)))
+        assert len(batch.obs) == sum(lengths)  # the loss's value: every row
+        read.append((len(batch.sampled.obs), sum(min(n, 8) for n in lengths), max(lengths)))
         return batch
 
     monkeypatch.setattr(refit.SampledRows, "gather", recorded)
@@ -520,15 +521,16 @@ def test_reward_fit_rows_auto_is_64_under_sets_and_every_step_under_rrd():
 CLOCKS = ("wall_time", "fps")  # metrics.csv's wall-clock columns (with every time/*)
 
 
-def _rows_read(tmp_path, monkeypatch, name: str, sets: dict) -> tuple[list[int], list[dict]]:
-    """Rows of each batch r_ψ's fit reads in a TINY run with ``sets``, and its metrics.csv."""
+def _rows_read(tmp_path, monkeypatch, name: str, sets: dict) -> tuple[list, list[dict]]:
+    """Rows of each batch r_ψ's fit reads in a TINY run with ``sets`` (with whether it was
+    back-propagated through), and its metrics.csv."""
     from metricwrap.reward import learner
 
     read = []
     discounted = learner.RewardLearner._discounted
 
     def recorded(self, batch, *args, **kwargs):
-        read.append(len(batch.obs))
+        read.append((len(batch.obs), torch.is_grad_enabled()))  # rows, and back-propagated?
         return discounted(self, batch, *args, **kwargs)
 
     monkeypatch.setattr(learner.RewardLearner, "_discounted", recorded)
@@ -547,7 +549,7 @@ def test_default_fit_reads_episodes_of_at_most_64_steps_whole_bit_for_bit(tmp_pa
     """TINY's 40-step episodes: fit_rows auto (64) and null (every step) are the same run."""
     auto, auto_rows = _rows_read(tmp_path, monkeypatch, "auto", {})
     every, every_rows = _rows_read(tmp_path, monkeypatch, "every", {"reward.fit_rows": None})
-    assert auto and auto == every and all(n % 40 == 0 for n in auto)
+    assert auto and auto == every and all(n % 40 == 0 for n, _ in auto)
     assert auto_rows == every_rows and len(auto_rows) > 1
 
 
@@ -555,5 +557,7 @@ def test_default_fit_samples_64_rows_of_a_longer_episode(tmp_path, monkeypatch):
     sets = {"env.max_episode_steps": 100}
     auto, _ = _rows_read(tmp_path, monkeypatch, "auto", sets)
     every, _ = _rows_read(tmp_path, monkeypatch, "every", {**sets, "reward.fit_rows": None})
-    assert auto and all(n % 64 == 0 for n in auto)  # 64 of each trajectory's 100 steps
-    assert every and all(n % 100 == 0 for n in every)
+    # the gradient through 64 of each trajectory's 100 steps, the loss's value on all 100
+    assert any(grad for _, grad in auto) and all(n % 64 == 0 for n, grad in auto if grad)
+    assert all(n % 100 == 0 for n, grad in auto if not grad)
+    assert every and all(n % 100 == 0 for n, _ in every)

@@ -32,6 +32,9 @@ class FlatBatch:
     row_traj: torch.Tensor
     sets: torch.Tensor | None = None
     nu: np.ndarray | None = None
+    #: the rows a gradient reads, where the fit's loss is valued on every row of this batch
+    #: (:class:`SampledRows` with ``exact_loss``); None: the gradient reads this batch
+    sampled: FlatBatch | None = None
 
 
 def choose_sets(rng: np.random.Generator, n: int, k: int, count: int) -> np.ndarray:
@@ -210,6 +213,17 @@ class SampledRows:
     buffer's own (ν, sizes, set sampling). The steps are drawn with ``rng``, the loop's
     generator of set sampling.
 
+    A loss of R̂_ψ is biased where the loss is not linear in it: E[(f(R̂) − y)²] adds
+    f′² · Var R̂, a penalty on r_ψ's spread within a trajectory, which flattens a reward that
+    pays at a few steps (an episode's end). With ``exact_loss`` the batch is every row and its
+    ``sampled`` the sampled ones, so that the fit values its loss at the exact R_ψ and takes
+    its gradient through R̂_ψ (:meth:`~metricwrap.reward.learner.RewardLearner.fit`):
+
+        R = R_ψ(every row, no gradient) + (R̂_ψ − sg(R̂_ψ)),   ∇L = L′(R_ψ) · ∇R̂_ψ,
+
+    an unbiased estimate of the exact loss's gradient, at one forward pass over every row
+    (about a third of a forward and backward pass) and a backward pass over the sample.
+
     Example:
         >>> import numpy as np, torch
         >>> from metricwrap.data.trajectory import Trajectory
@@ -221,8 +235,14 @@ class SampledRows:
         ([1.0, 2.0, 4.0, 6.0], [2.0, 2.0, 2.0, 2.0])
     """
 
-    def __init__(self, buffer: TrajectoryBuffer, rows: int, rng: np.random.Generator):
-        self.buffer, self.rows, self.rng = buffer, rows, rng
+    def __init__(
+        self,
+        buffer: TrajectoryBuffer,
+        rows: int,
+        rng: np.random.Generator,
+        exact_loss: bool = False,
+    ):
+        self.buffer, self.rows, self.rng, self.exact_loss = buffer, rows, rng, exact_loss
         self.capacity, self.added = buffer.capacity, buffer.added
         self.obs, self.action = buffer.obs, buffer.action
         # taken once per fit (𝔅 does not change during one): ν, and every row side by side
@@ -240,11 +260,26 @@ class SampledRows:
 
     def gather(self, sets: np.ndarray, gamma: float) -> FlatBatch:
         """The sampled rows of the union of the trajectories in ``sets``, as one flat batch
-        whose ``discount`` is the block weight times γ^t."""
+        whose ``discount`` is the block weight times γ^t (with ``exact_loss``: every row, the
+        sampled ones as its ``sampled``)."""
         unique, inverse = np.unique(sets, return_inverse=True)
         lengths = self._lengths[unique]
         if lengths.max() <= self.rows:  # every step read: the whole-trajectory batch, no draw
             return self.buffer.gather(sets, gamma)
+        if self.exact_loss:
+            batch = self.buffer.gather(sets, gamma)
+            batch.sampled = self._sampled(unique, inverse, lengths, sets, gamma)
+            return batch
+        return self._sampled(unique, inverse, lengths, sets, gamma)
+
+    def _sampled(
+        self,
+        unique: np.ndarray,
+        inverse: np.ndarray,
+        lengths: np.ndarray,
+        sets: np.ndarray,
+        gamma: float,
+    ) -> FlatBatch:
         m = np.minimum(lengths, self.rows)
         traj = np.repeat(np.arange(len(unique)), m)
         j = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)  # block within trajectory

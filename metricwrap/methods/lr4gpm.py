@@ -212,7 +212,7 @@ class LR4GPM(MethodBase):
         rows = self.ctx.reward.settings.fit_rows  # resolved by the loader; None: every step
         sampled = rows is not None and self.loop.learner is not None  # 𝔅 stays empty if not
         fit = self.loop.fit(
-            SampledRows(self.loop.buffer, rows, self.loop.rng) if sampled else None
+            SampledRows(self.loop.buffer, rows, self.loop.rng, exact_loss=True) if sampled else None
         )
         timing = {"time/reward_fit": time.perf_counter() - t0}
         rho_hat = self._prepare()

@@ -139,6 +139,22 @@ class RewardLearner:
         """γ^t r_ψ(s_t, a_t) of every row of a flat batch: ``(R, D')``."""
         return (net or self.net)(batch.obs, batch.action) * batch.discount[:, None]
 
+    def fit_returns(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """The rows γ^t r_ψ a gradient step reads and the learned returns ``(U, D')`` the loss
+        takes: the batch's own, or, where it carries ``sampled`` rows, R_ψ valued on every row
+        with its gradient through the sampled ones (:class:`~metricwrap.data.replay.SampledRows`):
+
+            R = R_ψ(every row, no gradient) + (R̂_ψ − sg(R̂_ψ))
+        """
+        if batch.sampled is None:
+            rows = self._discounted(batch)
+            return rows, self._returns(rows, batch)
+        with torch.no_grad():
+            every = self._returns(self._discounted(batch), batch)
+        rows = self._discounted(batch.sampled)
+        sampled = self._returns(rows, batch.sampled)
+        return rows, every + (sampled - sampled.detach())
+
     def _returns(self, rows: torch.Tensor, batch) -> torch.Tensor:
         out = rows.new_zeros(int(batch.row_traj.max()) + 1, self.dim)
         return out.index_add_(0, batch.row_traj, rows)
@@ -212,8 +228,7 @@ class RewardLearner:
                 buffer, self.metric, rng, batch_sets, extra_sets
             )
             batch = buffer.gather(sets, self.gamma)
-            rows = self._discounted(batch)
-            returns = self._returns(rows, batch)
+            rows, returns = self.fit_returns(batch)
             x = self._rho_input(returns[batch.sets].mean(dim=1), batch)
             pred = self.rho_hat(x)
             target = torch.as_tensor(scores, dtype=pred.dtype)
