@@ -11,9 +11,9 @@ The runs are the mujoco suite's default arm under ``bench/runs/reproduce/<env>-l
 or before it, mean ± s.e. over seeds, as the sample-efficiency page reads it) beside the committed
 every-row figure and PPO's, the difference in units of its standard error, the wall time and
 the reward fit's share of it, and the mean curves of the three arms (the committed ones from
-``bench/results/reproduce/mujoco-<env>-1M.curves.csv``). Where a same-seed run with every row of
-the current code is on this machine (``bench/runs/wall_time/<env>-1000000/lr4gpm``, made by
-``bench.wall_time --steps 1000000``), it is shown beside its seed.
+``bench/results/reproduce/mujoco-<env>-1M.curves.csv``). Where a seed-0 run with every row read
+is on this machine (``bench/runs/wall_time/<env>-1000000/lr4gpm``, made by
+``bench.wall_time --steps 1000000`` before the default changed), it is shown beside it.
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def section(env: str) -> tuple[list[str], dict]:
     ]
     paired = ROOT / f"bench/runs/wall_time/{env}-1000000/lr4gpm"
     if (paired / "metrics.csv").exists():
-        lines.append(seed_line("seed0, every row (the same code, `bench.wall_time`)", rows(paired)))
+        lines.append(seed_line("seed0, every row (`bench.wall_time`'s 1M pair)", rows(paired)))
     curves = {"fit_rows: auto (now)": mean_curve(tables), **committed_curves(env)}
     marks = (250_000, 500_000, 750_000, AT)
     lines += [
