@@ -1,19 +1,20 @@
-"""The default ``reward.fit_rows: auto`` at 1M env steps: metricwrap's default LR4GPM on Hopper-v5
-and HalfCheetah-v5, 3 seeds, against the same arm with every step of each trajectory read (the
-figures of ``bench/results/sample_efficiency_1M.md``, made before the default changed).
+"""``reward.fit_rows: 64`` at 1M env steps: metricwrap's default LR4GPM on Hopper-v5 and
+HalfCheetah-v5 with its fit back-propagating through 64 sampled steps of each longer trajectory
+(the loss valued on every step), 3 seeds, against the default, which reads every step (the
+figures of ``bench/results/sample_efficiency_1M.md``).
 
-    .venv/bin/python -m bench.reproduce --suite mujoco --envs hopper --only hopper-lr4gpm-default \\
-        --seeds 3 --steps 1000000 --max-concurrent 1      # (and halfcheetah), then
-    .venv/bin/python -m bench.fit_rows
+    .venv/bin/python -m bench.fit_rows --run        # the two sweeps (resumable), then the page
+    .venv/bin/python -m bench.fit_rows              # the page from the runs there
 
-The runs are the mujoco suite's default arm under ``bench/runs/reproduce/<env>-lr4gpm-default-1M``
-(not committed). The page gives, per env, the metric at 1M (each seed's last 3 evaluations at
-or before it, mean ± s.e. over seeds, as the sample-efficiency page reads it) beside the committed
+The runs are the mujoco suite's default arm with ``reward.fit_rows=64`` under
+``bench/runs/reproduce/<env>-lr4gpm-fit-rows-1M`` (not committed). The page gives, per env,
+the metric at 1M (each seed's last 3 evaluations at or before it, mean ± s.e. over seeds, as
+the sample-efficiency page reads it) beside the committed
 every-row figure and PPO's, the difference in units of its standard error, the wall time and
 the reward fit's share of it, and the mean curves of the three arms (the committed ones from
 ``bench/results/reproduce/mujoco-<env>-1M.curves.csv``). Where a seed-0 run with every row read
 is on this machine (``bench/runs/wall_time/<env>-1000000/lr4gpm``, made by
-``bench.wall_time --steps 1000000`` before the default changed), it is shown beside it.
+``bench.wall_time --steps 1000000``), it is shown beside it.
 """
 
 from __future__ import annotations
@@ -95,7 +96,7 @@ def near(curve: list[tuple[int, float]], steps: int) -> float:
 
 
 def section(env: str) -> tuple[list[str], dict]:
-    seeds = sorted((RUNS / f"{env}-lr4gpm-default-1M/base").glob("seed*/outcome.json"))
+    seeds = sorted((RUNS / f"{env}-lr4gpm-fit-rows-1M/base").glob("seed*/outcome.json"))
     tables = [rows(p.parent) for p in seeds]
     lines = [f"## {env}", ""]
     if not tables:
@@ -106,12 +107,12 @@ def section(env: str) -> tuple[list[str], dict]:
     lines += [
         f"| arm | seeds | metric at {AT:,} (last 3) | − every row | in s.e. of the difference |",
         "|---|---:|---:|---:|---:|",
-        f"| `fit_rows: auto` (64 rows), now the default | {len(tables)} | {new[0]:.1f} ± "
+        f"| `fit_rows: 64` | {len(tables)} | {new[0]:.1f} ± "
         f"{new[1]:.1f} | {new[0] - old[0]:+.1f} | {(new[0] - old[0]) / se:+.2f} |",
-        f"| every row (committed) | 3 | {old[0]:.1f} ± {old[1]:.1f} | | |",
+        f"| every row, the default (committed) | 3 | {old[0]:.1f} ± {old[1]:.1f} | | |",
         f"| PPO on the true reward (committed) | 3 | {ppo[0]:.1f} ± {ppo[1]:.1f} | | |",
         "",
-        "Per seed (`fit_rows: auto`; wall s with and without periodic evaluation, the reward "
+        "Per seed (`fit_rows: 64`; wall s with and without periodic evaluation, the reward "
         "fit's seconds and share of the latter):",
         "",
         "| run | env steps | metric at 1M (last 3) | wall s | without evaluation s "
@@ -122,7 +123,7 @@ def section(env: str) -> tuple[list[str], dict]:
     paired = ROOT / f"bench/runs/wall_time/{env}-1000000/lr4gpm"
     if (paired / "metrics.csv").exists():
         lines.append(seed_line("seed0, every row (`bench.wall_time`'s 1M pair)", rows(paired)))
-    curves = {"fit_rows: auto (now)": mean_curve(tables), **committed_curves(env)}
+    curves = {"fit_rows: 64": mean_curve(tables), **committed_curves(env)}
     marks = (250_000, 500_000, 750_000, AT)
     lines += [
         "",
@@ -160,7 +161,14 @@ def plot(curves: dict[str, dict], path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--envs", default="hopper,halfcheetah")
+    ap.add_argument("--run", action="store_true", help="run (or resume) the sweeps first")
     args = ap.parse_args()
+    if args.run:
+        from bench.reproduce import Sweep, default_selection_sets, run
+
+        for env in args.envs.split(","):
+            sets = (*default_selection_sets(), "reward.fit_rows=64")
+            run(Sweep(f"{env}-lr4gpm-fit-rows", f"specs/{env}.yaml", sets), 3, AT, 2)
     lines, curves = [], {}
     for env in args.envs.split(","):
         part, c = section(env)
@@ -179,7 +187,7 @@ def main() -> None:
     command = ".venv/bin/python -m bench.fit_rows" + (
         f" --envs {args.envs}" if args.envs != "hopper,halfcheetah" else ""
     )
-    head = header("`reward.fit_rows: auto` at 1M env steps, against every row", command)
+    head = header("`reward.fit_rows: 64` at 1M env steps, against every row", command)
     reading = OUT.read_text().partition("\n## Reading")[2] if OUT.exists() else ""
     kept = ["## Reading" + reading] if reading else []  # the page's own reading, kept
     OUT.write_text("\n".join(head + lines + [f"![curves]({png.name})", ""] + kept))

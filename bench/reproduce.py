@@ -150,15 +150,14 @@ def ppo_sets(env: str) -> tuple[str, ...]:
 
 def default_selection_sets() -> tuple[str, ...]:
     """``--set`` values restoring metricwrap's defaults for the selection block the MuJoCo
-    specs carry (Algorithm 1's) and for their fit (``reward.fit_rows: null``, every step): the
-    LR4GPM "metricwrap default" arm, read off the spec model so it always is the default."""
-    from metricwrap.spec import OuterSpec, RewardSpec
+    specs carry (Algorithm 1's): the LR4GPM "metricwrap default" arm, read off the spec model
+    so it always is the default."""
+    from metricwrap.spec import OuterSpec
 
     fields = OuterSpec.model_fields
     names = ("candidate_data", "selection_budget", "selection_reuse", "candidate_episodes")
     sets = tuple(f"outer.{n}={json.dumps(fields[n].default)}" for n in names)
-    rows = RewardSpec.model_fields["fit_rows"].default
-    return sets + ("outer.initial_trajectories=null", f"reward.fit_rows={json.dumps(rows)}")
+    return sets + ("outer.initial_trajectories=null",)
 
 
 PAPER = "agent.params.advantage=paper"

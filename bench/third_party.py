@@ -64,12 +64,12 @@ PAGE = RESULTS / "third_party.md"
 PROVENANCE = "provenance.jsonl"
 ARMS = ("random", "ppo", "ppo-grid", "lr4gpm")  # what ``run`` runs unless --arms says otherwise
 SAC = "lr4gpm-sac"  # the off-policy backend's arm: by name, on the continuous-action tasks
-#: the default LR4GPM with every step of each trajectory read by the fit (the default before
-#: reward.fit_rows: auto): by name, beside the default
-EVERY_ROW = "lr4gpm-every-row"
-ALL_ARMS = (*ARMS, EVERY_ROW, SAC)
+#: the default LR4GPM with its fit back-propagating through 64 sampled steps of a longer
+#: trajectory (reward.fit_rows: 64, the loss on every step): by name, beside the default
+FIT_ROWS = "lr4gpm-fit-rows"
+ALL_ARMS = (*ARMS, FIT_ROWS, SAC)
 TRAINED = {"ppo": ("train.method=ppo",), "ppo-grid": ("train.method=ppo",), "lr4gpm": (),
-           EVERY_ROW: ("reward.fit_rows=null",), SAC: ("agent.backend=sac",)}  # fmt: skip
+           FIT_ROWS: ("reward.fit_rows=64",), SAC: ("agent.backend=sac",)}  # fmt: skip
 
 HEIGHT = "(-obs[0] - (obs[0] * obs[2] - obs[1] * obs[3]))"  # Acrobot's tip height, in [-2, 2]
 
@@ -88,7 +88,7 @@ class Task:
     @property
     def arms(self) -> tuple[str, ...]:
         """The arms this task has: the sac arm only where the actions are continuous."""
-        return ALL_ARMS if self.name in CONTINUOUS else (*ARMS, EVERY_ROW)
+        return ALL_ARMS if self.name in CONTINUOUS else (*ARMS, FIT_ROWS)
 
 
 #: the suite, cheapest first (a first pass at one seed reaches the most tasks)
@@ -250,8 +250,6 @@ def run_trained(task: Task, arm: str, seeds: int) -> int:
 
 
 WALL = OUT / "_wall"
-#: the pairs measured with every row read (the default LR4GPM before reward.fit_rows: auto)
-WALL_EVERY_ROW = OUT / "_wall-every-row"
 WALL_ARMS = {"ppo": ["train.method=ppo"], "lr4gpm": []}
 
 
@@ -693,44 +691,38 @@ def _cell(a: Arm | None) -> str:
 
 
 def fit_rows_section(rows: list[dict]) -> list[str]:
-    """The default LR4GPM (``reward.fit_rows: auto``, 64 sampled steps of a longer trajectory)
-    beside the same with every step read: metric, normalised score, the difference in s.e.,
-    and each one's paired wall ratio."""
-    before = walls(WALL_EVERY_ROW)
-    if not before and not any(r["arms"].get(EVERY_ROW) for r in rows):
+    """The default LR4GPM (every step read by the fit) beside ``reward.fit_rows: 64`` (the
+    gradient through 64 sampled steps of a longer trajectory, the loss on every step):
+    metric, normalised score and the difference in s.e."""
+    if not any(r["arms"].get(FIT_ROWS) for r in rows):
         return []
-    after = walls()
     lines = [
-        "## The fit's rows: `reward.fit_rows: auto` (the default) against every row",
+        "## The fit's rows: `reward.fit_rows: 64` against every row (the default)",
         "",
-        f"`--arms {EVERY_ROW}`: the default LR4GPM with `reward.fit_rows: null`, every step of "
-        "each trajectory read at each reward gradient step (the default before `auto`, which "
-        "reads 64 sampled steps of a longer trajectory). *difference* is auto − every row in "
-        "units of its standard error; the wall ratios are each default's own pair "
-        "(`wall`, seed 0; every row: the pairs kept under `bench/runs/third_party/"
-        "_wall-every-row/`).",
+        f"`--arms {FIT_ROWS}`: the default LR4GPM with `reward.fit_rows: 64`: each reward "
+        "gradient step back-propagates through 64 sampled steps of a longer trajectory, the "
+        "loss valued on every step. *difference* is 64 rows − every row in units of its "
+        "standard error.",
         "",
-        "| task | every row | normalised | auto (the default) | normalised | difference (s.e.) "
-        "| wall / PPO, every row | wall / PPO, auto |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| task | every row (the default) | normalised | `fit_rows: 64` | normalised "
+        "| difference (s.e.) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        arms, name = r["arms"], r["task"]
-        old, new = arms.get(EVERY_ROW), arms.get("lr4gpm")
+        arms = r["arms"]
+        old, new = arms.get("lr4gpm"), arms.get(FIT_ROWS)
         norm = {
             k: "—" if (v := normalised(arms, k)[0]) is None else f"{v:.3f}"
-            for k in ("lr4gpm", EVERY_ROW)
+            for k in ("lr4gpm", FIT_ROWS)
         }
         diff = "—"
         if old is not None and old.seeds and new is not None and new.seeds:
             se = math.hypot(old.metric[1] or 0.0, new.metric[1] or 0.0)
             gap = new.metric[0] - old.metric[0]
             diff = f"{gap:+.3g} ({gap / se:+.1f})" if se > 0 else f"{gap:+.3g}"
-        ratio = {k: f"{wall_ratio(w[name]):.2f}" if name in w else "—" for k, w in
-                 (("old", before), ("new", after))}  # fmt: skip
         lines.append(
-            f"| {name} | {_cell(old)} | {norm[EVERY_ROW]} | {_cell(new)} | {norm['lr4gpm']} "
-            f"| {diff} | {ratio['old']} | {ratio['new']} |"
+            f"| {r['task']} | {_cell(old)} | {norm['lr4gpm']} | {_cell(new)} | {norm[FIT_ROWS]} "
+            f"| {diff} |"
         )
     return lines + [""]
 
@@ -803,7 +795,7 @@ def curves() -> Path | None:
     arm (each grid weighting its own arm)."""
     from bench.curves import FIELDS, aggregate
 
-    arms = ["ppo", "ppo-grid/*", "lr4gpm", EVERY_ROW, SAC]
+    arms = ["ppo", "ppo-grid/*", "lr4gpm", FIT_ROWS, SAC]
     rows = aggregate(ROOT / "bench/runs", [f"third_party/*/{a}" for a in arms])
     if not rows:
         return None
@@ -928,7 +920,7 @@ def main() -> None:
             for task in tasks:
                 run_random(task, args.seeds)
         for task in tasks:
-            for arm in (a for a in ("ppo", "lr4gpm", EVERY_ROW) if a in arms):
+            for arm in (a for a in ("ppo", "lr4gpm", FIT_ROWS) if a in arms):
                 run_trained(task, arm, args.seeds)
         if "ppo-grid" in arms:
             for task in tasks:

@@ -53,14 +53,12 @@ PHASES = [
 
 
 def default_outer_spec(env: str, out: Path) -> Path:
-    """specs/<env>.yaml with its ``outer`` section and ``reward.fit_rows`` removed: every
-    outer field and the fit's rows at their defaults."""
+    """specs/<env>.yaml with its ``outer`` section removed: every outer field at its default."""
     from metricwrap.loader import yaml_rt
 
     y = yaml_rt()
     doc = y.load((ROOT / "specs" / f"{env}.yaml").read_text())
     doc.pop("outer", None)
-    doc["reward"].pop("fit_rows", None)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{env}.yaml"
     with open(path, "w") as fh:

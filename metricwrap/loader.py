@@ -32,7 +32,7 @@ from .metrics import Metric, certify
 from .plan import Plan, RewardPlan, TrainingPlan
 from .reward.exact import exact_terms
 from .reward.shaping import shaping_expr
-from .spec import FIT_ROWS, PolynomialAggregator, RewardSpec, Spec
+from .spec import PolynomialAggregator, RewardSpec, Spec
 
 
 def plain(node: Any) -> Any:
@@ -266,23 +266,16 @@ def wrapper_reward(plan: Plan) -> RewardPlan:
 
 def reward_settings(settings: RewardSpec, dim: int, metric_dim: int) -> RewardSpec:
     """``reward`` as the plan takes it: a ``known_form`` ρ̂ where D′ ≠ D becomes the
-    polynomial (one scalar reward cannot feed the declared ρ of D > 1 components), and
-    ``fit_rows: auto`` becomes :data:`~metricwrap.spec.FIT_ROWS` under ``fit_loss: sets`` and
-    every step (None) under ``rrd``.
+    polynomial (one scalar reward cannot feed the declared ρ of D > 1 components).
 
     Example:
-        >>> from metricwrap.spec import RewardSpec
-        >>> reward_settings(RewardSpec(), 1, 1).fit_rows
-        64
-        >>> reward_settings(RewardSpec(fit_loss="rrd"), 1, 1).fit_rows is None
-        True
+        >>> from metricwrap.spec import KnownFormAggregator, RewardSpec
+        >>> reward_settings(RewardSpec(aggregator=KnownFormAggregator()), 1, 2).aggregator.family
+        'polynomial'
     """
-    update: dict[str, Any] = {}
     if dim != metric_dim and settings.aggregator.family == "known_form":
-        update["aggregator"] = PolynomialAggregator()
-    if settings.fit_rows == "auto":
-        update["fit_rows"] = FIT_ROWS if settings.fit_loss == "sets" else None
-    return settings.model_copy(update=update) if update else settings
+        return settings.model_copy(update={"aggregator": PolynomialAggregator()})
+    return settings
 
 
 def _with(spec: Spec, overrides: dict[str, Any]) -> Spec:
@@ -341,11 +334,11 @@ def _resolve_metric(spec: Spec, src: SpecSource) -> Metric:
             f"the known_form aggregator needs reward.dim == "
             f"{metric.dim} (the metric's D), got {r.dim}",
         )
-    if r.fit_loss == "rrd" and r.fit_rows not in (None, "auto"):
+    if r.fit_loss == "rrd" and r.fit_rows is not None:
         raise src.error(
             ["reward", "fit_rows"],
             "RRD decomposes each ν over subsequences of the whole trajectory: with "
-            "reward.fit_loss: rrd leave reward.fit_rows auto or null (every step)",
+            "reward.fit_loss: rrd leave reward.fit_rows null (every step)",
         )
     if r.fit_loss == "rrd" and r.dim not in (None, 1, metric.dim):
         # each learned component decomposes its ν component, or one scalar reward ρ(ν)

@@ -21,10 +21,6 @@ MAX_DIM = 1024  # ν components, learned reward components
 MAX_ENVS = 1024
 MAX_STEPS = 10**12
 MAX_COUNT = 10**6  # sets, trajectories, gradient steps, ...
-#: reward.fit_rows: 'auto' under fit_loss: sets. A fit's backward pass grows with the rows it
-#: reads, and episodes of 1,000 steps made the fit most of a MuJoCo run's wall time
-#: (bench/results/wall_time.md); episodes of at most this many steps are read whole.
-FIT_ROWS = 64
 
 
 class Strict(BaseModel):
@@ -244,14 +240,13 @@ class RewardSpec(Strict):
         "rest (nothing at all when every component decomposes; train.method lr4gpm); "
         "'learned': r_ψ learns every component (the paper's LR4GPM)",
     )
-    fit_rows: Annotated[StrictInt, Field(ge=1, le=MAX_COUNT)] | Literal["auto"] | None = Field(
-        "auto",
+    fit_rows: Annotated[StrictInt, Field(ge=1, le=MAX_COUNT)] | None = Field(
+        None,
         description="steps of each trajectory a reward gradient step back-propagates through "
         "in the trainer: one random step of each of fit_rows equal blocks, weighted by the "
         "block's length, while the loss is valued on every step (a forward pass only), so the "
-        f"gradient is an unbiased estimate of the every-step one; 'auto': {FIT_ROWS} under "
-        "fit_loss: sets, every step under rrd (which decomposes ν over whole trajectories); "
-        "null: every step (the paper)",
+        "gradient is an unbiased estimate of the every-step one (a trajectory of at most "
+        "fit_rows steps is read whole); null: every step (the paper)",
     )
     fit_loss: Literal["sets", "rrd"] = Field(
         "sets",

@@ -20,7 +20,6 @@ reward:
   hidden_sizes: [256, 256]     # NET_r
   learning_rate: 0.0051        # l_r
   updates: 50                  # H
-  fit_rows: null               # every step of each trajectory (the paper; the default reads 64)
   diversity: {weight: 0.43, distance: l2}   # λ_RD
 outer:
   batch_sets: 64               # n_B

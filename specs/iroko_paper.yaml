@@ -24,7 +24,6 @@ reward:
   hidden_sizes: [64, 64]     # NET_r
   learning_rate: 0.003       # l_r
   updates: 32                # H
-  fit_rows: null             # every step of each trajectory (the paper; the default reads 64)
   diversity: {weight: 0.2, distance: l2}   # λ_RD
 outer:
   batch_sets: 32             # n_B

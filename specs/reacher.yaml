@@ -17,7 +17,6 @@ reward:
   hidden_sizes: [64, 64]   # NET_r
   learning_rate: 0.003     # l_r (tuned; the paper: 0.008)
   updates: 200             # H (tuned; the paper: 32)
-  fit_rows: null           # every step of each trajectory (the paper; the default reads 64)
   aggregator: {family: known_form}   # ρ is the identity: ρ̂(y) = a·y + b (tuned)
 outer:
   batch_sets: 32           # n_B (tuned; the paper: 16)

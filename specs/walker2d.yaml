@@ -15,7 +15,6 @@ reward:
   hidden_sizes: [32, 32]   # NET_r
   learning_rate: 0.004     # l_r
   updates: 64              # H
-  fit_rows: null           # every step of each trajectory (the paper; the default reads 64)
 outer:
   batch_sets: 64           # n_B
   extra_sets: 10           # K

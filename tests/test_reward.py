@@ -45,15 +45,22 @@ def test_optimistic_sampling_keeps_the_best_sets():
     assert scores.min() >= np.median(all_scores)
 
 
-def test_learned_returns_and_loss_from_a_known_reward_net():
-    # r_ψ(s, a) = s exactly (linear net, no hidden layer, no input scaling); γ = 0.5
+def linear_learner(gamma: float, bias: float) -> RewardLearner:
+    """r_ψ(s, a) = s + bias: a linear net (no hidden layer) on a one-dimensional s and a, for
+    ν = sum(reward), sets of 2."""
     metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=2))
     spec = RewardSpec(dim=1, hidden_sizes=[], updates=1, use_target=False)
-    learner = RewardLearner(1, 1, metric, spec, gamma=0.5)
+    learner = RewardLearner(1, 1, metric, spec, gamma=gamma)
     with torch.no_grad():
         lin = learner.net.body[0]
         lin.weight.copy_(torch.tensor([[1.0, 0.0]]))
-        lin.bias.zero_()
+        lin.bias.fill_(bias)
+    return learner
+
+
+def test_learned_returns_and_loss_from_a_known_reward_net():
+    # r_ψ(s, a) = s exactly (linear net, no hidden layer, no input scaling); γ = 0.5
+    learner = linear_learner(gamma=0.5, bias=0.0)
     buf = TrajectoryBuffer(4)
     buf.add(traj([1.0, 2.0], [3.0]))  # R = 1 + 0.5·2 = 2
     buf.add(traj([4.0], [5.0]))  # R = 4
@@ -188,13 +195,7 @@ def test_an_exact_loss_fit_values_every_row_and_takes_an_unbiased_gradient_from_
     alone is biased: its E[L] adds Var R̂, whose gradient pulls w towards a flat reward)."""
     from metricwrap.data.replay import SampledRows
 
-    metric = Metric(MetricSpec(components={"ret": "sum(reward)"}, aggregator="ret", set_size=2))
-    spec = RewardSpec(dim=1, hidden_sizes=[], updates=1, use_target=False)
-    learner = RewardLearner(1, 1, metric, spec, gamma=1.0)
-    with torch.no_grad():
-        lin = learner.net.body[0]
-        lin.weight.copy_(torch.tensor([[1.0, 0.0]]))
-        lin.bias.fill_(0.5)
+    learner = linear_learner(gamma=1.0, bias=0.5)
     buf = TrajectoryBuffer(4)
     steps = (np.arange(40) % 5 == 4) * 1.0  # one step of each block pays
     for k in range(4):

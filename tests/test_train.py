@@ -505,19 +505,6 @@ def test_reward_fit_rows_has_each_gradient_step_back_propagate_that_many_steps_o
         load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 8, "reward.fit_loss": "rrd"})
 
 
-def test_reward_fit_rows_auto_is_64_under_sets_and_every_step_under_rrd():
-    def rows(**sets):
-        return load_plan_text(TINY, "t.yaml", sets).reward.settings.fit_rows
-
-    assert load_spec_text(TINY, "t.yaml").reward.fit_rows == "auto"  # the spec as written
-    assert rows() == 64
-    assert rows(**{"reward.fit_loss": "rrd"}) is None
-    assert rows(**{"reward.fit_rows": None}) is None
-    assert rows(**{"reward.fit_rows": 8}) == 8
-    with pytest.raises(SpecError, match="reward.fit_rows"):
-        load_spec_text(TINY, "t.yaml", {"reward.fit_rows": 0})
-
-
 CLOCKS = ("wall_time", "fps")  # metrics.csv's wall-clock columns (with every time/*)
 
 
@@ -545,19 +532,21 @@ def _rows_read(tmp_path, monkeypatch, name: str, sets: dict) -> tuple[list, list
     return read, rows
 
 
-def test_default_fit_reads_episodes_of_at_most_64_steps_whole_bit_for_bit(tmp_path, monkeypatch):
-    """TINY's 40-step episodes: fit_rows auto (64) and null (every step) are the same run."""
-    auto, auto_rows = _rows_read(tmp_path, monkeypatch, "auto", {})
+def test_fit_rows_reads_episodes_of_at_most_that_many_steps_whole_bit_for_bit(
+    tmp_path, monkeypatch
+):
+    """TINY's 40-step episodes: fit_rows 64 and null (every step) are the same run."""
+    sampled, sampled_rows = _rows_read(tmp_path, monkeypatch, "rows64", {"reward.fit_rows": 64})
     every, every_rows = _rows_read(tmp_path, monkeypatch, "every", {"reward.fit_rows": None})
-    assert auto and auto == every and all(n % 40 == 0 for n, _ in auto)
-    assert auto_rows == every_rows and len(auto_rows) > 1
+    assert sampled and sampled == every and all(n % 40 == 0 for n, _ in sampled)
+    assert sampled_rows == every_rows and len(sampled_rows) > 1
 
 
-def test_default_fit_samples_64_rows_of_a_longer_episode(tmp_path, monkeypatch):
+def test_fit_rows_back_propagates_64_rows_of_a_longer_episode(tmp_path, monkeypatch):
     sets = {"env.max_episode_steps": 100}
-    auto, _ = _rows_read(tmp_path, monkeypatch, "auto", sets)
+    sampled, _ = _rows_read(tmp_path, monkeypatch, "rows64", {**sets, "reward.fit_rows": 64})
     every, _ = _rows_read(tmp_path, monkeypatch, "every", {**sets, "reward.fit_rows": None})
     # the gradient through 64 of each trajectory's 100 steps, the loss's value on all 100
-    assert any(grad for _, grad in auto) and all(n % 64 == 0 for n, grad in auto if grad)
-    assert all(n % 100 == 0 for n, grad in auto if not grad)
+    assert any(grad for _, grad in sampled) and all(n % 64 == 0 for n, grad in sampled if grad)
+    assert all(n % 100 == 0 for n, grad in sampled if not grad)
     assert every and all(n % 100 == 0 for n, _ in every)
