@@ -240,8 +240,10 @@ class RewardSpec(Strict):
         "rest (nothing at all when every component decomposes; train.method lr4gpm); "
         "'learned': r_ψ learns every component (the paper's LR4GPM)",
     )
-    fit_rows: Annotated[StrictInt, Field(ge=1, le=MAX_COUNT)] | None = Field(
+    fit_rows: StrictInt | None = Field(
         None,
+        ge=1,
+        le=MAX_COUNT,
         description="steps of each trajectory a reward gradient step back-propagates through "
         "in the trainer: one random step of each of fit_rows equal blocks, weighted by the "
         "block's length, while the loss is valued on every step (a forward pass only), so the "

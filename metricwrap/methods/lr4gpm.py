@@ -209,7 +209,7 @@ class LR4GPM(MethodBase):
         """fit → inner → select → add: one outer iteration from ``agent``."""
         o = self.ctx.spec.outer
         t0 = time.perf_counter()
-        rows = self.ctx.reward.settings.fit_rows  # resolved by the loader; None: every step
+        rows = self.ctx.reward.settings.fit_rows  # None: every step of each trajectory
         sampled = rows is not None and self.loop.learner is not None  # 𝔅 stays empty if not
         fit = self.loop.fit(
             SampledRows(self.loop.buffer, rows, self.loop.rng, exact_loss=True) if sampled else None
