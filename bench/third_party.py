@@ -19,6 +19,8 @@ the budget a user would give it: its ``train.total_steps``). Per task, the arms:
   each; the table keeps the weighting whose final metric (mean over seeds) is best — chosen on
   the same metric and the same evaluations it reports, so it is an optimistic baseline;
 - ``lr4gpm``: the spec as written, ``train.method: lr4gpm``, every other field its default;
+- ``lr4gpm-fit-rows`` (asked for by name): the same with ``reward.fit_rows: 64``, the fit's
+  gradient through 64 sampled steps of a longer trajectory (an option, measured here);
 - ``lr4gpm-sac`` (asked for by name, continuous-action tasks only: its runs take about ten
   times PPO's wall time): the same with ``agent.backend: sac`` at the backend's defaults (no
   candidates, the reward fit and 𝔅 from every finished episode).
