@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from bench.compare import ROOT, header, mean_se
+from bench.sample_efficiency import curve, rows
+from bench.wall_time import phases
 
 RUNS = ROOT / "bench/runs/reproduce"
 CURVES = ROOT / "bench/results/reproduce"
@@ -41,27 +43,18 @@ BEFORE = {
 }
 
 
-def rows(run: Path) -> list[dict]:
-    with open(run / "metrics.csv") as fh:
-        return list(csv.DictReader(fh))
+def at_budget(run: Path) -> float:
+    """Mean of the last 3 evaluations at or before ``AT`` env steps (the sample-efficiency
+    page's reading)."""
+    return float(np.mean([m for _, m in curve(run, AT)[-3:]]))
 
 
-def at_budget(table: list[dict], at: int = AT) -> float:
-    """Mean of the last 3 evaluations at or before ``at`` env steps."""
-    scored = [float(r["metric"]) for r in table if r["metric"] and int(r["env_steps"]) <= at]
-    return float(np.mean(scored[-3:]))
-
-
-def seconds(table: list[dict], phase: str) -> float:
-    return sum(float(r.get(f"time/{phase}") or 0.0) for r in table)
-
-
-def seed_line(name: str, table: list[dict]) -> str:
-    wall = float(table[-1]["wall_time"])
-    evaluation, fit = seconds(table, "eval"), seconds(table, "reward_fit")
+def seed_line(name: str, run: Path) -> str:
+    p = phases(run)
+    fit = p["sums"]["reward_fit"]
     return (
-        f"| {name} | {int(table[-1]['env_steps']):,} | {at_budget(table):.1f} | "
-        f"{wall:.0f} | {wall - evaluation:.0f} | {fit:.0f} ({fit / (wall - evaluation):.0%}) |"
+        f"| {name} | {p['steps']:,} | {at_budget(run):.1f} | {p['wall']:.0f} | "
+        f"{p['wall_no_eval']:.0f} | {fit:.0f} ({fit / p['wall_no_eval']:.0%}) |"
     )
 
 
@@ -97,11 +90,12 @@ def near(curve: list[tuple[int, float]], steps: int) -> float:
 
 def section(env: str) -> tuple[list[str], dict]:
     seeds = sorted((RUNS / f"{env}-lr4gpm-fit-rows-1M/base").glob("seed*/outcome.json"))
-    tables = [rows(p.parent) for p in seeds]
+    runs = [p.parent for p in seeds]
+    tables = [rows(r) for r in runs]
     lines = [f"## {env}", ""]
     if not tables:
         return lines + ["Not run.", ""], {}
-    new = mean_se([at_budget(t) for t in tables])
+    new = mean_se([at_budget(r) for r in runs])
     old, ppo = BEFORE[env]["every row"], BEFORE[env]["ppo"]
     se = math.hypot(new[1], old[1])
     lines += [
@@ -118,11 +112,11 @@ def section(env: str) -> tuple[list[str], dict]:
         "| run | env steps | metric at 1M (last 3) | wall s | without evaluation s "
         "| reward fit s |",
         "|---|---:|---:|---:|---:|---:|",
-        *(seed_line(p.parent.name, t) for p, t in zip(seeds, tables)),
+        *(seed_line(r.name, r) for r in runs),
     ]
     paired = ROOT / f"bench/runs/wall_time/{env}-1000000/lr4gpm"
     if (paired / "metrics.csv").exists():
-        lines.append(seed_line("seed0, every row (`bench.wall_time`'s 1M pair)", rows(paired)))
+        lines.append(seed_line("seed0, every row (`bench.wall_time`'s 1M pair)", paired))
     curves = {"fit_rows: 64": mean_curve(tables), **committed_curves(env)}
     marks = (250_000, 500_000, 750_000, AT)
     lines += [

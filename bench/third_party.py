@@ -297,9 +297,9 @@ def wall_ratio(w: dict) -> float:
     return w["lr4gpm"]["wall_no_eval"] / w["ppo"]["wall_no_eval"]
 
 
-def walls(root: Path = WALL) -> dict[str, dict]:
+def walls() -> dict[str, dict]:
     return {t.name: json.loads(p.read_text()) for t in TASKS
-            if (p := root / t.name / "wall.json").exists()}  # fmt: skip
+            if (p := WALL / t.name / "wall.json").exists()}  # fmt: skip
 
 
 def wall_section() -> list[str]:
